@@ -1,31 +1,102 @@
-"""Safe arithmetic expressions for the additive bias: parsed once into a whitelisted tree.
+"""Safe arithmetic expressions for the additive bias: parsed once into a whitelisted program.
 
 Grammar: numbers, the variables ``t, q1..q3, qd1..qd3, u1..u3`` and the constant ``pi``; the
 operators ``+ - * / ** %`` and unary ``+ -``; calls of ``sin cos tan exp log sqrt tanh abs min
 max`` with positional arguments. Anything else (attribute access, subscripts, comprehensions,
 lambdas, strings, keywords, comparisons, unknown names or functions) is refused with an error
 that says what and at which column. Nothing is ever passed to eval or exec: the syntax tree is
-turned into nested Python closures.
+turned into a postfix program (:attr:`Expression.program`, :attr:`Expression.constants`) that
+the compiled stack machine :func:`evaluate` runs, in the fault injector's kernel as in
+:meth:`Expression.__call__`. A math error (log of a negative number, x / 0, overflow) never
+raises inside the kernel: it gives a non-finite value, which the caller reports.
 """
 from __future__ import annotations
 
 import ast
 import math
-import operator
-from collections.abc import Callable
+
+import numpy as np
+
+from puma_sim_node._jit import jit_numpy_errors
 
 VARIABLES: tuple[str, ...] = ("t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "u1", "u2", "u3")
 CONSTANTS: dict[str, float] = {"pi": math.pi}
-FUNCTIONS: dict[str, tuple[Callable[..., float], int | None]] = {   # name -> (f, arity or None)
-    "sin": (math.sin, 1), "cos": (math.cos, 1), "tan": (math.tan, 1), "exp": (math.exp, 1),
-    "log": (math.log, 1), "sqrt": (math.sqrt, 1), "tanh": (math.tanh, 1), "abs": (abs, 1),
-    "min": (min, None), "max": (max, None),
+FUNCTIONS: dict[str, int | None] = {   # name -> arity (None: 2 or more)
+    "sin": 1, "cos": 1, "tan": 1, "exp": 1, "log": 1, "sqrt": 1, "tanh": 1, "abs": 1,
+    "min": None, "max": None,
 }
-_BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-           ast.Div: operator.truediv, ast.Pow: operator.pow, ast.Mod: operator.mod}
-_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+# Opcodes of the postfix program: (opcode, argument) rows.
+CONST, VAR, ADD, SUB, MUL, DIV, POW, MOD, NEG, POS = range(10)
+_CALL = {name: 10 + i for i, name in enumerate(FUNCTIONS)}     # SIN = 10 ... MAX = 19
+_BINARY = {ast.Add: ADD, ast.Sub: SUB, ast.Mult: MUL, ast.Div: DIV, ast.Pow: POW, ast.Mod: MOD}
+_UNARY = {ast.USub: NEG, ast.UAdd: POS}
 
 Env = dict[str, float]
+
+
+@jit_numpy_errors
+def evaluate(program: np.ndarray, constants: np.ndarray, x: tuple) -> float:
+    """Run a postfix ``program`` ((n, 2) int64: opcode, argument) on the variables ``x`` (the
+    :data:`VARIABLES` in order); the value, non-finite on a math error."""
+    stack = np.empty(program.shape[0] + 1)
+    top = 0
+    for i in range(program.shape[0]):
+        op, arg = program[i, 0], program[i, 1]
+        if op == CONST:
+            stack[top] = constants[arg]
+            top += 1
+        elif op == VAR:
+            stack[top] = x[arg]
+            top += 1
+        elif op <= MOD:
+            b = stack[top - 1]
+            a = stack[top - 2]
+            top -= 1
+            if op == ADD:
+                r = a + b
+            elif op == SUB:
+                r = a - b
+            elif op == MUL:
+                r = a * b
+            elif op == DIV:
+                r = a / b
+            elif op == POW:
+                r = a ** b
+            else:
+                r = a % b
+            stack[top - 1] = r
+        elif op == NEG:
+            stack[top - 1] = -stack[top - 1]
+        elif op == POS:
+            pass
+        elif op < 18:
+            a = stack[top - 1]
+            if op == 10:
+                r = math.sin(a)
+            elif op == 11:
+                r = math.cos(a)
+            elif op == 12:
+                r = math.tan(a)
+            elif op == 13:
+                r = math.exp(a)
+            elif op == 14:
+                r = math.log(a) if a > 0.0 else (-math.inf if a == 0.0 else math.nan)
+            elif op == 15:
+                r = math.sqrt(a) if a >= 0.0 else math.nan
+            elif op == 16:
+                r = math.tanh(a)
+            else:
+                r = abs(a)
+            stack[top - 1] = r
+        else:                              # min / max of the top ``arg`` values, first wins ties
+            base = top - arg
+            r = stack[base]
+            for j in range(base + 1, top):
+                if (op == 18 and stack[j] < r) or (op == 19 and stack[j] > r):
+                    r = stack[j]
+            top = base + 1
+            stack[base] = r
+    return stack[0]
 
 
 class ExpressionError(ValueError):
@@ -37,30 +108,33 @@ def _where(text: str, node: ast.AST) -> str:
     return f"at column {col + 1} (…{text[col:col + 20]!r})"
 
 
-def _compile(node: ast.AST, text: str) -> Callable[[Env], float]:
+def _emit(node: ast.AST, text: str, code: list[tuple[int, int]], consts: list[float]) -> None:
+    """Append the postfix code of ``node`` (refusing anything outside the grammar)."""
     if isinstance(node, ast.Constant):
         v = node.value
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ExpressionError(f"only numbers are allowed as literals, got {v!r} "
                                   f"{_where(text, node)}")
-        value = float(v)
-        return lambda env: value
-    if isinstance(node, ast.Name):
+        consts.append(float(v))
+        code.append((CONST, len(consts) - 1))
+    elif isinstance(node, ast.Name):
         name = node.id
         if name in CONSTANTS:
-            value = CONSTANTS[name]
-            return lambda env: value
-        if name not in VARIABLES:
+            consts.append(CONSTANTS[name])
+            code.append((CONST, len(consts) - 1))
+        elif name in VARIABLES:
+            code.append((VAR, VARIABLES.index(name)))
+        else:
             raise ExpressionError(f"unknown name {name!r} {_where(text, node)}; allowed: "
                                   f"{', '.join(VARIABLES + tuple(CONSTANTS))}")
-        return lambda env: env[name]
-    if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
-        op, a, b = _BINARY[type(node.op)], _compile(node.left, text), _compile(node.right, text)
-        return lambda env: op(a(env), b(env))
-    if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
-        op, a = _UNARY[type(node.op)], _compile(node.operand, text)
-        return lambda env: op(a(env))
-    if isinstance(node, ast.Call):
+    elif isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+        _emit(node.left, text, code, consts)
+        _emit(node.right, text, code, consts)
+        code.append((_BINARY[type(node.op)], 0))
+    elif isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
+        _emit(node.operand, text, code, consts)
+        code.append((_UNARY[type(node.op)], 0))
+    elif isinstance(node, ast.Call):
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
             shown = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
             raise ExpressionError(f"call of {shown!r} is not allowed {_where(text, node)}; "
@@ -68,18 +142,17 @@ def _compile(node: ast.AST, text: str) -> Callable[[Env], float]:
         if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
             raise ExpressionError(f"{node.func.id}() takes positional arguments only "
                                   f"{_where(text, node)}")
-        f, arity = FUNCTIONS[node.func.id]
+        arity = FUNCTIONS[node.func.id]
         n = len(node.args)
         if (arity is not None and n != arity) or (arity is None and n < 2):
             want = arity if arity is not None else "at least 2"
             raise ExpressionError(f"{node.func.id}() takes {want} argument(s), got {n} "
                                   f"{_where(text, node)}")
-        args = [_compile(a, text) for a in node.args]
-        if n == 1:
-            a0 = args[0]
-            return lambda env: f(a0(env))
-        return lambda env: f(*[a(env) for a in args])
-    raise ExpressionError(f"{type(node).__name__} is not allowed {_where(text, node)}")
+        for a in node.args:
+            _emit(a, text, code, consts)
+        code.append((_CALL[node.func.id], n))
+    else:
+        raise ExpressionError(f"{type(node).__name__} is not allowed {_where(text, node)}")
 
 
 class Expression:
@@ -93,14 +166,21 @@ class Expression:
         except SyntaxError as err:
             raise ExpressionError(f"syntax error at column {err.offset}: {err.msg}") from None
         self.text = text
-        self._f = _compile(tree.body, text.strip())
+        code: list[tuple[int, int]] = []
+        consts: list[float] = []
+        _emit(tree.body, text.strip(), code, consts)
+        self.program = np.array(code, dtype=np.int64).reshape(-1, 2)
+        self.constants = np.array(consts + [0.0])
 
     def __call__(self, env: Env) -> float:
-        """Value of the expression; ValueError (naming the expression) on a math error."""
-        try:
-            return float(self._f(env))
-        except (ValueError, ZeroDivisionError, OverflowError) as err:
-            raise ValueError(f"expression {self.text!r} failed: {err}") from None
+        """Value of the expression for the variables in ``env`` (a missing one is NaN);
+        ValueError (naming the expression) when the value is not finite."""
+        x = tuple(float(env.get(name, math.nan)) for name in VARIABLES)
+        value = float(evaluate(self.program, self.constants, x))
+        if not math.isfinite(value):
+            raise ValueError(f"expression {self.text!r} failed: value {value} at "
+                             f"{dict(zip(VARIABLES, x))}")
+        return value
 
     def __repr__(self) -> str:
         return f"Expression({self.text!r})"

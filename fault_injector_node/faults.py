@@ -33,16 +33,24 @@ segment from u0 to u1 with direction s = sign(u1 - u0), du_a/du = s gamma_h (del
 
 which is applied between consecutive samples (the input is taken monotone between samples).
 No derivative of u is ever formed. u_a starts at 0 with u = 0 before the first sample.
+
+The arithmetic is one compiled kernel, :func:`fault_kernel` (constants from
+:func:`kernel_constants`, memory (u_prev, u_a_prev)); :class:`FaultInjector` keeps the memory and
+turns a failed bias expression into a ValueError naming it.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-from fault_injector_node.expressions import Expression
+import numpy as np
+
+from fault_injector_node.expressions import VARIABLES, Expression, evaluate
+from puma_sim_node._jit import floats3, jit_numpy_errors
 
 __all__ = ["EffectivenessLoss", "Bias", "Backlash", "JointFaults", "FaultConfig", "FaultInjector",
-           "effectiveness", "duhem_step"]
+           "effectiveness", "duhem_step", "FaultConstants", "kernel_constants", "fault_kernel"]
 
 Vec3 = tuple[float, float, float]
 
@@ -125,21 +133,119 @@ class FaultConfig:
         return all(j == JointFaults() for j in self.joints)
 
 
+@jit_numpy_errors
+def _effectiveness(start_s: float, b: float, a: float, t_s: float) -> float:
+    return 1.0 - b * (1.0 - math.exp(a * (start_s - t_s)))
+
+
+@jit_numpy_errors
+def _duhem(gamma_h: float, delta_h: float, beta_h: float, u0: float, ua0: float,
+           u1: float) -> float:
+    du = u1 - u0
+    if du == 0.0:
+        return ua0
+    c = gamma_h if du > 0.0 else -gamma_h
+    k = (beta_h - delta_h) / c
+    return delta_h * u1 + k + (ua0 - delta_h * u0 - k) * math.exp(-c * du)
+
+
 def effectiveness(f: EffectivenessLoss | None, t_s: float) -> float:
     """gamma_i1(t_s - t_f) of eq. (3) at time t_s [s], in (0, 1]; 1 when f is None."""
     if f is None or t_s < f.start_s:
         return 1.0
-    return 1.0 - f.b * (1.0 - math.exp(f.a * (f.start_s - t_s)))
+    return _effectiveness(float(f.start_s), float(f.b), float(f.a), float(t_s))
 
 
 def duhem_step(p: Backlash, u0: float, ua0: float, u1: float) -> float:
     """Exact Duhem output at u1 after a monotone input segment u0 -> u1 from output ua0 [N m]."""
-    du = u1 - u0
-    if du == 0.0:
-        return ua0
-    c = p.gamma_h if du > 0.0 else -p.gamma_h
-    k = (p.beta_h - p.delta_h) / c
-    return p.delta_h * u1 + k + (ua0 - p.delta_h * u0 - k) * math.exp(-c * du)
+    return _duhem(float(p.gamma_h), float(p.delta_h), float(p.beta_h), float(u0), float(ua0),
+                  float(u1))
+
+
+class FaultConstants(NamedTuple):
+    """Kernel form of a :class:`FaultConfig`: per joint (index 0..2) which stages are on, their
+    parameters, and the bias programs (padded to one length; ``bias_length`` rows are used)."""
+
+    pass_through: bool
+    backlash: np.ndarray        # (3, 4): on, gamma_h, delta_h, beta_h
+    effectiveness: np.ndarray   # (3, 4): on, start_s, b, a
+    bias: np.ndarray            # (3, 2): on, start_s
+    bias_program: np.ndarray    # (3, L, 2) int64
+    bias_length: np.ndarray     # (3,) int64
+    bias_constants: np.ndarray  # (3, C)
+
+
+def kernel_constants(config: FaultConfig) -> FaultConstants:
+    """The compiled kernel's constants for ``config``."""
+    backlash, eff, bias = np.zeros((3, 4)), np.zeros((3, 4)), np.zeros((3, 2))
+    exprs = [Expression(j.bias.expression) if j.bias else None for j in config.joints]
+    length = max([1] + [len(e.program) for e in exprs if e])
+    width = max([1] + [len(e.constants) for e in exprs if e])
+    program = np.zeros((3, length, 2), dtype=np.int64)
+    lengths = np.zeros(3, dtype=np.int64)
+    consts = np.zeros((3, width))
+    for i, j in enumerate(config.joints):
+        if j.backlash:
+            backlash[i] = (1.0, j.backlash.gamma_h, j.backlash.delta_h, j.backlash.beta_h)
+        if j.effectiveness:
+            eff[i] = (1.0, j.effectiveness.start_s, j.effectiveness.b, j.effectiveness.a)
+        if j.bias:
+            e = exprs[i]
+            bias[i] = (1.0, j.bias.start_s)
+            program[i, :len(e.program)] = e.program
+            lengths[i] = len(e.program)
+            consts[i, :len(e.constants)] = e.constants
+    return FaultConstants(config.is_pass_through(), backlash, eff, bias, program, lengths, consts)
+
+
+@jit_numpy_errors
+def _joint(k: FaultConstants, i: int, t_s: float, x: tuple, u_i: float, up: float, uap: float):
+    """(u_a, gamma_1, gamma_2, u_prev, u_a_prev) of joint i; see the module docstring."""
+    out, g1, g2 = u_i, 1.0, 0.0
+    b = k.backlash[i]
+    if b[0] != 0.0:
+        out = _duhem(b[1], b[2], b[3], up, uap, u_i)
+        up, uap = u_i, out
+    e = k.effectiveness[i]
+    if e[0] != 0.0 and t_s >= e[1]:
+        g1 = _effectiveness(e[1], e[2], e[3], t_s)
+        out = g1 * out
+    if k.bias[i, 0] != 0.0 and t_s >= k.bias[i, 1]:
+        g2 = evaluate(k.bias_program[i, :k.bias_length[i]], k.bias_constants[i], x)
+        out = out + g2
+    return out, g1, g2, up, uap
+
+
+@jit_numpy_errors
+def fault_kernel(k: FaultConstants, mem: tuple, t_s: float, q: tuple, qd: tuple, u: tuple):
+    """Eq. (2) for one sample.
+
+    Parameters
+    ----------
+    k : the faults, :func:`kernel_constants`.
+    mem : (u_prev (3), u_a_prev (3)) of the backlash [N m].
+    t_s : time [s].
+    q : (3,) measured positions [rad] (bias variables).
+    qd : (3,) measured velocities [rad/s] (bias variables).
+    u : (3,) commanded torque [N m].
+
+    Returns
+    -------
+    (u_a (3,), Gamma1 (3,), Gamma2 (3,), mem', failed): failed is the joint (1..3) whose bias
+    was not finite, else 0.
+    """
+    if k.pass_through:
+        return u, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), mem, 0
+    x = (t_s, q[0], q[1], q[2], qd[0], qd[1], qd[2], u[0], u[1], u[2])
+    a0, g10, g20, up0, uap0 = _joint(k, 0, t_s, x, u[0], mem[0], mem[3])
+    a1, g11, g21, up1, uap1 = _joint(k, 1, t_s, x, u[1], mem[1], mem[4])
+    a2, g12, g22, up2, uap2 = _joint(k, 2, t_s, x, u[2], mem[2], mem[5])
+    failed = 0
+    for j, g in enumerate((g20, g21, g22)):
+        if failed == 0 and not math.isfinite(g):
+            failed = j + 1
+    return ((a0, a1, a2), (g10, g11, g12), (g20, g21, g22), (up0, up1, up2, uap0, uap1, uap2),
+            failed)
 
 
 class FaultInjector:
@@ -147,32 +253,29 @@ class FaultInjector:
 
     def __init__(self, config: FaultConfig = FaultConfig()) -> None:
         self.config = config
-        self._bias = [Expression(j.bias.expression) if j.bias else None for j in config.joints]
+        self.constants = kernel_constants(config)
         self.reset()
 
     def reset(self) -> None:
         """Backlash memory back to u = 0, u_a = 0."""
-        self._u_prev = [0.0, 0.0, 0.0]
-        self._ua_prev = [0.0, 0.0, 0.0]
+        self.memory = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def apply(self, t_s: float, q: Vec3, qd: Vec3, u: Vec3) -> tuple[Vec3, Vec3, Vec3]:
         """(u_a [N m], Gamma1 diagonal [-], Gamma2 [N m]) for command u [N m] at t_s [s]."""
         if self.config.is_pass_through():
             return u, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
-        env = None
-        out, g1, g2 = list(u), [1.0, 1.0, 1.0], [0.0, 0.0, 0.0]
-        for i, jf in enumerate(self.config.joints):
-            if jf.backlash is not None:
-                out[i] = duhem_step(jf.backlash, self._u_prev[i], self._ua_prev[i], u[i])
-                self._u_prev[i], self._ua_prev[i] = u[i], out[i]
-            if jf.effectiveness is not None and t_s >= jf.effectiveness.start_s:
-                g1[i] = effectiveness(jf.effectiveness, t_s)
-                out[i] = g1[i] * out[i]
-            bias = self._bias[i]
-            if bias is not None and t_s >= jf.bias.start_s:  # type: ignore[union-attr]
-                if env is None:
-                    env = {"t": t_s, "q1": q[0], "q2": q[1], "q3": q[2], "qd1": qd[0],
-                           "qd2": qd[1], "qd3": qd[2], "u1": u[0], "u2": u[1], "u3": u[2]}
-                g2[i] = bias(env)
-                out[i] = out[i] + g2[i]
-        return (out[0], out[1], out[2]), (g1[0], g1[1], g1[2]), (g2[0], g2[1], g2[2])
+        f3 = floats3
+        u_a, g1, g2, memory, failed = fault_kernel(self.constants, self.memory, float(t_s),
+                                                   f3(q), f3(qd), f3(u))
+        if failed:
+            raise ValueError(bias_failure(self.config, failed, t_s, q, qd, u))
+        self.memory = memory
+        return u_a, g1, g2
+
+
+def bias_failure(config: FaultConfig, joint: int, t_s: float, q, qd, u) -> str:
+    """The message for a non-finite bias of ``joint`` (1..3) of ``config``, naming the
+    expression and the values t_s, q, qd, u it was evaluated at."""
+    x = dict(zip(VARIABLES, (t_s, *q, *qd, *u)))
+    return (f"joint_{joint}.bias.expression {config.joints[joint - 1].bias.expression!r} "
+            f"failed: not finite at {x}")

@@ -17,10 +17,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-from ppc_controller_node.base import (Diagnostics, Vec3, check_inputs, dot,
+from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, limits_or_inf,
                                       nominal_inverse_dynamics, require_positive, saturate, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory
+from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from puma_sim_node._jit import jit
+
+LOG, TAN = 0, 1     # BlfConstants.barrier
 
 
 @dataclass(frozen=True)
@@ -40,37 +44,67 @@ class BlfGains:
                              f"{self.barrier_rho_max!r}")
 
 
-class BarrierBackstepping:
-    """Base of LogBlf / TanBlf; subclasses define :meth:`coupling` (beta of rho)."""
+class BlfConstants(NamedTuple):
+    """Kernel constants: gains, torque limits (inf = off), trajectory w [rad/s], barrier kind."""
+
+    k1: float
+    k2: float
+    kb: float
+    barrier_rho_max: float
+    limits: Vec3
+    w: float
+    barrier: int
+
+
+@jit
+def coupling(barrier: int, kb: float, rho: float) -> float:
+    """beta of rho = |e1|^2 / kb^2 in [0, 1): 1 / (kb^2 (1 - rho)) [1/rad^2] for LOG,
+    sec^2(pi rho / 2) [-] for TAN."""
+    if barrier == LOG:
+        return 1.0 / (kb * kb * (1.0 - rho))
+    return 1.0 / math.cos(0.5 * math.pi * rho) ** 2
+
+
+@jit
+def blf_kernel(k: BlfConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+    """The barrier backstepping law; mem = (barrier violations so far,)."""
+    x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
+    e1 = sub(q, x_d)
+    e1d = sub(qd, xd_d)
+    rho = dot(e1, e1) / (k.kb * k.kb)
+    violation = rho >= k.barrier_rho_max
+    violations = mem[0] + (1.0 if violation else 0.0)
+    beta = coupling(k.barrier, k.kb, min(rho, k.barrier_rho_max))
+    alpha1 = (xd_d[0] - k.k1 * e1[0], xd_d[1] - k.k1 * e1[1], xd_d[2] - k.k1 * e1[2])
+    e2 = sub(qd, alpha1)
+    a = (xdd_d[0] - k.k1 * e1d[0] - k.k2 * e2[0] - beta * e1[0],
+         xdd_d[1] - k.k1 * e1d[1] - k.k2 * e2[1] - beta * e1[1],
+         xdd_d[2] - k.k1 * e1d[2] - k.k2 * e2[2] - beta * e1[2])
+    u, sat = saturate(nominal_inverse_dynamics(q, qd, a), k.limits)
+    n1 = math.sqrt(dot(e1, e1))
+    d = diag_tuple(e1, n1, n1, NAN, NAN, NAN, NAN, k.kb, violation, violations, 0.0, sat,
+                   math.sqrt(dot(e2, e2)), NAN, NAN, NAN)
+    return u, (violations,), d
+
+
+class BarrierBackstepping(KernelLaw):
+    """Base of LogBlf / TanBlf; subclasses set ``BARRIER`` (LOG or TAN)."""
+
+    kernel = staticmethod(blf_kernel)
+    EXTRA = ("norm_e2",)
+    BARRIER = LOG
 
     def __init__(self, gains: BlfGains = BlfGains(), trajectory: Trajectory = SLOW) -> None:
-        self.gains = gains
-        self.trajectory = trajectory
-        self.reset()
+        super().__init__(gains, trajectory)
 
-    def reset(self) -> None:
-        self._violations = 0
+    def kernel_constants(self) -> BlfConstants:
+        g = self.gains
+        return BlfConstants(float(g.k1), float(g.k2), float(g.kb), float(g.barrier_rho_max),
+                            limits_or_inf(g.torque_limits), self.trajectory.w, self.BARRIER)
+
+    def initial_memory(self) -> tuple:
+        return (0.0,)
 
     def coupling(self, rho: float) -> float:
         """beta as a function of rho = |e1|^2 / kb^2 in [0, 1)."""
-        raise NotImplementedError
-
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
-        """u(t_k) [N m] (3,) from q [rad] (3,), qd [rad/s] (3,) at t_s [s]."""
-        check_inputs(t_s, q, qd)
-        g = self.gains
-        x_d, xd_d, xdd_d = self.trajectory(t_s)
-        e1 = sub(q, x_d)
-        e1d = sub(qd, xd_d)
-        rho = dot(e1, e1) / (g.kb * g.kb)
-        violation = rho >= g.barrier_rho_max
-        self._violations += violation
-        beta = self.coupling(min(rho, g.barrier_rho_max))
-        alpha1 = tuple(xd_d[i] - g.k1 * e1[i] for i in range(3))
-        e2 = sub(qd, alpha1)
-        a = tuple(xdd_d[i] - g.k1 * e1d[i] - g.k2 * e2[i] - beta * e1[i] for i in range(3))
-        u, sat = saturate(nominal_inverse_dynamics(q, qd, a), g.torque_limits)
-        return u, Diagnostics(e1=e1, norm_e1=math.sqrt(dot(e1, e1)),
-                              norm_z1=math.sqrt(dot(e1, e1)), gamma1=g.kb,
-                              barrier_violation=violation, barrier_violations=self._violations,
-                              saturated=sat, extra={"norm_e2": math.sqrt(dot(e2, e2))})
+        return coupling(self.BARRIER, float(self.gains.kb), float(rho))

@@ -3,6 +3,15 @@
 Every law is a plain class with ``reset()`` and ``update(t_s, q, qd) -> (u, diagnostics)``: pure
 (no rclpy, no clock, no I/O); time is an argument and internal states are integrated from the
 previous call's time to this one's.
+
+Each law's arithmetic is one compiled kernel (:mod:`puma_sim_node._jit`)
+
+    kernel(k, mem, t_s, q, qd) -> (u, mem', diag)
+
+with ``k`` the law's constants as a NamedTuple (:meth:`KernelLaw.kernel_constants`), ``mem`` its
+whole memory as a tuple of floats and ``diag`` a tuple laid out as :data:`DIAG_FIELDS`. The class
+(:class:`KernelLaw`) checks the inputs, keeps ``mem`` and builds :class:`Diagnostics`; the
+in-process closed loop calls the same kernel directly, so both give the same bits.
 """
 from __future__ import annotations
 
@@ -10,7 +19,19 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Protocol
 
+from puma_sim_node._jit import floats3, jit
+from puma_sim_node.model import NOMINAL, _coriolis, _gravity, _mass, _sym_mul
+
 Vec3 = tuple[float, float, float]
+INF3: Vec3 = (math.inf, math.inf, math.inf)
+NAN = math.nan
+
+#: Layout of a kernel's diagnostics tuple: the :class:`Diagnostics` fields, then up to
+#: ``N_EXTRA`` law-specific values (named by the law's ``EXTRA``; NaN where unused).
+DIAG_FIELDS = ("e1_1", "e1_2", "e1_3", "norm_e1", "norm_z1", "Phi", "kappa_hat", "xi", "N_xi",
+               "gamma1", "barrier_violation", "barrier_violations", "nussbaum_sign_changes",
+               "saturated", "extra_1", "extra_2", "extra_3", "extra_4")
+N_EXTRA = 4
 
 # PUMA 560 maximum joint torques, joints 1-3 [N m]: Armstrong, Khatib & Burdick, ICRA 1986,
 # Table 7 "Maximum Torque" (97.6, 186.4, 89.4, 24.2, 20.1, 21.3 N m for joints 1-6), as quoted in
@@ -48,6 +69,20 @@ class Diagnostics:
         """The values of :attr:`SCALARS` as floats, in that order."""
         return [float(getattr(self, n)) for n in self.SCALARS]
 
+    @classmethod
+    def from_kernel(cls, d: tuple, extra_names: tuple[str, ...] = ()) -> "Diagnostics":
+        """From a kernel's diagnostics tuple (layout :data:`DIAG_FIELDS`)."""
+        return cls(e1=(d[0], d[1], d[2]), norm_e1=d[3], norm_z1=d[4], Phi=d[5], kappa_hat=d[6],
+                   xi=d[7], N_xi=d[8], gamma1=d[9], barrier_violation=d[10] != 0.0,
+                   barrier_violations=int(d[11]), nussbaum_sign_changes=int(d[12]),
+                   saturated=d[13] != 0.0,
+                   extra={n: d[14 + i] for i, n in enumerate(extra_names)})
+
+
+def diag_scalars(d: tuple) -> tuple[float, ...]:
+    """:meth:`Diagnostics.scalars` straight from a kernel's diagnostics tuple (same order)."""
+    return (d[6], d[7], d[8], d[5], d[4], d[3], d[9], d[10], d[11], d[12], d[13])
+
 
 class ControlLaw(Protocol):
     """What the node and the in-process runner call."""
@@ -57,24 +92,44 @@ class ControlLaw(Protocol):
     def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]: ...
 
 
+@jit
 def sub(a: Vec3, b: Vec3) -> Vec3:
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
+@jit
 def dot(a: Vec3, b: Vec3) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+@jit
 def scale(k: float, a: Vec3) -> Vec3:
     return (k * a[0], k * a[1], k * a[2])
 
 
-def saturate(u: Vec3, limits: Vec3 | None) -> tuple[Vec3, bool]:
-    """Clip |u_i| <= limits_i (no-op when limits is None); also say whether anything was clipped."""
-    if limits is None:
-        return u, False
-    v = tuple(max(-m, min(m, x)) for x, m in zip(u, limits))
-    return v, v != tuple(u)  # type: ignore[return-value]
+@jit
+def saturate(u: Vec3, limits: Vec3) -> tuple[Vec3, bool]:
+    """Clip |u_i| <= limits_i (infinite limits: saturation off, u returned as it is); also say
+    whether anything was clipped."""
+    v = (max(-limits[0], min(limits[0], u[0])), max(-limits[1], min(limits[1], u[1])),
+         max(-limits[2], min(limits[2], u[2])))
+    return v, (v[0] != u[0]) or (v[1] != u[1]) or (v[2] != u[2])
+
+
+def limits_or_inf(limits: Vec3 | None) -> Vec3:
+    """Kernel form of an optional ``torque_limits``: None (off) becomes +inf."""
+    return INF3 if limits is None else (float(limits[0]), float(limits[1]), float(limits[2]))
+
+
+@jit
+def diag_tuple(e1: Vec3, norm_e1: float, norm_z1: float, Phi: float, kappa_hat: float,
+               xi: float, N_xi: float, gamma1: float, violation: bool, violations: float,
+               sign_changes: float, saturated: bool, x1: float, x2: float, x3: float,
+               x4: float) -> tuple:
+    """A kernel's diagnostics tuple in the :data:`DIAG_FIELDS` layout."""
+    return (e1[0], e1[1], e1[2], norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1,
+            1.0 if violation else 0.0, violations, sign_changes, 1.0 if saturated else 0.0,
+            x1, x2, x3, x4)
 
 
 def check_inputs(t_s: float, q: Vec3, qd: Vec3) -> None:
@@ -112,12 +167,12 @@ def gains_from_dict(cls: type, values: dict[str, object]) -> object:
     return cls(**conv)
 
 
+@jit
 def nominal_inverse_dynamics(q: Vec3, qd: Vec3, qdd: Vec3) -> Vec3:
     """M0(q) qdd + C0(q, qd) qd + G0(q) [N m] with the *nominal* published constants, no friction.
 
     The model-based benchmarks use this; they never see the plant's perturbed constants.
     """
-    from puma_sim_node.model import NOMINAL, _coriolis, _gravity, _mass, _sym_mul
     m = _mass(NOMINAL, q[1], q[2])
     a = _sym_mul(m, qdd[0], qdd[1], qdd[2])
     c = _coriolis(NOMINAL, q[1], q[2], qd[0], qd[1], qd[2])
@@ -125,39 +180,58 @@ def nominal_inverse_dynamics(q: Vec3, qd: Vec3, qdd: Vec3) -> Vec3:
     return (a[0] + c[0] + g[0], a[1] + c[1] + g[1], a[2] + c[2] + g[2])
 
 
-class IntegralActionLaw:
-    """Shared shell of the laws with an error integral (PID, SMPID): gains, trajectory, integral."""
+class KernelLaw:
+    """Shell of every law around its compiled kernel (see the module docstring).
+
+    Subclasses set ``kernel``, ``EXTRA`` (names of the diagnostics' extra values) and implement
+    :meth:`kernel_constants` and :meth:`initial_memory`.
+    """
+
+    kernel = None
+    EXTRA: tuple[str, ...] = ()
 
     def __init__(self, gains: object, trajectory) -> None:
         self.gains = gains
         self.trajectory = trajectory
-        self._integral = HeldRateIntegral()
-
-    def reset(self) -> None:
-        """Integral back to zero, time origin forgotten."""
-        self._integral.reset()
-
-
-class HeldRateIntegral:
-    """Integral of a signal sampled at t_k: advanced with the previous sample's value held."""
-
-    def __init__(self) -> None:
+        self._k = self.kernel_constants()
         self.reset()
 
-    def reset(self) -> None:
-        self.value: Vec3 = (0.0, 0.0, 0.0)
-        self._t: float | None = None
-        self._rate: Vec3 = (0.0, 0.0, 0.0)
+    def kernel_constants(self) -> tuple:
+        """The kernel's constant argument ``k`` (gains and trajectory as a NamedTuple)."""
+        raise NotImplementedError
 
-    def advance(self, t_s: float, rate: Vec3) -> Vec3:
-        """Integrate the held rate up to t_s, then hold ``rate`` for the next interval."""
-        if self._t is not None:
-            dt = t_s - self._t
-            if not dt > 0.0:
-                raise ValueError(f"time must increase: {t_s} after {self._t}")
-            r = self._rate
-            self.value = (self.value[0] + dt * r[0], self.value[1] + dt * r[1],
-                          self.value[2] + dt * r[2])
-        self._t = t_s
-        self._rate = rate
-        return self.value
+    def initial_memory(self) -> tuple:
+        """The kernel's memory at t = 0 (before the first sample)."""
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Back to t = 0: memory re-initialised, time origin forgotten."""
+        self.memory = self.initial_memory()
+        self._t_prev: float | None = None
+
+    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
+        """Control torque u(t_k) [N m] (3,) from q [rad] (3,) and qd [rad/s] (3,) at t_s [s]."""
+        u, d = self.update_raw(t_s, q, qd)
+        return u, Diagnostics.from_kernel(d, self.EXTRA)
+
+    def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
+        """As :meth:`update`, with the kernel's diagnostics tuple (:data:`DIAG_FIELDS`)."""
+        check_inputs(t_s, q, qd)
+        if self._t_prev is None:
+            if t_s < 0.0:
+                raise ValueError(f"t_s must be >= 0, got {t_s}")
+        elif not t_s > self._t_prev:
+            raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
+        self._t_prev = t_s
+        u, self.memory, d = self.kernel(self._k, self.memory, float(t_s), floats3(q), floats3(qd))
+        return u, d
+
+
+@jit
+def held_rate_integral(value: Vec3, t_prev: float, rate: Vec3, t_s: float) -> Vec3:
+    """Integral of a signal sampled at t_k, advanced to t_s with the previous sample's value
+    ``rate`` held since t_prev (NaN t_prev: first sample, the integral stays as it is)."""
+    if t_prev != t_prev:
+        return value
+    dt = t_s - t_prev
+    return (value[0] + dt * rate[0], value[1] + dt * rate[1], value[2] + dt * rate[2])

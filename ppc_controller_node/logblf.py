@@ -10,15 +10,13 @@ symbols and the barrier guard: :mod:`ppc_controller_node._backstepping`.
 """
 from __future__ import annotations
 
-from ppc_controller_node._backstepping import BarrierBackstepping, BlfGains
+from ppc_controller_node._backstepping import LOG, BarrierBackstepping, BlfGains
 
 __all__ = ["LogBlf", "BlfGains"]
 
 
 class LogBlf(BarrierBackstepping):
-    """LogBLF benchmark."""
+    """LogBLF benchmark: beta = 1 / (kb^2 (1 - rho)) [1/rad^2]
+    (:func:`~ppc_controller_node._backstepping.coupling`)."""
 
-    def coupling(self, rho: float) -> float:
-        """beta = 1 / (kb^2 (1 - rho)) [1/rad^2]."""
-        kb = self.gains.kb
-        return 1.0 / (kb * kb * (1.0 - rho))
+    BARRIER = LOG

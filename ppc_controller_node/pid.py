@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-from ppc_controller_node.base import (Diagnostics, IntegralActionLaw, Vec3, check_inputs, dot,
-                                      require_positive, saturate, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory
+from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, held_rate_integral,
+                                      limits_or_inf, require_positive, saturate, sub)
+from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from puma_sim_node._jit import jit
 
 
 @dataclass(frozen=True)
@@ -43,21 +45,45 @@ class PidGains:
         require_positive(self, "kp", "ki", "kd", "torque_limits")
 
 
-class Pid(IntegralActionLaw):
+class PidConstants(NamedTuple):
+    """Kernel constants: the gains, torque limits (inf = off) and the trajectory's w [rad/s]."""
+
+    kp: Vec3
+    ki: Vec3
+    kd: Vec3
+    limits: Vec3
+    w: float
+
+
+@jit
+def pid_kernel(k: PidConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+    """u = K_P e + K_I int e + K_D e_dot; mem = (int e (3), t_prev (NaN before the first sample),
+    e of the previous sample (3))."""
+    x_d, xd_d, _ = trajectory_at(k.w, t_s)
+    e = sub(x_d, q)
+    ed = sub(xd_d, qd)
+    ie = held_rate_integral((mem[0], mem[1], mem[2]), mem[3], (mem[4], mem[5], mem[6]), t_s)
+    u = (k.kp[0] * e[0] + k.ki[0] * ie[0] + k.kd[0] * ed[0],
+         k.kp[1] * e[1] + k.ki[1] * ie[1] + k.kd[1] * ed[1],
+         k.kp[2] * e[2] + k.ki[2] * ie[2] + k.kd[2] * ed[2])
+    u, sat = saturate(u, k.limits)
+    mem = (ie[0], ie[1], ie[2], t_s, e[0], e[1], e[2])
+    d = diag_tuple((-e[0], -e[1], -e[2]), math.sqrt(dot(e, e)), NAN, NAN, NAN, NAN, NAN, NAN,
+                   False, 0.0, 0.0, sat, NAN, NAN, NAN, NAN)
+    return u, mem, d
+
+
+class Pid(KernelLaw):
     """Independent-joint PID; ``update`` returns u [N m] (3,)."""
+
+    kernel = staticmethod(pid_kernel)
 
     def __init__(self, gains: PidGains = PidGains(), trajectory: Trajectory = SLOW) -> None:
         super().__init__(gains, trajectory)
 
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
-        """u(t_k) from q [rad] (3,), qd [rad/s] (3,) at t_s [s]."""
-        check_inputs(t_s, q, qd)
+    def kernel_constants(self) -> PidConstants:
         g = self.gains
-        x_d, xd_d, _ = self.trajectory(t_s)
-        e = sub(x_d, q)
-        ed = sub(xd_d, qd)
-        ie = self._integral.advance(t_s, e)
-        u = tuple(g.kp[i] * e[i] + g.ki[i] * ie[i] + g.kd[i] * ed[i] for i in range(3))
-        u, sat = saturate(u, g.torque_limits)
-        e1 = (-e[0], -e[1], -e[2])
-        return u, Diagnostics(e1=e1, norm_e1=math.sqrt(dot(e, e)), saturated=sat)
+        return PidConstants(g.kp, g.ki, g.kd, limits_or_inf(g.torque_limits), self.trajectory.w)
+
+    def initial_memory(self) -> tuple:
+        return (0.0, 0.0, 0.0, NAN, 0.0, 0.0, 0.0)

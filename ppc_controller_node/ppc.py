@@ -70,28 +70,44 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-from ppc_controller_node.base import (Diagnostics, Vec3, check_inputs, dot, require_positive,
-                                      saturate, scale, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory
+from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, floats3, jit,
+                                      limits_or_inf, require_positive, saturate, scale, sub)
+from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
 
-__all__ = ["PpcGains", "Ppc", "NUSSBAUM", "scaling_function"]
+__all__ = ["PpcGains", "Ppc", "NUSSBAUM", "scaling_function", "minimum_jerk_blend",
+           "ppc_kernel"]
 
 
+@jit
 def _n_xi2_cos(xi: float) -> float:
     return xi * xi * math.cos(xi)
 
 
+@jit
 def _n_xi2_sin(xi: float) -> float:
     return xi * xi * math.sin(xi)
 
 
+@jit
 def _n_exp_cos(xi: float) -> float:
     return math.exp(0.5 * xi * xi) * math.cos(0.5 * math.pi * xi)
 
 
 #: Selectable Nussbaum functions N(xi) (Definition 3).
 NUSSBAUM = {"xi2_cos": _n_xi2_cos, "xi2_sin": _n_xi2_sin, "exp_cos": _n_exp_cos}
+NUSSBAUM_CODE = {name: i for i, name in enumerate(NUSSBAUM)}
+
+
+@jit
+def nussbaum(code: int, xi: float) -> float:
+    """N(xi) of the function with index ``code`` in :data:`NUSSBAUM`."""
+    if code == 0:
+        return _n_xi2_cos(xi)
+    if code == 1:
+        return _n_xi2_sin(xi)
+    return _n_exp_cos(xi)
 
 
 @dataclass(frozen=True)
@@ -127,6 +143,7 @@ class PpcGains:
             raise ValueError(f"PpcGains.xi0 must be finite, got {self.xi0!r}")
 
 
+@jit
 def scaling_function(t_s: float, settling_time_s: float, order: float) -> tuple[float, float, float]:
     r"""Scaling function (9) and its first two derivatives (Lemma 1 iii).
 
@@ -154,6 +171,7 @@ def scaling_function(t_s: float, settling_time_s: float, order: float) -> tuple[
             -m * (m - 1.0) / settling_time_s ** 2 * r ** (m - 2.0))
 
 
+@jit
 def minimum_jerk_blend(t_s: float, settling_time_s: float) -> tuple[float, float, float]:
     r"""beta(t) = 1 - (10 s^3 - 15 s^4 + 6 s^5), s = t / Ts, and its first two derivatives.
 
@@ -177,111 +195,185 @@ def minimum_jerk_blend(t_s: float, settling_time_s: float) -> tuple[float, float
             -60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T))
 
 
-class Ppc:
+class PpcConstants(NamedTuple):
+    """Kernel constants: the gains (``order`` = n_bar + nu, ``nussbaum`` as its index in
+    :data:`NUSSBAUM`, torque limits inf = off) and the trajectory's w [rad/s]."""
+
+    k1: float
+    k2: float
+    gamma1: float
+    sigma: float
+    settling_time_s: float
+    order: float
+    nussbaum: int
+    barrier_rho_max: float
+    limits: Vec3
+    shape_reference: bool
+    w: float
+
+
+@jit
+def reference(k: PpcConstants, offset: Vec3, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
+    """The reference the law tracks: x_d, or the shaped x_d + beta(t) offset.
+
+    Parameters
+    ----------
+    k : the law's constants.
+    offset : (3,) q(0) - x_d(0) [rad] (used only with ``k.shape_reference``).
+    t_s : time [s].
+
+    Returns
+    -------
+    (x_s, xd_s, xdd_s), each (3,) [rad, rad/s, rad/s^2].
+    """
+    x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
+    if not k.shape_reference:
+        return x_d, xd_d, xdd_d
+    b, bd, bdd = minimum_jerk_blend(t_s, k.settling_time_s)
+    o = offset
+    return ((x_d[0] + b * o[0], x_d[1] + b * o[1], x_d[2] + b * o[2]),
+            (xd_d[0] + bd * o[0], xd_d[1] + bd * o[1], xd_d[2] + bd * o[2]),
+            (xdd_d[0] + bdd * o[0], xdd_d[1] + bdd * o[1], xdd_d[2] + bdd * o[2]))
+
+
+@jit
+def virtual_control(k: PpcConstants, offset: Vec3, t_s: float, q: Vec3, qd: Vec3):
+    """Eqs. (9)-(13), (17): everything up to alpha1 and its analytic derivative.
+
+    Parameters
+    ----------
+    k : the law's constants.
+    offset : (3,) q(0) - x_d(0) [rad], see :func:`reference`.
+    t_s : time [s].
+    q : (3,) measured positions [rad].
+    qd : (3,) measured velocities [rad/s].
+
+    Returns
+    -------
+    (e1, z1, Phi, rho, violation, Lambda1, Lambda3, alpha1, alpha1_dot).
+    """
+    x_d, xd_d, xdd_d = reference(k, offset, t_s)
+    Phi, Phid, Phidd = scaling_function(t_s, k.settling_time_s, k.order)
+    e1 = sub(q, x_d)
+    e1d = sub(qd, xd_d)
+    z1 = scale(Phi, e1)
+    z1d = (Phid * e1[0] + Phi * e1d[0], Phid * e1[1] + Phi * e1d[1], Phid * e1[2] + Phi * e1d[2])
+    ee = dot(e1, e1)
+    g2 = k.gamma1 * k.gamma1
+    rho = dot(z1, z1) / g2
+    violation = rho >= k.barrier_rho_max
+    chi1 = 0.5 * math.pi * min(rho, k.barrier_rho_max)
+    sec2 = 1.0 / math.cos(chi1) ** 2
+    w = 0.5 * Phi * Phi + Phid * Phid * ee
+    Lambda1 = k.k1 + w * sec2
+    Lambda3 = (Phi * Phid + 2.0 * Phid * Phidd * ee + 2.0 * Phid * Phid * dot(e1, e1d)) * sec2
+    if not violation:
+        Lambda3 += 2.0 * math.pi * w * sec2 * math.tan(chi1) * dot(z1, z1d) / g2
+    alpha1 = (xd_d[0] - Lambda1 * e1[0], xd_d[1] - Lambda1 * e1[1], xd_d[2] - Lambda1 * e1[2])
+    alpha1_dot = (xdd_d[0] - Lambda1 * e1d[0] - Lambda3 * e1[0],
+                  xdd_d[1] - Lambda1 * e1d[1] - Lambda3 * e1[1],
+                  xdd_d[2] - Lambda1 * e1d[2] - Lambda3 * e1[2])
+    return e1, z1, Phi, rho, violation, Lambda1, Lambda3, alpha1, alpha1_dot
+
+
+@jit
+def ppc_kernel(k: PpcConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+    """One sample of the PC, eqs. (11)-(20) (see the module docstring for the sampled rule).
+
+    Parameters
+    ----------
+    k : the law's constants.
+    mem : (xi, kappa_hat, t_prev (NaN before the first sample), xi_dot and r = 0.5 e2^T e2 phi^2
+        of the previous sample, barrier violations, sign changes of N, sign of N, offset
+        q(0) - x_d(0) (3)).
+    t_s : time [s], > the previous sample's.
+    q : (3,) measured positions [rad].
+    qd : (3,) measured velocities [rad/s].
+
+    Returns
+    -------
+    (u [N m] (3,), mem', diagnostics in the ``DIAG_FIELDS`` layout).
+    """
+    xi, kappa_hat, t_prev, xi_dot, kappa_in, violations, changes, sign0 = mem[:8]
+    offset = (mem[8], mem[9], mem[10])
+    if t_prev != t_prev:                       # first sample: remember the initial offset
+        x0 = trajectory_at(k.w, t_s)[0]
+        offset = (q[0] - x0[0], q[1] - x0[1], q[2] - x0[2])
+    else:                                      # adaptive states advanced with held rates
+        dt = t_s - t_prev
+        decay = math.exp(-k.sigma * dt)
+        kappa_hat = decay * kappa_hat + (1.0 - decay) * kappa_in / k.sigma
+        xi += dt * xi_dot
+    e1, z1, Phi, rho, violation, Lambda1, Lambda3, alpha1, a1d = virtual_control(
+        k, offset, t_s, q, qd)
+    e2 = sub(qd, alpha1)                                        # (11)
+    nqd = math.sqrt(dot(qd, qd))
+    phi = nqd * nqd + nqd + 1.0 + 1.0                           # (7), (8)
+    Lambda2 = 0.5 * kappa_hat * phi * phi + 0.5 * dot(a1d, a1d) + k.k2   # (15)
+    alpha2 = scale(Lambda2, e2)
+    N = nussbaum(k.nussbaum, xi)                                # (19)
+    u, saturated = saturate(scale(N, alpha2), k.limits)         # (14)
+    e2e2 = dot(e2, e2)
+    xi_dot = dot(e2, alpha2)                                    # (20)
+    kappa_in = 0.5 * e2e2 * phi * phi                           # (16), input part
+    if violation:
+        violations += 1.0
+    if math.copysign(1.0, N) != sign0 and N != 0.0:
+        changes += 1.0
+        sign0 = -sign0
+    if k.shape_reference:      # reported against x_d itself; only a shaped reference differs
+        e1 = sub(q, trajectory_at(k.w, t_s)[0])
+    mem = (xi, kappa_hat, t_s, xi_dot, kappa_in, violations, changes, sign0,
+           offset[0], offset[1], offset[2])
+    d = diag_tuple(e1, math.sqrt(dot(e1, e1)), math.sqrt(dot(z1, z1)), Phi, kappa_hat, xi, N,
+                   k.gamma1, violation, violations, changes, saturated,
+                   Lambda1, Lambda2, math.sqrt(e2e2), xi_dot)
+    return u, mem, d
+
+
+class Ppc(KernelLaw):
     """The proposed controller; see the module docstring for the equations and the sampled rule."""
 
+    kernel = staticmethod(ppc_kernel)
+    EXTRA = ("Lambda1", "Lambda2", "norm_e2", "xi_dot")
+
     def __init__(self, gains: PpcGains = PpcGains(), trajectory: Trajectory = SLOW) -> None:
-        self.gains = gains
-        self.trajectory = trajectory
-        self.reset()
+        super().__init__(gains, trajectory)
 
-    def _N(self, xi: float) -> float:
-        return NUSSBAUM[self.gains.nussbaum](xi)
-
-    def reset(self) -> None:
-        """Back to t = 0: xi = xi0, kappa_hat = kappa_hat0, counters cleared."""
+    def kernel_constants(self) -> PpcConstants:
         g = self.gains
-        self.xi = g.xi0
-        self.kappa_hat = g.kappa_hat0
-        self._t_prev: float | None = None
-        self._xi_dot = 0.0
-        self._kappa_in = 0.0       # r = 0.5 e2^T e2 phi^2 of the previous sample
-        self._violations = 0
-        self._sign_changes = 0
-        self._sign0 = math.copysign(1.0, self._N(g.xi0))  # sign changes of N are counted
-        self._offset: Vec3 | None = None   # q(0) - x_d(0) of the shaped reference
+        return PpcConstants(float(g.k1), float(g.k2), float(g.gamma1), float(g.sigma),
+                            float(g.settling_time_s), float(g.n_bar + g.nu),
+                            NUSSBAUM_CODE[g.nussbaum], float(g.barrier_rho_max),
+                            limits_or_inf(g.torque_limits), bool(g.shape_reference),
+                            self.trajectory.w)
 
-    def _advance_adaptive_states(self, t_s: float) -> None:
-        if self._t_prev is None:
-            if t_s < 0.0:
-                raise ValueError(f"t_s must be >= 0, got {t_s}")
-        else:
-            dt = t_s - self._t_prev
-            if not dt > 0.0:
-                raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
-            decay = math.exp(-self.gains.sigma * dt)
-            self.kappa_hat = decay * self.kappa_hat + (1.0 - decay) * self._kappa_in / self.gains.sigma
-            self.xi += dt * self._xi_dot
-        self._t_prev = t_s
+    def initial_memory(self) -> tuple:
+        g = self.gains
+        sign0 = math.copysign(1.0, NUSSBAUM[g.nussbaum](float(g.xi0)))
+        return (float(g.xi0), float(g.kappa_hat0), NAN, 0.0, 0.0, 0.0, 0.0, sign0,
+                0.0, 0.0, 0.0)
+
+    @property
+    def xi(self) -> float:
+        """The Nussbaum argument xi (20)."""
+        return self.memory[0]
+
+    @property
+    def kappa_hat(self) -> float:
+        """The adaptive estimate kappa_hat (16)."""
+        return self.memory[1]
+
+    def _offset(self) -> Vec3:
+        return (self.memory[8], self.memory[9], self.memory[10])
 
     def reference(self, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
-        """The reference the law tracks: x_d, or the shaped x_d + beta(t) (q(0) - x_d(0))."""
-        x_d, xd_d, xdd_d = self.trajectory(t_s)
-        if not self.gains.shape_reference or self._offset is None:
-            return x_d, xd_d, xdd_d
-        b, bd, bdd = minimum_jerk_blend(t_s, self.gains.settling_time_s)
-        o = self._offset
-        return (tuple(x_d[i] + b * o[i] for i in range(3)),
-                tuple(xd_d[i] + bd * o[i] for i in range(3)),
-                tuple(xdd_d[i] + bdd * o[i] for i in range(3)))  # type: ignore[return-value]
+        """The reference the law tracks at t_s (after the first sample for a shaped one)."""
+        return reference(self._k, self._offset(), float(t_s))
 
     def virtual_control(self, t_s: float, q: Vec3, qd: Vec3) -> dict[str, object]:
-        """Eqs. (9)-(13), (17): everything up to alpha1 and its analytic derivative (no state change)."""
-        g = self.gains
-        x_d, xd_d, xdd_d = self.reference(t_s)
-        Phi, Phid, Phidd = scaling_function(t_s, g.settling_time_s, g.n_bar + g.nu)
-        e1 = sub(q, x_d)
-        e1d = sub(qd, xd_d)
-        z1 = scale(Phi, e1)
-        z1d = (Phid * e1[0] + Phi * e1d[0], Phid * e1[1] + Phi * e1d[1], Phid * e1[2] + Phi * e1d[2])
-        ee = dot(e1, e1)
-        rho = dot(z1, z1) / (g.gamma1 * g.gamma1)
-        violation = rho >= g.barrier_rho_max
-        chi1 = 0.5 * math.pi * min(rho, g.barrier_rho_max)
-        sec2 = 1.0 / math.cos(chi1) ** 2
-        w = 0.5 * Phi * Phi + Phid * Phid * ee
-        Lambda1 = g.k1 + w * sec2
-        Lambda3 = (Phi * Phid + 2.0 * Phid * Phidd * ee + 2.0 * Phid * Phid * dot(e1, e1d)) * sec2
-        if not violation:
-            Lambda3 += (2.0 * math.pi * w * sec2 * math.tan(chi1) * dot(z1, z1d)
-                        / (g.gamma1 * g.gamma1))
-        alpha1 = (xd_d[0] - Lambda1 * e1[0], xd_d[1] - Lambda1 * e1[1], xd_d[2] - Lambda1 * e1[2])
-        alpha1_dot = tuple(xdd_d[i] - Lambda1 * e1d[i] - Lambda3 * e1[i] for i in range(3))
-        return dict(e1=e1, z1=z1, Phi=Phi, rho=rho, violation=violation, Lambda1=Lambda1,
-                    Lambda3=Lambda3, alpha1=alpha1, alpha1_dot=alpha1_dot)
-
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
-        """Control torque u(t_k) [N m] (3,) from q [rad] (3,) and qd [rad/s] (3,) at t_s [s]."""
-        check_inputs(t_s, q, qd)
-        if self._t_prev is None and self._offset is None:
-            x0 = self.trajectory(t_s)[0]
-            self._offset = (q[0] - x0[0], q[1] - x0[1], q[2] - x0[2])
-        self._advance_adaptive_states(t_s)
-        g = self.gains
-        v = self.virtual_control(t_s, q, qd)
-        e2 = sub(qd, v["alpha1"])                                   # (11)
-        nqd = math.sqrt(dot(qd, qd))
-        phi = nqd * nqd + nqd + 1.0 + 1.0                           # (7), (8)
-        a1d = v["alpha1_dot"]
-        Lambda2 = 0.5 * self.kappa_hat * phi * phi + 0.5 * dot(a1d, a1d) + g.k2   # (15)
-        alpha2 = scale(Lambda2, e2)
-        N = self._N(self.xi)                                        # (19)
-        u, saturated = saturate(scale(N, alpha2), g.torque_limits)  # (14)
-        e2e2 = dot(e2, e2)
-        self._xi_dot = dot(e2, alpha2)                              # (20)
-        self._kappa_in = 0.5 * e2e2 * phi * phi                     # (16), input part
-        if v["violation"]:
-            self._violations += 1
-        if math.copysign(1.0, N) != self._sign0 and N != 0.0:
-            self._sign_changes += 1
-            self._sign0 = -self._sign0
-        # reported against x_d itself; only a shaped reference differs from it
-        e1 = sub(q, self.trajectory(t_s)[0]) if g.shape_reference else v["e1"]
-        diag = Diagnostics(
-            e1=e1, norm_e1=math.sqrt(dot(e1, e1)), norm_z1=math.sqrt(dot(v["z1"], v["z1"])),
-            Phi=v["Phi"], kappa_hat=self.kappa_hat, xi=self.xi, N_xi=N, gamma1=g.gamma1,
-            barrier_violation=v["violation"], barrier_violations=self._violations,
-            nussbaum_sign_changes=self._sign_changes, saturated=saturated,
-            extra={"Lambda1": v["Lambda1"], "Lambda2": Lambda2, "norm_e2": math.sqrt(e2e2),
-                   "xi_dot": self._xi_dot})
-        return u, diag
+        """Eqs. (9)-(13), (17): everything up to alpha1 and its derivative (no state change)."""
+        keys = ("e1", "z1", "Phi", "rho", "violation", "Lambda1", "Lambda3", "alpha1",
+                "alpha1_dot")
+        return dict(zip(keys, virtual_control(self._k, self._offset(), float(t_s), floats3(q),
+                                              floats3(qd))))

@@ -27,10 +27,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-from ppc_controller_node.base import (Diagnostics, IntegralActionLaw, Vec3, check_inputs, dot,
-                                      nominal_inverse_dynamics, require_positive, saturate, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory
+from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, held_rate_integral,
+                                      limits_or_inf, nominal_inverse_dynamics, require_positive,
+                                      saturate, sub)
+from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from puma_sim_node._jit import jit
 
 
 @dataclass(frozen=True)
@@ -49,26 +52,60 @@ class SmpidGains:
                          "torque_limits")
 
 
-class Smpid(IntegralActionLaw):
+class SmpidConstants(NamedTuple):
+    """Kernel constants: the gains, torque limits (inf = off) and the trajectory's w [rad/s]."""
+
+    lambda1: Vec3
+    lambda2: Vec3
+    kd: Vec3
+    k_switch: Vec3
+    boundary_layer: float
+    limits: Vec3
+    w: float
+
+
+@jit
+def _sat(x: float) -> float:
+    return max(-1.0, min(1.0, x))
+
+
+@jit
+def smpid_kernel(k: SmpidConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+    """The SMPID law; mem = (int e (3), t_prev (NaN before the first sample), previous e (3))."""
+    x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
+    e = sub(q, x_d)
+    ed = sub(qd, xd_d)
+    ie = held_rate_integral((mem[0], mem[1], mem[2]), mem[3], (mem[4], mem[5], mem[6]), t_s)
+    l1, l2 = k.lambda1, k.lambda2
+    s = (ed[0] + l1[0] * e[0] + l2[0] * ie[0], ed[1] + l1[1] * e[1] + l2[1] * ie[1],
+         ed[2] + l1[2] * e[2] + l2[2] * ie[2])
+    a = (xdd_d[0] - l1[0] * ed[0] - l2[0] * e[0], xdd_d[1] - l1[1] * ed[1] - l2[1] * e[1],
+         xdd_d[2] - l1[2] * ed[2] - l2[2] * e[2])
+    tau0 = nominal_inverse_dynamics(q, qd, a)
+    b = k.boundary_layer
+    u = (tau0[0] - k.kd[0] * s[0] - k.k_switch[0] * _sat(s[0] / b),
+         tau0[1] - k.kd[1] * s[1] - k.k_switch[1] * _sat(s[1] / b),
+         tau0[2] - k.kd[2] * s[2] - k.k_switch[2] * _sat(s[2] / b))
+    u, sat = saturate(u, k.limits)
+    mem = (ie[0], ie[1], ie[2], t_s, e[0], e[1], e[2])
+    d = diag_tuple(e, math.sqrt(dot(e, e)), NAN, NAN, NAN, NAN, NAN, NAN, False, 0.0, 0.0, sat,
+                   math.sqrt(dot(s, s)), NAN, NAN, NAN)
+    return u, mem, d
+
+
+class Smpid(KernelLaw):
     """SMPID on the nominal model; ``update`` returns u [N m] (3,)."""
+
+    kernel = staticmethod(smpid_kernel)
+    EXTRA = ("norm_s",)
 
     def __init__(self, gains: SmpidGains = SmpidGains(), trajectory: Trajectory = SLOW) -> None:
         super().__init__(gains, trajectory)
 
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
-        """u(t_k) from q [rad] (3,), qd [rad/s] (3,) at t_s [s]."""
-        check_inputs(t_s, q, qd)
+    def kernel_constants(self) -> SmpidConstants:
         g = self.gains
-        x_d, xd_d, xdd_d = self.trajectory(t_s)
-        e = sub(q, x_d)
-        ed = sub(qd, xd_d)
-        ie = self._integral.advance(t_s, e)
-        s = tuple(ed[i] + g.lambda1[i] * e[i] + g.lambda2[i] * ie[i] for i in range(3))
-        a = tuple(xdd_d[i] - g.lambda1[i] * ed[i] - g.lambda2[i] * e[i] for i in range(3))
-        tau0 = nominal_inverse_dynamics(q, qd, a)
-        u = tuple(tau0[i] - g.kd[i] * s[i]
-                  - g.k_switch[i] * max(-1.0, min(1.0, s[i] / g.boundary_layer))
-                  for i in range(3))
-        u, sat = saturate(u, g.torque_limits)
-        return u, Diagnostics(e1=e, norm_e1=math.sqrt(dot(e, e)), saturated=sat,
-                              extra={"norm_s": math.sqrt(dot(s, s))})
+        return SmpidConstants(g.lambda1, g.lambda2, g.kd, g.k_switch, float(g.boundary_layer),
+                              limits_or_inf(g.torque_limits), self.trajectory.w)
+
+    def initial_memory(self) -> tuple:
+        return (0.0, 0.0, 0.0, NAN, 0.0, 0.0, 0.0)

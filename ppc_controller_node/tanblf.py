@@ -10,16 +10,13 @@ Equations, symbols and the barrier guard: :mod:`ppc_controller_node._backsteppin
 """
 from __future__ import annotations
 
-import math
-
-from ppc_controller_node._backstepping import BarrierBackstepping, BlfGains
+from ppc_controller_node._backstepping import TAN, BarrierBackstepping, BlfGains
 
 __all__ = ["TanBlf", "BlfGains"]
 
 
 class TanBlf(BarrierBackstepping):
-    """TanBLF benchmark."""
+    """TanBLF benchmark: beta = sec^2(pi rho / 2) [-]
+    (:func:`~ppc_controller_node._backstepping.coupling`)."""
 
-    def coupling(self, rho: float) -> float:
-        """beta = sec^2(pi rho / 2) [-]."""
-        return 1.0 / math.cos(0.5 * math.pi * rho) ** 2
+    BARRIER = TAN

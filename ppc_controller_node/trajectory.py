@@ -22,9 +22,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Trajectory", "SLOW", "FAST", "by_name"]
+from puma_sim_node._jit import jit
+
+__all__ = ["Trajectory", "SLOW", "FAST", "by_name", "trajectory_at"]
 
 Vec3 = tuple[float, float, float]
+
+
+@jit
+def trajectory_at(w: float, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
+    """(x_d, xd_d, xdd_d) of the family at angular frequency w [rad/s], time t_s [s]."""
+    c, s = math.cos(w * t_s), math.sin(w * t_s)
+    c3, s3 = math.cos(w * t_s + 0.5 * math.pi), math.sin(w * t_s + 0.5 * math.pi)
+    return ((c - 1.0, c - 1.0, s3 - 1.0),
+            (-w * s, -w * s, w * c3),
+            (-w * w * c, -w * w * c, -w * w * s3))
 
 
 @dataclass(frozen=True)
@@ -36,12 +48,7 @@ class Trajectory:
 
     def __call__(self, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
         """(x_d, xd_d, xdd_d) at time t_s [s]; units rad, rad/s, rad/s^2."""
-        w = self.w
-        c, s = math.cos(w * t_s), math.sin(w * t_s)
-        c3, s3 = math.cos(w * t_s + 0.5 * math.pi), math.sin(w * t_s + 0.5 * math.pi)
-        return ((c - 1.0, c - 1.0, s3 - 1.0),
-                (-w * s, -w * s, w * c3),
-                (-w * w * c, -w * w * c, -w * w * s3))
+        return trajectory_at(float(self.w), float(t_s))
 
 
 SLOW = Trajectory("slow", 1.0 / (5.0 * math.pi))

@@ -146,3 +146,41 @@ def joint_state_layout(cdr: bytes) -> tuple[list[str], tuple[tuple[int, int], ..
         arrays.append((off + 4, n))
         off += 8 * n
     return names, tuple(arrays)
+
+
+def encode_joint_states(t_ns, names: tuple[str, ...], position=None, velocity=None,
+                        effort=None):
+    """Many JointState messages of one layout at once: (N, size) uint8, row k the bytes of
+    :func:`encode_joint_state` (t_ns[k], names, position[k], velocity[k], effort[k]).
+
+    The row layout is taken from one message encoded by :func:`encode_joint_state`, so both are
+    byte-identical by construction; arrays are (N, k) float64 or None (empty sequence).
+    """
+    import numpy as np
+
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    cols = [np.zeros((len(t_ns), 0)) if a is None else np.asarray(a, dtype=np.float64)
+            for a in (position, velocity, effort)]
+    template = encode_joint_state(0, names, *[[0.0] * c.shape[1] for c in cols])
+    _, arrays = joint_state_layout(template)
+    rows = _stamped_rows(template, t_ns)
+    for (off, k), c in zip(arrays, cols):
+        if k:
+            rows[:, off:off + 8 * k] = np.ascontiguousarray(c, dtype="<f8").view(np.uint8)
+    return rows
+
+
+def encode_clocks(t_ns):
+    """Many rosgraph_msgs/Clock messages at once: (N, 12) uint8 rows of :func:`encode_clock`."""
+    import numpy as np
+    return _stamped_rows(encode_clock(0), np.asarray(t_ns, dtype=np.int64))
+
+
+def _stamped_rows(template: bytes, t_ns):
+    """``template`` repeated once per stamp, with sec/nanosec (bytes 4..12) set to t_ns[k]."""
+    import numpy as np
+
+    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(t_ns), 1))
+    rows[:, 4:8] = (t_ns // 1_000_000_000).astype("<i4").view(np.uint8).reshape(-1, 4)
+    rows[:, 8:12] = (t_ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(-1, 4)
+    return rows

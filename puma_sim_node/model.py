@@ -20,8 +20,9 @@ correction in ``m22``). C is built from the Christoffel symbols of M, so that
 :math:`\dot M - 2C` is skew-symmetric and the unforced, frictionless arm conserves
 :math:`E = \tfrac12 \dot q^T M \dot q + V`.
 
-The hot path works on plain floats (3x3 numpy arithmetic is 10-30x slower than scalar Python for
-this size); the public functions wrap it in numpy arrays. No rclpy, no I/O.
+The hot path works on plain floats (3x3 numpy arithmetic is 10-30x slower than scalar code at
+this size), compiled by numba (:mod:`puma_sim_node._jit`); the public functions wrap it in numpy
+arrays. No rclpy, no I/O.
 
 References
 ----------
@@ -30,11 +31,12 @@ PUMA 560 arm", Proc. IEEE ICRA 1986, pp. 510-518.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+from puma_sim_node._jit import jit
 
 __all__ = [
     "PumaParams", "NOMINAL", "TOLERANCE", "INERTIAL_FIELDS", "POTENTIAL_OFFSET_J",
@@ -43,9 +45,11 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class PumaParams:
+class PumaParams(NamedTuple):
     """Constants of the explicit model. SI units throughout.
+
+    A NamedTuple (immutable; ``_replace`` to change fields) so that the compiled kernels take it
+    as it is.
 
     Source: Armstrong, Khatib & Burdick, ICRA 1986 (values and tolerances as transcribed in
     ``shared/reference/puma560_3dof.md``, 2026-12-14). I* and Im* in kg m^2 (Im* are rotor plus
@@ -81,7 +85,7 @@ class PumaParams:
 
     def as_dict(self) -> dict[str, float]:
         """Field name -> value, in declaration order."""
-        return dataclasses.asdict(self)
+        return dict(self._asdict())
 
 
 NOMINAL = PumaParams()
@@ -96,7 +100,7 @@ TOLERANCE = PumaParams(
 
 #: The constants that enter M (the inertia uncertainty of scenario 5 perturbs these only).
 INERTIAL_FIELDS: tuple[str, ...] = tuple(
-    f.name for f in dataclasses.fields(PumaParams) if f.name.startswith("I"))
+    name for name in PumaParams._fields if name.startswith("I"))
 
 
 def _potential_offset(p: PumaParams) -> float:
@@ -108,6 +112,7 @@ POTENTIAL_OFFSET_J = _potential_offset(NOMINAL)
 
 
 # ----------------------------------------------------------------------------- float kernels
+@jit
 def _mass(p: PumaParams, q2: float, q3: float) -> tuple[float, float, float, float, float, float]:
     """Unique entries (m11, m12, m13, m22, m23, m33) of M at (q2, q3)."""
     s2, c2 = math.sin(q2), math.cos(q2)
@@ -126,6 +131,7 @@ def _mass(p: PumaParams, q2: float, q3: float) -> tuple[float, float, float, flo
     return m11, m12, m13, m22, m23, m33
 
 
+@jit
 def _mass_partials(p: PumaParams, q2: float, q3: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Unique entries of dM/dq2 and dM/dq3 (M does not depend on q1)."""
     s2, c2 = math.sin(q2), math.cos(q2)
@@ -146,6 +152,7 @@ def _mass_partials(p: PumaParams, q2: float, q3: float) -> tuple[tuple[float, ..
             (d11_3, d13, d13, 2.0 * d23_3, d23_3, 0.0))
 
 
+@jit
 def _sym_mul(m: tuple[float, ...], x0: float, x1: float, x2: float) -> tuple[float, float, float]:
     """y = S x for the symmetric S with unique entries (s11, s12, s13, s22, s23, s33)."""
     return (m[0] * x0 + m[1] * x1 + m[2] * x2,
@@ -153,6 +160,7 @@ def _sym_mul(m: tuple[float, ...], x0: float, x1: float, x2: float) -> tuple[flo
             m[2] * x0 + m[4] * x1 + m[5] * x2)
 
 
+@jit
 def _coriolis(p: PumaParams, q2: float, q3: float, qd0: float, qd1: float,
               qd2: float) -> tuple[float, float, float]:
     """C(q, qd) qd from the Christoffel symbols: Mdot qd - 1/2 [qd^T (dM/dq_k) qd]_k."""
@@ -166,12 +174,14 @@ def _coriolis(p: PumaParams, q2: float, q3: float, qd0: float, qd1: float,
             a[2] * qd1 + b[2] * qd2 - 0.5 * qb)
 
 
+@jit
 def _gravity(p: PumaParams, q2: float, q3: float) -> tuple[float, float, float]:
     s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
     g3 = (p.g2 + p.g5) * s23 + p.g4 * c23
     return 0.0, p.g1 * math.cos(q2) + p.g3 * math.sin(q2) + g3, g3
 
 
+@jit
 def _solve_sym(m: tuple[float, ...], r0: float, r1: float, r2: float) -> tuple[float, float, float]:
     """x = S^-1 r for a symmetric positive-definite 3x3 S, by LDL^T (no pivoting needed)."""
     m11, m12, m13, m22, m23, m33 = m
@@ -188,6 +198,7 @@ def _solve_sym(m: tuple[float, ...], r0: float, r1: float, r2: float) -> tuple[f
     return x0, x1, x2
 
 
+@jit
 def _accel(p: PumaParams, q: tuple[float, float, float], qd: tuple[float, float, float],
            tau: tuple[float, float, float]) -> tuple[float, float, float]:
     """qdd = M^-1 (tau - C qd - G) on floats."""

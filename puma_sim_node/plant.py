@@ -26,17 +26,17 @@ perturbs "the inertia matrix".
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from puma_sim_node._jit import floats3, jit
 from puma_sim_node.model import (INERTIAL_FIELDS, NOMINAL, TOLERANCE, PumaParams, _accel,
                                  _mass)
 
 __all__ = ["PlantState", "PlantConfig", "friction_disturbance", "draw_uncertain_params",
-           "min_mass_eigenvalue", "step", "Vec3"]
+           "min_mass_eigenvalue", "step", "advance", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 
@@ -71,6 +71,7 @@ class PlantConfig:
         return self.params
 
 
+@jit
 def friction_disturbance(q: Vec3, qd: Vec3) -> Vec3:
     """F(qd) + tau_d of the paper's Section 4, as printed [N m] (see the module docstring)."""
     return (0.5 * qd[0] + math.sin(3.0 * q[0]) + 0.5 * math.sin(qd[0]),
@@ -118,12 +119,13 @@ def draw_uncertain_params(rng: np.random.Generator, scale: float,
     for _ in range(max_tries):
         drawn = {name: float(rng.normal(getattr(nominal, name), scale * getattr(TOLERANCE, name)))
                  for name in INERTIAL_FIELDS}
-        candidate = dataclasses.replace(nominal, **drawn)
+        candidate = nominal._replace(**drawn)
         if min_mass_eigenvalue(candidate) > 0.0:
             return candidate
     raise RuntimeError(f"no positive-definite draw in {max_tries} tries at scale {scale}")
 
 
+@jit
 def _deriv(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3) -> Vec3:
     if friction:
         f = friction_disturbance(q, qd)
@@ -131,6 +133,7 @@ def _deriv(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3) -> Vec3:
     return _accel(p, q, qd, tau)
 
 
+@jit
 def _rk4(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3,
          h: float) -> tuple[Vec3, Vec3]:
     """One classical Runge-Kutta step of (q, qd) with torque held."""
@@ -146,9 +149,36 @@ def _rk4(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3,
     v4 = (qd[0] + h * a3[0], qd[1] + h * a3[1], qd[2] + h * a3[2])
     a4 = _deriv(p, friction, q4, v4, tau)
     h6 = h / 6.0
-    qn = tuple(q[i] + h6 * (qd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]) for i in range(3))
-    vn = tuple(qd[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(3))
-    return qn, vn  # type: ignore[return-value]
+    qn = (q[0] + h6 * (qd[0] + 2.0 * v2[0] + 2.0 * v3[0] + v4[0]),
+          q[1] + h6 * (qd[1] + 2.0 * v2[1] + 2.0 * v3[1] + v4[1]),
+          q[2] + h6 * (qd[2] + 2.0 * v2[2] + 2.0 * v3[2] + v4[2]))
+    vn = (qd[0] + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0]),
+          qd[1] + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1]),
+          qd[2] + h6 * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2]))
+    return qn, vn
+
+
+@jit
+def advance(p: PumaParams, friction: bool, substeps: int, q: Vec3, qd: Vec3, tau: Vec3,
+            dt_s: float) -> tuple[Vec3, Vec3]:
+    """(q, qd) after one control period of ``substeps`` RK4 steps with the torque held.
+
+    The compiled core of :func:`step` (no checks; the closed-loop kernel calls it directly).
+
+    Parameters
+    ----------
+    p : the constants in force.
+    friction : include the paper's F(qd) + tau_d.
+    substeps : RK4 steps per period, >= 1.
+    q : (3,) positions at the start of the period [rad].
+    qd : (3,) velocities at the start of the period [rad/s].
+    tau : (3,) applied torque [N m].
+    dt_s : the period h [s].
+    """
+    h = dt_s / substeps
+    for _ in range(substeps):
+        q, qd = _rk4(p, friction, q, qd, tau, h)
+    return q, qd
 
 
 def step(state: PlantState, tau: Vec3, dt_s: float, config: PlantConfig) -> PlantState:
@@ -170,9 +200,6 @@ def step(state: PlantState, tau: Vec3, dt_s: float, config: PlantConfig) -> Plan
     tau = (float(tau[0]), float(tau[1]), float(tau[2]))
     if not all(math.isfinite(x) for x in tau):
         raise ValueError(f"tau must be finite, got {tau}")
-    p = config.params_at(state.t_s)
-    q, qd = state.q, state.qd
-    h = dt_s / config.substeps
-    for _ in range(config.substeps):
-        q, qd = _rk4(p, config.friction, q, qd, tau, h)
+    q, qd = advance(config.params_at(state.t_s), bool(config.friction), config.substeps,
+                    floats3(state.q), floats3(state.qd), tau, float(dt_s))
     return PlantState(state.t_s + dt_s, q, qd)

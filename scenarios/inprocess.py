@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fault_injector_node.faults import FaultConfig, FaultInjector
-from ppc_controller_node.base import ControlLaw, Diagnostics
+from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
+from ppc_controller_node.base import DIAG_FIELDS, ControlLaw, Diagnostics, KernelLaw
 from puma_sim_node import plant
+from scenarios._loop import DIVERGED, FAULT_FAILED, run_loop
 
 Vec3 = tuple[float, float, float]
 SampleHook = Callable[[int, int, plant.PlantState, Vec3, Diagnostics, Vec3, tuple], None]
@@ -50,6 +51,8 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
     n = int(round(duration_s * 1e9 / h_ns))
     injector = FaultInjector(faults)
     law.reset()
+    if on_sample is None and isinstance(law, KernelLaw):
+        return _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed_rad_s)
     s = plant.PlantState(0.0, q0, qd0)
     rows: list[tuple] = []
     diverged = None
@@ -69,19 +72,45 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
                       e1=a[:, 13:16], diag=a[:, 16:], diverged_at_s=diverged, final_state=s)
 
 
-def record(r: dict, controller: str, mcap: Path, progress=None) -> tuple[str, float]:
-    """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
-    node graph (the nodes' own message builders, serialized by rclpy; sim-time stamps).
+#: Columns of the kernels' diagnostics tuple that make up Diagnostics.scalars(), in that order.
+_SCALAR_COLUMNS = [DIAG_FIELDS.index(n) for n in ("kappa_hat", "xi", "N_xi", "Phi", "norm_z1",
+                                                   "norm_e1", "gamma1", "barrier_violation",
+                                                   "barrier_violations",
+                                                   "nussbaum_sign_changes", "saturated")]
 
-    Returns ("completed" | "diverged", wall seconds).
+
+def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopResult:
+    """:func:`simulate` by the compiled closed loop (:mod:`scenarios._loop`)."""
+    b = run_loop(law, injector, plant_config, q0, qd0, 0.0, 0, n, h_ns, max_speed)
+    if b.status == FAULT_FAILED:
+        raise ValueError(bias_failure(injector.config, b.failed_joint, b.done * h_ns * 1e-9, b.q,
+                                      b.qd, b.u_last))
+    a = b.arrays
+    t = np.arange(b.done) * h_ns * 1e-9
+    return LoopResult(t=t, q=a["q"], qd=a["qd"], u=a["u"], u_a=a["u_a"], e1=a["diag"][:, 0:3],
+                      diag=a["diag"][:, _SCALAR_COLUMNS],
+                      diverged_at_s=b.done * (h_ns * 1e-9) if b.status == DIVERGED else None,
+                      final_state=plant.PlantState(b.t_plant, b.q, b.qd))
+
+
+def record(r: dict, controller: str, mcap: Path, progress=None,
+           block_samples: int = 20_000) -> tuple[str, float]:
+    """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
+    node graph: the compiled closed loop (:mod:`scenarios._loop`) in blocks of
+    ``block_samples``, each block's messages encoded at once (:func:`cdr.encode_joint_states`,
+    byte-identical to the nodes' encoders) and written as whole chunks; sim-time stamps.
+
+    Returns ("completed" | "diverged", wall seconds). A failed bias expression raises
+    ValueError after the samples before it are recorded and the file is closed.
     """
     import time
 
     from rclpy.serialization import serialize_message
 
-    from fault_injector_node.node import injector_messages
+    from fault_injector_node.node import FAULT_STATE_NAMES
     from ppc_controller_node.laws import make_law
-    from ppc_controller_node.node import controller_messages
+    from ppc_controller_node.node import DIAGNOSTIC_NAMES
+    from puma_sim_node import cdr
     from puma_sim_node import ros_common as rc
     from puma_sim_node.node import parameters_message, sample_messages
     from scenarios import build
@@ -91,46 +120,61 @@ def record(r: dict, controller: str, mcap: Path, progress=None) -> tuple[str, fl
     t0 = time.monotonic()
     law = make_law(controller, r["gains"][controller], r["trajectory"])
     cfg = build.plant_config(r)
+    injector = FaultInjector(build.fault_config(r))
     sink = McapSink(mcap, library="puma-ppc in-process backend")
     sink.metadata("scenario", build.resolved_for_record(r, controller))
     sink.metadata("versions", versions())
     sink.write(rc.TOPIC_INERTIAL_PARAMETERS, serialize_message(parameters_message(cfg)), 0)
-    last = [(0.0, 0.0, 0.0)]
+    topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE,
+              rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE]
+    h_ns = rc.period_ns(r["control_rate_hz"])
     n = build.samples(r)
-    every = max(1, n // 200)
-
-    def on_sample(k, t_ns, s, u, d, u_a, g) -> None:
-        w = sink.write
-        clock, state = sample_messages(t_ns, s, last[0])
-        w(rc.TOPIC_CLOCK, clock, t_ns)
-        w(rc.TOPIC_JOINT_STATES, state, t_ns)
-        cmd, ref, diag = controller_messages(t_ns, u, d, law.trajectory)
-        w(rc.TOPIC_EFFORT_COMMAND, cmd, t_ns)
-        w(rc.TOPIC_REFERENCE, ref, t_ns)
-        w(rc.TOPIC_CONTROLLER_DIAGNOSTICS, diag, t_ns)
-        applied, fstate = injector_messages(t_ns, u_a, *g)
-        w(rc.TOPIC_APPLIED_EFFORT, applied, t_ns)
-        w(rc.TOPIC_FAULT_STATE, fstate, t_ns)
-        last[0] = u_a
-        if progress is not None and k % every == 0:
-            progress(t_ns * 1e-9, k, n)
-
-    status = "completed"
+    q, qd = tuple(r["initial"]["position"]), tuple(r["initial"]["velocity"])
+    t_plant, last_effort = 0.0, np.zeros((1, 3))
+    status, error = "completed", None
     try:
-        res = simulate(law, cfg, tuple(r["initial"]["position"]), tuple(r["initial"]["velocity"]),
-                       r["control_rate_hz"], r["duration_s"], build.fault_config(r),
-                       r["plant"]["max_speed_rad_s"], on_sample)
-        if res.diverged_at_s is not None:     # as the plant node: publish the diverged state
-            status = "diverged"
-            t_ns = len(res.t) * round(1e9 / r["control_rate_hz"])
-            clock, state = sample_messages(t_ns, res.final_state, last[0])
-            sink.write(rc.TOPIC_CLOCK, clock, t_ns)
-            sink.write(rc.TOPIC_JOINT_STATES, state, t_ns)
+        for first in range(0, n, block_samples):
+            b = run_loop(law, injector, cfg, q, qd, t_plant, first, min(block_samples, n - first),
+                         h_ns, r["plant"]["max_speed_rad_s"])
+            a = b.arrays
+            t_ns = (first + np.arange(b.done, dtype=np.int64)) * h_ns
+            effort = np.concatenate([last_effort, a["u_a"][:-1]]) if b.done else last_effort
+            names = rc.JOINT_NAMES
+            sink.write_block(topics, [
+                cdr.encode_clocks(t_ns),
+                cdr.encode_joint_states(t_ns, names, a["q"], a["qd"], effort),
+                cdr.encode_joint_states(t_ns, names, effort=a["u"]),
+                cdr.encode_joint_states(t_ns, names, a["ref"][:, 0:3], a["ref"][:, 3:6],
+                                        a["ref"][:, 6:9]),
+                cdr.encode_joint_states(t_ns, DIAGNOSTIC_NAMES,
+                                        a["diag"][:, _SCALAR_COLUMNS]),
+                cdr.encode_joint_states(t_ns, names, effort=a["u_a"]),
+                cdr.encode_joint_states(t_ns, FAULT_STATE_NAMES, a["g"])], t_ns)
+            if b.done:
+                last_effort = a["u_a"][-1:]
+            q, qd, t_plant = b.q, b.qd, b.t_plant
+            if progress is not None:
+                progress((first + b.done) * h_ns * 1e-9, first + b.done, n)
+            if b.status == FAULT_FAILED:
+                status = "failed"
+                error = bias_failure(injector.config, b.failed_joint,
+                                     (first + b.done) * h_ns * 1e-9, b.q, b.qd, b.u_last)
+                break
+            if b.status == DIVERGED:            # as the plant node: publish the diverged state
+                status = "diverged"
+                t_end = (first + b.done) * h_ns
+                clock, state = sample_messages(t_end, plant.PlantState(t_plant, q, qd),
+                                               tuple(last_effort[0]))
+                sink.write(rc.TOPIC_CLOCK, clock, t_end)
+                sink.write(rc.TOPIC_JOINT_STATES, state, t_end)
+                break
     finally:
         wall = time.monotonic() - t0
         sink.metadata("recording", {"complete": status == "completed", "counts": sink.counts,
                                     "wall_s": round(wall, 3)})
         sink.finish()
+    if error is not None:
+        raise ValueError(f"fault model failed: {error}")
     return status, wall
 
 
@@ -158,7 +202,11 @@ def main(argv: list[str] | None = None) -> int:
             last[0] = time.monotonic()
             print(f"PROGRESS {round(t_s * 1e9)} {k}", flush=True)
 
-    status, _ = record(r, args.controller, Path(args.output), progress)
+    try:
+        status, _ = record(r, args.controller, Path(args.output), progress)
+    except ValueError as err:
+        print(err, file=sys.stderr, flush=True)
+        return 5          # as the fault injector node (ExitCode.PROTOCOL)
     print("DONE", flush=True)
     if status == "diverged":
         print(f"diverged (see {args.output})", file=sys.stderr, flush=True)

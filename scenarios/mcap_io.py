@@ -1,7 +1,9 @@
 """MCAP in the ROS 2 profile, the way rosbag2 writes it, and fast reading of JointState tapes.
 
 Writing takes already-serialized CDR payloads (from a raw rclpy subscription or from
-``rclpy.serialization.serialize_message``), so every backend stores byte-identical messages.
+``rclpy.serialization.serialize_message``), so every backend stores byte-identical messages; the
+file is written by the lean :class:`scenarios._mcap_writer.McapWriter` and read back by the mcap
+library (tests).
 """
 from __future__ import annotations
 
@@ -16,12 +18,12 @@ from typing import IO
 
 import numpy as np
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
 
 from rclpy.qos import HistoryPolicy
 
 from puma_sim_node import ros_common as rc
-from puma_sim_node.cdr import decode_joint_state, joint_state_layout, stamp_ns
+from puma_sim_node.cdr import decode_joint_state, joint_state_layout
+from scenarios._mcap_writer import McapWriter
 
 SEPARATOR = "=" * 80
 
@@ -103,8 +105,7 @@ class McapSink:
     def __init__(self, output: str | Path | IO[bytes], topics: dict[str, tuple[str, str]] = PROJECT_TOPICS,
                  library: str = "puma-ppc") -> None:
         self._file = open(output, "wb") if isinstance(output, (str, Path)) else None
-        self._writer = Writer(self._file or output, compression=CompressionType.ZSTD)
-        self._writer.start(profile="ros2", library=library)
+        self._writer = McapWriter(self._file or output, profile="ros2", library=library)
         schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
@@ -120,9 +121,16 @@ class McapSink:
     def write(self, topic: str, cdr: bytes, t_ns: int) -> None:
         """Store one serialized message at sim time t_ns (log and publish time)."""
         n = self.counts[topic]
-        self._writer.add_message(self.channels[topic], log_time=t_ns, data=bytes(cdr),
-                                 publish_time=t_ns, sequence=n)
+        self._writer.add_message(self.channels[topic], t_ns, t_ns, n, cdr)
         self.counts[topic] = n + 1
+
+    def write_block(self, topics: list[str], payloads: list[np.ndarray], t_ns: np.ndarray) -> None:
+        """Many samples at once: sample k stores ``payloads[i][k]`` (uint8 rows) on ``topics[i]``,
+        in that order, at sim time t_ns[k]."""
+        self._writer.add_block([self.channels[t] for t in topics], payloads, t_ns,
+                               [self.counts[t] for t in topics])
+        for t in topics:
+            self.counts[t] += len(t_ns)
 
     def metadata(self, name: str, doc: object) -> None:
         """A metadata record ``name`` holding ``{"json": json.dumps(doc)}``."""

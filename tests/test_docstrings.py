@@ -15,6 +15,7 @@ MODULES = [model, plant, ppc, faults]
 def _public_functions():
     for mod in MODULES:
         for name, obj in vars(mod).items():
+            obj = getattr(obj, "py_func", obj)        # a compiled kernel: its Python function
             if (inspect.isfunction(obj) and not name.startswith("_")
                     and obj.__module__ == mod.__name__):
                 yield f"{mod.__name__}.{name}", obj

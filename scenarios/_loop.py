@@ -1,0 +1,135 @@
+"""The closed loop compiled whole: law kernel -> fault kernel -> RK4 plant, sample after sample.
+
+The same kernels the nodes call one sample at a time (``Ppc.kernel``, ``fault_kernel``,
+``plant.advance``), in the same order and with the same time arithmetic as the node graph
+(t_k = k h_ns * 1e-9 for the law and the faults, the plant's clock accumulated t += h), so the
+samples are bit-identical to the graph's. One compiled wrapper per law (``LOOPS``). The loop
+itself is compiled per process (about 1 s; numba refuses to cache it, "dynamic globals"), the
+kernels inside it come from the on-disk cache.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import literal_unroll, njit
+
+from fault_injector_node.faults import fault_kernel
+from ppc_controller_node._backstepping import blf_kernel
+from ppc_controller_node.pid import pid_kernel
+from ppc_controller_node.ppc import ppc_kernel
+from ppc_controller_node.smpid import smpid_kernel
+from ppc_controller_node.trajectory import trajectory_at
+from puma_sim_node._jit import floats3
+from puma_sim_node.plant import advance
+
+COMPLETED, DIVERGED, FAULT_FAILED = 0, 1, 2
+
+
+@njit
+def _closed_loop(law, a):
+    """Run ``law`` in the loop described by the argument tuple ``a`` (see :func:`run_loop`)."""
+    (k, mem, fk, fmem, p_nom, p_unc, t_unc, friction, substeps, q, qd, t_plant, i0, h_ns, n, w,
+     max_speed, out_q, out_qd, out_u, out_ua, out_g, out_ref, out_diag) = a
+    h = h_ns * 1e-9
+    u = (0.0, 0.0, 0.0)
+    for i in range(n):
+        t = ((i0 + i) * h_ns) * 1e-9
+        u, mem, d = law(k, mem, t, q, qd)
+        ua, g1, g2, fmem, failed = fault_kernel(fk, fmem, t, q, qd, u)
+        if failed != 0:
+            return i, FAULT_FAILED, failed, q, qd, t_plant, u, mem, fmem
+        x_d, xd_d, xdd_d = trajectory_at(w, t)
+        for j in range(3):
+            out_q[i, j] = q[j]
+            out_qd[i, j] = qd[j]
+            out_u[i, j] = u[j]
+            out_ua[i, j] = ua[j]
+            out_g[i, j] = g1[j]
+            out_g[i, 3 + j] = g2[j]
+            out_ref[i, j] = x_d[j]
+            out_ref[i, 3 + j] = xd_d[j]
+            out_ref[i, 6 + j] = xdd_d[j]
+        j = 0
+        for x in literal_unroll(d):     # (a variable index into a long tuple defeats the cache)
+            out_diag[i, j] = x
+            j += 1
+        p = p_unc if t_plant >= t_unc else p_nom
+        q, qd = advance(p, friction, substeps, q, qd, ua, h)
+        t_plant += h
+        healthy = True
+        for j in range(3):
+            if not (math.isfinite(q[j]) and math.isfinite(qd[j])) or abs(qd[j]) > max_speed:
+                healthy = False
+        if not healthy:
+            return i + 1, DIVERGED, 0, q, qd, t_plant, u, mem, fmem
+    return n, COMPLETED, 0, q, qd, t_plant, u, mem, fmem
+
+
+@njit
+def _loop_pid(a):
+    return _closed_loop(pid_kernel, a)
+
+
+@njit
+def _loop_smpid(a):
+    return _closed_loop(smpid_kernel, a)
+
+
+@njit
+def _loop_blf(a):
+    return _closed_loop(blf_kernel, a)
+
+
+@njit
+def _loop_ppc(a):
+    return _closed_loop(ppc_kernel, a)
+
+
+#: law kernel -> its compiled closed loop
+LOOPS = {pid_kernel: _loop_pid, smpid_kernel: _loop_smpid, blf_kernel: _loop_blf,
+         ppc_kernel: _loop_ppc}
+
+
+@dataclass
+class Block:
+    """The outcome of :func:`run_loop`: samples done, status, the failed joint (FAULT_FAILED),
+    the plant state after the block, the last command, and per-sample arrays (trimmed to the
+    samples done): q, qd, u, u_a (n, 3), g = Gamma1 | Gamma2 (n, 6), ref = x_d | xd_d | xdd_d
+    (n, 9), diag (n, 18) in the DIAG_FIELDS layout."""
+
+    done: int
+    status: int
+    failed_joint: int
+    q: tuple
+    qd: tuple
+    t_plant: float
+    u_last: tuple
+    arrays: dict[str, np.ndarray]
+
+
+def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: int, h_ns: int,
+             max_speed: float) -> Block:
+    """Run samples first .. first + n - 1 of ``law`` (a KernelLaw) through ``faults`` (a
+    FaultInjector) into the plant of ``plant_config`` from state (q, qd) at plant time t_plant.
+
+    The law's and the injector's memories are advanced in place, so consecutive calls continue
+    one run exactly.
+    """
+    cfg = plant_config
+    unc = cfg.uncertain_params
+    arrays = {name: np.empty((n, width)) for name, width in
+              (("q", 3), ("qd", 3), ("u", 3), ("u_a", 3), ("g", 6), ("ref", 9), ("diag", 18))}
+    a = (law._k, law.memory, faults.constants, faults.memory, cfg.params,
+         unc if unc is not None else cfg.params,
+         float(cfg.uncertainty_time_s if unc is not None else math.inf), bool(cfg.friction),
+         int(cfg.substeps), floats3(q), floats3(qd), float(t_plant), int(first), int(h_ns),
+         int(n), float(law.trajectory.w), float(max_speed), arrays["q"], arrays["qd"],
+         arrays["u"], arrays["u_a"], arrays["g"], arrays["ref"], arrays["diag"])
+    done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
+        LOOPS[type(law).kernel](a)
+    if done:
+        law._t_prev = (first + done - 1) * h_ns * 1e-9
+    return Block(done, status, failed, q, qd, t_plant, u,
+                 {k: v[:done] for k, v in arrays.items()})
