@@ -191,10 +191,21 @@ class KernelLaw:
     EXTRA: tuple[str, ...] = ()
 
     def __init__(self, gains: object, trajectory) -> None:
-        self.gains = gains
+        self._gains = gains
         self.trajectory = trajectory
         self._k = self.kernel_constants()
         self.reset()
+
+    @property
+    def gains(self) -> object:
+        """The gains dataclass; setting it (a run-time gain change) takes effect at the next
+        sample, the memory is kept."""
+        return self._gains
+
+    @gains.setter
+    def gains(self, value: object) -> None:
+        self._gains = value
+        self._k = self.kernel_constants()
 
     def kernel_constants(self) -> tuple:
         """The kernel's constant argument ``k`` (gains and trajectory as a NamedTuple)."""

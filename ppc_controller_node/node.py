@@ -14,7 +14,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM, Diagnostics
+from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM, Diagnostics, diag_scalars
 from ppc_controller_node.laws import LAWS, gain_defaults, make_gains, make_law
 from puma_sim_node import cdr
 from puma_sim_node import ros_common as rc
@@ -87,7 +87,7 @@ class ControllerNode(Node):
             t_ns, _, position, velocity, _ = cdr.decode_joint_state(raw)
             q = rc.read_vec3(position, "joint_states.position")
             qd = rc.read_vec3(velocity, "joint_states.velocity")
-            u, diag = self._law.update(t_ns * 1e-9, q, qd)
+            u, diag = self._law.update_raw(t_ns * 1e-9, q, qd)
         except (ValueError, struct.error) as err:
             t_ns = cdr.stamp_ns(raw) if len(raw) >= 12 else -1
             self.get_logger().error(f"sample t={t_ns} ns not answered: {err}")
@@ -100,11 +100,13 @@ class ControllerNode(Node):
             self._fwd_pub.publish(Float64MultiArray(data=list(u)))
 
 
-def controller_messages(t_ns: int, u, diag: Diagnostics, trajectory) -> tuple[bytes, ...]:
-    """CDR of /effort_command, reference and diagnostics of one sample (also used in-process)."""
+def controller_messages(t_ns: int, u, diag: Diagnostics | tuple, trajectory) -> tuple[bytes, ...]:
+    """CDR of /effort_command, reference and diagnostics of one sample; ``diag`` is a
+    Diagnostics or a kernel's diagnostics tuple (``base.DIAG_FIELDS``)."""
+    scalars = diag.scalars() if isinstance(diag, Diagnostics) else diag_scalars(diag)
     return (cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, effort=u),
             cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, *trajectory(t_ns * 1e-9)),
-            cdr.encode_joint_state(t_ns, DIAGNOSTIC_NAMES, diag.scalars()))
+            cdr.encode_joint_state(t_ns, DIAGNOSTIC_NAMES, scalars))
 
 
 def main(args: list[str] | None = None) -> None:

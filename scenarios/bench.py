@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             "ring_1proc": ring_rate(1, args.samples, env),
             "processes": backend_rate("processes", args.samples, args.rate, env),
             "composed": backend_rate("composed", args.samples, args.rate, env),
-            "inprocess": backend_rate("inprocess", args.samples, args.rate, env),
+            # 10x the samples: the in-process backend reports progress once per block
+            "inprocess": backend_rate("inprocess", 10 * args.samples, args.rate, env),
         }
     for name, v in rates.items():
         print(f"{name:<12} {v:10.0f} samples/s")

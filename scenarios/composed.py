@@ -53,8 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             nodes += [ControllerNode(), FaultInjectorNode()]
-            recorder = RecorderNode(sink, args.samples)
+            recorder = RecorderNode(sink, args.samples, subscribe=False)
             nodes.append(recorder)
+            for n in nodes[:2]:
+                recorder.tap(n)
         except ValueError as err:
             print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
             return int(rc.ExitCode.BAD_PARAMETER)
@@ -69,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as err:
             print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
             return int(rc.ExitCode.BAD_PARAMETER)
+        recorder.tap(sim)
         nodes.append(sim)
         ex.add_node(sim)
         rc.spin_until(ex, sim.finished)

@@ -175,6 +175,7 @@ def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[byt
     Files without a summary (not closed) fall back to the mcap stream reader.
     """
     import zstandard
+    from mcap.exceptions import EndOfFile
     from mcap.records import Message
     from mcap.stream_reader import StreamReader
 
@@ -187,12 +188,16 @@ def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[byt
             f.seek(0)
             want = {}
             out: dict[str, list[bytes]] = {t: [] for t in topics}
-            for rec in StreamReader(f).records:
+            records = StreamReader(f).records
+            while True:
+                try:
+                    rec = next(records)
+                except (StopIteration, EndOfFile):   # a file cut short: what is complete
+                    return out
                 if hasattr(rec, "topic") and rec.topic in out:
                     want[rec.id] = rec.topic
                 elif isinstance(rec, Message) and rec.channel_id in want:
                     out[want[rec.channel_id]].append(rec.data)
-            return out
         ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in topics}
         lists: dict[int, list[bytes]] = {cid: [] for cid in ids}
         dctx = zstandard.ZstdDecompressor()

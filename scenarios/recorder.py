@@ -25,7 +25,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from puma_sim_node import ros_common as rc
-from scenarios.mcap_io import PER_SAMPLE_TOPICS, PROJECT_TOPICS, McapSink, stamp_ns
+from puma_sim_node.cdr import stamp_ns
+from scenarios.mcap_io import PER_SAMPLE_TOPICS, PROJECT_TOPICS, McapSink
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
           "std_msgs/msg/String": String}
@@ -35,20 +36,36 @@ _PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAME
 class RecorderNode(Node):
     """Raw subscriptions to :data:`PROJECT_TOPICS`, written to a :class:`McapSink`."""
 
-    def __init__(self, sink: McapSink, samples: int) -> None:
+    def __init__(self, sink: McapSink, samples: int, subscribe: bool = True) -> None:
         super().__init__("recorder")
         self._sink = sink
         self._samples = samples
         self._last_t = 0
-        self.ready = False
+        self.ready = not subscribe          # tapping: nothing to match
+        self._announced = False
         self._t0 = time.monotonic()
         self.finished = Future()
         self._subs = {}
-        for topic, (type_name, qos) in PROJECT_TOPICS.items():
+        for topic, (type_name, qos) in PROJECT_TOPICS.items() if subscribe else ():
             profile = rc.QOS_LATCHED if qos == "latched" else rc.QOS_LOCKSTEP
             self._subs[topic] = self.create_subscription(
                 _TYPES[type_name], topic, self._writer_for(topic), profile, raw=True)
         self.create_timer(0.2, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def tap(self, node: Node) -> None:
+        """Record what ``node`` publishes on the project's topics as it publishes it (same
+        process): the bytes handed to DDS, without a DDS round trip back into this process."""
+        from rclpy.serialization import serialize_message
+        for pub in node.publishers:
+            topic = pub.topic_name
+            if topic not in PROJECT_TOPICS:
+                continue
+            write, send = self._writer_for(topic), pub.publish
+
+            def publish(msg, write=write, send=send) -> None:
+                send(msg)
+                write(msg if isinstance(msg, bytes) else serialize_message(msg))
+            pub.publish = publish
 
     def _writer_for(self, topic: str):
         latched = PROJECT_TOPICS[topic][1] == "latched"
@@ -67,6 +84,8 @@ class RecorderNode(Node):
         if not self.ready and all(s.get_publisher_count() >= 1 for t, s in self._subs.items()
                                    if t not in _PLANT_TOPICS):
             self.ready = True
+        if self.ready and not self._announced:
+            self._announced = True
             print("READY", flush=True)
         print(f"PROGRESS {self._last_t} {self._sink.counts[rc.TOPIC_JOINT_STATES]}", flush=True)
         if self._complete() and not self.finished.done():

@@ -47,15 +47,15 @@ def run_cli(procs, args: list[str], timeout: float = 300) -> subprocess.Complete
     return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
 
-def joint_state_payloads(path: Path) -> list[tuple]:
-    """Every /joint_states payload as (stamp, names, bit patterns of all doubles).
+def joint_state_payloads(path: Path, topic: str = rc.TOPIC_JOINT_STATES) -> list[tuple]:
+    """Every JointState payload of ``topic`` as (stamp, names, bit patterns of all doubles).
 
     Raw CDR bytes are not compared: the alignment padding before the float64 arrays is not
     initialised by every serializer, so it differs run to run while the data do not.
     """
     out = []
     with open(path, "rb") as f:
-        for _, _, m in make_reader(f).iter_messages(topics=[rc.TOPIC_JOINT_STATES]):
+        for _, _, m in make_reader(f).iter_messages(topics=[topic]):
             t, names, pos, vel, eff = decode_joint_state(m.data)
             out.append((t, tuple(names), struct.pack(f"<{len(pos) + len(vel) + len(eff)}d",
                                                      *pos, *vel, *eff)))
@@ -106,6 +106,17 @@ def test_same_joint_states_bit_for_bit_across_reruns_and_backends(procs, tmp_pat
         payloads[out] = joint_state_payloads(tmp_path / out / "ppc.mcap")
     assert len(payloads["a"]) == 800
     assert payloads["a"] == payloads["b"] == payloads["c"] == payloads["d"]   # exact equality
+    # the in-process backend encodes every other per-sample topic in bulk: the same messages
+    for topic in (rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
+                  rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE):
+        a, c = (joint_state_payloads(tmp_path / o / "ppc.mcap", topic) for o in ("a", "c"))
+        assert len(a) == 800 and a == c, topic
+    clocks = []
+    for o in ("a", "c"):
+        with open(tmp_path / o / "ppc.mcap", "rb") as f:
+            clocks.append([m.data for _, _, m in make_reader(f).iter_messages(
+                topics=[rc.TOPIC_CLOCK])])
+    assert len(clocks[0]) == 800 and clocks[0] == clocks[1]
 
 
 def _descendants(pid: int) -> list[int]:
@@ -141,7 +152,8 @@ def test_killing_a_node_mid_run_fails_fast_names_it_and_leaves_a_readable_mcap(p
         kids = _descendants(p.pid)
         sims = [k for k in kids if "puma_sim_node.node" in _cmdline(k)]
         ctrl = [k for k in kids if "ppc_controller_node.node" in _cmdline(k)]
-        if sims and ctrl and log.exists() and mcap.exists() and mcap.stat().st_size > 0:
+        # under way: a first chunk of recorded samples is on disk (the schemas alone are ~10 kB)
+        if sims and ctrl and log.exists() and mcap.exists() and mcap.stat().st_size > 100_000:
             time.sleep(1.0)
             victim = ctrl[0]
     assert victim is not None, "the run never started"

@@ -106,3 +106,88 @@ def test_topic_counts_refuse_a_file_that_was_not_closed(tmp_path):
     p.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)      # a header and nothing else
     with pytest.raises(ValueError, match="not closed"):
         topic_counts(p)
+
+
+def _mixed_file(path, chunk_size: int = 4096, close: bool = True):
+    """Messages one by one, then blocks, then one by one again, in small chunks; returns what
+    was written as (topic, sequence, log_time, data) in write order."""
+    from puma_sim_node import cdr
+    sink = McapSink(path)
+    sink._writer._chunk_size = chunk_size                    # many chunks from few messages
+    written = []
+    rng = np.random.default_rng(5)
+    topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES]
+
+    def one(t_ns):
+        for topic, data in ((rc.TOPIC_CLOCK, cdr.encode_clock(t_ns)),
+                            (rc.TOPIC_JOINT_STATES, cdr.encode_joint_state(
+                                t_ns, rc.JOINT_NAMES, *rng.normal(size=(3, 3))))):
+            written.append((topic, sink.counts[topic], t_ns, bytes(data)))
+            sink.write(topic, data, t_ns)
+
+    for k in range(50):
+        one(k * 1000)
+    t_ns = np.arange(50, 450, dtype=np.int64) * 1000
+    pos = rng.normal(size=(400, 3))
+    rows = [cdr.encode_clocks(t_ns), cdr.encode_joint_states(t_ns, rc.JOINT_NAMES, pos, pos, pos)]
+    for i, t in enumerate(t_ns):
+        for topic, r in zip(topics, rows):
+            written.append((topic, sink.counts[topic] + i, int(t), r[i].tobytes()))
+    sink.write_block(topics, rows, t_ns)
+    for k in range(450, 470):
+        one(k * 1000)
+    sink.metadata("end", {"ok": True})
+    if close:
+        sink.finish()
+    else:
+        sink._writer.flush_chunk()
+        sink._file.flush()
+    return written
+
+
+def test_lean_writer_reads_back_with_the_mcap_library_message_for_message(tmp_path):
+    path = tmp_path / "mixed.mcap"
+    written = _mixed_file(path)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        got = [(c.topic, m.sequence, m.log_time, m.data)
+               for _, c, m in reader.iter_messages(log_time_order=False)]
+        f.seek(0)
+        indexed = [(c.topic, m.log_time) for _, c, m in make_reader(f).iter_messages(
+            topics=[rc.TOPIC_JOINT_STATES], starting_at=100_000, ending_before=200_000)]
+    assert got == written                                   # order, sequence, stamps, bytes
+    assert indexed == [(rc.TOPIC_JOINT_STATES, t) for t in range(100_000, 200_000, 1000)]
+    st = summary.statistics
+    assert st.message_count == len(written) == 940
+    assert (st.message_start_time, st.message_end_time) == (0, 469_000)
+    assert len(summary.chunk_indexes) == st.chunk_count > 10
+    assert {summary.channels[c].topic: n for c, n in st.channel_message_counts.items()
+            if n} == {rc.TOPIC_CLOCK: 470, rc.TOPIC_JOINT_STATES: 470}
+    assert read_metadata(path) == {"end": {"ok": True}}
+
+
+def test_a_file_left_open_keeps_every_flushed_chunk_readable(tmp_path):
+    from scenarios.mcap_io import _message_payloads
+    path = tmp_path / "open.mcap"
+    written = _mixed_file(path, close=False)
+    got = _message_payloads(path, [rc.TOPIC_JOINT_STATES])[rc.TOPIC_JOINT_STATES]
+    assert got == [d for t, _, _, d in written if t == rc.TOPIC_JOINT_STATES]
+    with pytest.raises(ValueError, match="not closed"):
+        topic_counts(path)
+
+
+def test_bulk_encoders_give_the_bytes_of_the_one_message_encoders():
+    from puma_sim_node import cdr
+    rng = np.random.default_rng(2)
+    t_ns = np.array([0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234], dtype=np.int64)
+    vals = rng.normal(size=(5, 6))
+    vals[0, :3] = (-0.0, math.inf, math.nan)
+    rows = cdr.encode_joint_states(t_ns, ("a", "bb", "ccc", "d", "e", "f"), vals)
+    for k, t in enumerate(t_ns):
+        assert rows[k].tobytes() == cdr.encode_joint_state(int(t), ("a", "bb", "ccc", "d", "e",
+                                                                    "f"), vals[k])
+        assert cdr.encode_clocks(t_ns)[k].tobytes() == cdr.encode_clock(int(t))
+    three = cdr.encode_joint_states(t_ns, rc.JOINT_NAMES, vals[:, :3], None, vals[:, 3:])
+    assert three[4].tobytes() == cdr.encode_joint_state(int(t_ns[4]), rc.JOINT_NAMES,
+                                                        vals[4, :3], (), vals[4, 3:])

@@ -1,0 +1,153 @@
+"""The compiled kernels: one closed loop, three ways of running it, the same bits.
+
+* the whole loop compiled (scenarios._loop) against the same kernels stepped one sample at a
+  time from Python (the nodes' path), for every law, with every fault stage and the inertia
+  switch active;
+* a run cut into blocks against one block;
+* compiled against plain Python (NUMBA_DISABLE_JIT=1, in a subprocess).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, FaultConfig,
+                                        FaultInjector, JointFaults)
+from ppc_controller_node.laws import LAWS, make_law
+from puma_sim_node import plant
+from puma_sim_node.model import NOMINAL
+from scenarios._loop import COMPLETED, DIVERGED, run_loop
+from scenarios.inprocess import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+FIELDS = ("t", "q", "qd", "u", "u_a", "e1", "diag")
+
+ALL_FAULTS = FaultConfig((
+    JointFaults(bias=Bias(0.05, "30*sin(q1*q2) + 19*cos(qd1*q2) + 0.1*max(u1, u2, 0)", 1),
+                backlash=Backlash(2.0, 1.0, 0.5, 1)),
+    JointFaults(effectiveness=EffectivenessLoss(0.1, 0.15, 10.0, 2)),
+    JointFaults(backlash=Backlash(5.0, 1.2, 0.3, 3), bias=Bias(0.0, "exp(-t) * tanh(u3)", 3)),
+))
+
+
+def _plant_with_switch() -> plant.PlantConfig:
+    drawn = plant.draw_uncertain_params(np.random.default_rng(3), 1.0)
+    return plant.PlantConfig(substeps=2, uncertain_params=drawn, uncertainty_time_s=0.15)
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_compiled_loop_equals_the_kernels_stepped_sample_by_sample(name):
+    law, cfg = make_law(name), _plant_with_switch()
+    args = (cfg, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 5000.0, 0.3, ALL_FAULTS)
+    compiled = simulate(law, *args)
+    stepped = simulate(law, *args, on_sample=lambda *a: None)
+    assert compiled.diverged_at_s is None and len(compiled.t) == 1500
+    for f in FIELDS:
+        assert np.array_equal(getattr(compiled, f), getattr(stepped, f), equal_nan=True), f
+    assert compiled.final_state == stepped.final_state
+    assert np.any(compiled.u_a != compiled.u)          # the faults did act
+
+
+def test_a_run_cut_into_blocks_is_the_same_run():
+    cfg = _plant_with_switch()
+    whole_law, whole_inj = make_law("ppc"), FaultInjector(ALL_FAULTS)
+    whole = run_loop(whole_law, whole_inj, cfg, (0.0,) * 3, (0.0,) * 3, 0.0, 0, 1000, 200_000,
+                     1000.0)
+    law, inj = make_law("ppc"), FaultInjector(ALL_FAULTS)
+    q, qd, t, parts = (0.0,) * 3, (0.0,) * 3, 0.0, []
+    for first, n in ((0, 137), (137, 500), (637, 363)):
+        b = run_loop(law, inj, cfg, q, qd, t, first, n, 200_000, 1000.0)
+        assert b.status == COMPLETED and b.done == n
+        q, qd, t = b.q, b.qd, b.t_plant
+        parts.append(b.arrays)
+    for k, v in whole.arrays.items():
+        assert np.array_equal(v, np.concatenate([p[k] for p in parts]), equal_nan=True), k
+    assert (whole.q, whole.qd, whole.t_plant) == (q, qd, t)
+    assert whole_law.memory == law.memory and whole_inj.memory == inj.memory
+
+
+def test_compiled_loop_stops_at_divergence_like_the_plant_node():
+    # the PC from 2 mm off its reference at 1 kHz: known to blow up (test_controllers)
+    args = (plant.PlantConfig(), (0.002, -0.003, 0.001), (0.0,) * 3, 1000.0, 1.0)
+    res = simulate(make_law("ppc"), *args)
+    stepped = simulate(make_law("ppc"), *args, on_sample=lambda *a: None)
+    assert res.diverged_at_s is not None and res.diverged_at_s == stepped.diverged_at_s
+    assert len(res.t) == len(stepped.t) == round(res.diverged_at_s * 1000.0)
+    assert res.final_state == stepped.final_state or not all(
+        map(math.isfinite, res.final_state.qd))
+    assert max(abs(v) for v in res.final_state.qd) > 1000.0 or not all(
+        map(math.isfinite, res.final_state.qd))
+
+
+def test_a_bias_that_turns_non_finite_is_an_error_naming_the_expression():
+    faults = FaultConfig((JointFaults(bias=Bias(0.01, "log(q1 - t)", 1)), JointFaults(),
+                          JointFaults()))
+    for hook in (None, lambda *a: None):              # compiled loop and stepped kernels
+        with pytest.raises(ValueError, match=r"joint_1\.bias\.expression 'log\(q1 - t\)'"):
+            simulate(make_law("pid"), plant.PlantConfig(), (0.0,) * 3, (0.0,) * 3, 1000.0,
+                     0.1, faults, on_sample=hook)
+
+
+_PURE = """
+import json, sys
+import numpy as np
+from fault_injector_node.faults import *
+from ppc_controller_node.laws import make_law
+from puma_sim_node import plant
+from scenarios.inprocess import simulate
+sys.path.insert(0, {tests!r})
+from test_kernels import ALL_FAULTS, _plant_with_switch
+out = {{}}
+for name in {laws!r}:
+    r = simulate(make_law(name), _plant_with_switch(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                 5000.0, 0.04, ALL_FAULTS, on_sample=lambda *a: None)
+    out[name] = [getattr(r, f).tobytes().hex() for f in {fields!r}]
+print(json.dumps(out))
+"""
+
+
+def test_compiled_kernels_give_the_bits_of_plain_python():
+    laws = list(LAWS)
+    code = _PURE.format(tests=str(ROOT / "tests"), laws=laws, fields=FIELDS)
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    res = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    pure = json.loads(res.stdout.splitlines()[-1])
+    for name in laws:
+        r = simulate(make_law(name), _plant_with_switch(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                     5000.0, 0.04, ALL_FAULTS)
+        for f, hexed in zip(FIELDS, pure[name]):
+            assert getattr(r, f).tobytes().hex() == hexed, (name, f)
+
+
+def test_plant_step_takes_ints_and_numpy_scalars_as_the_same_floats():
+    s_int = plant.step(plant.PlantState(0.0, (0, 1, 0), (0, 0, 0)), (1, 2, 3), 1e-3,
+                       plant.PlantConfig())
+    s_np = plant.step(plant.PlantState(0.0, tuple(np.array([0.0, 1.0, 0.0])), (0.0,) * 3),
+                      tuple(np.array([1.0, 2.0, 3.0])), 1e-3, plant.PlantConfig())
+    assert s_int == s_np and all(type(x) is float for x in s_int.q + s_int.qd)
+    assert plant.PlantConfig().params is NOMINAL
+
+
+def test_a_gain_change_at_run_time_reaches_the_kernel_and_keeps_the_memory():
+    from ppc_controller_node.laws import make_gains
+    law = make_law("pid")
+    q, qd = (0.01, -0.02, 0.0), (0.0, 0.0, 0.0)
+    law.update(0.0, q, qd)
+    u_before, _ = law.update(0.001, q, qd)
+    memory = law.memory
+    law.gains = make_gains("pid", {"kp": [1600.0, 3000.0, 1000.0]})   # as ros2 param set does
+    assert law.memory == memory
+    twin = make_law("pid", {"kp": [1600.0, 3000.0, 1000.0]})
+    twin.update(0.0, q, qd)
+    twin.memory = memory
+    u_after, _ = law.update(0.002, q, qd)
+    assert u_after == twin.update(0.002, q, qd)[0] and u_after != u_before
