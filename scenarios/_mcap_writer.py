@@ -26,6 +26,7 @@ OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
 
 _MSG_HEAD = struct.Struct("<BQHIQQ")        # opcode, length, channel, sequence, log, publish
 MESSAGE_HEADER_SIZE = _MSG_HEAD.size        # 31 bytes before the payload
+_NO_TIME = 1 << 64
 
 
 def _s(text: str) -> bytes:
@@ -62,7 +63,7 @@ class McapWriter:
         self._t_max = 0
         self._open = bytearray()
         self._open_index: dict[int, list[int]] = {}     # channel -> [log, offset, log, ...]
-        self._open_t = [0, 0]
+        self._open_t = [_NO_TIME, -1]          # min, max log time of the open chunk
         self._emit(MAGIC + _record(OP_HEADER, _s(profile) + _s(library)))
 
     def _emit(self, data: bytes) -> int:
@@ -99,18 +100,19 @@ class McapWriter:
                     data: bytes) -> None:
         """Append one message to the open chunk (flushed once it exceeds the chunk size)."""
         buf = self._open
-        if not buf:
-            self._open_t = [log_time, log_time]
-        else:
-            self._open_t[0] = min(self._open_t[0], log_time)
-            self._open_t[1] = max(self._open_t[1], log_time)
-        self._open_index.setdefault(channel, []).extend((log_time, len(buf)))
+        index = self._open_index.get(channel)
+        if index is None:
+            index = self._open_index[channel] = []
+        index.append(log_time)
+        index.append(len(buf))
         buf += _MSG_HEAD.pack(OP_MESSAGE, 22 + len(data), channel, sequence, log_time,
                               publish_time)
         buf += data
         self._counts[channel] += 1
-        self._n_messages += 1
-        self._times(log_time, log_time)
+        if log_time < self._open_t[0]:
+            self._open_t[0] = log_time
+        if log_time > self._open_t[1]:
+            self._open_t[1] = log_time
         if len(buf) >= self._chunk_size:
             self.flush_chunk()
 
@@ -119,9 +121,12 @@ class McapWriter:
         if not self._open:
             return
         index = {c: np.array(v, dtype="<u8").reshape(-1, 2) for c, v in self._open_index.items()}
+        self._n_messages += sum(len(v) for v in index.values())
+        self._times(*self._open_t)
         self._write_chunk(bytes(self._open), index, *self._open_t)
         self._open = bytearray()
         self._open_index = {}
+        self._open_t = [_NO_TIME, -1]
 
     def _write_chunk(self, body: bytes, index: dict[int, np.ndarray], t0: int, t1: int) -> None:
         data = self._zstd.compress(body)

@@ -2,12 +2,17 @@
 
     python scenarios/bench_plant.py [--steps N]
 
-Prints one line per configuration, side by side in one run, and a final JSON line.
+Prints one line per configuration, side by side in one run: ``plant.step`` as the plant node
+calls it (checks, then the compiled kernel), the compiled kernel ``plant.advance`` alone, and
+``plant.step`` with the same kernels run as plain Python (a child process with
+``NUMBA_DISABLE_JIT=1``); then a final JSON line.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -15,6 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from puma_sim_node import plant  # noqa: E402
+from puma_sim_node.model import NOMINAL  # noqa: E402
 
 
 def us_per_step(substeps: int, friction: bool, steps: int, repeats: int = 5) -> float:
@@ -30,17 +36,44 @@ def us_per_step(substeps: int, friction: bool, steps: int, repeats: int = 5) -> 
     return best
 
 
+def us_per_kernel_call(substeps: int, friction: bool, steps: int, repeats: int = 5) -> float:
+    """Best-of-``repeats`` wall time per ``plant.advance`` call [us]."""
+    best = float("inf")
+    for _ in range(repeats):
+        q, qd = (0.3, -0.5, 0.8), (1.0, -0.5, 0.7)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            q, qd = plant.advance(NOMINAL, friction, substeps, q, qd, (1.0, -30.0, 0.5), 2e-4)
+        best = min(best, (time.perf_counter() - t0) / steps * 1e6)
+    return best
+
+
+CONFIGS = [(substeps, friction) for substeps in (1, 2, 4) for friction in (True, False)]
+
+
+def _plain_python(steps: int) -> list[float]:
+    """``us_per_step`` of every configuration with the kernels as plain Python (child)."""
+    code = ("import json, sys; sys.path.insert(0, %r); from scenarios.bench_plant import *; "
+            "print(json.dumps([us_per_step(s, f, %d, 2) for s, f in CONFIGS]))"
+            % (str(Path(__file__).resolve().parents[1]), steps))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=dict(os.environ, NUMBA_DISABLE_JIT="1"), check=True).stdout
+    return json.loads(out.splitlines()[-1])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000)
     args = ap.parse_args()
     result = {}
-    for substeps in (1, 2, 4):
-        for friction in (True, False):
-            us = us_per_step(substeps, friction, args.steps)
-            key = f"substeps={substeps},friction={friction}"
-            result[key] = round(us, 2)
-            print(f"{key:<28} {us:8.2f} us/step  ({1e6 / us:9.0f} steps/s)")
+    plain = _plain_python(max(1, args.steps // 10))
+    for (substeps, friction), py in zip(CONFIGS, plain):
+        key = f"substeps={substeps},friction={friction}"
+        r = result[key] = {"step": round(us_per_step(substeps, friction, args.steps), 2),
+                           "kernel": round(us_per_kernel_call(substeps, friction, args.steps), 2),
+                           "plain_python_step": round(py, 2)}
+        print(f"{key:<28} step {r['step']:6.2f} us   kernel {r['kernel']:6.2f} us   "
+              f"plain-Python step {r['plain_python_step']:7.2f} us")
     print(json.dumps({"us_per_plant_step": result}))
 
 

@@ -55,7 +55,7 @@ def _typed(law: str, gains: dict) -> dict:
     return out
 
 
-def node_parameters(r: dict, controller: str, state_subscribers: int = 3) -> dict[str, dict]:
+def node_parameters(r: dict, controller: str, state_subscribers: int = 2) -> dict[str, dict]:
     """node name -> its ROS parameters for the run of ``controller`` in resolved scenario ``r``."""
     u = r["inertia_uncertainty"]
     sim = {
@@ -68,7 +68,7 @@ def node_parameters(r: dict, controller: str, state_subscribers: int = 3) -> dic
         "uncertainty_scale": float(u["scale"]) if u else 0.0,
         "uncertainty_seed": int(u["seed"]) if u else 0,
         "min_state_subscribers": state_subscribers,
-        "min_clock_subscribers": state_subscribers,   # their sim-time sources (and the recorder)
+        "min_clock_subscribers": state_subscribers,   # their sim-time sources
         "watchdog_timeout_s": float(r["watchdog_timeout_s"]),
         "max_speed_rad_s": float(r["plant"]["max_speed_rad_s"]),
     }

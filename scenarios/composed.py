@@ -1,11 +1,15 @@
-"""All four nodes in one process and one executor, still talking over real DDS topics.
+"""Nodes of the graph and the recorder in one process and one executor, over real DDS topics.
 
     python -m scenarios.composed --output FILE.mcap --samples N --metadata FILE.json \
+        [--host plant,controller,injector] \
         --ros-args --params-file puma_sim.yaml --params-file ppc_controller.yaml ...
 
 Same node classes, same topics, same lock-step protocol as the process graph (the ros2 CLI sees
-the same graph); one EventsExecutor runs them all. Prints READY / PROGRESS / DONE like the
-recorder and exits with the plant's exit code.
+the same graph); one EventsExecutor runs them all. The recorder taps what the hosted nodes
+publish (the bytes handed to DDS, no DDS round trip back into this process) and subscribes to
+the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
+subscribes). ``--host plant`` is the plant process of the ``processes`` backend. Prints READY /
+PROGRESS / DONE like the recorder and exits with the plant's exit code.
 """
 from __future__ import annotations
 
@@ -23,8 +27,16 @@ from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
-from scenarios.mcap_io import McapSink
+from scenarios.mcap_io import PROJECT_TOPICS, McapSink
 from scenarios.recorder import RecorderNode
+
+#: hostable node -> (class, the recorded topics it publishes, tapped when it is hosted here)
+NODES = {
+    "controller": (ControllerNode, {rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE,
+                                    rc.TOPIC_CONTROLLER_DIAGNOSTICS}),
+    "injector": (FaultInjectorNode, {rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE}),
+    "plant": (PumaSimNode, {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES}),
+}
 
 
 def _spin_while(ex, cond, timeout_s: float) -> bool:
@@ -42,20 +54,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--output", required=True)
     ap.add_argument("--samples", type=int, required=True)
     ap.add_argument("--metadata", required=True)
+    ap.add_argument("--host", default="plant,controller,injector",
+                    help="nodes of this process (comma-separated; default all three)")
     args = ap.parse_args(argv[:len(argv) - len(ros_args)])
-    sink = McapSink(args.output, library="puma-ppc composed backend (rclpy raw subscriptions)")
+    host = [h for h in args.host.split(",") if h]
+    if not set(host) <= set(NODES) or "plant" not in host:
+        ap.error(f"--host must name plant and any of {sorted(NODES)}, got {args.host!r}")
+    sink = McapSink(args.output, library="puma-ppc composed backend (rclpy, publisher taps)")
     for name, doc in json.loads(open(args.metadata).read()).items():
         sink.metadata(name, doc)
     rclpy.init(args=["composed", *ros_args])
     nodes = []
     code = int(rc.ExitCode.OK)
     recorder = None
+    tapped = set().union(*(NODES[h][1] for h in host))
     try:
         try:
-            nodes += [ControllerNode(), FaultInjectorNode()]
-            recorder = RecorderNode(sink, args.samples, subscribe=False)
+            nodes += [NODES[h][0]() for h in host if h != "plant"]
+            recorder = RecorderNode(sink, args.samples, set(PROJECT_TOPICS) - tapped)
             nodes.append(recorder)
-            for n in nodes[:2]:
+            for n in nodes[:-1]:
                 recorder.tap(n)
         except ValueError as err:
             print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)

@@ -1,13 +1,16 @@
 """Run a scenario: one controller at a time, on one of three backends.
 
-``processes``: plant, controller, injector and recorder as separate OS processes on a private
-ROS domain. ``composed``: the same node classes in one process and one executor, still over
-real DDS. ``inprocess``: the same cores stepped directly, no DDS, writing the same MCAP.
+``processes``: controller and injector in OS processes of their own, the plant in a third with
+the recorder (which taps the plant's publishers and subscribes to the rest), on a private ROS
+domain. ``composed``: the same node classes and the recorder in one process and one executor,
+still over real DDS. ``inprocess``: the same cores stepped directly, no DDS, writing the same
+MCAP.
 
-Start order per process-graph run: controller, fault injector and recorder; the recorder says READY once it
-is matched with them; then the plant, which waits for its own subscribers. The plant ends the
-run. A node that dies, a watchdog or a protocol error stops the rest within 2 s (SIGINT, then
-SIGKILL) and fails the run naming the node; a divergence is a result, not a failure.
+Start order per graph run: controller and fault injector; the plant's process creates the
+recorder first and says READY once it is matched with them; then the plant, which waits for its
+own subscribers. The plant ends the run. A node that dies, a watchdog or a protocol error stops
+the rest within 2 s (SIGINT, then SIGKILL) and fails the run naming the node; a divergence is a
+result, not a failure.
 """
 from __future__ import annotations
 
@@ -127,16 +130,12 @@ def _node_cmd(module: str, params_file: Path, extra: list[str] | None = None) ->
 BACKENDS = ("processes", "composed", "inprocess")
 
 
-def _prepare(r: dict, controller: str, out: Path,
-             backend: str) -> tuple[Path, Path, dict[str, Path], Path]:
+def _prepare(r: dict, controller: str, out: Path) -> tuple[Path, Path, dict[str, Path], Path]:
     """Folder, MCAP path, params files and metadata file of one run."""
     work = out / "logs" / controller
     work.mkdir(parents=True, exist_ok=True)
     files = {}
-    # subscribers of /joint_states and /clock the plant waits for: controller and injector, and
-    # the recorder unless it taps the publishers in-process (composed)
-    subscribers = 2 if backend == "composed" else 3
-    for node, params in build.node_parameters(r, controller, subscribers).items():
+    for node, params in build.node_parameters(r, controller).items():
         files[node] = work / f"{node}.params.yaml"
         files[node].write_text(build.params_file_text(node, params))
     meta = work / "metadata.json"
@@ -151,7 +150,7 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
     """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    work, mcap, files, meta = _prepare(r, controller, out, backend)
+    work, mcap, files, meta = _prepare(r, controller, out)
     n = build.samples(r)
     lines: queue.Queue = queue.Queue()
     procs: list[_Proc] = []
@@ -163,34 +162,28 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
                                       str(work / "resolved.json"), "--controller", controller,
                                       "--output", str(mcap)], env, work / "inprocess.log", lines)
             procs.append(sim)
-        elif backend == "composed":
-            args = [sys.executable, "-m", "scenarios.composed", *rec_args, "--ros-args"]
-            for f in files.values():
-                args += ["--params-file", str(f)]
-            sim = _Proc("composed", args + ["--log-level", "warn"], env, work / "composed.log",
-                        lines)
-            procs.append(sim)
-            _wait_for_line(lines, procs, "READY", timeout_s=60.0)
         else:
-            procs.append(_Proc("ppc_controller", _node_cmd("ppc_controller_node.node",
-                                                           files["ppc_controller"]), env,
-                               work / "ppc_controller.log"))
-            procs.append(_Proc("fault_injector", _node_cmd("fault_injector_node.node",
-                                                           files["fault_injector"]), env,
-                               work / "fault_injector.log"))
-            procs.append(_Proc("recorder", [sys.executable, "-m", "scenarios.recorder", *rec_args],
-                               env, work / "recorder.log", lines))
-            _wait_for_line(lines, procs, "READY", timeout_s=60.0)
-            sim = _Proc("puma_sim", _node_cmd("puma_sim_node.node", files["puma_sim"]), env,
-                        work / "puma_sim.log")
+            # composed: everything in one process; processes: controller and injector in their
+            # own processes, the plant in a third with the recorder tapping its publishers
+            host = "plant,controller,injector" if backend == "composed" else "plant"
+            if backend == "processes":
+                for name, module in (("ppc_controller", "ppc_controller_node.node"),
+                                     ("fault_injector", "fault_injector_node.node")):
+                    procs.append(_Proc(name, _node_cmd(module, files[name]), env,
+                                       work / f"{name}.log"))
+            args = [sys.executable, "-m", "scenarios.composed", *rec_args, "--host", host,
+                    "--ros-args"]
+            for name, f in files.items():
+                if backend == "composed" or name == "puma_sim":
+                    args += ["--params-file", str(f)]
+            name = "composed" if backend == "composed" else "puma_sim"
+            sim = _Proc(name, args + ["--log-level", "warn"], env, work / f"{name}.log", lines)
             procs.append(sim)
+            _wait_for_line(lines, procs, "READY", timeout_s=60.0)
         seen: set[str] = set()
         status = _supervise(sim, procs, lines, n, progress, seen)
-        recorder = next(p for p in procs if p.name in ("recorder", "composed", "inprocess"))
-        if status == "completed" and recorder is not sim:
-            _wait_for_line(lines, procs, "DONE", timeout_s=30.0, plant_done=True, seen=seen)
         try:
-            recorder.p.wait(timeout=30.0)          # the recorder closes its file and exits
+            sim.p.wait(timeout=30.0)       # its recorder closes the file, then it exits
         except subprocess.TimeoutExpired:
             pass
     except BaseException:

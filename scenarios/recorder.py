@@ -36,17 +36,22 @@ _PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAME
 class RecorderNode(Node):
     """Raw subscriptions to :data:`PROJECT_TOPICS`, written to a :class:`McapSink`."""
 
-    def __init__(self, sink: McapSink, samples: int, subscribe: bool = True) -> None:
+    def __init__(self, sink: McapSink, samples: int,
+                 subscribe: frozenset[str] | set[str] = frozenset(PROJECT_TOPICS)) -> None:
+        """Record ``subscribe`` (default: every project topic) through raw subscriptions; the
+        other topics come from :meth:`tap` on the nodes of this process."""
         super().__init__("recorder")
         self._sink = sink
         self._samples = samples
         self._last_t = 0
-        self.ready = not subscribe          # tapping: nothing to match
+        self.ready = False
         self._announced = False
         self._t0 = time.monotonic()
         self.finished = Future()
         self._subs = {}
-        for topic, (type_name, qos) in PROJECT_TOPICS.items() if subscribe else ():
+        for topic, (type_name, qos) in PROJECT_TOPICS.items():
+            if topic not in subscribe:
+                continue
             profile = rc.QOS_LATCHED if qos == "latched" else rc.QOS_LOCKSTEP
             self._subs[topic] = self.create_subscription(
                 _TYPES[type_name], topic, self._writer_for(topic), profile, raw=True)
@@ -58,7 +63,7 @@ class RecorderNode(Node):
         from rclpy.serialization import serialize_message
         for pub in node.publishers:
             topic = pub.topic_name
-            if topic not in PROJECT_TOPICS:
+            if topic not in PROJECT_TOPICS or topic in self._subs:
                 continue
             write, send = self._writer_for(topic), pub.publish
 

@@ -104,6 +104,7 @@ def test_same_joint_states_bit_for_bit_across_reruns_and_backends(procs, tmp_pat
                               "--controllers", "ppc", "--no-plots"])
         assert res.returncode == 0, res.stdout + res.stderr
         payloads[out] = joint_state_payloads(tmp_path / out / "ppc.mcap")
+        assert topic_counts(tmp_path / out / "ppc.mcap")[rc.TOPIC_INERTIAL_PARAMETERS] == 1
     assert len(payloads["a"]) == 800
     assert payloads["a"] == payloads["b"] == payloads["c"] == payloads["d"]   # exact equality
     # the in-process backend encodes every other per-sample topic in bulk: the same messages
@@ -150,7 +151,7 @@ def test_killing_a_node_mid_run_fails_fast_names_it_and_leaves_a_readable_mcap(p
         time.sleep(0.2)
         log = tmp_path / "out" / "logs" / "ppc"
         kids = _descendants(p.pid)
-        sims = [k for k in kids if "puma_sim_node.node" in _cmdline(k)]
+        sims = [k for k in kids if "--host plant" in _cmdline(k)]      # plant + recorder
         ctrl = [k for k in kids if "ppc_controller_node.node" in _cmdline(k)]
         # under way: a first chunk of recorded samples is on disk (the schemas alone are ~10 kB)
         if sims and ctrl and log.exists() and mcap.exists() and mcap.stat().st_size > 100_000:
