@@ -3,9 +3,9 @@
 The same kernels the nodes call one sample at a time (``Ppc.kernel``, ``fault_kernel``,
 ``plant.advance``), in the same order and with the same time arithmetic as the node graph
 (t_k = k h_ns * 1e-9 for the law and the faults, the plant's clock accumulated t += h), so the
-samples are bit-identical to the graph's. One compiled wrapper per law (``LOOPS``). The loop
-itself is compiled per process (about 1 s; numba refuses to cache it, "dynamic globals"), the
-kernels inside it come from the on-disk cache.
+samples are bit-identical to the graph's. One compiled loop per law (``LOOPS``), compiled per
+process on first use (about 1 s; numba refuses to cache it, "dynamic globals"); the kernels
+inside it come from the on-disk cache.
 """
 from __future__ import annotations
 
@@ -67,29 +67,16 @@ def _closed_loop(law, a):
     return n, COMPLETED, 0, q, qd, t_plant, u, mem, fmem
 
 
-@njit
-def _loop_pid(a):
-    return _closed_loop(pid_kernel, a)
-
-
-@njit
-def _loop_smpid(a):
-    return _closed_loop(smpid_kernel, a)
-
-
-@njit
-def _loop_blf(a):
-    return _closed_loop(blf_kernel, a)
-
-
-@njit
-def _loop_ppc(a):
-    return _closed_loop(ppc_kernel, a)
+def _loop_for(kernel):
+    """The closed loop specialised for one law kernel (compiled on its first call)."""
+    @njit
+    def loop(a):
+        return _closed_loop(kernel, a)
+    return loop
 
 
 #: law kernel -> its compiled closed loop
-LOOPS = {pid_kernel: _loop_pid, smpid_kernel: _loop_smpid, blf_kernel: _loop_blf,
-         ppc_kernel: _loop_ppc}
+LOOPS = {k: _loop_for(k) for k in (pid_kernel, smpid_kernel, blf_kernel, ppc_kernel)}
 
 
 @dataclass

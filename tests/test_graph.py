@@ -1,6 +1,7 @@
 """The three nodes as separate processes over real DDS: lock-step counts, graph, parameters."""
 from __future__ import annotations
 
+import select
 import sys
 import time
 from collections import defaultdict
@@ -60,7 +61,17 @@ def call(ex, node, srv_type, name, request):
     return fut.result()
 
 
-def test_three_process_lock_step_graph(procs, rclpy_ctx):
+def _wait_for_line(p, word: str, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([p.stdout], [], [], 0.1)
+        if ready and p.stdout.readline().strip() == word:
+            return True
+    return False
+
+
+def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
+    from scenarios.mcap_io import PER_SAMPLE_TOPICS, topic_counts
     probe = Probe()
     ex = SingleThreadedExecutor()
     ex.add_node(probe)
@@ -73,8 +84,12 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx):
     while time.monotonic() < wait and not probe.matched_upstream():
         ex.spin_once(timeout_sec=0.05)
     assert probe.matched_upstream()
+    # the stand-alone recorder (every topic by subscription), as for a graph started by hand
+    rec = procs.start([PY, "-m", "scenarios.recorder", "--output", str(tmp_path / "r.mcap"),
+                       "--samples", "300"])
+    assert _wait_for_line(rec, "READY", 30.0)
     sim = procs.start(node_cmd("puma_sim_node.node", control_rate_hz=1000.0, duration_s=0.3,
-                               min_state_subscribers=3))
+                               min_state_subscribers=4, min_clock_subscribers=3))
     deadline = time.monotonic() + 60
     while sim.poll() is None and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
@@ -116,3 +131,7 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx):
     ex.remove_node(probe)
     probe.destroy_node()
     assert ctrl.poll() is None and inj.poll() is None     # still serving; the fixture reaps them
+    rec.wait(timeout=30)                                  # DONE: it closes the file and exits
+    counts = topic_counts(tmp_path / "r.mcap")
+    assert all(counts[t] == 300 for t in PER_SAMPLE_TOPICS), counts
+    assert counts[rc.TOPIC_INERTIAL_PARAMETERS] == 1
