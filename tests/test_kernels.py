@@ -151,3 +151,18 @@ def test_a_gain_change_at_run_time_reaches_the_kernel_and_keeps_the_memory():
     twin.memory = memory
     u_after, _ = law.update(0.002, q, qd)
     assert u_after == twin.update(0.002, q, qd)[0] and u_after != u_before
+
+
+def test_inprocess_recording_of_a_failing_bias_keeps_what_came_before(tmp_path):
+    from scenarios.config import load_scenario, resolve
+    from scenarios.inprocess import record
+    from scenarios.mcap_io import PER_SAMPLE_TOPICS, read_metadata, topic_counts
+    f = tmp_path / "bad.yaml"
+    f.write_text("name: bad\nduration_s: 1.0\ncontrol_rate_hz: 1000\ncontrollers: [pid]\n"
+                 "faults:\n  joint_1:\n    bias: {start_s: 0.0, expression: \"log(0.3 - t)\"}\n")
+    r = resolve(load_scenario(f), output_dir=str(tmp_path))
+    with pytest.raises(ValueError, match=r"joint_1\.bias\.expression 'log\(0\.3 - t\)'"):
+        record(r, "pid", tmp_path / "pid.mcap", block_samples=128)
+    counts = topic_counts(tmp_path / "pid.mcap")             # closed: index and summary
+    assert all(counts[t] == 300 for t in PER_SAMPLE_TOPICS), counts   # t = 0 .. 0.299 s
+    assert read_metadata(tmp_path / "pid.mcap")["recording"]["complete"] is False
