@@ -1,9 +1,10 @@
 """Run a scenario and score it: ``python scenarios/run.py SCENARIO [options]``.
 
 SCENARIO is a path or a name in ``scenarios/`` (``fault``, ``fault.yaml``). Every listed
-controller runs in turn as a ROS 2 graph of separate processes (plant, controller, fault
-injector, recorder) on a private ROS_DOMAIN_ID, localhost only; one MCAP per controller, then
-the comparison table, ``summary.json`` and the figures in the output folder.
+controller runs as a ROS 2 graph (plant, controller, fault injector, recorder) on a private
+ROS_DOMAIN_ID, localhost only, in one process (``composed``, the default) or three
+(``processes``), or as the compiled closed loop without DDS (``inprocess``); one MCAP per
+controller, then the comparison table, ``summary.json`` and the figures in the output folder.
 """
 from __future__ import annotations
 
@@ -47,7 +48,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, help="override the scenario seed")
     ap.add_argument("--backend", choices=BACKENDS, default="composed",
                     help="composed (default: one process, real DDS, visible to the ros2 CLI), "
-                         "processes (one OS process per node), inprocess (no DDS, fastest)")
+                         "processes (controller, injector, plant + recorder in three OS processes), "
+                         "inprocess (compiled loop, no DDS, fastest)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="controllers run concurrently, each on its own ROS domain (default: "
                          "min(2, cores)); results are identical to a sequential run")
