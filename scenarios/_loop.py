@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import literal_unroll, njit
+from numba import njit
 
 from fault_injector_node.faults import fault_kernel
 from ppc_controller_node._backstepping import blf_kernel
@@ -51,10 +51,8 @@ def _closed_loop(law, a):
             out_ref[i, j] = x_d[j]
             out_ref[i, 3 + j] = xd_d[j]
             out_ref[i, 6 + j] = xdd_d[j]
-        j = 0
-        for x in literal_unroll(d):     # (a variable index into a long tuple defeats the cache)
-            out_diag[i, j] = x
-            j += 1
+        for j in range(len(d)):
+            out_diag[i, j] = d[j]
         p = p_unc if t_plant >= t_unc else p_nom
         q, qd = advance(p, friction, substeps, q, qd, ua, h)
         t_plant += h
