@@ -166,3 +166,32 @@ def test_inprocess_recording_of_a_failing_bias_keeps_what_came_before(tmp_path):
     counts = topic_counts(tmp_path / "pid.mcap")             # closed: index and summary
     assert all(counts[t] == 300 for t in PER_SAMPLE_TOPICS), counts   # t = 0 .. 0.299 s
     assert read_metadata(tmp_path / "pid.mcap")["recording"]["complete"] is False
+
+
+def test_an_edit_of_a_called_kernel_is_never_served_stale_from_the_cache(tmp_path):
+    """numba keys a cached function on its own file; the project keys the whole cache on every
+    core file (puma_sim_node._jit), so plant.advance follows an edit of model.py at once."""
+    import shutil
+    for pkg in ("puma_sim_node", "ppc_controller_node", "fault_injector_node"):
+        shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    probe = ("import sys; sys.path.insert(0, %r)\n"
+             "from puma_sim_node.plant import advance\nfrom puma_sim_node.model import NOMINAL\n"
+             "print(repr(advance(NOMINAL, True, 1, (0.1, 0.2, 0.3), (0.0,) * 3, (1.0, 2.0, 3.0),"
+             " 1e-3)), sum(advance.stats.cache_hits.values()))" % str(tmp_path))
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+
+    def run() -> tuple[str, int]:
+        out = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, text=True,
+                             capture_output=True, timeout=300, check=True).stdout.split()
+        return " ".join(out[:-1]), int(out[-1])
+
+    first, hits = run()
+    again, hits_again = run()
+    assert again == first and (hits, hits_again) == (0, 1)      # compiled, then from the cache
+    model = tmp_path / "puma_sim_node" / "model.py"
+    text = model.read_text()
+    assert "    m33 = p.Im3 + p.I6 + 2.0 * p.I15\n" in text
+    model.write_text(text.replace("    m33 = p.Im3 + p.I6 + 2.0 * p.I15\n",
+                                  "    m33 = p.Im3 + p.I6 + 2.0 * p.I15 + 1.0\n"))
+    edited, hits_edited = run()
+    assert edited != first and hits_edited == 0                 # recompiled from the new source
