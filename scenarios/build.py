@@ -55,8 +55,13 @@ def _typed(law: str, gains: dict) -> dict:
     return out
 
 
-def node_parameters(r: dict, controller: str, state_subscribers: int = 2) -> dict[str, dict]:
-    """node name -> its ROS parameters for the run of ``controller`` in resolved scenario ``r``."""
+def node_parameters(r: dict, controller: str, state_subscribers: int = 2,
+                    clock_subscribers: int = 2) -> dict[str, dict]:
+    """node name -> its ROS parameters for the run of ``controller`` in resolved scenario ``r``.
+
+    The plant starts once /joint_states has ``state_subscribers`` (controller and injector) and
+    /clock ``clock_subscribers`` (their sim-time sources; 0 where the plant drives their clocks
+    directly, in the composed backend) matched subscriptions."""
     u = r["inertia_uncertainty"]
     sim = {
         "control_rate_hz": float(r["control_rate_hz"]), "duration_s": float(r["duration_s"]),
@@ -68,7 +73,7 @@ def node_parameters(r: dict, controller: str, state_subscribers: int = 2) -> dic
         "uncertainty_scale": float(u["scale"]) if u else 0.0,
         "uncertainty_seed": int(u["seed"]) if u else 0,
         "min_state_subscribers": state_subscribers,
-        "min_clock_subscribers": state_subscribers,   # their sim-time sources
+        "min_clock_subscribers": clock_subscribers,
         "watchdog_timeout_s": float(r["watchdog_timeout_s"]),
         "max_speed_rad_s": float(r["plant"]["max_speed_rad_s"]),
     }

@@ -8,7 +8,8 @@ Same node classes, same topics, same lock-step protocol as the process graph (th
 the same graph); one EventsExecutor runs them all. The recorder taps what the hosted nodes
 publish (the bytes handed to DDS, no DDS round trip back into this process) and subscribes to
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
-subscribes). ``--host plant`` is the plant process of the ``processes`` backend. Prints READY /
+subscribes). The plant sets the sim-time clocks of the nodes beside it directly
+(:func:`drive_sim_clocks`). ``--host plant`` is the plant process of the ``processes`` backend. Prints READY /
 PROGRESS / DONE like the recorder and exits with the plant's exit code.
 """
 from __future__ import annotations
@@ -37,6 +38,40 @@ NODES = {
     "injector": (FaultInjectorNode, {rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE}),
     "plant": (PumaSimNode, {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES}),
 }
+
+
+def drive_sim_clocks(clock_publisher, nodes: list) -> None:
+    """Set the sim-time clocks of ``nodes`` (in this process, ``use_sim_time`` true) from each
+    message ``clock_publisher`` publishes, as it publishes it, instead of through their
+    TimeSource's own /clock subscription (DDS back into this process and a Clock message object
+    per sample and node, about a tenth of the composed backend's time). Their /clock
+    subscriptions are removed; /clock itself is still published for everyone else.
+
+    Relies on rclpy 7.1.6 internals (``Node._time_source``, ``TimeSource._clock_sub``); a
+    change there fails loudly here, never silently (tested).
+    """
+    from rclpy.clock import ClockType
+    from rclpy.time import Time
+
+    from puma_sim_node.cdr import stamp_ns
+    clocks = []
+    for n in nodes:
+        ts = n._time_source
+        if ts._clock_sub is not None:
+            n.destroy_subscription(ts._clock_sub)
+            ts._clock_sub = None
+        clock = n.get_clock()
+        if not clock.ros_time_is_active:
+            raise RuntimeError(f"{n.get_name()}: use_sim_time is not set")
+        clocks.append(clock)
+    send = clock_publisher.publish
+
+    def publish(msg: bytes) -> None:
+        send(msg)
+        t = Time(nanoseconds=stamp_ns(msg), clock_type=ClockType.ROS_TIME)
+        for c in clocks:
+            c.set_ros_time_override(t)
+    clock_publisher.publish = publish
 
 
 def _spin_while(ex, cond, timeout_s: float) -> bool:
@@ -90,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
             return int(rc.ExitCode.BAD_PARAMETER)
         recorder.tap(sim)
+        drive_sim_clocks(sim._clock_pub, [n for n in nodes if n is not recorder])
         nodes.append(sim)
         ex.add_node(sim)
         rc.spin_until(ex, sim.finished)

@@ -130,12 +130,15 @@ def _node_cmd(module: str, params_file: Path, extra: list[str] | None = None) ->
 BACKENDS = ("processes", "composed", "inprocess")
 
 
-def _prepare(r: dict, controller: str, out: Path) -> tuple[Path, Path, dict[str, Path], Path]:
+def _prepare(r: dict, controller: str, out: Path,
+             backend: str) -> tuple[Path, Path, dict[str, Path], Path]:
     """Folder, MCAP path, params files and metadata file of one run."""
     work = out / "logs" / controller
     work.mkdir(parents=True, exist_ok=True)
     files = {}
-    for node, params in build.node_parameters(r, controller).items():
+    clock_subscribers = 0 if backend == "composed" else 2   # composed: clocks driven directly
+    for node, params in build.node_parameters(r, controller,
+                                              clock_subscribers=clock_subscribers).items():
         files[node] = work / f"{node}.params.yaml"
         files[node].write_text(build.params_file_text(node, params))
     meta = work / "metadata.json"
@@ -150,7 +153,7 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
     """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    work, mcap, files, meta = _prepare(r, controller, out)
+    work, mcap, files, meta = _prepare(r, controller, out, backend)
     n = build.samples(r)
     lines: queue.Queue = queue.Queue()
     procs: list[_Proc] = []

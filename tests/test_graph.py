@@ -135,3 +135,31 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     counts = topic_counts(tmp_path / "r.mcap")
     assert all(counts[t] == 300 for t in PER_SAMPLE_TOPICS), counts
     assert counts[rc.TOPIC_INERTIAL_PARAMETERS] == 1
+
+
+def test_composed_plant_drives_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
+    """scenarios.composed.drive_sim_clocks: the nodes' clocks follow each /clock publication,
+    without /clock subscriptions of their own, and their use_sim_time stays true."""
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from puma_sim_node import cdr
+    from puma_sim_node import ros_common as rc
+    from scenarios.composed import drive_sim_clocks
+    plant_node, a, b = Node("clock_owner"), Node("sim_a"), Node("sim_b")
+    for n in (a, b):
+        rc.use_sim_time(n)
+    assert a.count_subscribers(rc.TOPIC_CLOCK) >= 2        # their TimeSources subscribed
+    pub = plant_node.create_publisher(ClockMsg, rc.TOPIC_CLOCK, rc.QOS_LOCKSTEP)
+    drive_sim_clocks(pub, [a, b])
+    for t_ns in (0, 200_000, 1_234_567_891):
+        pub.publish(cdr.encode_clock(t_ns))
+        assert a.get_clock().now().nanoseconds == b.get_clock().now().nanoseconds == t_ns
+    assert not any(info.node_name in ("sim_a", "sim_b")
+                   for info in a.get_subscriptions_info_by_topic(rc.TOPIC_CLOCK))
+    assert a.get_parameter("use_sim_time").value is True
+    plain = Node("wall_clock_node")
+    with pytest.raises(RuntimeError, match="use_sim_time"):
+        drive_sim_clocks(pub, [plain])
+    for n in (plant_node, a, b, plain):
+        n.destroy_node()

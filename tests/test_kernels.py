@@ -195,3 +195,4 @@ def test_an_edit_of_a_called_kernel_is_never_served_stale_from_the_cache(tmp_pat
                                   "    m33 = p.Im3 + p.I6 + 2.0 * p.I15 + 1.0\n"))
     edited, hits_edited = run()
     assert edited != first and hits_edited == 0                 # recompiled from the new source
+
