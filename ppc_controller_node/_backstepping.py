@@ -62,7 +62,8 @@ def coupling(barrier: int, kb: float, rho: float) -> float:
     sec^2(pi rho / 2) [-] for TAN."""
     if barrier == LOG:
         return 1.0 / (kb * kb * (1.0 - rho))
-    return 1.0 / math.cos(0.5 * math.pi * rho) ** 2
+    c = math.cos(0.5 * math.pi * rho)
+    return 1.0 / (c * c)
 
 
 @jit

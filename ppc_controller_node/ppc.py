@@ -168,7 +168,7 @@ def scaling_function(t_s: float, settling_time_s: float, order: float) -> tuple[
     r = 1.0 - t_s / settling_time_s
     m = order
     return (1.0 - r ** m, m / settling_time_s * r ** (m - 1.0),
-            -m * (m - 1.0) / settling_time_s ** 2 * r ** (m - 2.0))
+            -m * (m - 1.0) / (settling_time_s * settling_time_s) * r ** (m - 2.0))
 
 
 @jit
@@ -190,8 +190,8 @@ def minimum_jerk_blend(t_s: float, settling_time_s: float) -> tuple[float, float
         return 0.0, 0.0, 0.0
     T = settling_time_s
     x = t_s / T
-    return (1.0 - x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x),
-            -30.0 * x * x * (1.0 - x) ** 2 / T,
+    return (1.0 - math.pow(x, 3.0) * (10.0 - 15.0 * x + 6.0 * x * x),
+            -30.0 * x * x * ((1.0 - x) * (1.0 - x)) / T,
             -60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T))
 
 
@@ -263,7 +263,8 @@ def virtual_control(k: PpcConstants, offset: Vec3, t_s: float, q: Vec3, qd: Vec3
     rho = dot(z1, z1) / g2
     violation = rho >= k.barrier_rho_max
     chi1 = 0.5 * math.pi * min(rho, k.barrier_rho_max)
-    sec2 = 1.0 / math.cos(chi1) ** 2
+    c = math.cos(chi1)
+    sec2 = 1.0 / (c * c)
     w = 0.5 * Phi * Phi + Phid * Phid * ee
     Lambda1 = k.k1 + w * sec2
     Lambda3 = (Phi * Phid + 2.0 * Phid * Phidd * ee + 2.0 * Phid * Phid * dot(e1, e1d)) * sec2

@@ -5,7 +5,9 @@ loaded in every process) and without fast-math, so every kernel does IEEE double
 the order written: compiled code and the same function run as plain Python
 (``NUMBA_DISABLE_JIT=1``) give bit-identical results, which the tests check.
 ``jit_numpy_errors`` is the same with numpy's error model (x / 0 gives inf, no exception), for
-code that must never raise inside a compiled loop.
+code that must never raise inside a compiled loop. One rule keeps the two modes equal: numba
+computes ``x ** 3`` as x*x*x where Python calls pow, so integer powers in kernels are written
+as products (``c * c``) or as ``math.pow(x, 3.0)`` (libm's pow in both).
 
 Cache and edits. numba keys a cached function on its own file only: after an edit of
 ``model.py``, a kernel of ``plant.py`` that calls into it would still load the machine code

@@ -104,17 +104,25 @@ from puma_sim_node import plant
 from scenarios.inprocess import simulate
 sys.path.insert(0, {tests!r})
 from test_kernels import ALL_FAULTS, _plant_with_switch
+from test_kernels import _law
 out = {{}}
 for name in {laws!r}:
-    r = simulate(make_law(name), _plant_with_switch(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+    r = simulate(_law(name), _plant_with_switch(), (0.01, -0.02, 0.005), (0.0, 0.0, 0.0),
                  5000.0, 0.04, ALL_FAULTS, on_sample=lambda *a: None)
     out[name] = [getattr(r, f).tobytes().hex() for f in {fields!r}]
 print(json.dumps(out))
 """
 
 
+def _law(name: str):
+    """A law by name; ``ppc_shaped`` is the PC with its reference-shaping variant."""
+    if name == "ppc_shaped":
+        return make_law("ppc", {"shape_reference": True})
+    return make_law(name)
+
+
 def test_compiled_kernels_give_the_bits_of_plain_python():
-    laws = list(LAWS)
+    laws = [*LAWS, "ppc_shaped"]            # from 1-2 cm off the reference (the shaped PC's job)
     code = _PURE.format(tests=str(ROOT / "tests"), laws=laws, fields=FIELDS)
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     res = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
@@ -122,7 +130,7 @@ def test_compiled_kernels_give_the_bits_of_plain_python():
     assert res.returncode == 0, res.stderr
     pure = json.loads(res.stdout.splitlines()[-1])
     for name in laws:
-        r = simulate(make_law(name), _plant_with_switch(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+        r = simulate(_law(name), _plant_with_switch(), (0.01, -0.02, 0.005), (0.0, 0.0, 0.0),
                      5000.0, 0.04, ALL_FAULTS)
         for f, hexed in zip(FIELDS, pure[name]):
             assert getattr(r, f).tobytes().hex() == hexed, (name, f)
@@ -196,3 +204,31 @@ def test_an_edit_of_a_called_kernel_is_never_served_stale_from_the_cache(tmp_pat
     edited, hits_edited = run()
     assert edited != first and hits_edited == 0                 # recompiled from the new source
 
+
+
+def test_each_small_kernel_gives_the_bits_of_its_python_source_over_many_inputs():
+    """Compiled against ``py_func`` (the same source run by CPython; callees stay compiled), on
+    2000 random inputs each: catches an operation numba rounds differently (x ** 3 is x*x*x
+    compiled but pow(x, 3) in Python: the reason for the rule in puma_sim_node._jit)."""
+    from ppc_controller_node import ppc
+    from ppc_controller_node._backstepping import LOG, TAN, coupling
+    from ppc_controller_node.trajectory import trajectory_at
+    from puma_sim_node import model
+    rng = np.random.default_rng(9)
+    cases = {
+        ppc.minimum_jerk_blend: lambda: (rng.uniform(0, 5.0), 5.0),
+        ppc.scaling_function: lambda: (rng.uniform(0, 5.0), rng.uniform(0.5, 9.0),
+                                       rng.uniform(4.0, 6.0)),
+        ppc.nussbaum: lambda: (int(rng.integers(0, 3)), rng.uniform(-6.0, 6.0)),
+        coupling: lambda: (int(rng.choice([LOG, TAN])), 0.1, rng.uniform(0.0, 0.99)),
+        trajectory_at: lambda: (rng.choice([1.0, 1 / (5 * math.pi)]), rng.uniform(0, 60.0)),
+        plant.friction_disturbance: lambda: (tuple(rng.normal(size=3)),
+                                             tuple(rng.normal(size=3))),
+        model._mass: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
+        model._mass_partials: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
+        model._gravity: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
+    }
+    for kernel, draw in cases.items():
+        for _ in range(2000):
+            args = draw()
+            assert kernel(*args) == kernel.py_func(*args), (kernel.py_func.__name__, args)
