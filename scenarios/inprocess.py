@@ -138,7 +138,7 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
                          h_ns, r["plant"]["max_speed_rad_s"])
             a = b.arrays
             t_ns = (first + np.arange(b.done, dtype=np.int64)) * h_ns
-            effort = np.concatenate([last_effort, a["u_a"][:-1]]) if b.done else last_effort
+            effort = np.concatenate([last_effort, a["u_a"]])[:b.done]   # the held u_a
             names = rc.JOINT_NAMES
             sink.write_block(topics, [
                 cdr.encode_clocks(t_ns),
