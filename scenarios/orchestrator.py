@@ -122,9 +122,9 @@ def stop_all(procs: list[_Proc]) -> None:
         pr._log_f.close()
 
 
-def _node_cmd(module: str, params_file: Path, extra: list[str] | None = None) -> list[str]:
-    return [sys.executable, "-m", module, *(extra or []), "--ros-args", "--params-file",
-            str(params_file), "--log-level", "warn"]
+def _node_cmd(module: str, params_file: Path) -> list[str]:
+    return [sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file),
+            "--log-level", "warn"]
 
 
 BACKENDS = ("processes", "composed", "inprocess")
@@ -183,12 +183,7 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
             sim = _Proc(name, args + ["--log-level", "warn"], env, work / f"{name}.log", lines)
             procs.append(sim)
             _wait_for_line(lines, procs, "READY", timeout_s=60.0)
-        seen: set[str] = set()
-        status = _supervise(sim, procs, lines, n, progress, seen)
-        try:
-            sim.p.wait(timeout=30.0)       # its recorder closes the file, then it exits
-        except subprocess.TimeoutExpired:
-            pass
+        status = _supervise(sim, procs, lines, n, progress)   # returns once it has exited
     except BaseException:
         stop_all(procs)
         raise
@@ -197,16 +192,14 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message)
 
 
-def _check_deaths(procs: list[_Proc], plant_done: bool = False) -> None:
+def _check_deaths(procs: list[_Proc]) -> None:
+    """RunFailed naming the first node process (not the plant's, which ends the run) that has
+    exited; also on CANCEL."""
     if CANCEL.is_set():
         stop_all(procs)
         raise RunFailed("cancelled")
     for pr in procs:
         if pr.name in ("puma_sim", "composed", "inprocess") or pr.alive():
-            continue
-        if pr.name == "recorder" and pr.p.returncode == 0:
-            continue          # the recorder ends by itself, cleanly, once it holds every sample
-        if plant_done and pr.name != "recorder":
             continue
         tail = pr.tail()
         message = f"node {pr.name} died (exit {pr.p.returncode})" + (f": {tail}" if tail else "")
@@ -214,40 +207,28 @@ def _check_deaths(procs: list[_Proc], plant_done: bool = False) -> None:
         raise RunFailed(message)
 
 
-def _wait_for_line(lines: queue.Queue, procs: list[_Proc], word: str, timeout_s: float,
-                   plant_done: bool = False, seen: set[str] | None = None) -> None:
-    seen = set() if seen is None else seen
+def _wait_for_line(lines: queue.Queue, procs: list[_Proc], word: str, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if word in seen:
-            seen.discard(word)
-            return
         try:
             _, line = lines.get(timeout=0.05)
             if line == word:
                 return
         except queue.Empty:
             pass
-        if word == "DONE" and not any(p.alive() for p in procs if p.name == "recorder"):
-            return   # the recorder finished on its own
-        _check_deaths(procs, plant_done)
+        _check_deaths(procs)
     stop_all(procs)
     raise RunFailed(f"node recorder: no {word} within {timeout_s:.0f} s")
 
 
-def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress,
-               seen: set[str]) -> str:
-    """Wait for the plant to end the run; returns "completed" or "diverged", else raises.
-
-    Lines other than PROGRESS (the recorder's DONE, which may come before the plant has
-    exited) are kept in ``seen``."""
+def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress) -> str:
+    """Wait until the plant's process (it closes the recording first) has exited; returns
+    "completed" or "diverged", else raises."""
     while sim.alive():
         try:
             _, line = lines.get(timeout=0.05)
             if progress is not None and line.startswith("PROGRESS"):
                 progress(int(line.split()[1]) * 1e-9, int(line.split()[2]), n)
-            elif line:
-                seen.add(line)
         except queue.Empty:
             pass
         _check_deaths(procs)
