@@ -254,7 +254,6 @@ class FaultInjector:
     def __init__(self, config: FaultConfig = FaultConfig()) -> None:
         self.config = config
         self.constants = kernel_constants(config)
-        self._pass_through = config.is_pass_through()
         self.reset()
 
     def reset(self) -> None:
@@ -263,7 +262,7 @@ class FaultInjector:
 
     def apply(self, t_s: float, q: Vec3, qd: Vec3, u: Vec3) -> tuple[Vec3, Vec3, Vec3]:
         """(u_a [N m], Gamma1 diagonal [-], Gamma2 [N m]) for command u [N m] at t_s [s]."""
-        if self._pass_through:
+        if self.constants.pass_through:
             return u, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
         f3 = floats3
         u_a, g1, g2, memory, failed = fault_kernel(self.constants, self.memory, float(t_s),

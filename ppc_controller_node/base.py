@@ -8,7 +8,7 @@ Each law's arithmetic is one compiled kernel (:mod:`puma_sim_node._jit`)
 
     kernel(k, mem, t_s, q, qd) -> (u, mem', diag)
 
-with ``k`` the law's constants as a NamedTuple (:meth:`KernelLaw.kernel_constants`), ``mem`` its
+with ``k`` the law's constants as a NamedTuple (``KernelLaw.constants``), ``mem`` its
 whole memory as a tuple of floats and ``diag`` a tuple laid out as :data:`DIAG_FIELDS`. The class
 (:class:`KernelLaw`) checks the inputs, keeps ``mem`` and builds :class:`Diagnostics`; the
 in-process closed loop calls the same kernel directly, so both give the same bits.
@@ -16,6 +16,7 @@ in-process closed loop calls the same kernel directly, so both give the same bit
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass, field, fields
 from typing import Protocol
 
@@ -27,11 +28,10 @@ INF3: Vec3 = (math.inf, math.inf, math.inf)
 NAN = math.nan
 
 #: Layout of a kernel's diagnostics tuple: the :class:`Diagnostics` fields, then up to
-#: ``N_EXTRA`` law-specific values (named by the law's ``EXTRA``; NaN where unused).
+#: four law-specific values (named by the law's ``EXTRA``; NaN where unused).
 DIAG_FIELDS = ("e1_1", "e1_2", "e1_3", "norm_e1", "norm_z1", "Phi", "kappa_hat", "xi", "N_xi",
                "gamma1", "barrier_violation", "barrier_violations", "nussbaum_sign_changes",
                "saturated", "extra_1", "extra_2", "extra_3", "extra_4")
-N_EXTRA = 4
 
 # PUMA 560 maximum joint torques, joints 1-3 [N m]: Armstrong, Khatib & Burdick, ICRA 1986,
 # Table 7 "Maximum Torque" (97.6, 186.4, 89.4, 24.2, 20.1, 21.3 N m for joints 1-6), as quoted in
@@ -79,9 +79,11 @@ class Diagnostics:
                    extra={n: d[14 + i] for i, n in enumerate(extra_names)})
 
 
-def diag_scalars(d: tuple) -> tuple[float, ...]:
-    """:meth:`Diagnostics.scalars` straight from a kernel's diagnostics tuple (same order)."""
-    return (d[6], d[7], d[8], d[5], d[4], d[3], d[9], d[10], d[11], d[12], d[13])
+#: Positions in a kernel's diagnostics tuple of :attr:`Diagnostics.SCALARS`, in that order.
+SCALAR_COLUMNS = tuple(DIAG_FIELDS.index(n) for n in Diagnostics.SCALARS)
+
+#: :meth:`Diagnostics.scalars` straight from a kernel's diagnostics tuple (same order).
+diag_scalars = operator.itemgetter(*SCALAR_COLUMNS)
 
 
 class ControlLaw(Protocol):
@@ -118,7 +120,7 @@ def saturate(u: Vec3, limits: Vec3) -> tuple[Vec3, bool]:
 
 def limits_or_inf(limits: Vec3 | None) -> Vec3:
     """Kernel form of an optional ``torque_limits``: None (off) becomes +inf."""
-    return INF3 if limits is None else (float(limits[0]), float(limits[1]), float(limits[2]))
+    return INF3 if limits is None else floats3(limits)
 
 
 @jit
@@ -193,7 +195,7 @@ class KernelLaw:
     def __init__(self, gains: object, trajectory) -> None:
         self._gains = gains
         self.trajectory = trajectory
-        self._k = self.kernel_constants()
+        self.constants = self.kernel_constants()
         self.reset()
 
     @property
@@ -205,7 +207,7 @@ class KernelLaw:
     @gains.setter
     def gains(self, value: object) -> None:
         self._gains = value
-        self._k = self.kernel_constants()
+        self.constants = self.kernel_constants()
 
     def kernel_constants(self) -> tuple:
         """The kernel's constant argument ``k`` (gains and trajectory as a NamedTuple)."""
@@ -234,7 +236,8 @@ class KernelLaw:
         elif not t_s > self._t_prev:
             raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
         self._t_prev = t_s
-        u, self.memory, d = self.kernel(self._k, self.memory, float(t_s), floats3(q), floats3(qd))
+        u, self.memory, d = self.kernel(self.constants, self.memory, float(t_s), floats3(q),
+                                        floats3(qd))
         return u, d
 
 

@@ -370,11 +370,11 @@ class Ppc(KernelLaw):
 
     def reference(self, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
         """The reference the law tracks at t_s (after the first sample for a shaped one)."""
-        return reference(self._k, self._offset(), float(t_s))
+        return reference(self.constants, self._offset(), float(t_s))
 
     def virtual_control(self, t_s: float, q: Vec3, qd: Vec3) -> dict[str, object]:
         """Eqs. (9)-(13), (17): everything up to alpha1 and its derivative (no state change)."""
         keys = ("e1", "z1", "Phi", "rho", "violation", "Lambda1", "Lambda3", "alpha1",
                 "alpha1_dot")
-        return dict(zip(keys, virtual_control(self._k, self._offset(), float(t_s), floats3(q),
-                                              floats3(qd))))
+        return dict(zip(keys, virtual_control(self.constants, self._offset(), float(t_s),
+                                              floats3(q), floats3(qd))))

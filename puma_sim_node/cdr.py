@@ -4,7 +4,7 @@ The graph's hot path publishes and receives serialized bytes (rclpy ``publish(by
 subscriptions) instead of Python message objects: building a ``sensor_msgs/JointState`` and
 letting rclpy serialize it costs several times more than packing the bytes here. The layout is
 the standard one rmw_fastrtps produces, alignment padding zeroed; tests check both directions
-against ``rclpy.serialization``. Pure Python, no rclpy.
+against ``rclpy.serialization``. Pure Python (numpy for the bulk encoders), no rclpy.
 
 Layout of sensor_msgs/JointState after the 4-byte encapsulation header (offsets relative to
 the end of that header): int32 sec, uint32 nanosec, string frame_id (uint32 length incl. NUL,
@@ -16,6 +16,8 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 from functools import lru_cache
+
+import numpy as np
 
 ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR_LE, no options
 _SEC_NSEC = struct.Struct("<iI")
@@ -156,8 +158,6 @@ def encode_joint_states(t_ns, names: tuple[str, ...], position=None, velocity=No
     The row layout is taken from one message encoded by :func:`encode_joint_state`, so both are
     byte-identical by construction; arrays are (N, k) float64 or None (empty sequence).
     """
-    import numpy as np
-
     t_ns = np.asarray(t_ns, dtype=np.int64)
     cols = [np.zeros((len(t_ns), 0)) if a is None else np.asarray(a, dtype=np.float64)
             for a in (position, velocity, effort)]
@@ -172,14 +172,11 @@ def encode_joint_states(t_ns, names: tuple[str, ...], position=None, velocity=No
 
 def encode_clocks(t_ns):
     """Many rosgraph_msgs/Clock messages at once: (N, 12) uint8 rows of :func:`encode_clock`."""
-    import numpy as np
     return _stamped_rows(encode_clock(0), np.asarray(t_ns, dtype=np.int64))
 
 
 def _stamped_rows(template: bytes, t_ns):
     """``template`` repeated once per stamp, with sec/nanosec (bytes 4..12) set to t_ns[k]."""
-    import numpy as np
-
     rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(t_ns), 1))
     rows[:, 4:8] = (t_ns // 1_000_000_000).astype("<i4").view(np.uint8).reshape(-1, 4)
     rows[:, 8:12] = (t_ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(-1, 4)

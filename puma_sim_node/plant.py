@@ -197,7 +197,7 @@ def step(state: PlantState, tau: Vec3, dt_s: float, config: PlantConfig) -> Plan
     """
     if not dt_s > 0.0 or not math.isfinite(dt_s):
         raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
-    tau = (float(tau[0]), float(tau[1]), float(tau[2]))
+    tau = floats3(tau)
     if not all(math.isfinite(x) for x in tau):
         raise ValueError(f"tau must be finite, got {tau}")
     q, qd = advance(config.params_at(state.t_s), bool(config.friction), config.substeps,

@@ -106,7 +106,7 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
     unc = cfg.uncertain_params
     arrays = {name: np.empty((n, width)) for name, width in
               (("q", 3), ("qd", 3), ("u", 3), ("u_a", 3), ("g", 6), ("ref", 9), ("diag", 18))}
-    a = (law._k, law.memory, faults.constants, faults.memory, cfg.params,
+    a = (law.constants, law.memory, faults.constants, faults.memory, cfg.params,
          unc if unc is not None else cfg.params,
          float(cfg.uncertainty_time_s if unc is not None else math.inf), bool(cfg.friction),
          int(cfg.substeps), floats3(q), floats3(qd), float(t_plant), int(first), int(h_ns),

@@ -1,7 +1,7 @@
 """A lean MCAP writer: chunked, zstd, indexed, with summary; messages one at a time or in blocks.
 
 The mcap library's Writer builds a Python record object per message (about 3 us each, seven
-messages per sample); here a message is one ``struct.pack_into`` into the open chunk, and a block
+messages per sample); here a message is one ``struct.pack`` appended to the open chunk, and a block
 of samples of fixed-size messages (the in-process backend) is laid out with numpy in one go. The
 file layout follows the MCAP specification (https://mcap.dev/spec): magic, Header, Schema and
 Channel records, Chunk + MessageIndex records, Metadata, DataEnd, then the summary (Schema,
@@ -57,8 +57,6 @@ class McapWriter:
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
         self._counts: dict[int, int] = {}
-        self._n_messages = 0
-        self._n_metadata = 0
         self._t_min: int | None = None
         self._t_max = 0
         self._open = bytearray()
@@ -121,7 +119,6 @@ class McapWriter:
         if not self._open:
             return
         index = {c: np.array(v, dtype="<u8").reshape(-1, 2) for c, v in self._open_index.items()}
-        self._n_messages += sum(len(v) for v in index.values())
         self._times(*self._open_t)
         self._write_chunk(bytes(self._open), index, *self._open_t)
         self._open = bytearray()
@@ -181,14 +178,12 @@ class McapWriter:
                      for cid, off in zip(channels, offsets)}
             self._write_chunk(raw[a:b].tobytes(), index, int(t_ns[a:b].min()),
                               int(t_ns[a:b].max()))
-        self._n_messages += n * len(channels)
         self._times(int(t_ns.min()), int(t_ns.max()))
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record (written at once, outside any chunk)."""
         rec = _record(OP_METADATA, _s(name) + _map(data))
         start = self._emit(rec)
-        self._n_metadata += 1
         self._metadata_indexes.append(_record(
             OP_METADATA_INDEX, struct.pack("<QQ", start, len(rec)) + _s(name)))
 
@@ -199,8 +194,8 @@ class McapWriter:
         summary_start = self._pos
         counts = b"".join(struct.pack("<HQ", c, n) for c, n in self._counts.items())
         stats = _record(OP_STATISTICS, struct.pack(
-            "<QHIIIIQQ", self._n_messages, len(self._schemas), len(self._channels), 0,
-            self._n_metadata, len(self._chunk_indexes), self._t_min or 0, self._t_max)
+            "<QHIIIIQQ", sum(self._counts.values()), len(self._schemas), len(self._channels), 0,
+            len(self._metadata_indexes), len(self._chunk_indexes), self._t_min or 0, self._t_max)
             + struct.pack("<I", len(counts)) + counts)
         groups = [(OP_SCHEMA, self._schemas), (OP_CHANNEL, self._channels),
                   (OP_STATISTICS, [stats]), (OP_METADATA_INDEX, self._metadata_indexes),

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
-from ppc_controller_node.base import DIAG_FIELDS, ControlLaw, Diagnostics, KernelLaw
+from ppc_controller_node.base import SCALAR_COLUMNS, ControlLaw, Diagnostics, KernelLaw
 from puma_sim_node import plant
 from scenarios._loop import DIVERGED, FAULT_FAILED, run_loop
 
@@ -72,13 +72,6 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
                       e1=a[:, 13:16], diag=a[:, 16:], diverged_at_s=diverged, final_state=s)
 
 
-#: Columns of the kernels' diagnostics tuple that make up Diagnostics.scalars(), in that order.
-_SCALAR_COLUMNS = [DIAG_FIELDS.index(n) for n in ("kappa_hat", "xi", "N_xi", "Phi", "norm_z1",
-                                                   "norm_e1", "gamma1", "barrier_violation",
-                                                   "barrier_violations",
-                                                   "nussbaum_sign_changes", "saturated")]
-
-
 def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopResult:
     """:func:`simulate` by the compiled closed loop (:mod:`scenarios._loop`)."""
     b = run_loop(law, injector, plant_config, q0, qd0, 0.0, 0, n, h_ns, max_speed)
@@ -88,7 +81,7 @@ def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopR
     a = b.arrays
     t = np.arange(b.done) * h_ns * 1e-9
     return LoopResult(t=t, q=a["q"], qd=a["qd"], u=a["u"], u_a=a["u_a"], e1=a["diag"][:, 0:3],
-                      diag=a["diag"][:, _SCALAR_COLUMNS],
+                      diag=a["diag"][:, list(SCALAR_COLUMNS)],
                       diverged_at_s=b.done * (h_ns * 1e-9) if b.status == DIVERGED else None,
                       final_state=plant.PlantState(b.t_plant, b.q, b.qd))
 
@@ -147,7 +140,7 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
                 cdr.encode_joint_states(t_ns, names, a["ref"][:, 0:3], a["ref"][:, 3:6],
                                         a["ref"][:, 6:9]),
                 cdr.encode_joint_states(t_ns, DIAGNOSTIC_NAMES,
-                                        a["diag"][:, _SCALAR_COLUMNS]),
+                                        a["diag"][:, list(SCALAR_COLUMNS)]),
                 cdr.encode_joint_states(t_ns, names, effort=a["u_a"]),
                 cdr.encode_joint_states(t_ns, FAULT_STATE_NAMES, a["g"])], t_ns)
             if b.done:

@@ -23,7 +23,7 @@ from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, Fault
 from ppc_controller_node.laws import LAWS, make_law
 from puma_sim_node import plant
 from puma_sim_node.model import NOMINAL
-from scenarios._loop import COMPLETED, DIVERGED, run_loop
+from scenarios._loop import COMPLETED, run_loop
 from scenarios.inprocess import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
