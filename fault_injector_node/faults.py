@@ -260,6 +260,12 @@ class FaultInjector:
         """Backlash memory back to u = 0, u_a = 0."""
         self.memory = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
+    def warm_up(self) -> None:
+        """Load (or compile) the fault kernel for these constants' types; the memory is left
+        as it is."""
+        zero = (0.0, 0.0, 0.0)
+        fault_kernel(self.constants, self.memory, 0.0, zero, zero, zero)
+
     def apply(self, t_s: float, q: Vec3, qd: Vec3, u: Vec3) -> tuple[Vec3, Vec3, Vec3]:
         """(u_a [N m], Gamma1 diagonal [-], Gamma2 [N m]) for command u [N m] at t_s [s]."""
         if self.constants.pass_through:

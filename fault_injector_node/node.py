@@ -10,7 +10,6 @@ import struct
 import sys
 
 from rclpy.node import Node
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, FaultConfig,
@@ -66,10 +65,10 @@ class FaultInjectorNode(Node):
         values = rc.declare_parameters(self, _parameter_spec())
         rc.use_sim_time(self)
         self._core = FaultInjector(config_from_parameters(values))
+        self._core.warm_up()       # compiled before the graph can see this node
         self._states: dict[int, tuple] = {}
         self._commands: dict[int, tuple] = {}
-        self.finished = Future()
-        self.exit_code = rc.ExitCode.OK
+        self.ending = rc.Ending()
         self._out_pub = self.create_publisher(JointState, rc.TOPIC_APPLIED_EFFORT, rc.QOS_LOCKSTEP)
         self._state_pub = self.create_publisher(JointState, rc.TOPIC_FAULT_STATE, rc.QOS_LOCKSTEP)
         self.create_subscription(JointState, rc.TOPIC_EFFORT_COMMAND, self._on_command,
@@ -78,11 +77,7 @@ class FaultInjectorNode(Node):
                                  rc.QOS_LOCKSTEP, raw=True)
 
     def _fail(self, message: str) -> None:
-        self.get_logger().error(message)
-        print(message, file=sys.stderr, flush=True)
-        self.exit_code = rc.ExitCode.PROTOCOL
-        if not self.finished.done():
-            self.finished.set_result(int(self.exit_code))
+        self.ending.end(self, rc.ExitCode.PROTOCOL, message)
 
     def _on_state(self, raw: bytes) -> None:
         try:
@@ -105,6 +100,8 @@ class FaultInjectorNode(Node):
         self._try(t_ns)
 
     def _try(self, t_ns: int) -> None:
+        if self.ending.finished.done():
+            return
         if t_ns not in self._states or t_ns not in self._commands:
             return
         (q, qd), u = self._states.pop(t_ns), self._commands.pop(t_ns)

@@ -222,6 +222,13 @@ class KernelLaw:
         self.memory = self.initial_memory()
         self._t_prev: float | None = None
 
+    def warm_up(self) -> None:
+        """Load (or compile) the kernel and the trajectory for this law's argument types, so
+        that no sample ever waits for the compiler; the memory is left as it is."""
+        zero = (0.0, 0.0, 0.0)
+        self.kernel(self.constants, self.memory, 0.0, zero, zero)
+        self.trajectory(0.0)
+
     def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
         """Control torque u(t_k) [N m] (3,) from q [rad] (3,) and qd [rad/s] (3,) at t_s [s]."""
         u, d = self.update_raw(t_s, q, qd)

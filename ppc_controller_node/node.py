@@ -50,6 +50,8 @@ class ControllerNode(Node):
         if self._name not in LAWS:
             raise ValueError(f"controller must be one of {list(LAWS)}, got {self._name!r}")
         self._law = make_law(self._name, self._gain_overrides(self._p), self._p["trajectory"])
+        self._law.warm_up()        # compiled before the graph can see this node
+        self.ending = rc.Ending()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd_pub = self.create_publisher(JointState, rc.TOPIC_EFFORT_COMMAND, rc.QOS_LOCKSTEP)
         self._ref_pub = self.create_publisher(JointState, rc.TOPIC_REFERENCE, rc.QOS_LOCKSTEP)
@@ -87,10 +89,13 @@ class ControllerNode(Node):
             t_ns, _, position, velocity, _ = cdr.decode_joint_state(raw)
             q = rc.read_vec3(position, "joint_states.position")
             qd = rc.read_vec3(velocity, "joint_states.velocity")
+        except (ValueError, struct.error):
+            return   # a diverged last sample: the plant is ending the run
+        try:
             u, diag = self._law.update_raw(t_ns * 1e-9, q, qd)
-        except (ValueError, struct.error) as err:
-            t_ns = cdr.stamp_ns(raw) if len(raw) >= 12 else -1
-            self.get_logger().error(f"sample t={t_ns} ns not answered: {err}")
+        except ValueError as err:    # the node fails at once, naming the sample
+            self.ending.end(self, rc.ExitCode.PROTOCOL,
+                            f"sample t={t_ns} ns not answered: {err}")
             return
         cmd, ref, diag_msg = controller_messages(t_ns, u, diag, self._law.trajectory)
         self._cmd_pub.publish(cmd)

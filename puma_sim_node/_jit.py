@@ -1,4 +1,4 @@
-"""The one place that says how the float kernels are compiled.
+"""The one place that says how the float kernels are compiled, and where their cache lives.
 
 ``@jit`` is numba's ``njit`` with the on-disk cache on (compiled once per source version, then
 loaded in every process) and without fast-math, so every kernel does IEEE double arithmetic in
@@ -12,9 +12,18 @@ as products (``c * c``) or as ``math.pow(x, 3.0)`` (libm's pow in both).
 Cache and edits. numba keys a cached function on its own file only: after an edit of
 ``model.py``, a kernel of ``plant.py`` that calls into it would still load the machine code
 compiled from the old model. So the cache lives in a folder named after a digest of every
-source file of the three core packages (:func:`cache_dir`): any edit of any core file starts a
-fresh cache, and nothing stale is ever loaded. Folders of other digests not used for a week are
-removed.
+source file of the core packages and of the compiled closed loop (:func:`cache_dir`): any edit
+of any of them starts a fresh cache, and nothing stale is ever loaded.
+
+Importing this module only points numba at that folder (numba creates it as it loads). The
+housekeeping is an explicit call from the entry points, :func:`prepare_cache`: it marks the
+folder as the project's and removes the project's own folders of other digests that have not
+been used for a week, and only inside the project's default cache root; under a user-set
+``NUMBA_CACHE_DIR`` nothing is ever removed.
+
+Compilation never happens inside the lock-step protocol: every process loads (or, the first
+time, compiles) the kernels it needs before it takes part in the graph (the cores'
+``warm_up`` methods); :func:`compiled_count` tells whether a warm-up had to compile.
 """
 from __future__ import annotations
 
@@ -28,44 +37,83 @@ from numba import njit
 from numba.core import config
 
 _ROOT = Path(__file__).resolve().parents[1]
-CORE_PACKAGES = ("puma_sim_node", "ppc_controller_node", "fault_injector_node")
+#: The source files every compiled kernel may depend on (the digest covers all of them).
+CORE_SOURCES = ("puma_sim_node/*.py", "ppc_controller_node/*.py", "fault_injector_node/*.py",
+                "scenarios/_loop.py")
+#: The file that marks a digest folder as created by this project (only such are pruned).
+MARKER = "puma-ppc-kernel-cache"
+PRUNE_AFTER_S = 7 * 86400
+_KERNELS: list = []
 
 
 def source_digest(root: Path = _ROOT) -> str:
-    """sha256 (16 hex digits) over the names and bytes of the core packages' ``*.py`` files."""
+    """sha256 (16 hex digits) over the names and bytes of :data:`CORE_SOURCES`."""
     h = hashlib.sha256()
-    for pkg in CORE_PACKAGES:
-        for p in sorted((root / pkg).glob("*.py")):
-            h.update(f"{pkg}/{p.name}\0".encode())
+    for pattern in CORE_SOURCES:
+        for p in sorted(root.glob(pattern)):
+            h.update(f"{p.relative_to(root)}\0".encode())
             h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
 
+def _default_root(root: Path = _ROOT) -> Path:
+    if os.access(root, os.W_OK):
+        return root / ".numba_cache"
+    return Path.home() / ".cache" / "puma_ppc" / "numba"
+
+
 def cache_dir(root: Path = _ROOT) -> Path:
-    """``<checkout>/.numba_cache/<digest>``, or under ``~/.cache/puma_ppc`` if the checkout is
-    not writable; ``$NUMBA_CACHE_DIR/<digest>`` when that variable is set."""
-    digest = source_digest(root)
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return Path(os.environ["NUMBA_CACHE_DIR"]) / digest
-    base = root / ".numba_cache"
-    if not os.access(root, os.W_OK):
-        base = Path.home() / ".cache" / "puma_ppc" / "numba"
-    return base / digest
+    """``<checkout>/.numba_cache/<digest>``, or under ``~/.cache/puma_ppc/numba`` if the
+    checkout is not writable; ``$NUMBA_CACHE_DIR/<digest>`` when that variable is set."""
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    return (Path(user) if user else _default_root(root)) / source_digest(root)
 
 
-def _use(folder: Path) -> None:
+def prepare_cache(folder: Path | None = None, now: float | None = None) -> list[Path]:
+    """Mark ``folder`` (default: the cache in use) as in use, and remove the project's own
+    digest folders beside it that have not been used for :data:`PRUNE_AFTER_S`; only in the
+    project's default root, never under a user-set ``NUMBA_CACHE_DIR``. Returns what it
+    removed."""
+    folder = Path(config.CACHE_DIR) if folder is None else folder
     folder.mkdir(parents=True, exist_ok=True)
-    os.utime(folder)                                  # in use: keeps it from being pruned
-    week_ago = time.time() - 7 * 86400
+    marker = folder / MARKER
+    marker.write_text("kernel cache of puma-ppc; the folder is removed after a week unused\n")
+    if os.environ.get("NUMBA_CACHE_DIR") or folder.parent != _default_root():
+        return []
+    cutoff = (time.time() if now is None else now) - PRUNE_AFTER_S
+    removed = []
     for other in folder.parent.iterdir():
-        if other != folder and other.is_dir() and other.stat().st_mtime < week_ago:
+        mark = other / MARKER
+        if other != folder and mark.is_file() and mark.stat().st_mtime < cutoff:
             shutil.rmtree(other, ignore_errors=True)
-    config.CACHE_DIR = str(folder)     # read when a cache=True function is decorated, below
+            removed.append(other)
+    return removed
 
 
-_use(cache_dir())
-jit = njit(cache=True)
-jit_numpy_errors = njit(cache=True, error_model="numpy")
+def has_compiled_code() -> bool:
+    """Whether the cache folder in use holds any compiled kernel yet (a first run has none)."""
+    folder = Path(config.CACHE_DIR)
+    return folder.is_dir() and any(folder.rglob("*.nbi"))
+
+
+def compiled_count() -> int:
+    """How many kernel specialisations this process compiled (not loaded from the cache)."""
+    return sum(sum(d.stats.cache_misses.values()) for d in _KERNELS if hasattr(d, "stats"))
+
+
+config.CACHE_DIR = str(cache_dir())    # read when a cache=True function is decorated, below
+
+
+def _registered(decorate):
+    def register(f):
+        d = decorate(f)
+        _KERNELS.append(d)
+        return d
+    return register
+
+
+jit = _registered(njit(cache=True))
+jit_numpy_errors = _registered(njit(cache=True, error_model="numpy"))
 
 
 def floats3(v) -> tuple[float, float, float]:

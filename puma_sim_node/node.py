@@ -15,7 +15,6 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -44,7 +43,8 @@ PARAMETERS = {
 
 
 class PumaSimNode(Node):
-    """The plant node. ``finished`` completes when the run ends; ``exit_code`` says how."""
+    """The plant node. ``ending`` (:class:`ros_common.Ending`) says when and how the run ended;
+    ``blame`` (sample -> text), if set, names the late node in the watchdog message."""
 
     def __init__(self) -> None:
         super().__init__("puma_sim")
@@ -63,13 +63,14 @@ class PumaSimNode(Node):
             uncertainty_time_s=float(p["uncertainty_time_s"]) if uncertain else math.inf)
         self._state = plant.PlantState(0.0, rc.read_vec3(p["initial_position"], "initial_position"),
                                        rc.read_vec3(p["initial_velocity"], "initial_velocity"))
+        plant.warm_up(self._config)   # compiled before the start gate can open
         self._p = p
         self._k = 0
         self._last_effort = (0.0, 0.0, 0.0)
         self._waiting_since = time.monotonic()
         self._started = False
-        self.finished = Future()
-        self.exit_code = rc.ExitCode.OK
+        self.ending = rc.Ending()
+        self.blame = None
 
         self._clock_pub = self.create_publisher(ClockMsg, rc.TOPIC_CLOCK, rc.QOS_LOCKSTEP)
         self._state_pub = self.create_publisher(JointState, rc.TOPIC_JOINT_STATES, rc.QOS_LOCKSTEP)
@@ -87,14 +88,14 @@ class PumaSimNode(Node):
         if uncertain:
             self.get_logger().info(f"inertial constants: {msg.data}")
 
-    def _finish(self, code: rc.ExitCode, message: str | None = None) -> None:
-        if message:
-            (self.get_logger().info if code == rc.ExitCode.OK else self.get_logger().error)(message)
-            print(message, file=sys.stderr if code else sys.stdout, flush=True)
-        self.exit_code = code
+    @property
+    def sample(self) -> int:
+        """The sample the plant is at (waiting for its command, or the last one)."""
+        return self._k
+
+    def _finish(self, code: rc.ExitCode, message: str) -> None:
         self._tick.cancel()
-        if not self.finished.done():
-            self.finished.set_result(int(code))
+        self.ending.end(self, code, message)
 
     def flush(self, timeout_s: float = 10.0) -> bool:
         """Wait until every subscriber has acknowledged every sample (called after the run, so
@@ -121,7 +122,15 @@ class PumaSimNode(Node):
                              f"{self._clock_pub.get_subscription_count()})")
         elif waited > self._p["watchdog_timeout_s"]:
             self._finish(rc.ExitCode.WATCHDOG, f"watchdog: waited {waited:.1f} s for "
-                         f"{self._p['command_topic']} at sample {self._k} (t={self._state.t_s:.6f} s)")
+                         f"{self._p['command_topic']} at sample {self._k} "
+                         f"(t={self._state.t_s:.6f} s): {self._late_node()}")
+
+    def _late_node(self) -> str:
+        if self.blame is not None:
+            return self.blame(self._k)
+        who = sorted({i.node_name for i in self.get_publishers_info_by_topic(
+            self._p["command_topic"])}) or ["no publisher"]
+        return f"not answered by {', '.join(who)} (or a node before it)"
 
     def _publish_sample(self) -> None:
         clock, state = sample_messages(self._k * self._h_ns, self._state, self._last_effort)
@@ -130,7 +139,7 @@ class PumaSimNode(Node):
         self._waiting_since = time.monotonic()
 
     def _on_command(self, raw: bytes) -> None:
-        if self.finished.done():
+        if self.ending.finished.done():
             return
         expected = self._k * self._h_ns
         try:

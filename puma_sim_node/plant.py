@@ -181,6 +181,12 @@ def advance(p: PumaParams, friction: bool, substeps: int, q: Vec3, qd: Vec3, tau
     return q, qd
 
 
+def warm_up(config: PlantConfig) -> None:
+    """Load (or compile) :func:`advance` for ``config``'s argument types (see ``_jit``)."""
+    zero = (0.0, 0.0, 0.0)
+    advance(config.params, bool(config.friction), int(config.substeps), zero, zero, zero, 1e-3)
+
+
 def step(state: PlantState, tau: Vec3, dt_s: float, config: PlantConfig) -> PlantState:
     """Advance the plant by one control period with the torque held (zero-order hold).
 

@@ -55,6 +55,25 @@ class ExitCode(enum.IntEnum):
     PROTOCOL = 5
 
 
+class Ending:
+    """How a node's run ends: ``finished`` completes once, with ``exit_code`` and ``message``
+    (the orchestrator and the composed host report a failing node by these)."""
+
+    def __init__(self) -> None:
+        self.finished = Future()
+        self.exit_code = ExitCode.OK
+        self.message = ""
+
+    def end(self, node: Node, code: ExitCode, message: str = "") -> None:
+        """Finish with ``code``; the first ending wins, a message is logged once."""
+        if self.finished.done():
+            return
+        self.exit_code, self.message = code, message
+        if message:
+            (node.get_logger().info if code == ExitCode.OK else node.get_logger().error)(message)
+        self.finished.set_result(int(code))
+
+
 def ns_to_stamp(t_ns: int) -> Time:
     """builtin_interfaces/Time from integer nanoseconds."""
     return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
@@ -132,11 +151,15 @@ def spin_until(executor, future: Future, slice_s: float = 0.2) -> None:
 
 
 def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Init rclpy, spin one node in a SingleThreadedExecutor until it finishes or is interrupted.
+    """Init rclpy, spin one node in the executor of :func:`make_executor` until it finishes or
+    is interrupted.
 
-    A node may expose ``finished`` (an rclpy Future) and ``exit_code``; a ValueError raised while
-    building the node (a bad parameter) exits with :attr:`ExitCode.BAD_PARAMETER`.
+    A node may expose ``ending`` (:class:`Ending`); a ValueError raised while building the node
+    (a bad parameter) exits with :attr:`ExitCode.BAD_PARAMETER`. The node's kernels are loaded
+    (or compiled) in its constructor, before it joins the graph.
     """
+    from puma_sim_node import _jit
+    _jit.prepare_cache()
     rclpy.init(args=args)
     node = None
     code = int(ExitCode.OK)
@@ -148,9 +171,9 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
             return int(ExitCode.BAD_PARAMETER)
         executor = make_executor()
         executor.add_node(node)
-        finished = getattr(node, "finished", None) or Future()
-        spin_until(executor, finished)
-        code = int(getattr(node, "exit_code", ExitCode.OK))
+        ending = getattr(node, "ending", None)
+        spin_until(executor, ending.finished if ending else Future())
+        code = int(ending.exit_code if ending else ExitCode.OK)
         if hasattr(node, "flush") and not node.flush():
             print("[warn] not every subscriber acknowledged the last samples", file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -55,3 +55,25 @@ def lease_domain(start: int | None = None) -> DomainLease:
             continue
         return DomainLease(domain_id, fd)
     raise RuntimeError(f"every ROS domain in {DOMAIN_RANGE} is in use on this machine")
+
+
+class FolderBusy(RuntimeError):
+    """Another run holds the output folder."""
+
+
+def lock_folder(folder: Path) -> DomainLease:
+    """Hold ``folder/.run.lock`` (an exclusive ``flock`` that dies with its holder, like the
+    domains), so that two runs never write into one output folder; FolderBusy if held."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / ".run.lock"
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise FolderBusy(f"output folder {folder} is in use by another run (pid {holder}); "
+                         f"wait for it to end, or choose another folder with --out") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return DomainLease(-1, fd)

@@ -3,9 +3,10 @@
 The same kernels the nodes call one sample at a time (``Ppc.kernel``, ``fault_kernel``,
 ``plant.advance``), in the same order and with the same time arithmetic as the node graph
 (t_k = k h_ns * 1e-9 for the law and the faults, the plant's clock accumulated t += h), so the
-samples are bit-identical to the graph's. One compiled loop per law (``LOOPS``), compiled per
-process on first use (about 1 s; numba refuses to cache it, "dynamic globals"); the kernels
-inside it come from the on-disk cache.
+samples are bit-identical to the graph's. One compiled loop per law (``LOOPS``), each a
+module-level function that names its law kernel as a global, so that numba can cache it on disk
+like the kernels (a closure over the kernel, or the kernel passed as an argument, cannot be
+cached: numba keys those on the function object of one process).
 """
 from __future__ import annotations
 
@@ -21,25 +22,31 @@ from ppc_controller_node.pid import pid_kernel
 from ppc_controller_node.ppc import ppc_kernel
 from ppc_controller_node.smpid import smpid_kernel
 from ppc_controller_node.trajectory import trajectory_at
-from puma_sim_node._jit import floats3
+from puma_sim_node._jit import floats3, jit
 from puma_sim_node.plant import advance
 
 COMPLETED, DIVERGED, FAULT_FAILED = 0, 1, 2
 
 
-@njit
+@njit(inline="always")
 def _closed_loop(law, a):
-    """Run ``law`` in the loop described by the argument tuple ``a`` (see :func:`run_loop`)."""
+    """Run ``law`` in the loop described by the argument tuple ``a`` (see :func:`run_loop`).
+
+    Inlined into each law's loop (numba IR), so the kernel stays a compile-time global there: a
+    dispatcher passed as a run-time value is a process address, which numba refuses to cache
+    ("dynamic globals")."""
     (k, mem, fk, fmem, p_nom, p_unc, t_unc, friction, substeps, q, qd, t_plant, i0, h_ns, n, w,
      max_speed, out_q, out_qd, out_u, out_ua, out_g, out_ref, out_diag) = a
     h = h_ns * 1e-9
     u = (0.0, 0.0, 0.0)
+    done, status, failed = n, COMPLETED, 0
     for i in range(n):
         t = ((i0 + i) * h_ns) * 1e-9
         u, mem, d = law(k, mem, t, q, qd)
         ua, g1, g2, fmem, failed = fault_kernel(fk, fmem, t, q, qd, u)
         if failed != 0:
-            return i, FAULT_FAILED, failed, q, qd, t_plant, u, mem, fmem
+            done, status = i, FAULT_FAILED
+            break
         x_d, xd_d, xdd_d = trajectory_at(w, t)
         for j in range(3):
             out_q[i, j] = q[j]
@@ -61,20 +68,35 @@ def _closed_loop(law, a):
             if not (math.isfinite(q[j]) and math.isfinite(qd[j])) or abs(qd[j]) > max_speed:
                 healthy = False
         if not healthy:
-            return i + 1, DIVERGED, 0, q, qd, t_plant, u, mem, fmem
-    return n, COMPLETED, 0, q, qd, t_plant, u, mem, fmem
+            done, status = i + 1, DIVERGED
+            break
+    return done, status, failed, q, qd, t_plant, u, mem, fmem
 
 
-def _loop_for(kernel):
-    """The closed loop specialised for one law kernel (compiled on its first call)."""
-    @njit
-    def loop(a):
-        return _closed_loop(kernel, a)
-    return loop
+# One cached loop per law (see the module docstring); _closed_loop itself is not cached.
+@jit
+def _pid_loop(a):
+    return _closed_loop(pid_kernel, a)
+
+
+@jit
+def _smpid_loop(a):
+    return _closed_loop(smpid_kernel, a)
+
+
+@jit
+def _blf_loop(a):
+    return _closed_loop(blf_kernel, a)
+
+
+@jit
+def _ppc_loop(a):
+    return _closed_loop(ppc_kernel, a)
 
 
 #: law kernel -> its compiled closed loop
-LOOPS = {k: _loop_for(k) for k in (pid_kernel, smpid_kernel, blf_kernel, ppc_kernel)}
+LOOPS = {pid_kernel: _pid_loop, smpid_kernel: _smpid_loop, blf_kernel: _blf_loop,
+         ppc_kernel: _ppc_loop}
 
 
 @dataclass

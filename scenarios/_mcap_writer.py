@@ -7,7 +7,8 @@ file layout follows the MCAP specification (https://mcap.dev/spec): magic, Heade
 Channel records, Chunk + MessageIndex records, Metadata, DataEnd, then the summary (Schema,
 Channel, Statistics, MetadataIndex, ChunkIndex groups, each with a SummaryOffset) and the Footer
 with the summary CRC. Chunks are written as they fill, so a file that is never closed still holds
-every completed chunk, readable record by record.
+every completed chunk, readable record by record (the stream is flushed after each chunk), and
+:func:`scenarios._mcap_recover.recover` turns such a file into a valid, indexed one.
 """
 from __future__ import annotations
 
@@ -70,9 +71,9 @@ class McapWriter:
         self._pos += len(data)
         return start
 
-    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
-        """A new schema id (from 1)."""
-        sid = len(self._schemas) + 1
+    def register_schema(self, name: str, encoding: str, data: bytes, sid: int | None = None) -> int:
+        """A new schema id (from 1, or ``sid``)."""
+        sid = len(self._schemas) + 1 if sid is None else sid
         rec = _record(OP_SCHEMA, struct.pack("<H", sid) + _s(name) + _s(encoding)
                       + struct.pack("<I", len(data)) + data)
         self._schemas.append(rec)
@@ -80,9 +81,9 @@ class McapWriter:
         return sid
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
-                         metadata: dict[str, str]) -> int:
-        """A new channel id (from 0)."""
-        cid = len(self._channels)
+                         metadata: dict[str, str], cid: int | None = None) -> int:
+        """A new channel id (from 0, or ``cid``)."""
+        cid = len(self._channels) if cid is None else cid
         rec = _record(OP_CHANNEL, struct.pack("<HH", cid, schema_id) + _s(topic)
                       + _s(message_encoding) + _map(metadata))
         self._channels.append(rec)
@@ -101,11 +102,12 @@ class McapWriter:
         index = self._open_index.get(channel)
         if index is None:
             index = self._open_index[channel] = []
-        index.append(log_time)
-        index.append(len(buf))
+        offset = len(buf)
+        # one in-place append: an interrupt between two would leave half a message in the chunk
         buf += _MSG_HEAD.pack(OP_MESSAGE, 22 + len(data), channel, sequence, log_time,
-                              publish_time)
-        buf += data
+                              publish_time) + data
+        index.append(log_time)
+        index.append(offset)
         self._counts[channel] += 1
         if log_time < self._open_t[0]:
             self._open_t[0] = log_time
@@ -125,6 +127,14 @@ class McapWriter:
         self._open_index = {}
         self._open_t = [_NO_TIME, -1]
 
+    def add_chunk(self, body: bytes, index: dict[int, np.ndarray], t0: int, t1: int) -> None:
+        """A whole chunk of message records ``body`` (uncompressed) with its per-channel
+        (log time, offset) index rows and log-time range, e.g. one read back from another file."""
+        self._write_chunk(body, index, t0, t1)
+        for cid, rows in index.items():
+            self._counts[cid] += len(rows)
+        self._times(t0, t1)
+
     def _write_chunk(self, body: bytes, index: dict[int, np.ndarray], t0: int, t1: int) -> None:
         data = self._zstd.compress(body)
         chunk = _record(OP_CHUNK, struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body))
@@ -141,6 +151,7 @@ class McapWriter:
             OP_CHUNK_INDEX, struct.pack("<QQQQ", t0, t1, start, len(chunk))
             + struct.pack("<I", len(omap)) + omap + struct.pack("<Q", len(idx)) + _s("zstd")
             + struct.pack("<QQ", len(data), len(body))))
+        self._out.flush()        # a process killed later still leaves this chunk on disk
 
     def add_block(self, channels: list[int], payloads: list[np.ndarray], t_ns: np.ndarray,
                   sequences: list[int]) -> None:
@@ -168,7 +179,6 @@ class McapWriter:
             rows[f"log{i}"] = t_ns
             rows[f"pub{i}"] = t_ns
             rows[f"data{i}"] = p
-            self._counts[cid] += n
         raw = rows.view(np.uint8).reshape(n, pos)
         per_chunk = max(1, self._chunk_size // pos)
         for a in range(0, n, per_chunk):
@@ -176,9 +186,7 @@ class McapWriter:
             local = (np.arange(b - a, dtype=np.uint64) * pos)
             index = {cid: np.stack([t_ns[a:b].astype("<u8"), local + off], axis=1)
                      for cid, off in zip(channels, offsets)}
-            self._write_chunk(raw[a:b].tobytes(), index, int(t_ns[a:b].min()),
-                              int(t_ns[a:b].max()))
-        self._times(int(t_ns.min()), int(t_ns.max()))
+            self.add_chunk(raw[a:b].tobytes(), index, int(t_ns[a:b].min()), int(t_ns[a:b].max()))
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record (written at once, outside any chunk)."""
@@ -186,6 +194,11 @@ class McapWriter:
         start = self._emit(rec)
         self._metadata_indexes.append(_record(
             OP_METADATA_INDEX, struct.pack("<QQ", start, len(rec)) + _s(name)))
+
+    @property
+    def counts(self) -> dict[int, int]:
+        """Messages per channel id written so far (the open chunk included)."""
+        return dict(self._counts)
 
     def finish(self) -> None:
         """Flush, then DataEnd, the summary with its offsets, the Footer and the closing magic."""

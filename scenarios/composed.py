@@ -10,7 +10,10 @@ publish (the bytes handed to DDS, no DDS round trip back into this process) and 
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
 subscribes). The plant sets the sim-time clocks of the nodes beside it directly
 (:func:`drive_sim_clocks`). ``--host plant`` is the plant process of the ``processes`` backend. Prints READY /
-PROGRESS / DONE like the recorder and exits with the plant's exit code.
+PROGRESS / DONE like the recorder, then ``ENDED <node> <reason> <message>`` naming the node
+whose ending ended the run (the plant when it completes or diverges, else the node that failed,
+at once), and exits with that node's exit code; SIGINT or SIGTERM end it between callbacks,
+with the recording closed and marked incomplete (exit 130).
 """
 from __future__ import annotations
 
@@ -18,14 +21,16 @@ import argparse
 import json
 import signal
 import sys
+import threading
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
+from puma_sim_node import _jit
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
 from scenarios.mcap_io import PROJECT_TOPICS, McapSink
@@ -74,12 +79,30 @@ def drive_sim_clocks(clock_publisher, nodes: list) -> None:
     clock_publisher.publish = publish
 
 
-def _spin_while(ex, cond, timeout_s: float) -> bool:
+def _spin_while(ex, cond, timeout_s: float, stop) -> bool:
     deadline = time.monotonic() + timeout_s
     never = Future()
-    while cond() and time.monotonic() < deadline and rclpy.ok():
+    while cond() and time.monotonic() < deadline and not stop.is_set():
         ex.spin_until_future_complete(never, timeout_sec=0.05)
     return not cond()
+
+
+#: node name -> the topic on which it answers each sample (the watchdog names the late one)
+ANSWERS = (("ppc_controller", rc.TOPIC_EFFORT_COMMAND), ("fault_injector", rc.TOPIC_APPLIED_EFFORT))
+
+
+def late_node(recorder: RecorderNode, sample: int) -> str:
+    """Who has not answered ``sample``, from what the recorder has of each answer topic."""
+    for name, topic in ANSWERS:
+        if recorder.count(topic) <= sample:
+            return f"node {name} has not answered it on {topic}"
+    return "every answer was recorded (the plant did not receive it)"
+
+
+def ended(node: str, code: int, message: str) -> None:
+    """The last line of this process on stdout, read by the orchestrator."""
+    name = rc.ExitCode(code).name.lower() if code in rc.ExitCode._value2member_map_ else str(code)
+    print(f"ENDED {node} {name} {message}".rstrip(), flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,12 +118,16 @@ def main(argv: list[str] | None = None) -> int:
     host = [h for h in args.host.split(",") if h]
     if not set(host) <= set(NODES) or "plant" not in host:
         ap.error(f"--host must name plant and any of {sorted(NODES)}, got {args.host!r}")
+    _jit.prepare_cache()
+    stop = threading.Event()        # SIGINT / SIGTERM: end between callbacks, never inside one
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     sink = McapSink(args.output, library="puma-ppc composed backend (rclpy, publisher taps)")
     for name, doc in json.loads(open(args.metadata).read()).items():
         sink.metadata(name, doc)
-    rclpy.init(args=["composed", *ros_args])
+    rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
-    code = int(rc.ExitCode.OK)
+    code, status = 130, "interrupted"
     recorder = None
     tapped = set().union(*(NODES[h][1] for h in host))
     try:
@@ -111,34 +138,42 @@ def main(argv: list[str] | None = None) -> int:
             for n in nodes[:-1]:
                 recorder.tap(n)
         except ValueError as err:
-            print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
-            return int(rc.ExitCode.BAD_PARAMETER)
+            ended("composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
+            code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
+            return code
         ex = rc.make_executor()
         for n in nodes:
             ex.add_node(n)
-        if not _spin_while(ex, lambda: not recorder.ready, 60.0):
-            print("[error] recorder not matched within 60 s", file=sys.stderr, flush=True)
-            return int(rc.ExitCode.WATCHDOG)
+        if not _spin_while(ex, lambda: not recorder.ready, 60.0, stop):
+            if not stop.is_set():
+                ended("recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s")
+                code, status = int(rc.ExitCode.WATCHDOG), "failed"
+            return code
         try:
             sim = PumaSimNode()
         except ValueError as err:
-            print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
-            return int(rc.ExitCode.BAD_PARAMETER)
+            ended("puma_sim", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
+            code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
+            return code
+        sim.blame = lambda k: late_node(recorder, k)
         recorder.tap(sim)
         drive_sim_clocks(sim._clock_pub, [n for n in nodes if n is not recorder])
         nodes.append(sim)
         ex.add_node(sim)
-        rc.spin_until(ex, sim.finished)
-        code = int(sim.exit_code)
+        watched = [n for n in nodes if hasattr(n, "ending")]
+        while not stop.is_set() and not any(n.ending.finished.done() for n in watched):
+            ex.spin_until_future_complete(sim.ending.finished, timeout_sec=0.2)
+        if stop.is_set():
+            return code
+        first = next(n for n in watched if n.ending.finished.done())
+        code = int(first.ending.exit_code)
+        status = {rc.ExitCode.OK: "completed", rc.ExitCode.DIVERGED: "diverged"}.get(code, "failed")
         if code == rc.ExitCode.OK:
-            _spin_while(ex, lambda: not recorder.finished.done(), 30.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
+            _spin_while(ex, lambda: not recorder.finished.done(), 30.0, stop)
+        ended(first.get_name(), code, first.ending.message)
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if recorder is not None:
-            recorder.close()
+            recorder.close(status)
         else:
             sink.finish()
         for n in nodes:

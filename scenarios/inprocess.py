@@ -87,14 +87,17 @@ def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopR
 
 
 def record(r: dict, controller: str, mcap: Path, progress=None,
-           block_samples: int = 20_000) -> tuple[str, float]:
+           block_samples: int = 20_000, stop=None) -> tuple[str, float]:
     """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
     node graph: the compiled closed loop (:mod:`scenarios._loop`) in blocks of
     ``block_samples``, each block's messages encoded at once (:func:`cdr.encode_joint_states`,
     byte-identical to the nodes' encoders) and written as whole chunks; sim-time stamps.
 
-    Returns ("completed" | "diverged", wall seconds). A failed bias expression raises
-    ValueError after the samples before it are recorded and the file is closed.
+    Returns ("completed" | "diverged" | "interrupted", wall seconds); "interrupted" when the
+    event ``stop`` is set (checked between blocks) or an exception ends the run. A failed bias
+    expression raises ValueError after the samples before it are recorded and the file is
+    closed. The file's ``recording`` metadata says whether it is complete and counts what is
+    in it.
     """
     import time
 
@@ -124,9 +127,11 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
     n = build.samples(r)
     q, qd = tuple(r["initial"]["position"]), tuple(r["initial"]["velocity"])
     t_plant, last_effort = 0.0, np.zeros((1, 3))
-    status, error = "completed", None
+    status, error = "interrupted", None
     try:
         for first in range(0, n, block_samples):
+            if stop is not None and stop.is_set():
+                break
             b = run_loop(law, injector, cfg, q, qd, t_plant, first, min(block_samples, n - first),
                          h_ns, r["plant"]["max_speed_rad_s"])
             a = b.arrays
@@ -161,10 +166,12 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
                 sink.write(rc.TOPIC_CLOCK, clock, t_end)
                 sink.write(rc.TOPIC_JOINT_STATES, state, t_end)
                 break
+        else:
+            status = "completed"
     finally:
         wall = time.monotonic() - t0
-        sink.metadata("recording", {"complete": status == "completed", "counts": sink.counts,
-                                    "wall_s": round(wall, 3)})
+        sink.metadata("recording", {"complete": status == "completed", "status": status,
+                                    "counts": sink.recorded_counts(), "wall_s": round(wall, 3)})
         sink.finish()
     if error is not None:
         raise ValueError(f"fault model failed: {error}")
@@ -175,18 +182,28 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m scenarios.inprocess --metadata FILE.json --controller NAME --output FILE.mcap``
 
     Runs one controller of the resolved scenario stored in FILE.json (as the orchestrator
-    writes it) and prints ``PROGRESS <t_ns> <k>`` lines; exit code 4 if the plant diverged.
+    writes it) and prints ``PROGRESS <t_ns> <k>`` lines; exit code 4 if the plant diverged, 5
+    and a ``FAILED fault_injector ...`` line if the fault model failed, 130 on SIGINT or
+    SIGTERM (the recording is closed first, marked incomplete).
     """
     import argparse
     import json
-    import sys
+    import signal
+    import threading
+
+    from puma_sim_node import _jit
+    from puma_sim_node.ros_common import ExitCode
 
     ap = argparse.ArgumentParser(prog="inprocess", description=main.__doc__.splitlines()[0])
     ap.add_argument("--metadata", required=True)
     ap.add_argument("--controller", required=True)
     ap.add_argument("--output", required=True)
     args = ap.parse_args(argv)
+    _jit.prepare_cache()
     r = json.loads(Path(args.metadata).read_text())["resolved"]
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):      # no exception in the middle of a write
+        signal.signal(sig, lambda *_: stop.set())
     last = [0.0]
 
     def progress(t_s: float, k: int, n: int) -> None:
@@ -196,14 +213,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"PROGRESS {round(t_s * 1e9)} {k}", flush=True)
 
     try:
-        status, _ = record(r, args.controller, Path(args.output), progress)
+        status, _ = record(r, args.controller, Path(args.output), progress, stop=stop)
     except ValueError as err:
-        print(err, file=sys.stderr, flush=True)
-        return 5          # as the fault injector node (ExitCode.PROTOCOL)
-    print("DONE", flush=True)
+        print(f"ENDED fault_injector protocol {err}", flush=True)
+        return int(ExitCode.PROTOCOL)          # as the fault injector node
+    if status == "interrupted":
+        return 130
     if status == "diverged":
-        print(f"diverged (see {args.output})", file=sys.stderr, flush=True)
-        return 4
+        print(f"ENDED puma_sim diverged diverged (see {args.output})", flush=True)
+        return int(ExitCode.DIVERGED)
+    print("ENDED puma_sim ok done", flush=True)
     return 0
 
 

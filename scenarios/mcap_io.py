@@ -132,6 +132,11 @@ class McapSink:
         for t in topics:
             self.counts[t] += len(t_ns)
 
+    def recorded_counts(self) -> dict[str, int]:
+        """Messages per topic in the file (what the Statistics record will count)."""
+        written = self._writer.counts
+        return {topic: written[cid] for topic, cid in self.channels.items()}
+
     def metadata(self, name: str, doc: object) -> None:
         """A metadata record ``name`` holding ``{"json": json.dumps(doc)}``."""
         self._writer.add_metadata(name, {"json": json.dumps(doc, sort_keys=True)})

@@ -37,7 +37,12 @@ _PR_SET_PDEATHSIG = 1
 
 
 class RunFailed(RuntimeError):
-    """A run that could not complete (node died, watchdog, protocol); str() names the node."""
+    """A run that could not complete (node died, watchdog, protocol, interrupted); str() names
+    the node; ``outcome`` is the run's :class:`RunOutcome`."""
+
+    def __init__(self, message: str, outcome: "RunOutcome | None" = None) -> None:
+        super().__init__(message)
+        self.outcome = outcome
 
 
 @dataclass
@@ -46,9 +51,10 @@ class RunOutcome:
 
     controller: str
     mcap: Path
-    status: str                  # "completed" | "diverged"
+    status: str                  # "completed" | "diverged" | "failed" | "interrupted"
     wall_s: float
     message: str = ""
+    recovered: bool = False      # the recording was not closed and was recovered
 
 
 def _die_with_parent() -> None:
@@ -83,13 +89,20 @@ class _Proc:
                                   stdout=subprocess.PIPE if lines is not None else self._log_f,
                                   stderr=self._log_f, text=True, start_new_session=True,
                                   preexec_fn=_die_with_parent)
+        self._pump_thread = None
         if lines is not None:
-            threading.Thread(target=self._pump, args=(lines,), daemon=True).start()
+            self._pump_thread = threading.Thread(target=self._pump, args=(lines,), daemon=True)
+            self._pump_thread.start()
 
     def _pump(self, lines: queue.Queue) -> None:
         assert self.p.stdout is not None
         for line in self.p.stdout:
             lines.put((self.name, line.strip()))
+
+    def drain(self) -> None:
+        """Wait (briefly) until every line the exited process wrote is queued."""
+        if self._pump_thread is not None:
+            self._pump_thread.join(timeout=1.0)
 
     def tail(self, n: int = 3) -> str:
         if not self._log_f.closed:
@@ -128,6 +141,10 @@ def _node_cmd(module: str, params_file: Path) -> list[str]:
 
 
 BACKENDS = ("processes", "composed", "inprocess")
+#: what the process that ends a run holds, per backend (named when it dies without a word)
+_HOLDS = {"composed": "composed process (puma_sim, ppc_controller, fault_injector, recorder)",
+          "processes": "puma_sim (the plant's process, with the recorder)",
+          "inprocess": "inprocess run (plant, law and faults in one compiled loop)"}
 
 
 def _prepare(r: dict, controller: str, out: Path,
@@ -150,7 +167,9 @@ def _prepare(r: dict, controller: str, out: Path,
 
 def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
             progress=None) -> RunOutcome:
-    """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome."""
+    """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome
+    ("completed" or "diverged"), else raises :class:`RunFailed` (with the outcome: "failed" or
+    "interrupted") once every process is gone and the recording is closed or recovered."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     work, mcap, files, meta = _prepare(r, controller, out, backend)
@@ -182,14 +201,34 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
             name = "composed" if backend == "composed" else "puma_sim"
             sim = _Proc(name, args + ["--log-level", "warn"], env, work / f"{name}.log", lines)
             procs.append(sim)
-            _wait_for_line(lines, procs, "READY", timeout_s=60.0)
-        status = _supervise(sim, procs, lines, n, progress)   # returns once it has exited
+            _wait_for_line(lines, procs, "READY", timeout_s=120.0)
+        status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend])
+    except RunFailed as err:
+        stop_all(procs)
+        raise RunFailed(str(err), _closed_outcome(controller, mcap, str(err), t0)) from None
     except BaseException:
         stop_all(procs)
+        _closed_outcome(controller, mcap, "interrupted", t0)
         raise
     stop_all(procs)
-    message = sim.tail(1) if status == "diverged" else ""
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message)
+
+
+def _closed_outcome(controller: str, mcap: Path, message: str, t0: float) -> RunOutcome:
+    """The outcome of a run that did not end by itself; a recording left unclosed (its writer
+    was killed) is recovered in place, every complete chunk kept."""
+    from scenarios._mcap_recover import is_closed, recover
+    recovered = False
+    if mcap.is_file() and not is_closed(mcap):
+        try:
+            kept = recover(mcap)
+            recovered = True
+            message += (f" (recording recovered: {kept.chunks} complete chunks, "
+                        f"{kept.counts.get('/joint_states', 0)} samples)")
+        except ValueError as err:
+            message += f" (recording unreadable: {err})"
+    status = "interrupted" if message.startswith(("interrupted", "cancelled")) else "failed"
+    return RunOutcome(controller, mcap, status, time.monotonic() - t0, message, recovered)
 
 
 def _check_deaths(procs: list[_Proc]) -> None:
@@ -202,9 +241,17 @@ def _check_deaths(procs: list[_Proc]) -> None:
         if pr.name in ("puma_sim", "composed", "inprocess") or pr.alive():
             continue
         tail = pr.tail()
-        message = f"node {pr.name} died (exit {pr.p.returncode})" + (f": {tail}" if tail else "")
+        message = f"node {pr.name} {_how(pr.p.returncode)}" + (f": {tail}" if tail else "")
         stop_all(procs)
         raise RunFailed(message)
+
+
+def _how(code: int) -> str:
+    """How a process ended, in words: 'died (exit 5, protocol)', 'was killed by SIGKILL'."""
+    if code < 0:
+        return f"was killed by {signal.Signals(-code).name}"
+    name = ExitCode(code).name.lower() if code in ExitCode._value2member_map_ else ""
+    return f"died (exit {code}{', ' + name if name else ''})"
 
 
 def _wait_for_line(lines: queue.Queue, procs: list[_Proc], word: str, timeout_s: float) -> None:
@@ -214,30 +261,50 @@ def _wait_for_line(lines: queue.Queue, procs: list[_Proc], word: str, timeout_s:
             _, line = lines.get(timeout=0.05)
             if line == word:
                 return
+            if line.startswith("ENDED "):
+                _, node, reason, *rest = line.split(" ", 3)
+                raise RunFailed(f"node {node} failed ({reason}): {' '.join(rest)}")
         except queue.Empty:
             pass
         _check_deaths(procs)
-    stop_all(procs)
+        if not procs[-1].alive():
+            raise RunFailed(f"node {procs[-1].name} {_how(procs[-1].p.returncode)} before it was "
+                            f"ready: {procs[-1].tail()}")
     raise RunFailed(f"node recorder: no {word} within {timeout_s:.0f} s")
 
 
-def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress) -> str:
-    """Wait until the plant's process (it closes the recording first) has exited; returns
-    "completed" or "diverged", else raises."""
-    while sim.alive():
+def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress,
+               holds: str) -> tuple[str, str]:
+    """Wait until the process that ends the run (the plant's; it closes the recording first)
+    has exited; returns ("completed" | "diverged", message), else raises RunFailed naming the
+    node from its ``ENDED`` line, or the process if it died without one."""
+    ended = None
+    exited = False
+    while True:
         try:
             _, line = lines.get(timeout=0.05)
             if progress is not None and line.startswith("PROGRESS"):
                 progress(int(line.split()[1]) * 1e-9, int(line.split()[2]), n)
+            elif line.startswith("ENDED "):
+                ended = line.split(" ", 3)[1:]
+            continue
         except queue.Empty:
-            pass
+            if exited:
+                break
+        if not sim.alive():
+            sim.drain()             # then read what is left in the queue, and stop
+            exited = True
+            continue
         _check_deaths(procs)
+    sim.p.wait()
     code = sim.p.returncode
+    message = ended[2] if ended and len(ended) > 2 else ""
     if code == ExitCode.OK:
-        return "completed"
+        return "completed", message
     if code == ExitCode.DIVERGED:
-        return "diverged"
-    stop_all(procs)
-    name = ExitCode(code).name.lower() if code in ExitCode._value2member_map_ else f"exit {code}"
-    who = "puma_sim" if sim.name == "puma_sim" else "puma_sim (composed process)"
-    raise RunFailed(f"node {who} failed ({name}): {sim.tail()}")
+        return "diverged", message or sim.tail(1)
+    if code == 130:
+        raise RunFailed("interrupted")
+    if ended:
+        raise RunFailed(f"node {ended[0]} failed ({ended[1]}): {message}")
+    raise RunFailed(f"node {holds} {_how(code)}: {sim.tail()}")

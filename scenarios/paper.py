@@ -173,10 +173,9 @@ def main(argv: list[str] | None = None) -> int:
             r = resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=args.duration,
                         output_dir=str(args.out / "runs" / name))
             out = Path(r["output_dir"])
-            mcaps, walls = run_all(r, out, args.backend, leases, console)
+            outcomes = _completed(run_all(r, out, args.backend, leases, console))
             figs = args.out / "figures"
-            summaries[name] = score_recordings(mcaps, out, plots=True, wall_s=walls,
-                                               console=console)
+            summaries[name] = score_recordings(outcomes, out, plots=True, console=console)
             figs.mkdir(parents=True, exist_ok=True)
             for png in out.glob("*.png"):
                 shutil.copy(png, figs / png.name)
@@ -190,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         same = {}
         for backend in ("processes", args.backend):
             out = Path(r["output_dir"]) / backend
-            (mcap,), _ = run_all(r, out, backend, leases[:1], console)
+            (outcome,) = _completed(run_all(r, out, backend, leases[:1], console))
+            mcap = outcome.mcap
             t = read_tapes(mcap, ["/joint_states"])["/joint_states"]
             same[backend] = (t.t_ns.tobytes(), t.position.tobytes(), t.velocity.tobytes())
         identical = same["processes"] == same[args.backend]
@@ -203,6 +203,14 @@ def main(argv: list[str] | None = None) -> int:
     write_report(args.out, summaries, adaptive, identical, args)
     console.print(f"report: {args.out / 'report.md'}")
     return 0
+
+
+def _completed(outcomes: list) -> list:
+    """The outcomes, if every run ended by itself (completed or diverged); else SystemExit."""
+    bad = [o for o in outcomes if o.status not in ("completed", "diverged")]
+    if bad:
+        raise SystemExit(f"paper.py: {bad[0].controller} {bad[0].status}: {bad[0].message}")
+    return outcomes
 
 
 def _cross_check_identical(out: Path) -> bool:

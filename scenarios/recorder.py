@@ -97,12 +97,20 @@ class RecorderNode(Node):
             print("DONE", flush=True)
             self.finished.set_result(True)
 
-    def close(self) -> None:
-        """Write the recording's own metadata, then index and summary; closes the file."""
+    def count(self, topic: str) -> int:
+        """Messages of ``topic`` recorded so far."""
+        return self._sink.counts[topic]
+
+    def close(self, status: str | None = None) -> None:
+        """Write the recording's own metadata (``status``: how the run ended, if known), then
+        index and summary; closes the file."""
         if self._sink.closed:
             return
-        self._sink.metadata("recording", {"complete": self._complete(), "counts": self._sink.counts,
-                                          "wall_s": round(time.monotonic() - self._t0, 3)})
+        complete = self._complete()
+        self._sink.metadata("recording", {
+            "complete": complete, "status": status or ("completed" if complete else "unknown"),
+            "counts": self._sink.recorded_counts(),
+            "wall_s": round(time.monotonic() - self._t0, 3)})
         self._sink.finish()
 
 

@@ -13,7 +13,7 @@ import os
 import signal
 import sys
 import time
-from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 if __package__ in (None, ""):
@@ -23,9 +23,10 @@ from rich.console import Console  # noqa: E402
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: E402
 
 from ppc_controller_node.laws import LABELS, LAWS  # noqa: E402
-from scenarios._domain import lease_domain  # noqa: E402
+from puma_sim_node import _jit  # noqa: E402
+from scenarios._domain import FolderBusy, lease_domain, lock_folder  # noqa: E402
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve  # noqa: E402
-from scenarios.orchestrator import BACKENDS, CANCEL, RunFailed, run_one  # noqa: E402
+from scenarios.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one  # noqa: E402
 from scenarios.score import score_recordings  # noqa: E402
 
 
@@ -57,11 +58,27 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-def run_all(r: dict, out: Path, backend: str, leases: list, console: Console):
-    """Every controller of ``r``, ``len(leases)`` at a time (each job on its own domain)."""
+def warm_up(r: dict, backend: str, console: Console) -> None:
+    """Load, or the first time compile, every kernel the runs need, before any run starts."""
+    from puma_sim_node import _jit
+    from scenarios._warm import warm_up as load_kernels
+    if not _jit.has_compiled_code():
+        console.print("compiling the kernels (first run after installation or a change of a "
+                      "core file; cached for the runs after it) ...", highlight=False)
+    w = load_kernels(r, r["controllers"], loops=backend == "inprocess")
+    if w.compiled:
+        console.print(f"compiled {w.compiled} kernels in {w.seconds:.1f} s (cache: {w.cache})",
+                      highlight=False)
+
+
+def run_all(r: dict, out: Path, backend: str, leases: list, console: Console) -> list[RunOutcome]:
+    """Every controller of ``r``, ``len(leases)`` at a time (each job on its own domain); the
+    outcomes in controller order. A failed run stops the others ("interrupted"); Ctrl-C
+    (KeyboardInterrupt) stops every run and is raised again once all of them are stopped, with
+    the outcomes in ``err.outcomes``."""
+    warm_up(r, backend, console)
     free = list(leases)
-    mcaps: dict[str, Path] = {}
-    walls: dict[str, float] = {}
+    outcomes: dict[str, RunOutcome] = {}
     columns = (TextColumn("{task.description}"), BarColumn(),
                TextColumn("t={task.fields[t]:.2f}/{task.total:g} s  RTF {task.fields[rtf]:.3f}"),
                TimeElapsedColumn())
@@ -69,7 +86,7 @@ def run_all(r: dict, out: Path, backend: str, leases: list, console: Console):
         tasks = {c: bar.add_task(f"{LABELS[c]:>6}", total=r["duration_s"], t=0.0, rtf=0.0)
                  for c in r["controllers"]}
 
-        def one(c: str):
+        def one(c: str) -> None:
             lease = free.pop()
             t0 = time.monotonic()
 
@@ -77,33 +94,34 @@ def run_all(r: dict, out: Path, backend: str, leases: list, console: Console):
                 bar.update(tasks[c], completed=t_s, t=t_s,
                            rtf=t_s / max(1e-9, time.monotonic() - t0))
             try:
-                outcome = run_one(r, c, out, lease.env(), backend, progress)
-            except RunFailed:
-                CANCEL.set()          # a failed job stops the others too
-                raise
+                outcomes[c] = run_one(r, c, out, lease.env(), backend, progress)
+            except RunFailed as err:
+                outcomes[c] = err.outcome
+                if err.outcome.status == "failed":
+                    CANCEL.set()          # a failed job stops the others too
+                return
             finally:
                 free.append(lease)
             bar.update(tasks[c], completed=r["duration_s"])
-            if outcome.status == "diverged":
-                console.print(f"  {LABELS[c]}: {outcome.message}", highlight=False)
-            return outcome
+            if outcomes[c].status == "diverged":
+                console.print(f"  {LABELS[c]}: {outcomes[c].message}", highlight=False)
 
         with ThreadPoolExecutor(max_workers=len(leases)) as pool:
             futures = [pool.submit(one, c) for c in r["controllers"]]
             try:
-                wait(futures, return_when=FIRST_EXCEPTION)
-            except BaseException:
+                wait(futures)
+            except BaseException as err:     # Ctrl-C / SIGTERM: stop every run, then report
                 CANCEL.set()
+                pool.shutdown(wait=True)
+                err.outcomes = _in_order(r, out, outcomes)
                 raise
-            failures = [f.exception() for f in futures if f.exception() is not None]
-            if failures:           # report the first real failure, not the jobs it cancelled
-                real = [e for e in failures if str(e) != "cancelled"] or failures
-                raise real[0]
-            outcomes = [f.result() for f in futures]
-    for o in outcomes:
-        mcaps[o.controller] = o.mcap
-        walls[o.controller] = round(o.wall_s, 2)
-    return [mcaps[c] for c in r["controllers"]], walls
+    return _in_order(r, out, outcomes)
+
+
+def _in_order(r: dict, out: Path, outcomes: dict[str, RunOutcome]) -> list[RunOutcome]:
+    """Outcomes in controller order; a run never started counts as interrupted."""
+    return [outcomes.get(c) or RunOutcome(c, out / f"{c}.mcap", "interrupted", 0.0, "not started")
+            for c in r["controllers"]]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,10 +135,16 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f"[bold red]error:[/] {err}", highlight=False)
         return 2
     out = Path(r["output_dir"])
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        lock = lock_folder(out)
+    except (FolderBusy, OSError) as err:
+        console.print(f"[bold red]error:[/] {err}", highlight=False)
+        return 2
+    _jit.prepare_cache()
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     jobs = max(1, min(args.jobs, len(r["controllers"])))
     leases = [lease_domain() for _ in range(jobs)]
+    code = 0
     try:
         domains = ", ".join(str(lease.domain_id) for lease in leases)
         console.print(f"scenario [bold]{r['name']}[/] ({path}): {len(r['controllers'])} run(s) of "
@@ -134,21 +158,29 @@ def main(argv: list[str] | None = None) -> int:
                           f"localhost only. Inspect it with:\n  ROS_DOMAIN_ID={d} "
                           f"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic list",
                           highlight=False)
-        mcaps, walls = run_all(r, out, args.backend, leases, console)
-    except RunFailed as err:
-        console.print(f"[bold red]run failed:[/] {err}", highlight=False)
-        return 1
-    except KeyboardInterrupt:
-        CANCEL.set()
-        console.print("[bold red]interrupted[/]: every node was stopped")
-        return 130
+        try:
+            outcomes = run_all(r, out, args.backend, leases, console)
+        except KeyboardInterrupt as err:
+            outcomes = getattr(err, "outcomes", None) or _in_order(r, out, {})
+            code = 130
+        failed = [o for o in outcomes if o.status == "failed"]
+        for o in failed:
+            console.print(f"[bold red]run failed:[/] {o.message}", highlight=False)
+        if code == 130:
+            console.print("[bold red]interrupted[/]: every node was stopped")
+        elif failed:
+            code = 1
+        signal.signal(signal.SIGINT, signal.SIG_IGN)     # the summary is written whatever comes
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        score_recordings(outcomes, out, plots=not args.no_plots and code == 0, console=console)
+        for o in outcomes:
+            if o.mcap.is_file():
+                console.print(f"recording: {o.mcap}" + (" (recovered)" if o.recovered else ""))
     finally:
         for lease in leases:
             lease.close()
-    score_recordings(mcaps, out, plots=not args.no_plots, wall_s=walls, console=console)
-    for p in mcaps:
-        console.print(f"recording: {p}")
-    return 0
+        lock.close()
+    return code
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import struct
 import sys
 from pathlib import Path
 
@@ -30,37 +31,62 @@ def _fmt(x: object) -> str:
     return str(x)
 
 
-def score_recordings(paths: list[Path], out: Path, plots: bool = True,
+def score_recordings(runs: list, out: Path, plots: bool = True,
                      wall_s: dict[str, float] | None = None, console: Console | None = None) -> dict:
-    """Score, print, write summary.json (and figures); returns the summary document."""
+    """Score, print, write summary.json (and figures); returns the summary document.
+
+    ``runs`` are recording paths, or the orchestrator's RunOutcomes (their status, message and
+    wall time go into the summary; a run without a readable recording is listed unscored).
+    """
     console = console or Console(width=None if sys.stdout.isatty() else 150)
-    runs, rows = {}, []
+    loaded, rows = {}, []
     scenario_name = None
-    for p in paths:
-        run = load_run(p)
-        name = run.scenario.get("controller", p.stem)
+    for item in runs:
+        p = Path(getattr(item, "mcap", item))
+        name = getattr(item, "controller", None)
+        try:
+            run = load_run(p)
+        except (OSError, ValueError, KeyError, struct.error) as err:
+            rows.append({"controller": name or p.stem, "status": getattr(item, "status", "failed"),
+                         "message": f"{getattr(item, 'message', '')} (no scores: {err})".strip(),
+                         "samples": 0, "mcap": str(p)})
+            continue
+        name = name or run.scenario.get("controller", p.stem)
         scenario_name = scenario_name or run.scenario.get("name", p.parent.name)
-        rows.append(score_run(run, p, (wall_s or {}).get(name)))
-        runs[name] = run
+        wall = getattr(item, "wall_s", None)
+        row = score_run(run, p, round(wall, 2) if wall else (wall_s or {}).get(name))
+        row["status"] = getattr(item, "status", None) or run.recording.get("status") or (
+            "completed" if run.recording.get("complete") else "incomplete")
+        row["message"] = getattr(item, "message", "")
+        rows.append(row)
+        loaded[name] = run
+    scenario_name = scenario_name or out.name
     table = Table(title=f"{scenario_name}: per-joint RMS tracking error E_i [rad] "
                         f"(paper Table 2), PPB ||e1|| < γ1 after Ts")
     for col in ("controller", "E1", "E2", "E3", "max|e1| t≥Ts", "PPB", "entry [s]",
-                "max|u| [N m]", "diverged [s]", "samples", "wall [s]"):
+                "max|u| [N m]", "diverged [s]", "samples", "wall [s]", "status"):
         table.add_column(col, justify="right")
     for r in rows:
+        if "rms_rad" not in r:
+            table.add_row(LABELS.get(r["controller"], r["controller"]), *["-"] * 10, r["status"])
+            continue
         table.add_row(LABELS.get(r["controller"], r["controller"]), *map(_fmt, r["rms_rad"]),
                       _fmt(r["max_error_norm_after_settling_rad"]), _fmt(r["ppb_satisfied"]),
                       _fmt(r["first_entry_s"]),
                       _fmt(max(x for x in r["max_abs_effort_Nm"] if x is not None)
                            if any(x is not None for x in r["max_abs_effort_Nm"]) else None),
-                      _fmt(r["diverged_at_s"]), str(r["samples"]), _fmt(r["wall_s"]))
+                      _fmt(r["diverged_at_s"]), str(r["samples"]), _fmt(r["wall_s"]),
+                      r["status"])
     console.print(table)
-    summary = {"scenario": scenario_name, "runs": rows}
+    statuses = {r["status"] for r in rows}
+    overall = next((s for s in ("failed", "interrupted", "incomplete") if s in statuses),
+                   "completed")
+    summary = {"scenario": scenario_name, "status": overall, "runs": rows}
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    if plots:
+    if plots and loaded:
         from scenarios.plots import scenario_figures
-        figures = scenario_figures(str(scenario_name), runs, out)
+        figures = scenario_figures(str(scenario_name), loaded, out)
         console.print(f"figures: {', '.join(str(f) for f in figures)}")
     console.print(f"summary: {out / 'summary.json'}")
     return summary
@@ -71,11 +97,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("files", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, help="output folder (default: that of the first file)")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--recover", action="store_true",
+                    help="rewrite a recording whose writer was killed (no summary) in place as a "
+                         "valid, indexed MCAP with every complete chunk, marked incomplete")
     args = ap.parse_args(argv)
     missing = [str(f) for f in args.files if not f.is_file()]
     if missing:
         print(f"error: no such file: {', '.join(missing)}", file=sys.stderr)
         return 2
+    from scenarios._mcap_recover import is_closed, recover
+    cut = [f for f in args.files if not is_closed(f)]
+    if cut and not args.recover:
+        print(f"error: not closed (its writer was killed?): {', '.join(map(str, cut))}; "
+              f"--recover rewrites it with every complete chunk", file=sys.stderr)
+        return 2
+    for f in cut:
+        try:
+            kept = recover(f)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        print(f"recovered {f}: {kept.chunks} complete chunks, "
+              f"{kept.counts.get('/joint_states', 0)} samples ({kept.reason})")
     score_recordings(args.files, args.out or args.files[0].parent, plots=not args.no_plots)
     return 0
 

@@ -1,0 +1,197 @@
+"""Recover an MCAP file whose writer was killed: every complete chunk into a valid, indexed file.
+
+A recording process that is killed (``kill -9``, out of memory, power) leaves a file without
+summary and footer, usually ending inside a record; readers that need the index refuse it. The
+job of ``mcap recover``: walk the records from the start, keep the header, schemas, channels,
+metadata and every chunk that is whole (its length on disk and its CRC), stop at the first
+record that is cut off, and write all of it again through :class:`McapWriter`, so the result
+has chunk indexes, message indexes, statistics and a footer. The file is marked incomplete in a
+``recording`` metadata record (``complete: false, recovered: true`` and the counts).
+"""
+from __future__ import annotations
+
+import json
+import os
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import zstandard
+
+from scenarios._mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER,
+                                    OP_HEADER, OP_MESSAGE, OP_METADATA, OP_SCHEMA, McapWriter)
+
+_RECORD = struct.Struct("<BQ")
+
+
+@dataclass
+class Recovered:
+    """What :func:`recover` kept: chunks, messages per topic, and where the cut was."""
+
+    chunks: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    bytes_kept: int = 0
+    bytes_total: int = 0
+    reason: str = ""
+
+
+def _str(buf: bytes, off: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", buf, off)
+    return buf[off + 4:off + 4 + n].decode(), off + 4 + n
+
+
+def _map(buf: bytes, off: int) -> tuple[dict[str, str], int]:
+    (n,) = struct.unpack_from("<I", buf, off)
+    end, out, off = off + 4 + n, {}, off + 4
+    while off < end:
+        k, off = _str(buf, off)
+        v, off = _str(buf, off)
+        out[k] = v
+    return out, end
+
+
+def is_closed(path: str | Path) -> bool:
+    """Whether the file ends with a footer and the closing magic (it was closed properly)."""
+    size = os.path.getsize(path)
+    if size < 2 * len(MAGIC) + 29:
+        return False
+    with open(path, "rb") as f:
+        f.seek(size - len(MAGIC) - 29)
+        tail = f.read()
+    return tail.endswith(MAGIC) and tail[0] == OP_FOOTER
+
+
+class _Copy:
+    """The records of the source as they are read, written again to the destination."""
+
+    def __init__(self, out) -> None:
+        self.out = out
+        self.writer: McapWriter | None = None
+        self.topics: dict[int, str] = {}
+        self.metadata: list[tuple[str, dict[str, str]]] = []
+        self.seen_schemas: set[int] = set()
+
+    def header(self, content: bytes) -> None:
+        profile, off = _str(content, 0)
+        library, _ = _str(content, off)
+        self.writer = McapWriter(self.out, profile=profile, library=library)
+
+    def schema(self, content: bytes) -> None:
+        (sid,) = struct.unpack_from("<H", content, 0)
+        name, off = _str(content, 2)
+        encoding, off = _str(content, off)
+        (n,) = struct.unpack_from("<I", content, off)
+        if sid not in self.seen_schemas:
+            self.seen_schemas.add(sid)
+            self.writer.register_schema(name, encoding, content[off + 4:off + 4 + n], sid=sid)
+
+    def channel(self, content: bytes) -> None:
+        cid, sid = struct.unpack_from("<HH", content, 0)
+        topic, off = _str(content, 4)
+        encoding, off = _str(content, off)
+        meta, _ = _map(content, off)
+        if cid not in self.topics:
+            self.topics[cid] = topic
+            self.writer.register_channel(topic, encoding, sid, meta, cid=cid)
+
+    def chunk(self, content: bytes) -> bool:
+        """Copy one chunk; False if it does not check out (then nothing of it is kept)."""
+        t0, t1, size, crc = struct.unpack_from("<QQQI", content, 0)
+        compression, off = _str(content, 28)
+        (n,) = struct.unpack_from("<Q", content, off)
+        data = content[off + 8:off + 8 + n]
+        try:
+            if compression == "zstd":
+                body = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+            elif compression == "":
+                body = data
+            elif compression == "lz4":
+                import lz4.frame
+                body = lz4.frame.decompress(data)
+            else:
+                return False
+        except Exception:
+            return False
+        if len(body) != size or (crc and zlib.crc32(body) != crc):
+            return False
+        index: dict[int, list[int]] = {}
+        pos = 0
+        while pos + 9 <= len(body):
+            op, length = _RECORD.unpack_from(body, pos)
+            rec = body[pos + 9:pos + 9 + length]
+            if op == OP_SCHEMA:
+                self.schema(rec)
+            elif op == OP_CHANNEL:
+                self.channel(rec)
+            elif op == OP_MESSAGE:
+                (cid,) = struct.unpack_from("<H", rec, 0)
+                (log_time,) = struct.unpack_from("<Q", rec, 6)
+                index.setdefault(cid, []).extend((log_time, pos))
+            pos += 9 + length
+        if not index:
+            return True
+        rows = {c: np.array(v, dtype="<u8").reshape(-1, 2) for c, v in index.items()}
+        self.writer.add_chunk(body, rows, t0, t1)
+        return True
+
+
+def recover(src: str | Path, dst: str | Path | None = None) -> Recovered:
+    """Write the complete part of ``src`` as a valid MCAP to ``dst`` (default: replace ``src``
+    atomically); returns what was kept. Raises ValueError if ``src`` is not an MCAP file."""
+    src = Path(src)
+    dst = src if dst is None else Path(dst)
+    raw = src.read_bytes()
+    if not raw.startswith(MAGIC):
+        raise ValueError(f"{src}: not an MCAP file (no magic)")
+    tmp = dst.with_name(dst.name + ".recovering")
+    result = Recovered(bytes_total=len(raw))
+    with open(tmp, "wb") as out:
+        copy = _Copy(out)
+        pos = len(MAGIC)
+        while True:
+            if pos + 9 > len(raw):
+                result.reason = f"cut inside a record header at byte {pos}"
+                break
+            op, length = _RECORD.unpack_from(raw, pos)
+            if pos + 9 + length > len(raw):
+                result.reason = f"cut inside a record (opcode 0x{op:02x}) at byte {pos}"
+                break
+            content = raw[pos + 9:pos + 9 + length]
+            if op == OP_HEADER:
+                copy.header(content)
+            elif copy.writer is None:
+                raise ValueError(f"{src}: no Header record before opcode 0x{op:02x}")
+            elif op == OP_SCHEMA:
+                copy.schema(content)
+            elif op == OP_CHANNEL:
+                copy.channel(content)
+            elif op == OP_CHUNK:
+                if not copy.chunk(content):
+                    result.reason = f"chunk at byte {pos} does not check out (CRC or size)"
+                    break
+                result.chunks += 1
+            elif op == OP_METADATA:
+                name, off = _str(content, 0)
+                meta, _ = _map(content, off)
+                if name != "recording":
+                    copy.metadata.append((name, meta))
+            elif op in (OP_DATA_END, OP_FOOTER):
+                result.reason = "the file was complete"
+                pos += 9 + length
+                break
+            pos += 9 + length
+        result.bytes_kept = pos
+        if copy.writer is None:
+            raise ValueError(f"{src}: no Header record")
+        counts = copy.writer.counts
+        result.counts = {copy.topics[c]: n for c, n in counts.items()}
+        for name, meta in copy.metadata:
+            copy.writer.add_metadata(name, meta)
+        copy.writer.add_metadata("recording", {"json": json.dumps({
+            "complete": False, "recovered": True, "counts": result.counts,
+            "recovered_chunks": result.chunks, "cut": result.reason}, sort_keys=True)})
+        copy.writer.finish()
+    os.replace(tmp, dst)
+    return result

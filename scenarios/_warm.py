@@ -1,0 +1,46 @@
+"""Load, or the first time compile, every kernel a scenario's runs need, before any run starts.
+
+The orchestrator calls :func:`warm_up` once per command, so that the node processes (and the
+in-process runs) only ever load kernels from the on-disk cache, and compilation never races the
+lock-step watchdog; each node also warms its own kernels before it joins the graph, for graphs
+started by hand.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from puma_sim_node import _jit
+
+
+@dataclass(frozen=True)
+class WarmUp:
+    """What :func:`warm_up` did: kernels compiled (0: all loaded from the cache), seconds."""
+
+    compiled: int
+    seconds: float
+    cache: str
+
+
+def warm_up(r: dict, controllers: list[str], loops: bool) -> WarmUp:
+    """Kernels of resolved scenario ``r`` for ``controllers``: plant, faults, laws, and the
+    compiled closed loops when ``loops`` (the in-process backend)."""
+    from fault_injector_node.faults import FaultInjector
+    from ppc_controller_node.laws import make_law
+    from puma_sim_node import plant
+    from scenarios import build
+    from scenarios._loop import run_loop
+
+    t0 = time.monotonic()
+    before = _jit.compiled_count()
+    cfg = build.plant_config(r)
+    plant.warm_up(cfg)
+    injector = FaultInjector(build.fault_config(r))
+    injector.warm_up()
+    zero = (0.0, 0.0, 0.0)
+    for c in controllers:
+        law = make_law(c, r["gains"][c], r["trajectory"])
+        law.warm_up()
+        if loops:
+            run_loop(law, injector, cfg, zero, zero, 0.0, 0, 0, 1_000_000, 1e3)
+    return WarmUp(_jit.compiled_count() - before, time.monotonic() - t0, str(_jit.cache_dir()))
