@@ -19,6 +19,7 @@ import json
 import os
 import platform
 import queue
+import re
 import signal
 import subprocess
 import sys
@@ -34,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
 CANCEL = threading.Event()   # set to stop every run in progress (Ctrl-C, or a failed parallel job)
 _PR_SET_PDEATHSIG = 1
+_LOG_PREFIX = re.compile(r"^\[(DEBUG|INFO|WARN|ERROR|FATAL)\] \[[\d.]+\] \[[^\]]*\]: ")
 
 
 class RunFailed(RuntimeError):
@@ -105,9 +107,10 @@ class _Proc:
             self._pump_thread.join(timeout=1.0)
 
     def tail(self, n: int = 3) -> str:
+        """The last ``n`` lines of the log, without rclpy's severity/stamp/name prefix."""
         if not self._log_f.closed:
             self._log_f.flush()
-        text = [ln for ln in self.log.read_text().splitlines() if ln.strip()]
+        text = [_LOG_PREFIX.sub("", ln) for ln in self.log.read_text().splitlines() if ln.strip()]
         return " | ".join(text[-n:])
 
     def alive(self) -> bool:
@@ -240,18 +243,19 @@ def _check_deaths(procs: list[_Proc]) -> None:
     for pr in procs:
         if pr.name in ("puma_sim", "composed", "inprocess") or pr.alive():
             continue
-        tail = pr.tail()
+        tail = pr.tail(1)
         message = f"node {pr.name} {_how(pr.p.returncode)}" + (f": {tail}" if tail else "")
         stop_all(procs)
         raise RunFailed(message)
 
 
 def _how(code: int) -> str:
-    """How a process ended, in words: 'died (exit 5, protocol)', 'was killed by SIGKILL'."""
+    """How a process ended, in words: 'failed (protocol)', 'was killed by SIGKILL'."""
     if code < 0:
         return f"was killed by {signal.Signals(-code).name}"
-    name = ExitCode(code).name.lower() if code in ExitCode._value2member_map_ else ""
-    return f"died (exit {code}{', ' + name if name else ''})"
+    if code in ExitCode._value2member_map_:
+        return f"failed ({ExitCode(code).name.lower()})"
+    return f"died (exit {code})"
 
 
 def _wait_for_line(lines: queue.Queue, procs: list[_Proc], word: str, timeout_s: float) -> None:

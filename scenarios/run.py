@@ -20,6 +20,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rich.console import Console  # noqa: E402
+from rich.markup import escape  # noqa: E402
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: E402
 
 from ppc_controller_node.laws import LABELS, LAWS  # noqa: E402
@@ -104,7 +105,7 @@ def run_all(r: dict, out: Path, backend: str, leases: list, console: Console) ->
                 free.append(lease)
             bar.update(tasks[c], completed=r["duration_s"])
             if outcomes[c].status == "diverged":
-                console.print(f"  {LABELS[c]}: {outcomes[c].message}", highlight=False)
+                console.print(f"  {LABELS[c]}: {escape(outcomes[c].message)}", highlight=False)
 
         with ThreadPoolExecutor(max_workers=len(leases)) as pool:
             futures = [pool.submit(one, c) for c in r["controllers"]]
@@ -165,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
             code = 130
         failed = [o for o in outcomes if o.status == "failed"]
         for o in failed:
-            console.print(f"[bold red]run failed:[/] {o.message}", highlight=False)
+            console.print(f"[bold red]run failed:[/] {escape(o.message)}", highlight=False)
         if code == 130:
             console.print("[bold red]interrupted[/]: every node was stopped")
         elif failed:

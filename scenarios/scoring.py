@@ -86,8 +86,8 @@ def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, 
     """The metrics of the module docstring from aligned arrays."""
     bad = ~np.isfinite(q).all(1) | ~np.isfinite(qd).all(1) | (np.abs(qd) > max_speed_rad_s).any(1)
     diverged = float(t[np.argmax(bad)]) if bad.any() else None
-    good = ~bad
-    e1 = (q - x_d)[good]
+    good = ~bad & np.isfinite(x_d).all(1)     # a last sample the controller never answered
+    e1 = (q - x_d)[good]                        # (failed run) has no reference: not scored
     tg = t[good]
     norm = np.linalg.norm(e1, axis=1)
     after = tg >= settling_time_s

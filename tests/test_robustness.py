@@ -1,0 +1,339 @@
+"""First contact: the kernel cache owns only itself, recordings survive a killed writer, a failing
+node is named at once, and one output folder holds one run."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from puma_sim_node import _jit
+from puma_sim_node import cdr
+from puma_sim_node import ros_common as rc
+from scenarios._domain import FolderBusy, lock_folder
+from scenarios._mcap_recover import is_closed, recover
+from scenarios.mcap_io import McapSink, read_metadata, topic_counts
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = [sys.executable, str(ROOT / "scenarios/run.py")]
+WEEK_AGO = time.time() - 8 * 86400
+
+
+# ----------------------------------------------------------------------------- kernel cache
+def _old_folder(path: Path, marked: bool) -> Path:
+    path.mkdir(parents=True)
+    (path / "keep.txt").write_text("not the project's")
+    if marked:
+        (path / _jit.MARKER).write_text("")
+        os.utime(path / _jit.MARKER, (WEEK_AGO, WEEK_AGO))
+    os.utime(path, (WEEK_AGO, WEEK_AGO))
+    return path
+
+
+def test_importing_the_kernels_deletes_nothing_beside_a_user_cache(tmp_path):
+    """The reported case: NUMBA_CACHE_DIR=/x/shared with an unrelated 10-day-old folder in it."""
+    shared = tmp_path / "shared"
+    stranger = _old_folder(shared / "someone_elses", marked=False)
+    code = ("import puma_sim_node._jit as j, ppc_controller_node.ppc, scenarios._loop; "
+            "print(j.prepare_cache())")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(shared)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
+                         text=True, timeout=120, check=True).stdout
+    assert out.strip() == "[]" and (stranger / "keep.txt").is_file()
+
+
+def test_pruning_removes_only_the_projects_own_stale_folders(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    root = tmp_path / ".numba_cache"
+    monkeypatch.setattr(_jit, "_default_root", lambda *_: root)
+    ours_old = _old_folder(root / "0000000000000000", marked=True)
+    stranger = _old_folder(root / "not_ours", marked=False)
+    current = root / "1111111111111111"
+    removed = _jit.prepare_cache(current)
+    assert removed == [ours_old] and not ours_old.exists()
+    assert (stranger / "keep.txt").is_file() and (current / _jit.MARKER).is_file()
+    # a recent folder of ours stays
+    recent = root / "2222222222222222"
+    recent.mkdir()
+    (recent / _jit.MARKER).write_text("")
+    assert _jit.prepare_cache(current) == [] and recent.is_dir()
+
+
+def test_under_a_user_cache_dir_nothing_is_pruned(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    ours_old = _old_folder(tmp_path / "0000000000000000", marked=True)
+    assert _jit.prepare_cache(tmp_path / "1111111111111111") == [] and ours_old.is_dir()
+
+
+def test_a_second_process_loads_every_kernel_and_closed_loop_from_the_cache(tmp_path):
+    """Warm start: nothing compiled, the in-process closed loops included (they used to be
+    compiled in every process)."""
+    code = ("import sys; sys.path.insert(0, %r)\n"
+            "from scenarios.config import find_scenario, load_scenario, resolve\n"
+            "from scenarios._warm import warm_up\n"
+            "r = resolve(load_scenario(find_scenario('fault')), controllers=['pid', 'ppc'])\n"
+            "print(warm_up(r, r['controllers'], loops=True).compiled)\n" % str(ROOT))
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    counts = [int(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, timeout=600, check=True).stdout.split()[-1])
+              for _ in range(2)]
+    assert counts[0] > 0 and counts[1] == 0, counts
+
+
+# ----------------------------------------------------------------------------- recovery
+def _recording(path: Path, samples: int) -> None:
+    sink = McapSink(path)
+    sink.metadata("scenario", {"name": "cut"})
+    sink.write(rc.TOPIC_INERTIAL_PARAMETERS, b"\x00\x01\x00\x00\x03\x00\x00\x00{}\x00", 0)
+    for k in range(samples):
+        t = k * 200_000
+        sink.write(rc.TOPIC_CLOCK, cdr.encode_clock(t), t)
+        sink.write(rc.TOPIC_JOINT_STATES,
+                   cdr.encode_joint_state(t, rc.JOINT_NAMES, (k, 0.0, 0.0), (0.0, k, 0.0)), t)
+    sink.finish()
+
+
+def _messages(path: Path) -> list[tuple[str, int, bytes]]:
+    with open(path, "rb") as f:
+        return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages()]
+
+
+def test_recovery_keeps_every_complete_chunk_wherever_the_file_was_cut(tmp_path):
+    """Cut a closed recording at many places (inside chunks, message indexes, between records,
+    inside the summary): the recovered file is valid, indexed, marked incomplete, and holds a
+    prefix of the original messages in file order: all of those in complete chunks."""
+    full = tmp_path / "full.mcap"
+    _recording(full, 40_000)
+    original = _messages(full)
+    data = full.read_bytes()
+    for frac in (0.02, 0.13, 0.37, 0.5, 0.61, 0.88, 0.97, 0.999):
+        cut = tmp_path / f"cut{frac}.mcap"
+        cut.write_bytes(data[:int(len(data) * frac)])
+        assert not is_closed(cut)
+        kept = recover(cut)
+        assert is_closed(cut)
+        got = _messages(cut)                       # the mcap library reads it, by its index
+        got_sorted = sorted(got, key=lambda m: m[1])
+        assert got_sorted == sorted(original[:len(got)], key=lambda m: m[1]), frac
+        counts = topic_counts(cut)                 # Statistics true to the file
+        assert sum(counts.values()) == len(got)
+        assert counts[rc.TOPIC_CLOCK] == kept.counts[rc.TOPIC_CLOCK]
+        rec = read_metadata(cut)["recording"]
+        assert rec["complete"] is False and rec["recovered"] is True
+        assert read_metadata(cut)["scenario"] == {"name": "cut"}
+    # the last chunk can only be lost if the cut is inside it: a cut in the summary keeps all
+    cut = tmp_path / "summary_cut.mcap"
+    cut.write_bytes(data[:-40])
+    recover(cut)
+    assert len(_messages(cut)) == len(original)
+
+
+def test_recovery_refuses_what_is_not_mcap(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file at all")
+    with pytest.raises(ValueError, match="not an MCAP"):
+        recover(bad)
+
+
+def test_an_interrupted_in_process_run_is_marked_incomplete_with_true_counts(tmp_path):
+    """Ctrl-C (the stop event) between blocks: the file says it is incomplete, and its
+    Statistics count exactly the messages in it."""
+    from scenarios.config import find_scenario, load_scenario, resolve
+    from scenarios.inprocess import record
+    r = resolve(load_scenario(find_scenario("fault")), controllers=["pid"], duration_s=1.0)
+    stop = threading.Event()
+    mcap = tmp_path / "pid.mcap"
+
+    def progress(t_s: float, k: int, n: int) -> None:
+        stop.set()                                 # after the first block
+
+    status, _ = record(r, "pid", mcap, progress, block_samples=1000, stop=stop)
+    assert status == "interrupted"
+    rec = read_metadata(mcap)["recording"]
+    assert rec["complete"] is False and rec["status"] == "interrupted"
+    counts = topic_counts(mcap)
+    real = {}
+    for topic, _, _ in _messages(mcap):
+        real[topic] = real.get(topic, 0) + 1
+    assert counts[rc.TOPIC_JOINT_STATES] == 1000 == real[rc.TOPIC_JOINT_STATES]
+    assert {t: n for t, n in counts.items() if n} == real == {t: n for t, n in
+                                                             rec["counts"].items() if n}
+
+
+# ----------------------------------------------------------------------------- output folder
+def test_one_output_folder_holds_one_run_and_the_lock_dies_with_its_holder(tmp_path):
+    held = lock_folder(tmp_path)
+    with pytest.raises(FolderBusy, match=f"in use by another run \\(pid {os.getpid()}\\)"):
+        lock_folder(tmp_path)
+    held.close()
+    lock_folder(tmp_path).close()
+    child = subprocess.Popen([sys.executable, "-c", "import sys, time; sys.path.insert(0, %r); "
+                              "from scenarios._domain import lock_folder; "
+                              "l = lock_folder(__import__('pathlib').Path(%r)); print('held', "
+                              "flush=True); time.sleep(600)" % (str(ROOT), str(tmp_path))],
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "held"
+        with pytest.raises(FolderBusy):
+            lock_folder(tmp_path)
+    finally:
+        child.kill()
+        child.wait()
+    lock_folder(tmp_path).close()                   # the holder died, so did its lock
+
+
+SCENARIO = """\
+name: robust
+duration_s: {duration}
+control_rate_hz: 2000
+controllers: [ppc]
+watchdog_timeout_s: {watchdog}
+faults:
+  joint_1:
+    bias: {{start_s: 0.1, expression: "{expression}"}}
+output_dir: {out}
+"""
+
+
+def _scenario(tmp: Path, duration: float = 0.5, expression: str = "1.0",
+              watchdog: float = 10.0) -> Path:
+    f = tmp / "robust.yaml"
+    f.write_text(SCENARIO.format(duration=duration, expression=expression, out=tmp / "out",
+                                 watchdog=watchdog))
+    return f
+
+
+def test_a_second_run_into_the_same_folder_refuses_at_once(procs, tmp_path):
+    f = _scenario(tmp_path)
+    held = lock_folder(tmp_path / "out")
+    try:
+        p = procs.start(RUN + [str(f), "--backend", "inprocess"])
+        out, err = p.communicate(timeout=120)
+    finally:
+        held.close()
+    assert p.returncode == 2 and "is in use by another run" in out, out + err
+    assert not (tmp_path / "out" / "ppc.mcap").exists()
+
+
+# ----------------------------------------------------------------------------- failing nodes
+@pytest.mark.parametrize("backend", ["composed", "processes", "inprocess"])
+def test_a_failing_bias_names_the_fault_injector_and_still_scores_the_run(procs, tmp_path,
+                                                                           backend):
+    """log(-1) is not finite: the injector fails at t = 0.1 s. Every backend names it and its
+    reason (not the plant's watchdog, which would fire only 10 s later), and leaves a closed
+    recording of the samples before the failure and a summary that says so."""
+    f = _scenario(tmp_path, duration=1.0, expression="log(-1)")
+    p = procs.start(RUN + [str(f), "--backend", backend])
+    out, err = p.communicate(timeout=300)
+    out = " ".join(out.split())                    # rich wraps long lines
+    assert p.returncode == 1, out + err
+    assert "node fault_injector failed (protocol)" in out and "log(-1)" in out, out + err
+    assert "watchdog" not in out
+    mcap = tmp_path / "out" / "ppc.mcap"
+    assert read_metadata(mcap)["recording"]["complete"] is False
+    assert topic_counts(mcap)[rc.TOPIC_JOINT_STATES] >= 200      # samples 0 .. 0.1 s at 2 kHz
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    run = summary["runs"][0]
+    assert summary["status"] == "failed" and run["status"] == "failed"
+    assert "fault_injector" in run["message"] and run["samples"] >= 200
+
+
+def _wait_for_samples(mcap: Path, size: int = 150_000, timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not (mcap.exists() and mcap.stat().st_size > size):
+        time.sleep(0.1)
+    assert mcap.exists() and mcap.stat().st_size > size, "the run never got under way"
+
+
+def _children(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            try:
+                kids = [int(x) for x in (task / "children").read_text().split()]
+            except (FileNotFoundError, ProcessLookupError):
+                kids = []
+            out += kids
+            todo += kids
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except FileNotFoundError:
+        return ""
+
+
+def test_a_frozen_controller_is_named_by_the_watchdog(procs, tmp_path):
+    f = _scenario(tmp_path, duration=60.0, watchdog=3.0)
+    p = procs.start(RUN + [str(f), "--backend", "processes"])
+    _wait_for_samples(tmp_path / "out" / "ppc.mcap")
+    ctrl = [k for k in _children(p.pid) if "ppc_controller_node.node" in _cmdline(k)]
+    assert ctrl, "no controller process"
+    os.kill(ctrl[0], signal.SIGSTOP)
+    try:
+        out, err = p.communicate(timeout=120)
+    finally:
+        try:
+            os.kill(ctrl[0], signal.SIGCONT)
+        except ProcessLookupError:
+            pass
+    out = " ".join(out.split())
+    assert p.returncode == 1, out + err
+    assert "watchdog" in out and "node ppc_controller has not answered it on /effort_command" \
+        in out, out + err
+
+
+@pytest.mark.parametrize("backend", ["composed", "inprocess"])
+def test_kill_9_of_the_recording_process_leaves_a_recovered_indexed_mcap(procs, tmp_path,
+                                                                         backend):
+    """The process that holds the recorder dies without closing the file: the orchestrator
+    names it, recovers every complete chunk into a valid, indexed MCAP marked incomplete, and
+    writes the summary."""
+    f = _scenario(tmp_path, duration=600.0 if backend == "inprocess" else 60.0)
+    p = procs.start(RUN + [str(f), "--backend", backend])
+    mcap = tmp_path / "out" / "ppc.mcap"
+    _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
+    module = "scenarios.composed" if backend == "composed" else "scenarios.inprocess"
+    victim = [k for k in _children(p.pid) if module in _cmdline(k)]
+    assert victim, "no run process"
+    os.kill(victim[0], signal.SIGKILL)
+    out, err = p.communicate(timeout=120)
+    out = " ".join(out.split())
+    assert p.returncode == 1, out + err
+    assert "was killed by SIGKILL" in out and "recording recovered" in out, out + err
+    assert is_closed(mcap)
+    n = topic_counts(mcap)[rc.TOPIC_JOINT_STATES]
+    assert n > 0 and read_metadata(mcap)["recording"]["recovered"] is True
+    with open(mcap, "rb") as fh:                   # indexed reading through the mcap library
+        summary = make_reader(fh).get_summary()
+        assert summary.chunk_indexes and summary.statistics.message_count > 0
+    runs = json.loads((tmp_path / "out" / "summary.json").read_text())["runs"]
+    assert runs[0]["status"] == "failed" and runs[0]["samples"] == n
+
+
+@pytest.mark.parametrize("backend", ["processes", "composed", "inprocess"])
+def test_sigterm_to_run_py_stops_everything_and_writes_the_summary(procs, tmp_path, backend):
+    f = _scenario(tmp_path, duration=600.0 if backend == "inprocess" else 60.0)
+    p = procs.start(RUN + [str(f), "--backend", backend])
+    mcap = tmp_path / "out" / "ppc.mcap"
+    _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
+    family = _children(p.pid)
+    os.kill(p.pid, signal.SIGTERM)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and "interrupted" in out, out + err
+    for k in family:
+        status = Path(f"/proc/{k}/status")
+        assert not status.exists() or "zombie" in status.read_text().lower(), _cmdline(k)
+    assert is_closed(mcap) and read_metadata(mcap)["recording"]["complete"] is False
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["runs"][0]["samples"] > 0
