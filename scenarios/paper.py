@@ -24,7 +24,8 @@ if __package__ in (None, ""):
 from rich.console import Console  # noqa: E402
 
 from ppc_controller_node.laws import LABELS  # noqa: E402
-from scenarios._domain import lease_domain  # noqa: E402
+from puma_sim_node import _jit  # noqa: E402
+from scenarios._domain import FolderBusy, lease_domain, lock_folder  # noqa: E402
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve  # noqa: E402
 from scenarios.mcap_io import read_tapes  # noqa: E402
 from scenarios.run import run_all  # noqa: E402
@@ -161,6 +162,12 @@ def main(argv: list[str] | None = None) -> int:
         write_report(args.out, summaries, adaptive, _cross_check_identical(args.out), args)
         return 0
     console = Console(width=None if sys.stdout.isatty() else 150)
+    try:
+        lock = lock_folder(args.out)
+    except (FolderBusy, OSError) as err:
+        console.print(f"[bold red]error:[/] {err}", highlight=False)
+        return 2
+    _jit.prepare_cache()
     summaries, adaptive = {}, {}
     leases = [lease_domain() for _ in range(max(1, args.jobs))]
     try:
@@ -200,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for lease in leases:
             lease.close()
+        lock.close()
     write_report(args.out, summaries, adaptive, identical, args)
     console.print(f"report: {args.out / 'report.md'}")
     return 0

@@ -20,6 +20,7 @@ from puma_sim_node import ros_common as rc
 from scenarios._domain import FolderBusy, lock_folder
 from scenarios._mcap_recover import is_closed, recover
 from scenarios.mcap_io import McapSink, read_metadata, topic_counts
+from test_e2e import _alive, _cmdline, _descendants
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [sys.executable, str(ROOT / "scenarios/run.py")]
@@ -252,32 +253,11 @@ def _wait_for_samples(mcap: Path, size: int = 150_000, timeout_s: float = 120.0)
     assert mcap.exists() and mcap.stat().st_size > size, "the run never got under way"
 
 
-def _children(pid: int) -> list[int]:
-    out, todo = [], [pid]
-    while todo:
-        p = todo.pop()
-        for task in Path(f"/proc/{p}/task").glob("*"):
-            try:
-                kids = [int(x) for x in (task / "children").read_text().split()]
-            except (FileNotFoundError, ProcessLookupError):
-                kids = []
-            out += kids
-            todo += kids
-    return out
-
-
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    except FileNotFoundError:
-        return ""
-
-
 def test_a_frozen_controller_is_named_by_the_watchdog(procs, tmp_path):
     f = _scenario(tmp_path, duration=60.0, watchdog=3.0)
     p = procs.start(RUN + [str(f), "--backend", "processes"])
     _wait_for_samples(tmp_path / "out" / "ppc.mcap")
-    ctrl = [k for k in _children(p.pid) if "ppc_controller_node.node" in _cmdline(k)]
+    ctrl = [k for k in _descendants(p.pid) if "ppc_controller_node.node" in _cmdline(k)]
     assert ctrl, "no controller process"
     os.kill(ctrl[0], signal.SIGSTOP)
     try:
@@ -304,7 +284,7 @@ def test_kill_9_of_the_recording_process_leaves_a_recovered_indexed_mcap(procs, 
     mcap = tmp_path / "out" / "ppc.mcap"
     _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
     module = "scenarios.composed" if backend == "composed" else "scenarios.inprocess"
-    victim = [k for k in _children(p.pid) if module in _cmdline(k)]
+    victim = [k for k in _descendants(p.pid) if module in _cmdline(k)]
     assert victim, "no run process"
     os.kill(victim[0], signal.SIGKILL)
     out, err = p.communicate(timeout=120)
@@ -327,13 +307,11 @@ def test_sigterm_to_run_py_stops_everything_and_writes_the_summary(procs, tmp_pa
     p = procs.start(RUN + [str(f), "--backend", backend])
     mcap = tmp_path / "out" / "ppc.mcap"
     _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
-    family = _children(p.pid)
+    family = _descendants(p.pid)
     os.kill(p.pid, signal.SIGTERM)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 130 and "interrupted" in out, out + err
-    for k in family:
-        status = Path(f"/proc/{k}/status")
-        assert not status.exists() or "zombie" in status.read_text().lower(), _cmdline(k)
+    assert not _alive(family), [_cmdline(k) for k in _alive(family)]
     assert is_closed(mcap) and read_metadata(mcap)["recording"]["complete"] is False
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["runs"][0]["samples"] > 0
