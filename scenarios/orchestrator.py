@@ -208,16 +208,19 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend])
     except RunFailed as err:
         stop_all(procs)
-        raise RunFailed(str(err), _closed_outcome(controller, mcap, str(err), t0)) from None
+        status = "interrupted" if str(err) in ("interrupted", "cancelled") else "failed"
+        raise RunFailed(str(err), _closed_outcome(controller, mcap, status, str(err), t0)) \
+            from None
     except BaseException:
         stop_all(procs)
-        _closed_outcome(controller, mcap, "interrupted", t0)
+        _closed_outcome(controller, mcap, "interrupted", "interrupted", t0)
         raise
     stop_all(procs)
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message)
 
 
-def _closed_outcome(controller: str, mcap: Path, message: str, t0: float) -> RunOutcome:
+def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
+                    t0: float) -> RunOutcome:
     """The outcome of a run that did not end by itself; a recording left unclosed (its writer
     was killed) is recovered in place, every complete chunk kept."""
     from scenarios._mcap_recover import is_closed, recover
@@ -230,7 +233,6 @@ def _closed_outcome(controller: str, mcap: Path, message: str, t0: float) -> Run
                         f"{kept.counts.get('/joint_states', 0)} samples)")
         except ValueError as err:
             message += f" (recording unreadable: {err})"
-    status = "interrupted" if message.startswith(("interrupted", "cancelled")) else "failed"
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message, recovered)
 
 
