@@ -143,6 +143,41 @@ def make_executor():
     return EventsExecutor()
 
 
+class Halt:
+    """What a host process spins on, completed by a signal or by what it waits for.
+
+    rclpy 7.1's EventsExecutor returns from a timed ``spin_until_future_complete`` only when
+    it runs out of events or its future is done: in a lock-step run events never run out, so
+    a flag set by a signal handler is never looked at. A signal handler (which Python runs
+    between two callbacks) calls :meth:`signal`, and the futures a host waits for call
+    :meth:`wake`: both complete the future the executor spins on.
+    """
+
+    def __init__(self) -> None:
+        self.signalled = False
+        self._future = Future()
+
+    def signal(self, *_) -> None:
+        self.signalled = True
+        self.wake()
+
+    def wake(self, *_) -> None:
+        if not self._future.done():
+            self._future.set_result(None)
+
+    def watch(self, future: Future) -> None:
+        """Wake the spin when ``future`` completes."""
+        future.add_done_callback(self.wake)
+
+    def spin(self, executor, timeout_s: float) -> None:
+        """Spin at most ``timeout_s`` if idle; returns at once after a signal or a wake."""
+        if self.signalled:
+            return
+        if self._future.done():
+            self._future = Future()
+        executor.spin_until_future_complete(self._future, timeout_sec=timeout_s)
+
+
 def spin_until(executor, future: Future, slice_s: float = 0.2) -> None:
     """Spin until ``future`` is done, returning to Python every ``slice_s`` so that signals are
     handled (rclpy 7.1's EventsExecutor never returns from an untimed spin_until_future_complete)."""

@@ -5,7 +5,9 @@ summary and footer, usually ending inside a record; readers that need the index 
 job of ``mcap recover``: walk the records from the start, keep the header, schemas, channels,
 metadata and every chunk that is whole (its length on disk and its CRC), stop at the first
 record that is cut off, and write all of it again through :class:`McapWriter`, so the result
-has chunk indexes, message indexes, statistics and a footer. The file is marked incomplete in a
+has chunk indexes, message indexes, statistics and a footer. Chunks are copied as they are
+(not decompressed) when their message indexes follow them whole; only the chunk at the cut is
+decompressed, checked and scanned, so recovery runs at disk speed. The file is marked incomplete in a
 ``recording`` metadata record (``complete: false, recovered: true`` and the counts).
 """
 from __future__ import annotations
@@ -21,7 +23,8 @@ import numpy as np
 import zstandard
 
 from scenarios._mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER,
-                                    OP_HEADER, OP_MESSAGE, OP_METADATA, OP_SCHEMA, McapWriter)
+                                    OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_SCHEMA,
+                                    McapWriter)
 
 _RECORD = struct.Struct("<BQ")
 
@@ -96,8 +99,20 @@ class _Copy:
             self.topics[cid] = topic
             self.writer.register_channel(topic, encoding, sid, meta, cid=cid)
 
-    def chunk(self, content: bytes) -> bool:
-        """Copy one chunk; False if it does not check out (then nothing of it is kept)."""
+    def chunk(self, record: bytes, indexes: list[bytes] | None, verify: bool) -> bool:
+        """Copy one Chunk record (``record``: opcode, length and content) with the
+        MessageIndex records that followed it (None if they are not all on disk); False if
+        the chunk does not check out (then nothing of it is kept).
+
+        A chunk whose indexes are whole and name only known channels is copied as it is, not
+        decompressed (the common case: ``kill -9`` cuts a file only at its end); the others,
+        or all with ``verify``, are decompressed and their size and CRC checked, and a chunk
+        without its indexes is scanned for them."""
+        if indexes is not None and not verify and all(
+                struct.unpack_from("<H", r, 9)[0] in self.topics for r in indexes):
+            self.writer.add_chunk_record(record, indexes)
+            return True
+        content = record[9:]
         t0, t1, size, crc = struct.unpack_from("<QQQI", content, 0)
         compression, off = _str(content, 28)
         (n,) = struct.unpack_from("<Q", content, off)
@@ -106,7 +121,7 @@ class _Copy:
             if compression == "zstd":
                 body = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
             elif compression == "":
-                body = data
+                body = bytes(data)
             elif compression == "lz4":
                 import lz4.frame
                 body = lz4.frame.decompress(data)
@@ -125,11 +140,14 @@ class _Copy:
                 self.schema(rec)
             elif op == OP_CHANNEL:
                 self.channel(rec)
-            elif op == OP_MESSAGE:
+            elif op == OP_MESSAGE and indexes is None:
                 (cid,) = struct.unpack_from("<H", rec, 0)
                 (log_time,) = struct.unpack_from("<Q", rec, 6)
                 index.setdefault(cid, []).extend((log_time, pos))
             pos += 9 + length
+        if indexes is not None:                  # checked; its own indexes are right
+            self.writer.add_chunk_record(record, indexes)
+            return True
         if not index:
             return True
         rows = {c: np.array(v, dtype="<u8").reshape(-1, 2) for c, v in index.items()}
@@ -137,9 +155,11 @@ class _Copy:
         return True
 
 
-def recover(src: str | Path, dst: str | Path | None = None) -> Recovered:
+def recover(src: str | Path, dst: str | Path | None = None, verify: bool = False) -> Recovered:
     """Write the complete part of ``src`` as a valid MCAP to ``dst`` (default: replace ``src``
-    atomically); returns what was kept. Raises ValueError if ``src`` is not an MCAP file."""
+    atomically); returns what was kept. With ``verify``, every chunk is decompressed and its
+    CRC checked (otherwise only those whose message indexes are missing). Raises ValueError if
+    ``src`` is not an MCAP file."""
     src = Path(src)
     dst = src if dst is None else Path(dst)
     raw = src.read_bytes()
@@ -150,15 +170,38 @@ def recover(src: str | Path, dst: str | Path | None = None) -> Recovered:
     with open(tmp, "wb") as out:
         copy = _Copy(out)
         pos = len(MAGIC)
+        chunk: tuple[int, bytes] | None = None       # a chunk waiting for its message indexes
+        indexes: list[bytes] = []
+
+        def settle(whole: bool) -> bool:
+            """Copy the waiting chunk; its indexes count only if a whole record follows them."""
+            nonlocal chunk
+            if chunk is None:
+                return True
+            at, record = chunk
+            chunk = None
+            if not copy.chunk(record, list(indexes) if whole and indexes else None, verify):
+                result.reason = f"chunk at byte {at} does not check out (CRC or size)"
+                return False
+            result.chunks += 1
+            return True
+
         while True:
             if pos + 9 > len(raw):
                 result.reason = f"cut inside a record header at byte {pos}"
                 break
             op, length = _RECORD.unpack_from(raw, pos)
-            if pos + 9 + length > len(raw):
+            end = pos + 9 + length
+            if end > len(raw):
                 result.reason = f"cut inside a record (opcode 0x{op:02x}) at byte {pos}"
                 break
-            content = raw[pos + 9:pos + 9 + length]
+            if op == OP_MESSAGE_INDEX and chunk is not None:
+                indexes.append(raw[pos:end])
+                pos = end
+                continue
+            if not settle(True):
+                break
+            content = raw[pos + 9:end]
             if op == OP_HEADER:
                 copy.header(content)
             elif copy.writer is None:
@@ -168,10 +211,7 @@ def recover(src: str | Path, dst: str | Path | None = None) -> Recovered:
             elif op == OP_CHANNEL:
                 copy.channel(content)
             elif op == OP_CHUNK:
-                if not copy.chunk(content):
-                    result.reason = f"chunk at byte {pos} does not check out (CRC or size)"
-                    break
-                result.chunks += 1
+                chunk, indexes = (pos, raw[pos:end]), []
             elif op == OP_METADATA:
                 name, off = _str(content, 0)
                 meta, _ = _map(content, off)
@@ -179,9 +219,10 @@ def recover(src: str | Path, dst: str | Path | None = None) -> Recovered:
                     copy.metadata.append((name, meta))
             elif op in (OP_DATA_END, OP_FOOTER):
                 result.reason = "the file was complete"
-                pos += 9 + length
+                pos = end
                 break
-            pos += 9 + length
+            pos = end
+        settle(False)                            # a chunk at the cut: its indexes may be partial
         result.bytes_kept = pos
         if copy.writer is None:
             raise ValueError(f"{src}: no Header record")

@@ -139,19 +139,42 @@ class McapWriter:
         data = self._zstd.compress(body)
         chunk = _record(OP_CHUNK, struct.pack("<QQQI", t0, t1, len(body), zlib.crc32(body))
                         + _s("zstd") + struct.pack("<Q", len(data)) + data)
-        start = self._emit(chunk)
-        offsets, idx = {}, bytearray()
+        indexes = []
         for cid in sorted(index):
             pairs = index[cid].tobytes()
-            offsets[cid] = self._pos + len(idx)
-            idx += _record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(pairs)) + pairs)
-        self._emit(bytes(idx))
+            indexes.append(_record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(pairs)) + pairs))
+        self._emit_chunk(chunk, indexes)
+
+    def _emit_chunk(self, chunk: bytes, indexes: list[bytes]) -> dict[int, int]:
+        """Write a whole Chunk record and its MessageIndex records, index them in the summary;
+        returns the messages per channel (from the index records)."""
+        t0, t1, size = struct.unpack_from("<QQQ", chunk, 9)
+        (n,) = struct.unpack_from("<I", chunk, 37)
+        compression = chunk[41:41 + n].decode()
+        (compressed,) = struct.unpack_from("<Q", chunk, 41 + n)
+        start = self._emit(chunk)
+        offsets, counts = {}, {}
+        for rec in indexes:
+            cid, nbytes = struct.unpack_from("<HI", rec, 9)
+            offsets[cid] = self._pos
+            counts[cid] = nbytes // 16
+            self._emit(rec)
         omap = b"".join(struct.pack("<HQ", c, o) for c, o in offsets.items())
         self._chunk_indexes.append(_record(
             OP_CHUNK_INDEX, struct.pack("<QQQQ", t0, t1, start, len(chunk))
-            + struct.pack("<I", len(omap)) + omap + struct.pack("<Q", len(idx)) + _s("zstd")
-            + struct.pack("<QQ", len(data), len(body))))
+            + struct.pack("<I", len(omap)) + omap
+            + struct.pack("<Q", sum(len(r) for r in indexes)) + _s(compression)
+            + struct.pack("<QQ", compressed, size)))
         self._out.flush()        # a process killed later still leaves this chunk on disk
+        return counts
+
+    def add_chunk_record(self, chunk: bytes, indexes: list[bytes]) -> None:
+        """A Chunk record exactly as it is in another file (opcode and length included), with
+        the MessageIndex records that followed it there: copied without recompression."""
+        for cid, n in self._emit_chunk(chunk, indexes).items():
+            self._counts[cid] += n
+        t0, t1 = struct.unpack_from("<QQ", chunk, 9)
+        self._times(t0, t1)
 
     def add_block(self, channels: list[int], payloads: list[np.ndarray], t_ns: np.ndarray,
                   sequences: list[int]) -> None:

@@ -21,12 +21,10 @@ import argparse
 import json
 import signal
 import sys
-import threading
 import time
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
@@ -79,11 +77,10 @@ def drive_sim_clocks(clock_publisher, nodes: list) -> None:
     clock_publisher.publish = publish
 
 
-def _spin_while(ex, cond, timeout_s: float, stop) -> bool:
+def _spin_while(ex, cond, timeout_s: float, halt: rc.Halt) -> bool:
     deadline = time.monotonic() + timeout_s
-    never = Future()
-    while cond() and time.monotonic() < deadline and not stop.is_set():
-        ex.spin_until_future_complete(never, timeout_sec=0.05)
+    while cond() and time.monotonic() < deadline and not halt.signalled:
+        halt.spin(ex, 0.05)
     return not cond()
 
 
@@ -119,9 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     if not set(host) <= set(NODES) or "plant" not in host:
         ap.error(f"--host must name plant and any of {sorted(NODES)}, got {args.host!r}")
     _jit.prepare_cache()
-    stop = threading.Event()        # SIGINT / SIGTERM: end between callbacks, never inside one
+    halt = rc.Halt()                # SIGINT / SIGTERM: end between callbacks, never inside one
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, halt.signal)
     sink = McapSink(args.output, library="puma-ppc composed backend (rclpy, publisher taps)")
     for name, doc in json.loads(open(args.metadata).read()).items():
         sink.metadata(name, doc)
@@ -144,8 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         ex = rc.make_executor()
         for n in nodes:
             ex.add_node(n)
-        if not _spin_while(ex, lambda: not recorder.ready, 60.0, stop):
-            if not stop.is_set():
+        if not _spin_while(ex, lambda: not recorder.ready, 60.0, halt):
+            if not halt.signalled:
                 ended("recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s")
                 code, status = int(rc.ExitCode.WATCHDOG), "failed"
             return code
@@ -161,15 +158,18 @@ def main(argv: list[str] | None = None) -> int:
         nodes.append(sim)
         ex.add_node(sim)
         watched = [n for n in nodes if hasattr(n, "ending")]
-        while not stop.is_set() and not any(n.ending.finished.done() for n in watched):
-            ex.spin_until_future_complete(sim.ending.finished, timeout_sec=0.2)
-        if stop.is_set():
+        for n in watched:
+            halt.watch(n.ending.finished)
+        while not halt.signalled and not any(n.ending.finished.done() for n in watched):
+            halt.spin(ex, 0.2)
+        if halt.signalled:
             return code
         first = next(n for n in watched if n.ending.finished.done())
         code = int(first.ending.exit_code)
         status = {rc.ExitCode.OK: "completed", rc.ExitCode.DIVERGED: "diverged"}.get(code, "failed")
         if code == rc.ExitCode.OK:
-            _spin_while(ex, lambda: not recorder.finished.done(), 30.0, stop)
+            halt.watch(recorder.finished)
+            _spin_while(ex, lambda: not recorder.finished.done(), 30.0, halt)
         ended(first.get_name(), code, first.ending.message)
     finally:
         if recorder is not None:

@@ -23,7 +23,7 @@ from rclpy.qos import HistoryPolicy
 
 from puma_sim_node import ros_common as rc
 from puma_sim_node.cdr import decode_joint_state, joint_state_layout
-from scenarios._mcap_writer import McapWriter
+from scenarios._mcap_writer import MESSAGE_HEADER_SIZE, McapWriter
 
 SEPARATOR = "=" * 80
 
@@ -172,12 +172,15 @@ def _rows(values: list[list[float]]) -> np.ndarray:
         len(values), width)
 
 
-def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[bytes]]:
-    """Payloads of ``topics`` in file order, read chunk by chunk (no per-message objects).
+def _payload_blocks(path: str | Path, topics: list[str]) -> dict[str, list]:
+    """Payloads of ``topics`` in file order, as blocks: per chunk and channel, a uint8 array
+    (n, size) when its messages have one size (the usual case), else a list of bytes.
 
     The mcap reader builds a Python object per message (~25 us each, about 35 s for one
-    60 s recording at 5 kHz); walking the decompressed chunk records directly is ~10x faster.
-    Files without a summary (not closed) fall back to the mcap stream reader.
+    60 s recording at 5 kHz). Here each chunk is decompressed once and its messages are
+    gathered with numpy at the offsets its MessageIndex records give; a chunk without message
+    indexes is walked record by record. Files without a summary (not closed) fall back to the
+    mcap stream reader.
     """
     import zstandard
     from mcap.exceptions import EndOfFile
@@ -192,25 +195,23 @@ def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[byt
         if summary is None or not summary.chunk_indexes:
             f.seek(0)
             want = {}
-            out: dict[str, list[bytes]] = {t: [] for t in topics}
+            out: dict[str, list] = {t: [] for t in topics}
             records = StreamReader(f).records
             while True:
                 try:
                     rec = next(records)
                 except (StopIteration, EndOfFile):   # a file cut short: what is complete
-                    return out
+                    return {t: [v] if v else [] for t, v in out.items()}
                 if hasattr(rec, "topic") and rec.topic in out:
                     want[rec.id] = rec.topic
                 elif isinstance(rec, Message) and rec.channel_id in want:
                     out[want[rec.channel_id]].append(rec.data)
         ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in topics}
-        lists: dict[int, list[bytes]] = {cid: [] for cid in ids}
+        blocks: dict[int, list] = {cid: [] for cid in ids}
         dctx = zstandard.ZstdDecompressor()
-        unpack = struct.Struct("<BQ").unpack_from
-        chan = struct.Struct("<H").unpack_from
         for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
             f.seek(ci.chunk_start_offset)
-            raw = f.read(ci.chunk_length)
+            raw = f.read(ci.chunk_length + ci.message_index_length)
             off = 9 + 8 * 3 + 4                       # opcode, length, times, size, crc
             (clen,) = struct.unpack_from("<I", raw, off)
             compression = raw[off + 4:off + 4 + clen].decode()
@@ -222,18 +223,68 @@ def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[byt
             elif compression == "lz4":
                 import lz4.frame
                 body = lz4.frame.decompress(body)
-            pos, end = 0, len(body)
-            while pos < end:
-                op, n = unpack(body, pos)
-                if op == 0x05:
-                    (cid,) = chan(body, pos + 9)
-                    if cid in lists:
-                        lists[cid].append(body[pos + 9 + 22:pos + 9 + n])
-                pos += 9 + n
+            if ci.message_index_offsets:
+                _gather(body, raw, ci, blocks)
+            else:
+                _walk(body, blocks)
     out = {t: [] for t in topics}
-    for cid, items in lists.items():
+    for cid, items in blocks.items():
         out[ids[cid]].extend(items)
     return out
+
+
+def _gather(body: bytes, raw: bytes, ci, blocks: dict[int, list]) -> None:
+    """The messages of one chunk at the offsets its MessageIndex records give."""
+    data = np.frombuffer(body, dtype=np.uint8)
+    for cid, at in ci.message_index_offsets.items():
+        if cid not in blocks:
+            continue
+        rel = at - ci.chunk_start_offset
+        (nbytes,) = struct.unpack_from("<I", raw, rel + 9 + 2)
+        if nbytes == 0:
+            continue
+        pairs = np.frombuffer(raw, dtype="<u8", count=nbytes // 8, offset=rel + 15)
+        offs = np.sort(pairs[1::2]).astype(np.int64)
+        lens = _rows_at(data, offs + 1, 8).copy().view("<u8")[:, 0]
+        if np.all(lens == lens[0]):
+            blocks[cid].append(_rows_at(data, offs + MESSAGE_HEADER_SIZE, int(lens[0]) - 22))
+        else:
+            blocks[cid].append([body[o + MESSAGE_HEADER_SIZE:o + 9 + int(n)]
+                                for o, n in zip(offs, lens)])
+
+
+def _rows_at(data: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
+    """Rows ``data[s:s + size]`` for each start: a strided view when the starts are evenly
+    spaced (messages of fixed-size topics interleave at one stride), else gathered."""
+    n = len(starts)
+    stride = int(starts[1] - starts[0]) if n > 1 else size
+    if stride >= size and (n == 1 or np.all(np.diff(starts) == stride)):
+        base = data[int(starts[0]):]
+        return np.lib.stride_tricks.as_strided(base, (n, size), (stride, 1), writeable=False)
+    return data[starts[:, None] + np.arange(size)]
+
+
+def _walk(body: bytes, blocks: dict[int, list]) -> None:
+    """The messages of one chunk, record by record (a chunk written without indexes)."""
+    unpack = struct.Struct("<BQ").unpack_from
+    found: dict[int, list[bytes]] = {}
+    pos, end = 0, len(body)
+    while pos < end:
+        op, n = unpack(body, pos)
+        if op == 0x05:
+            (cid,) = struct.unpack_from("<H", body, pos + 9)
+            if cid in blocks:
+                found.setdefault(cid, []).append(body[pos + MESSAGE_HEADER_SIZE:pos + 9 + n])
+        pos += 9 + n
+    for cid, items in found.items():
+        blocks[cid].append(items)
+
+
+def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[bytes]]:
+    """Payloads of ``topics`` in file order, one bytes object per message."""
+    return {t: [bytes(row) if isinstance(block, np.ndarray) else row
+                for block in blocks for row in block]
+            for t, blocks in _payload_blocks(path, topics).items()}
 
 
 def read_tapes(path: str | Path, topics: list[str]) -> dict[str, JointStateTape]:
@@ -242,31 +293,37 @@ def read_tapes(path: str | Path, topics: list[str]) -> dict[str, JointStateTape]
     Messages that share one layout (the common case: fixed names and array sizes) are decoded
     at once with numpy; anything else message by message.
     """
-    payloads = _message_payloads(path, topics)
+    found = _payload_blocks(path, topics)
     tapes = {}
     for t in topics:
-        items = payloads[t]
-        if not items:
+        blocks = found[t]
+        if not blocks:
             tapes[t] = JointStateTape(np.zeros(0, dtype=np.int64), [], np.zeros((0, 0)),
                                       np.zeros((0, 0)), np.zeros((0, 0)))
             continue
-        size = len(items[0])
-        names, arrays = joint_state_layout(items[0])
-        if all(len(x) == size for x in items) and all(
-                joint_state_layout(x)[1] == arrays for x in (items[-1], items[len(items) // 2])):
-            block = np.frombuffer(b"".join(items), dtype=np.uint8).reshape(len(items), size)
-            sec = block[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
-            nsec = block[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
+        first = blocks[0][0] if not isinstance(blocks[0], np.ndarray) else blocks[0][0].tobytes()
+        size = len(first)
+        names, arrays = joint_state_layout(first)
+        uniform = all(isinstance(b, np.ndarray) and b.shape[1] == size for b in blocks) and all(
+            joint_state_layout(b[-1].tobytes())[1] == arrays for b in (blocks[len(blocks) // 2],
+                                                                       blocks[-1]))
+        if uniform:
+            def column(lo: int, hi: int) -> np.ndarray:       # contiguous (N, hi - lo) bytes
+                return np.concatenate([b[:, lo:hi] for b in blocks])
+            sec = column(4, 8).view("<i4")[:, 0].astype(np.int64)
+            nsec = column(8, 12).view("<u4")[:, 0].astype(np.int64)
             stamps = sec * 1_000_000_000 + nsec
-            cols = [block[:, o:o + 8 * k].copy().view("<f8") if k else np.zeros((len(items), 0))
-                    for o, k in arrays]
+            n = len(stamps)
+            cols = [column(o, o + 8 * k).view("<f8") if k else np.zeros((n, 0)) for o, k in arrays]
         else:
+            items = [bytes(r) if isinstance(b, np.ndarray) else r for b in blocks for r in b]
             rows = [decode_joint_state(x) for x in items]
             stamps = np.array([r[0] for r in rows], dtype=np.int64)
             cols = [_rows([list(r[i]) for r in rows]) for i in (2, 3, 4)]
-        order = np.argsort(stamps, kind="stable")
-        tapes[t] = JointStateTape(stamps[order], names, cols[0][order], cols[1][order],
-                                  cols[2][order])
+        if len(stamps) > 1 and np.any(stamps[1:] < stamps[:-1]):
+            order = np.argsort(stamps, kind="stable")
+            stamps, cols = stamps[order], [c[order] for c in cols]
+        tapes[t] = JointStateTape(stamps, names, *cols)
     return tapes
 
 

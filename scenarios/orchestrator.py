@@ -207,9 +207,10 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
             _wait_for_line(lines, procs, "READY", timeout_s=120.0)
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend])
     except RunFailed as err:
+        message = str(err) + _stopped_note(procs)
         stop_all(procs)
-        status = "interrupted" if str(err) in ("interrupted", "cancelled") else "failed"
-        raise RunFailed(str(err), _closed_outcome(controller, mcap, status, str(err), t0)) \
+        status = "interrupted" if message in ("interrupted", "cancelled") else "failed"
+        raise RunFailed(message, _closed_outcome(controller, mcap, status, message, t0)) \
             from None
     except BaseException:
         stop_all(procs)
@@ -234,6 +235,22 @@ def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
         except ValueError as err:
             message += f" (recording unreadable: {err})"
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message, recovered)
+
+
+def _stopped_note(procs: list[_Proc]) -> str:
+    """Names the node processes that are stopped (state T: SIGSTOP, a debugger), for a run
+    that failed: a node frozen in the middle of a publication may have reached one subscriber
+    (the recorder) and not the other, so the watchdog alone can blame the wrong node."""
+    stopped = []
+    for pr in procs:
+        try:
+            state = Path(f"/proc/{pr.p.pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if state in ("T", "t"):
+            stopped.append(pr.name)
+    return "".join(f"; node {name}'s process is stopped (SIGSTOP or a debugger)"
+                   for name in stopped)
 
 
 def _check_deaths(procs: list[_Proc]) -> None:

@@ -167,9 +167,14 @@ def main(argv: list[str] | None = None) -> int:
         failed = [o for o in outcomes if o.status == "failed"]
         for o in failed:
             console.print(f"[bold red]run failed:[/] {escape(o.message)}", highlight=False)
+        stopped = [o for o in outcomes if o.status == "interrupted"]
         if code == 130:
             console.print("[bold red]interrupted[/]: every node was stopped")
-        elif failed:
+        elif failed or stopped:          # stopped: a node's process got a signal from elsewhere
+            for o in stopped:
+                console.print(f"[bold red]run interrupted:[/] {o.controller}: "
+                              f"{escape(o.message or 'a node process was stopped by a signal')}",
+                              highlight=False)
             code = 1
         signal.signal(signal.SIGINT, signal.SIG_IGN)     # the summary is written whatever comes
         signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for f in cut:
         try:
-            kept = recover(f)
+            kept = recover(f, verify=True)      # a file from anywhere: check every chunk
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2

@@ -15,7 +15,7 @@ from ppc_controller_node.trajectory import SLOW
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import sample_messages
 from puma_sim_node.plant import PlantState
-from scenarios.mcap_io import McapSink, read_metadata, topic_counts
+from scenarios.mcap_io import PROJECT_TOPICS, McapSink, read_metadata, topic_counts
 from scenarios.scoring import score_file
 
 
@@ -191,3 +191,50 @@ def test_bulk_encoders_give_the_bytes_of_the_one_message_encoders():
     three = cdr.encode_joint_states(t_ns, rc.JOINT_NAMES, vals[:, :3], None, vals[:, 3:])
     assert three[4].tobytes() == cdr.encode_joint_state(int(t_ns[4]), rc.JOINT_NAMES,
                                                         vals[4, :3], (), vals[4, 3:])
+
+
+@pytest.mark.parametrize("writer", ["ours", "mcap_indexed", "mcap_unindexed"])
+def test_tapes_read_back_every_message_whatever_wrote_the_file(tmp_path, writer):
+    """read_tapes against a per-message decode: messages of changing size (names of changing
+    length, arrays of changing width) among fixed-size ones, stamps out of order, files from
+    this project's writer and from the mcap library with and without message indexes."""
+    from mcap.writer import IndexType, Writer
+
+    from puma_sim_node import cdr
+    from scenarios.mcap_io import read_tapes
+    rng = np.random.default_rng(11)
+    messages = []
+    for k in range(3000):
+        t = int(k * 1000 + (500_000 if k % 997 == 5 else 0))          # a few out of order
+        names = rc.JOINT_NAMES if k % 700 != 3 else ("a", "much_longer_name", "c")
+        width = 3 if k % 1100 != 7 else 2
+        v = rng.normal(size=(3, width))
+        messages.append((t, cdr.encode_joint_state(t, names[:width], *v), names[:width], v))
+    path = tmp_path / "tape.mcap"
+    if writer == "ours":
+        sink = McapSink(path, topics={rc.TOPIC_JOINT_STATES: PROJECT_TOPICS[rc.TOPIC_JOINT_STATES]})
+        sink._writer._chunk_size = 8192
+        for t, data, _, _ in messages:
+            sink.write(rc.TOPIC_JOINT_STATES, data, t)
+        sink.finish()
+    else:
+        with open(path, "wb") as f:
+            w = Writer(f, chunk_size=8192, index_types=IndexType.ALL if writer == "mcap_indexed"
+                       else IndexType.CHUNK)      # chunk indexes, no message indexes
+            w.start("ros2", "test")
+            sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", b"")
+            cid = w.register_channel(rc.TOPIC_JOINT_STATES, "cdr", sid)
+            for t, data, _, _ in messages:
+                w.add_message(cid, t, bytes(data), t)
+            w.finish()
+    tape = read_tapes(path, [rc.TOPIC_JOINT_STATES])[rc.TOPIC_JOINT_STATES]
+    order = sorted(range(len(messages)), key=lambda k: messages[k][0])
+    assert tape.t_ns.tolist() == [messages[k][0] for k in order]
+    for row, k in enumerate(order):
+        v = messages[k][3]
+        for col, arr in enumerate((tape.position, tape.velocity, tape.effort)):
+            got = arr[row]
+            if v.shape[1] == 3:
+                assert got.tolist() == v[col].tolist()
+            else:                                   # narrower rows are padded as missing
+                assert np.isnan(got).all()

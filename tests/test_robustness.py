@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import struct
 import subprocess
 import sys
 import threading
@@ -118,7 +119,10 @@ def test_recovery_keeps_every_complete_chunk_wherever_the_file_was_cut(tmp_path)
         cut = tmp_path / f"cut{frac}.mcap"
         cut.write_bytes(data[:int(len(data) * frac)])
         assert not is_closed(cut)
-        kept = recover(cut)
+        checked = tmp_path / f"checked{frac}.mcap"
+        recover(cut, checked, verify=True)           # every chunk decompressed and checked
+        kept = recover(cut)                          # chunks with whole indexes copied as is
+        assert cut.read_bytes() == checked.read_bytes(), frac
         assert is_closed(cut)
         got = _messages(cut)                       # the mcap library reads it, by its index
         got_sorted = sorted(got, key=lambda m: m[1])
@@ -134,6 +138,27 @@ def test_recovery_keeps_every_complete_chunk_wherever_the_file_was_cut(tmp_path)
     cut.write_bytes(data[:-40])
     recover(cut)
     assert len(_messages(cut)) == len(original)
+
+
+def test_a_damaged_chunk_is_found_by_verify_and_nothing_after_it_is_kept(tmp_path):
+    """Flip one byte inside the compressed data of the third chunk: the fast copy cannot see
+    it, ``verify`` stops before that chunk and keeps the two before it."""
+    full = tmp_path / "full.mcap"
+    _recording(full, 40_000)
+    data = bytearray(full.read_bytes())
+    chunk_starts = []
+    pos = 8
+    while len(chunk_starts) < 3:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            chunk_starts.append(pos)
+        pos += 9 + length
+    data[chunk_starts[2] + 200] ^= 0xFF
+    cut = tmp_path / "damaged.mcap"
+    cut.write_bytes(bytes(data[:-100]))
+    kept = recover(cut, tmp_path / "checked.mcap", verify=True)
+    assert kept.chunks == 2 and "does not check out" in kept.reason
+    assert len(_messages(tmp_path / "checked.mcap")) == sum(kept.counts.values())
 
 
 def test_recovery_refuses_what_is_not_mcap(tmp_path):
@@ -269,8 +294,11 @@ def test_a_frozen_controller_is_named_by_the_watchdog(procs, tmp_path):
             pass
     out = " ".join(out.split())
     assert p.returncode == 1, out + err
-    assert "watchdog" in out and "node ppc_controller has not answered it on /effort_command" \
-        in out, out + err
+    # the recorder tells who has not answered; if the controller froze between delivering its
+    # command to the recorder and to the injector, the injector looks late, and the stopped
+    # process is named besides
+    assert "watchdog" in out and "has not answered it on" in out, out + err
+    assert "node ppc_controller's process is stopped" in out, out + err
 
 
 @pytest.mark.parametrize("backend", ["composed", "inprocess"])
@@ -312,6 +340,31 @@ def test_sigterm_to_run_py_stops_everything_and_writes_the_summary(procs, tmp_pa
     out, err = p.communicate(timeout=120)
     assert p.returncode == 130 and "interrupted" in out, out + err
     assert not _alive(family), [_cmdline(k) for k in _alive(family)]
-    assert is_closed(mcap) and read_metadata(mcap)["recording"]["complete"] is False
+    rec = read_metadata(mcap)["recording"]
+    # closed by its own writer within the grace period, not killed and recovered afterwards
+    assert is_closed(mcap) and rec["complete"] is False and not rec.get("recovered"), out
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["runs"][0]["samples"] > 0
+
+
+@pytest.mark.parametrize("backend", ["processes", "composed"])
+def test_sigint_to_the_host_process_itself_ends_the_run_cleanly(procs, tmp_path, backend):
+    """Ctrl-C reaches the host process alone (a user's kill -INT): rclpy's EventsExecutor never
+    returns while lock-step events flow, so this is seen only if the signal wakes its spin.
+    The host closes its recording itself, and the command fails naming the run."""
+    f = _scenario(tmp_path, duration=60.0)
+    p = procs.start(RUN + [str(f), "--backend", backend])
+    mcap = tmp_path / "out" / "ppc.mcap"
+    _wait_for_samples(mcap, size=150_000)
+    host = [k for k in _descendants(p.pid) if "scenarios.composed" in _cmdline(k)]
+    assert host, "no host process"
+    os.kill(host[0], signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    out = " ".join(out.split())
+    assert p.returncode == 1 and "run interrupted: ppc" in out, out + err
+    rec = read_metadata(mcap)["recording"]
+    assert is_closed(mcap) and rec["complete"] is False and not rec.get("recovered"), out
+    n = topic_counts(mcap)[rc.TOPIC_JOINT_STATES]
+    assert 0 < n < 60 * 2000                      # stopped before the end of the run
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["runs"][0]["status"] == "interrupted" and summary["runs"][0]["samples"] == n
