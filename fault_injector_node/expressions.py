@@ -33,6 +33,11 @@ _UNARY = {ast.USub: NEG, ast.UAdd: POS}
 
 Env = dict[str, float]
 
+#: Longest expression accepted [characters] and deepest nesting of its syntax tree: a bias is
+#: a formula, not a program; this also bounds the parser's recursion and the program's size.
+MAX_LENGTH = 1000
+MAX_DEPTH = 100
+
 
 @jit_numpy_errors
 def evaluate(program: np.ndarray, constants: np.ndarray, x: tuple) -> float:
@@ -108,8 +113,11 @@ def _where(text: str, node: ast.AST) -> str:
     return f"at column {col + 1} (…{text[col:col + 20]!r})"
 
 
-def _emit(node: ast.AST, text: str, code: list[tuple[int, int]], consts: list[float]) -> None:
+def _emit(node: ast.AST, text: str, code: list[tuple[int, int]], consts: list[float],
+          depth: int = 0) -> None:
     """Append the postfix code of ``node`` (refusing anything outside the grammar)."""
+    if depth > MAX_DEPTH:
+        raise ExpressionError(f"expression is nested too deeply (more than {MAX_DEPTH} levels)")
     if isinstance(node, ast.Constant):
         v = node.value
         if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -128,11 +136,11 @@ def _emit(node: ast.AST, text: str, code: list[tuple[int, int]], consts: list[fl
             raise ExpressionError(f"unknown name {name!r} {_where(text, node)}; allowed: "
                                   f"{', '.join(VARIABLES + tuple(CONSTANTS))}")
     elif isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
-        _emit(node.left, text, code, consts)
-        _emit(node.right, text, code, consts)
+        _emit(node.left, text, code, consts, depth + 1)
+        _emit(node.right, text, code, consts, depth + 1)
         code.append((_BINARY[type(node.op)], 0))
     elif isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
-        _emit(node.operand, text, code, consts)
+        _emit(node.operand, text, code, consts, depth + 1)
         code.append((_UNARY[type(node.op)], 0))
     elif isinstance(node, ast.Call):
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
@@ -149,10 +157,12 @@ def _emit(node: ast.AST, text: str, code: list[tuple[int, int]], consts: list[fl
             raise ExpressionError(f"{node.func.id}() takes {want} argument(s), got {n} "
                                   f"{_where(text, node)}")
         for a in node.args:
-            _emit(a, text, code, consts)
+            _emit(a, text, code, consts, depth + 1)
         code.append((_CALL[node.func.id], n))
     else:
         raise ExpressionError(f"{type(node).__name__} is not allowed {_where(text, node)}")
+
+
 
 
 class Expression:
@@ -161,14 +171,22 @@ class Expression:
     def __init__(self, text: str) -> None:
         if not isinstance(text, str) or not text.strip():
             raise ExpressionError("empty expression")
+        if len(text) > MAX_LENGTH:
+            raise ExpressionError(f"expression is {len(text)} characters long; at most "
+                                  f"{MAX_LENGTH} are accepted")
         try:
             tree = ast.parse(text.strip(), mode="eval")
         except SyntaxError as err:
             raise ExpressionError(f"syntax error at column {err.offset}: {err.msg}") from None
+        except (RecursionError, MemoryError):
+            raise ExpressionError("expression is nested too deeply") from None
         self.text = text
         code: list[tuple[int, int]] = []
         consts: list[float] = []
-        _emit(tree.body, text.strip(), code, consts)
+        try:
+            _emit(tree.body, text.strip(), code, consts)
+        except RecursionError:
+            raise ExpressionError("expression is nested too deeply") from None
         self.program = np.array(code, dtype=np.int64).reshape(-1, 2)
         self.constants = np.array(consts + [0.0])
 

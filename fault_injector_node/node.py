@@ -64,6 +64,7 @@ class FaultInjectorNode(Node):
         super().__init__("fault_injector")
         values = rc.declare_parameters(self, _parameter_spec())
         rc.use_sim_time(self)
+        rc.fixed_parameters(self, _parameter_spec())
         self._core = FaultInjector(config_from_parameters(values))
         self._core.warm_up()       # compiled before the graph can see this node
         self._states: dict[int, tuple] = {}

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import math
 import operator
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Protocol
 
 from puma_sim_node._jit import floats3, jit
 from puma_sim_node.model import NOMINAL, _coriolis, _gravity, _mass, _sym_mul
+from puma_sim_node import schema
 
 Vec3 = tuple[float, float, float]
 INF3: Vec3 = (math.inf, math.inf, math.inf)
@@ -154,19 +155,11 @@ def require_positive(obj: object, *names: str) -> None:
             raise ValueError(f"{type(obj).__name__}.{n} must be finite and > 0, got {v!r}")
 
 
-def gains_from_dict(cls: type, values: dict[str, object]) -> object:
-    """Build the gain dataclass ``cls`` from a dict; unknown keys are a ValueError naming them."""
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f"unknown {cls.__name__} field(s) {unknown}; known: {sorted(known)}")
-    conv = {}
-    for f in fields(cls):
-        if f.name in values:
-            v = values[f.name]
-            is_seq = hasattr(v, "__len__") and not isinstance(v, (str, bytes))
-            conv[f.name] = tuple(float(x) for x in v) if is_seq else v  # type: ignore[union-attr]
-    return cls(**conv)
+def gains_from_dict(cls: type, values: dict[str, object], path: str = "") -> object:
+    """Build the gain dataclass ``cls`` from a dict, typed by its fields
+    (:func:`puma_sim_node.schema.from_dict`): unknown keys, wrong types or lengths and values
+    out of range are a SchemaError (a ValueError) naming the key path."""
+    return schema.from_dict(cls, values, path)
 
 
 @jit

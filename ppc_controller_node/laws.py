@@ -24,11 +24,12 @@ LAWS: dict[str, tuple[type, type]] = {
 LABELS = {"pid": "PID", "smpid": "SMPID", "logblf": "LogBLF", "tanblf": "TanBLF", "ppc": "PC"}
 
 
-def make_gains(name: str, overrides: dict[str, object] | None = None) -> object:
-    """The gains dataclass of law ``name`` with ``overrides`` applied (unknown keys: ValueError)."""
+def make_gains(name: str, overrides: dict[str, object] | None = None, path: str = "") -> object:
+    """The gains dataclass of law ``name`` with ``overrides`` applied; an unknown key, a wrong
+    type or length, or a value out of range is a ValueError naming ``path``.key."""
     if name not in LAWS:
         raise ValueError(f"controller must be one of {list(LAWS)}, got {name!r}")
-    return gains_from_dict(LAWS[name][1], dict(overrides or {}))
+    return gains_from_dict(LAWS[name][1], dict(overrides or {}), path)
 
 
 def make_law(name: str, overrides: dict[str, object] | None = None,

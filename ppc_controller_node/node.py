@@ -39,6 +39,19 @@ def _parameter_spec() -> dict[str, tuple[object, str]]:
     return spec
 
 
+def gain_overrides(law: str, values: dict[str, object]) -> dict[str, object]:
+    """Law ``law``'s gains from the ROS parameters ``values``; ValueError naming the parameter
+    (``ppc.torque_limits: expected a list of 3 values, got 2``) if any is bad.
+    ``torque_limits`` is checked whether or not ``saturate`` is on."""
+    prefix = law + "."
+    out = {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
+    saturate = out.pop("saturate")
+    make_gains(law, out, law)
+    if not saturate:
+        out["torque_limits"] = None
+    return out
+
+
 class ControllerNode(Node):
     """Decode the joint state, call the law, encode the effort and the diagnostics."""
 
@@ -49,7 +62,8 @@ class ControllerNode(Node):
         self._name = self._p["controller"]
         if self._name not in LAWS:
             raise ValueError(f"controller must be one of {list(LAWS)}, got {self._name!r}")
-        self._law = make_law(self._name, self._gain_overrides(self._p), self._p["trajectory"])
+        self._law = make_law(self._name, gain_overrides(self._name, self._p),
+                             self._p["trajectory"])
         self._law.warm_up()        # compiled before the graph can see this node
         self.ending = rc.Ending()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -63,23 +77,19 @@ class ControllerNode(Node):
         self.create_subscription(JointState, rc.TOPIC_JOINT_STATES, self._on_state,
                                  rc.QOS_LOCKSTEP, raw=True)
 
-    def _gain_overrides(self, values: dict[str, object]) -> dict[str, object]:
-        prefix = self._name + "."
-        out = {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
-        limits = out.pop("torque_limits")
-        out["torque_limits"] = tuple(limits) if out.pop("saturate") else None
-        return out
-
     def _on_set_parameters(self, params: list) -> SetParametersResult:
-        """Gains of the active law may change at run time; they are checked before they apply."""
+        """Gains of any law may change at run time; the whole set is checked against the
+        gains' schema before any of it applies (a refusal says why and changes nothing)."""
         values = {k: self.get_parameter(k).value for k in self._p}
         for p in params:
             if p.name in ("controller", "trajectory", "forward_command_topic"):
                 return SetParametersResult(successful=False, reason=f"{p.name} is fixed at start")
             values[p.name] = p.value
         try:
-            gains = make_gains(self._name, self._gain_overrides(values))
-        except (ValueError, TypeError) as err:
+            for law in LAWS:              # a law not running now is checked as well
+                gain_overrides(law, values)
+            gains = make_gains(self._name, gain_overrides(self._name, values), self._name)
+        except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._law.gains = gains
         return SetParametersResult(successful=True)

@@ -49,6 +49,7 @@ class PumaSimNode(Node):
     def __init__(self) -> None:
         super().__init__("puma_sim")
         p = rc.declare_parameters(self, PARAMETERS)
+        rc.fixed_parameters(self, PARAMETERS)
         self._h_ns = rc.period_ns(p["control_rate_hz"])
         self._h_s = self._h_ns * 1e-9
         self._n_samples = int(round(p["duration_s"] * 1e9 / self._h_ns))

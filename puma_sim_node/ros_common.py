@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
 
 JOINT_NAMES: tuple[str, str, str] = ("joint_1", "joint_2", "joint_3")
@@ -123,6 +123,19 @@ def declare_parameters(node: Node, spec: dict[str, tuple[Any, str]]) -> dict[str
         node.declare_parameter(name, default, ParameterDescriptor(description=description))
         out[name] = node.get_parameter(name).value
     return out
+
+
+def fixed_parameters(node: Node, spec: dict[str, tuple[Any, str]]) -> None:
+    """The parameters of ``spec`` are read once, at start: a later ``ros2 param set`` of any of
+    them is refused with the reason in the reply (rather than accepted and never used)."""
+    def refuse(params: list) -> SetParametersResult:
+        fixed = [p.name for p in params if p.name in spec]
+        if fixed:
+            return SetParametersResult(successful=False, reason=(
+                f"{', '.join(fixed)}: fixed at start ({node.get_name()} reads its parameters "
+                f"once, when it starts); set it in the scenario file"))
+        return SetParametersResult(successful=True)
+    node.add_on_set_parameters_callback(refuse)
 
 
 def use_sim_time(node: Node) -> None:

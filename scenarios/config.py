@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import types
-import typing
+import re
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,13 +18,25 @@ import yaml
 from fault_injector_node.faults import Backlash, Bias, EffectivenessLoss
 from ppc_controller_node.laws import LAWS, make_gains
 from ppc_controller_node.trajectory import by_name
-from puma_sim_node import plant
+from puma_sim_node import plant, schema
 from puma_sim_node.ros_common import period_ns
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 
+#: A scenario's name: it names the output folder and the figure files.
+NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+#: Bounds on one run, refused above unless allowed (``--allow-large``): samples per controller
+#: (10x the paper's 60 s at 5 kHz; a recording holds ~270 bytes per sample) and plant steps.
+MAX_SAMPLES = 3_000_000
+BYTES_PER_SAMPLE = 270
+MAX_STEPS = 30_000_000
+MAX_SUBSTEPS = 1000
+MAX_WATCHDOG_S = 3600.0
+#: Largest scenario file read [bytes]: scenario files are a few hundred bytes.
+MAX_FILE_BYTES = 1 << 20
 
-class ScenarioError(ValueError):
+
+class ScenarioError(schema.SchemaError):
     """A refused scenario file; str() is the complete user-facing message."""
 
 
@@ -102,71 +114,11 @@ class Scenario:
 
 
 # ----------------------------------------------------------------------------- typed loading
-def _type_name(tp: object) -> str:
-    return getattr(tp, "__name__", str(tp)).replace("NoneType", "null")
-
-
-def _convert(value: object, tp: object, path: str) -> object:
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        return _convert(value, inner[0], path)
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            raise ScenarioError(f"{path}: expected a mapping, got {type(value).__name__}")
-        return _build(tp, value, path)
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, (list, tuple)):
-            raise ScenarioError(f"{path}: expected a list, got {type(value).__name__}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ScenarioError(f"{path}: expected {len(args)} values, got {len(value)}")
-        return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise ScenarioError(f"{path}: expected a mapping, got {type(value).__name__}")
-        return {str(k): v for k, v in value.items()}
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{path}: expected a number, got {value!r}")
-        if not math.isfinite(value):
-            raise ScenarioError(f"{path}: must be finite, got {value!r}")
-        return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{path}: expected an integer, got {value!r}")
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{path}: expected true or false, got {value!r}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{path}: expected a string, got {value!r}")
-        return value
-    raise TypeError(f"unsupported field type {_type_name(tp)} at {path}")
-
-
 def _build(cls: type, data: dict, path: str) -> object:
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = [k for k in data if k not in names]
-    if unknown:
-        where = f"{path}." if path else ""
-        raise ScenarioError(f"{where}{unknown[0]}: unknown key (allowed here: {', '.join(names)})")
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        sub = f"{path}.{f.name}" if path else f.name
-        if f.name in data:
-            kwargs[f.name] = _convert(data[f.name], hints[f.name], sub)
-        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            raise ScenarioError(f"{sub}: required key is missing")
-    return cls(**kwargs)
+    try:
+        return schema.from_dict(cls, data, path)
+    except schema.SchemaError as err:
+        raise ScenarioError(str(err)) from None
 
 
 def _check_ranges(s: Scenario) -> None:
@@ -174,8 +126,15 @@ def _check_ranges(s: Scenario) -> None:
         if not ok:
             raise ScenarioError(f"{path}: {problem}")
 
-    need(bool(s.name.strip()), "name", "must not be empty")
-    need(s.duration_s > 0, "duration_s", f"must be > 0, got {s.duration_s}")
+    need(bool(NAME.fullmatch(s.name)), "name", f"must be 1-64 letters, digits, '_', '.' or "
+         f"'-' (it names the output folder and the figures), got {schema.show(s.name)}")
+    need(math.isfinite(s.duration_s) and s.duration_s > 0, "duration_s",
+         f"must be finite and > 0, got {s.duration_s}")
+    need(0 <= s.seed <= schema.INT64_MAX, "seed", f"must be in [0, 2**63), got {s.seed}")
+    need(s.plant.substeps <= MAX_SUBSTEPS, "plant.substeps",
+         f"must be <= {MAX_SUBSTEPS}, got {s.plant.substeps}")
+    need(s.watchdog_timeout_s <= MAX_WATCHDOG_S, "watchdog_timeout_s",
+         f"must be <= {MAX_WATCHDOG_S:g} s, got {s.watchdog_timeout_s:g}")
     try:
         period_ns(s.control_rate_hz)
     except ValueError as err:
@@ -195,9 +154,9 @@ def _check_ranges(s: Scenario) -> None:
         need(law in LAWS, f"gains.{law}", f"unknown controller; one of {list(LAWS)}")
         need(isinstance(overrides, dict), f"gains.{law}", "expected a mapping of gain: value")
         try:
-            make_gains(law, overrides)
-        except (ValueError, TypeError) as err:
-            raise ScenarioError(f"gains.{law}: {err}") from None
+            make_gains(law, overrides, f"gains.{law}")
+        except ValueError as err:
+            raise ScenarioError(str(err)) from None
     for j in (1, 2, 3):
         jf: JointFaultSection = getattr(s.faults, f"joint_{j}")
         for key, cls in (("effectiveness", EffectivenessLoss), ("bias", Bias),
@@ -212,6 +171,46 @@ def _check_ranges(s: Scenario) -> None:
     if u is not None:
         need(u.scale >= 0, "inertia_uncertainty.scale", f"must be >= 0, got {u.scale}")
         need(u.time_s >= 0, "inertia_uncertainty.time_s", f"must be >= 0, got {u.time_s}")
+        need(u.seed is None or 0 <= u.seed <= schema.INT64_MAX, "inertia_uncertainty.seed",
+             f"must be in [0, 2**63), got {u.seed}")
+
+
+def _check_size(s: Scenario, allow_large: bool) -> None:
+    """The stated bound on a run's size (its recording and its time), unless allowed."""
+    n = s.duration_s * s.control_rate_hz
+    steps = n * s.plant.substeps
+    if allow_large:
+        return
+    if n > MAX_SAMPLES:
+        raise ScenarioError(f"duration_s: {s.duration_s:g} s at {s.control_rate_hz:g} Hz is "
+                            f"{n:.3g} samples per run, above the bound of {MAX_SAMPLES:.3g} "
+                            f"(about {MAX_SAMPLES * BYTES_PER_SAMPLE / 1e9:.1f} GB of recording "
+                            f"per controller); --allow-large runs it anyway")
+    if steps > MAX_STEPS:
+        raise ScenarioError(f"plant.substeps: {s.plant.substeps} substeps x {n:.3g} samples is "
+                            f"{steps:.3g} plant steps per run, above the bound of "
+                            f"{MAX_STEPS:.3g}; --allow-large runs it anyway")
+
+
+def _check_output(folder: str) -> None:
+    """The output folder can be made and written, and nothing is created to find that out."""
+    path = Path(folder)
+    for part in path.parts:
+        need_len = len(part.encode(errors="surrogateescape"))
+        if need_len > 255:
+            raise ScenarioError(f"output_dir: a path component is {need_len} bytes long, "
+                                f"at most 255: {schema.show(part)}")
+    if path.exists() and not path.is_dir():
+        raise ScenarioError(f"output_dir: {folder} exists and is not a folder")
+    base = path.absolute()
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise ScenarioError(f"output_dir: {base} is not a folder, so {folder} cannot be made")
+    try:
+        tempfile.TemporaryDirectory(dir=base, prefix=".puma-ppc-probe-").cleanup()
+    except OSError as err:
+        raise ScenarioError(f"output_dir: cannot write in {base}: {err.strerror}") from None
 
 
 def find_scenario(arg: str) -> Path:
@@ -223,13 +222,65 @@ def find_scenario(arg: str) -> Path:
     raise ScenarioError(f"{arg}: no such scenario file (looked in . and {SCENARIO_DIR})")
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """Safe YAML that refuses a key given twice in one mapping (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                twice = key in seen
+                seen.add(key)
+            except TypeError:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"a key that is not a plain value ({schema.show(key)})",
+                    key_node.start_mark) from None
+            if twice:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {schema.show(key)} is given twice", key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                              _StrictLoader.construct_mapping)
+# YAML 1.1 (PyYAML) reads 1e12 as a string; YAML 1.2 and every user read it as a number
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float",
+                                    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+                                    list("-+0123456789"))
+
+
+def read_yaml(path: Path) -> object:
+    """The YAML document of ``path``, or ScenarioError saying why not in one line."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: larger than {MAX_FILE_BYTES} bytes; not a scenario file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} at offset "
+                            f"{err.start})") from None
+    if "\x00" in text:
+        raise ScenarioError(f"{path}: contains a NUL byte; not a scenario file")
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader)
+    except yaml.YAMLError as err:
+        where = getattr(err, "problem_mark", None)
+        at = f" (line {where.line + 1}, column {where.column + 1})" if where else ""
+        what = getattr(err, "problem", None) or str(err)
+        raise ScenarioError(f"{path}: cannot read YAML{at}: {what}".replace("\n", " ")) from None
+    except (RecursionError, MemoryError):
+        raise ScenarioError(f"{path}: cannot read YAML: nested too deeply") from None
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Parse and check a scenario file; every problem is a ScenarioError naming file and key."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise ScenarioError(f"{path}: cannot read YAML: {err}") from None
+    data = read_yaml(path)
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: the top level must be a mapping of keys")
     try:
@@ -237,14 +288,19 @@ def load_scenario(path: str | Path) -> Scenario:
         _check_ranges(s)  # type: ignore[arg-type]
     except ScenarioError as err:
         raise ScenarioError(f"{path}: {err}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: nested too deeply") from None
     return s  # type: ignore[return-value]
 
 
 # ----------------------------------------------------------------------------- resolution
 def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: float | None = None,
-            output_dir: str | None = None, seed: int | None = None) -> dict:
+            output_dir: str | None = None, seed: int | None = None,
+            allow_large: bool = False) -> dict:
     """The resolved scenario as a plain dict: CLI overrides applied, every default filled in,
-    every gain spelled out, the inertial draw done. This is what runs and what is recorded."""
+    every gain spelled out, the inertial draw done. This is what runs and what is recorded.
+    A run above the size bound (:data:`MAX_SAMPLES`, :data:`MAX_STEPS`) is refused unless
+    ``allow_large``; the output folder is checked (see :func:`_check_output`), not made."""
     if controllers is not None:
         s = dataclasses.replace(s, controllers=tuple(controllers))
     if duration_s is not None:
@@ -253,12 +309,15 @@ def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: fl
         s = dataclasses.replace(s, seed=int(seed))
     if output_dir is not None:
         s = dataclasses.replace(s, output_dir=output_dir)
+    overridden = any(v is not None for v in (controllers, duration_s, seed))
     try:
         _check_ranges(s)
+        _check_size(s, allow_large)
     except ScenarioError as err:
-        raise ScenarioError(f"command line: {err}") from None
+        raise ScenarioError(f"command line: {err}" if overridden else str(err)) from None
     doc = dataclasses.asdict(s)
     doc["output_dir"] = s.output_dir or f"runs/{s.name}"
+    _check_output(doc["output_dir"])
     doc["gains"] = {law: _plain(dataclasses.asdict(make_gains(law, s.gains.get(law, {}))))
                     for law in s.controllers}
     u = s.inertia_uncertainty

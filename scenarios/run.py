@@ -13,6 +13,7 @@ import os
 import signal
 import sys
 import time
+import typing
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
@@ -40,8 +41,25 @@ def _controllers(text: str) -> list[str]:
     return names
 
 
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= n <= 64:
+        raise argparse.ArgumentTypeError(f"must be between 1 and 64, got {n}")
+    return n
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, with a refusal as one line on stderr (no usage block) and exit 2."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(2, f"error: {self.prog}: {message} (see --help)\n")
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="run.py", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="run.py", description=__doc__.splitlines()[0])
     ap.add_argument("scenario", help="scenario file, or its name in scenarios/")
     ap.add_argument("--controllers", type=_controllers,
                     help=f"comma-separated subset of {','.join(LAWS)} (default: the file's)")
@@ -52,7 +70,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="composed (default: one process, real DDS, visible to the ros2 CLI), "
                          "processes (controller, injector, plant + recorder in three OS processes), "
                          "inprocess (compiled loop, no DDS, fastest)")
-    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+    ap.add_argument("--allow-large", action="store_true",
+                    help="run even above the size bound of a run (3e6 samples or 3e7 plant "
+                         "steps per controller)")
+    ap.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1),
                     help="controllers run concurrently, each on its own ROS domain (default: "
                          "min(2, cores)); results are identical to a sequential run")
     ap.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -125,22 +146,30 @@ def _in_order(r: dict, out: Path, outcomes: dict[str, RunOutcome]) -> list[RunOu
             for c in r["controllers"]]
 
 
+def refuse(err: Exception) -> int:
+    """A refused input: one line on stderr, exit code 2."""
+    print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     console = Console(width=None if sys.stdout.isatty() else 150)
     try:
         path = find_scenario(args.scenario)
-        r = resolve(load_scenario(path), controllers=args.controllers, duration_s=args.duration,
-                    output_dir=args.out, seed=args.seed)
+        s = load_scenario(path)
     except ScenarioError as err:
-        console.print(f"[bold red]error:[/] {err}", highlight=False)
-        return 2
+        return refuse(err)
+    try:
+        r = resolve(s, controllers=args.controllers, duration_s=args.duration,
+                    output_dir=args.out, seed=args.seed, allow_large=args.allow_large)
+    except ScenarioError as err:
+        return refuse(f"{path}: {err}")
     out = Path(r["output_dir"])
     try:
         lock = lock_folder(out)
     except (FolderBusy, OSError) as err:
-        console.print(f"[bold red]error:[/] {err}", highlight=False)
-        return 2
+        return refuse(err)
     _jit.prepare_cache()
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     jobs = max(1, min(args.jobs, len(r["controllers"])))

@@ -218,7 +218,7 @@ def test_saturation_clips_to_the_puma_limits():
 def test_bad_gains_are_refused_by_name():
     with pytest.raises(ValueError, match="PpcGains.k1"):
         make_gains("ppc", {"k1": -1.0})
-    with pytest.raises(ValueError, match=r"unknown PpcGains field\(s\) \['k9'\]"):
+    with pytest.raises(ValueError, match=r"k9: unknown key \(allowed here: k1, "):
         make_gains("ppc", {"k9": 1.0})
     with pytest.raises(ValueError, match="nussbaum"):
         make_gains("ppc", {"nussbaum": "xi_cubed"})

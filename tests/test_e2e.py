@@ -211,12 +211,17 @@ def test_parallel_jobs_give_the_same_results_as_a_sequential_run(procs, tmp_path
 
 @pytest.mark.parametrize("backend", ["processes", "composed"])
 def test_ctrl_c_stops_every_node_cleanly(procs, tmp_path, backend):
-    f = write_scenario(tmp_path, duration=60.0)
-    p = procs.start(RUN + [str(f), "--backend", backend, "--controllers", "ppc"])
+    # no faults: nothing ends this run by itself (the PC diverges under SHORT's faults at
+    # 2 kHz after ~11 s), so the signal always finds it running, however slow the machine
+    f = tmp_path / "steady.yaml"
+    f.write_text(f"name: e2e\nduration_s: 600\ncontrol_rate_hz: 2000\ncontrollers: [ppc]\n"
+                 f"output_dir: {tmp_path / 'out'}\n")
+    p = procs.start(RUN + [str(f), "--backend", backend])
     mcap = tmp_path / "out" / "ppc.mcap"
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300
     while time.monotonic() < deadline and not (mcap.exists() and mcap.stat().st_size > 50_000):
         time.sleep(0.2)
+    assert mcap.exists() and mcap.stat().st_size > 50_000, "the run never got under way"
     family = _descendants(p.pid)
     assert family, "no node was started"
     os.kill(p.pid, signal.SIGINT)                  # what Ctrl-C sends to the orchestrator

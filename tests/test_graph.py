@@ -128,6 +128,23 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     bad = call(ex, probe, SetParameters, "/ppc_controller/set_parameters", SetParameters.Request(
         parameters=[Parameter("pid.kp", value=[-1.0, 1.0, 1.0]).to_parameter_msg()]))
     assert not bad.results[0].successful and "kp" in bad.results[0].reason
+    # checked against the gains' schema whether saturation is on or not, for any law
+    for name, value, why in (("ppc.torque_limits", [1.0, 2.0], "ppc.torque_limits: expected "
+                              "a list of 3 values, got 2"),
+                             ("ppc.torque_limits", [1.0, 2.0, -3.0], "must be finite and > 0"),
+                             ("smpid.lambda1", [1.0], "smpid.lambda1: expected a list of 3"),
+                             ("ppc.k1", float("nan"), "ppc.k1: must be finite")):
+        bad = call(ex, probe, SetParameters, "/ppc_controller/set_parameters",
+                   SetParameters.Request(parameters=[Parameter(name, value=value)
+                                                     .to_parameter_msg()]))
+        assert not bad.results[0].successful and why in bad.results[0].reason, (name, bad)
+    got = call(ex, probe, GetParameters, "/ppc_controller/get_parameters",
+               GetParameters.Request(names=["ppc.torque_limits"]))
+    assert len(got.values[0].double_array_value) == 3         # nothing of a refusal applied
+    fixed = call(ex, probe, SetParameters, "/fault_injector/set_parameters",
+                 SetParameters.Request(parameters=[Parameter(
+                     "joint_2.effectiveness.b", value=0.9).to_parameter_msg()]))
+    assert not fixed.results[0].successful and "fixed at start" in fixed.results[0].reason
     ex.remove_node(probe)
     probe.destroy_node()
     assert ctrl.poll() is None and inj.poll() is None     # still serving; the fixture reaps them

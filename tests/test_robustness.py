@@ -244,7 +244,7 @@ def test_a_second_run_into_the_same_folder_refuses_at_once(procs, tmp_path):
         out, err = p.communicate(timeout=120)
     finally:
         held.close()
-    assert p.returncode == 2 and "is in use by another run" in out, out + err
+    assert p.returncode == 2 and "is in use by another run" in err and out == "", out + err
     assert not (tmp_path / "out" / "ppc.mcap").exists()
 
 

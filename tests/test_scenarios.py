@@ -45,14 +45,14 @@ BROKEN = [
     ("name: x\nbogus: 1\n", r"bogus: unknown key"),
     ("name: x\nplant: {substep: 2}\n", r"plant\.substep: unknown key"),
     ("name: x\nduration_s: ten\n", r"duration_s: expected a number, got 'ten'"),
-    ("name: x\nduration_s: -1\n", r"duration_s: must be > 0"),
+    ("name: x\nduration_s: -1\n", r"duration_s: must be finite and > 0"),
     ("name: x\ncontrol_rate_hz: 3000\n", r"control_rate_hz: .*whole-nanosecond"),
     ("name: x\nplant: {friction: 1}\n", r"plant\.friction: expected true or false"),
-    ("name: x\ninitial: {position: [0, 0]}\n", r"initial\.position: expected 3 values, got 2"),
+    ("name: x\ninitial: {position: [0, 0]}\n", r"initial\.position: expected a list of 3 values, got 2"),
     ("name: x\ntrajectory: medium\n", r"trajectory: .*medium"),
     ("name: x\ncontrollers: [pid, lqr]\n", r"controllers\[1\]: unknown controller 'lqr'"),
     ("name: x\ngains: {ppc: {k1: -3}}\n", r"gains\.ppc: PpcGains\.k1 must be finite and > 0"),
-    ("name: x\ngains: {ppc: {k7: 1}}\n", r"gains\.ppc: unknown PpcGains field"),
+    ("name: x\ngains: {ppc: {k7: 1}}\n", r"gains\.ppc\.k7: unknown key"),
     ("name: x\nfaults: {joint_2: {effectiveness: {start_s: 30, b: 1.0, a: 10}}}\n",
      r"faults\.joint_2\.effectiveness: joint_2\.effectiveness\.b must satisfy 0 <= b < 1"),
     ("name: x\nfaults: {joint_2: {effectiveness: {start_s: 30, b: 0.1}}}\n",
@@ -87,7 +87,7 @@ def test_run_py_refuses_a_broken_file_cleanly_and_starts_nothing(tmp_path):
     p = subprocess.run([sys.executable, str(root / "scenarios/run.py"), str(f)],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2
-    assert "faults.joint_2.effectiveness" in p.stdout and "b must satisfy" in p.stdout
+    assert "faults.joint_2.effectiveness" in p.stderr and "b must satisfy" in p.stderr
     assert "Traceback" not in p.stdout + p.stderr
     assert not out.exists()                                   # nothing was started or written
 

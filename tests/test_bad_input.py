@@ -1,0 +1,227 @@
+"""Every bad input is one clear line: exit 2, nothing started, nothing written.
+
+The cases are classes of input, not examples: files that are not text or not YAML, YAML that
+is hostile (alias bombs, deep nesting, huge), values of the wrong type, length or range at
+every level of the schema (scenario keys, gains, faults, expressions), run sizes above the
+bound, output folders that cannot be made, and command-line flags. ``run.main`` is called in
+this process (a traceback fails the test); a few go through a real subprocess as well.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from scenarios import run
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Nine levels of ten aliases each: 10**9 strings if anything walked it as a tree.
+BOMB = "[&a0 [x, x, x, x, x, x, x, x, x, x], " + ", ".join(
+    f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)) + "]"
+
+
+#: (scenario text or bytes, what the one line must contain)
+FILES = [
+    (b"name: x\ndescription: caf\xe9\n", "not UTF-8 text"),
+    (b"\x89MCAP0\r\n\x01\x00\x00\x00\xff\xfe\x00binary", "not UTF-8 text"),
+    (b"name: x\n\x00\x00\x00\n", "NUL byte"),
+    ("", "top level must be a mapping"),
+    ("just a string", "top level must be a mapping"),
+    ("name: [unbalanced\n", "cannot read YAML (line"),
+    ("name: x\nname: y\n", "'name' is given twice"),
+    ("name: x\ngains: {ppc: {k1: 1, k1: 2}}\n", "'k1' is given twice"),
+    ("name: !!python/object/apply:os.system [ls]\n", "cannot read YAML"),
+    (f"name: x\ndescription: {BOMB}\n", "description: expected a string"),
+    (f"name: x\ngains: {{ppc: {{k1: {BOMB}}}}}\n", "gains.ppc.k1: expected a number"),
+    (f"name: x\ngains: {{ppc: {BOMB}}}\n", "gains.ppc: expected a mapping"),
+    (f"name: x\ninitial: {{position: {BOMB}}}\n", "initial.position: expected a list of 3"),
+    ("name: x\nnotes: " + "[" * 50_000 + "]" * 50_000 + "\n", "nested too deeply"),
+    ("name: x\nnotes: " + "a" * (1 << 21) + "\n", "larger than"),
+    ("name: x\n? [1, 2]\n: 3\n", "not a plain value"),
+    # types, lengths, ranges: top level
+    ("name: a/b\n", "name: must be 1-64 letters"),
+    ("name: " + "n" * 300 + "\n", "name: must be 1-64 letters"),
+    ("name: ' '\n", "name: must be 1-64"),
+    ("name: x\nduration_s: .inf\n", "duration_s: must be finite"),
+    ("name: x\nduration_s: .nan\n", "duration_s: must be finite"),
+    ("name: x\nduration_s: true\n", "duration_s: expected a number"),
+    ("name: x\nduration_s: 1e12\n", "above the bound"),
+    ("name: x\ncontrol_rate_hz: 1.0e+9\n", "above the bound"),
+    ("name: x\nseed: -1\ninertia_uncertainty: {}\n", "seed: must be in [0, 2**63)"),
+    ("name: x\nseed: 18446744073709551616\n", "seed: must fit in 64 bits"),
+    ("name: x\ninertia_uncertainty: {seed: -3}\n", "inertia_uncertainty.seed: must be in"),
+    ("name: x\nplant: {substeps: 99999999999999999999}\n", "plant.substeps: must fit in 64"),
+    ("name: x\nplant: {substeps: 1000000000000}\n", "plant.substeps: must be <= 1000"),
+    ("name: x\nplant: {substeps: 200}\n", "plant steps per run, above the bound"),
+    ("name: x\nplant: {substeps: 2.5}\n", "plant.substeps: expected an integer"),
+    ("name: x\nplant: {max_speed_rad_s: .inf}\n", "plant.max_speed_rad_s: must be finite"),
+    ("name: x\nwatchdog_timeout_s: 1e300\n", "watchdog_timeout_s: must be <= 3600"),
+    ("name: x\ncontrollers: ppc\n", "controllers: expected a list"),
+    ("name: x\ncontrollers: []\n", "controllers: must list at least one"),
+    ("name: x\ncontrollers: [ppc, 3]\n", "controllers[1]: expected a string"),
+    ("name: x\ninitial: {position: [0, 0, .nan]}\n", "initial.position[2]: must be finite"),
+    ("name: x\ninitial: {velocity: [0, 0, 0, 0]}\n", "initial.velocity: expected a list of 3"),
+    ("name: x\ninitial: 5\n", "initial: expected a mapping"),
+    # gains: every law, every kind of field
+    ("name: x\ngains: {ppc: {k1: [1, 2, 3]}}\n", "gains.ppc.k1: expected a number"),
+    ("name: x\ngains: {ppc: {torque_limits: [1.0, 2.0]}}\n",
+     "gains.ppc.torque_limits: expected a list of 3 values, got 2"),
+    ("name: x\ngains: {ppc: {torque_limits: [a, b, c]}}\n",
+     "gains.ppc.torque_limits[0]: expected a number"),
+    ("name: x\ngains: {ppc: {nussbaum: 3}}\n", "gains.ppc.nussbaum: expected a string"),
+    ("name: x\ngains: {ppc: {shape_reference: 1}}\n", "gains.ppc.shape_reference: expected true"),
+    ("name: x\ngains: {ppc: {xi0: .inf}}\n", "gains.ppc.xi0: must be finite"),
+    ("name: x\ngains: {ppc: 5}\n", "gains.ppc: expected a mapping"),
+    ("name: x\ngains: {ppc: {1: 2}}\n", "gains.ppc.1: unknown key"),
+    ("name: x\ngains: {3: {}}\n", "gains: keys must be strings"),
+    ("name: x\ngains: {lqr: {}}\n", "gains.lqr: unknown controller"),
+    ("name: x\ngains: {pid: {kp: 5}}\n", "gains.pid.kp: expected a list"),
+    ("name: x\ngains: {pid: {kp: [1, 2, -3]}}\n", "PidGains.kp must be finite and > 0"),
+    ("name: x\ngains: {smpid: {boundary_layer: [1]}}\n", "gains.smpid.boundary_layer: expected"),
+    ("name: x\ngains: {logblf: {k1: [1, 2]}}\n", "gains.logblf.k1: expected a number"),
+    ("name: x\ngains: {tanblf: {nope: 1}}\n", "gains.tanblf.nope: unknown key"),
+    # faults and expressions
+    ("name: x\nfaults: {joint_1: {bias: {start_s: 0, expression: 7}}}\n",
+     "faults.joint_1.bias.expression: expected a string"),
+    ("name: x\nfaults: {joint_1: {bias: {start_s: 0, expression: '" + "1+" * 600 + "1'}}}\n",
+     "at most 1000 are accepted"),
+    ("name: x\nfaults: {joint_1: {bias: {start_s: 0, expression: '" + "-" * 120 + "1'}}}\n",
+     "nested too deeply"),
+    ("name: x\nfaults: {joint_1: {bias: {start_s: 0, expression: '" + "(" * 300 + "1"
+     + ")" * 300 + "'}}}\n", "too many nested parentheses"),
+    ("name: x\nfaults: {joint_1: {bias: {start_s: 0, expression: '9" + "9" * 5000 + "'}}}\n",
+     "at most 1000"),
+    ("name: x\nfaults: {joint_1: {bias: {start_s: 0, expression: 'q1.real'}}}\n",
+     "is not allowed"),
+    ("name: x\nfaults: {joint_2: {effectiveness: {start_s: .nan, b: 0.1, a: 1}}}\n",
+     "faults.joint_2.effectiveness.start_s: must be finite"),
+    ("name: x\nfaults: {joint_3: {backlash: [1, 2, 3]}}\n", "faults.joint_3.backlash: expected"),
+]
+
+
+@pytest.fixture(autouse=True)
+def _nothing_may_start(monkeypatch):
+    """A case that is wrongly accepted fails here at once instead of running a scenario."""
+    def started(*_, **__):
+        raise AssertionError("the input was accepted and a run was started")
+    monkeypatch.setattr(run, "run_all", started)
+    monkeypatch.setattr(run, "lease_domain", started)
+
+
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except OSError:                 # a name too long to ask about was never made
+        return False
+
+
+def _refused(argv: list[str], capsys, out: Path) -> str:
+    existed = _exists(out)
+    code = run.main(argv)
+    captured = capsys.readouterr()
+    lines = [ln for ln in captured.err.splitlines() if ln.strip()]
+    assert code == 2, captured.out + captured.err
+    assert captured.out == "" and len(lines) == 1, captured.out + captured.err
+    assert lines[0].startswith("error: ") and "Traceback" not in captured.err
+    assert _exists(out) == existed, "an output folder was made for a refused input"
+    return lines[0]
+
+
+@pytest.mark.parametrize("content, expected", FILES,
+                         ids=[f"file{i}" for i in range(len(FILES))])
+def test_a_broken_scenario_file_is_one_line_and_starts_nothing(tmp_path, capsys, content,
+                                                               expected):
+    f = tmp_path / "broken.yaml"
+    out = tmp_path / "out"
+    if isinstance(content, bytes):
+        f.write_bytes(content)
+    else:
+        f.write_text(content)
+    line = _refused([str(f), "--out", str(out)], capsys, out)
+    assert expected in line, line
+    assert str(f) in line
+
+
+GOOD = "name: good\nduration_s: 0.01\ncontrollers: [pid, ppc]\n"
+
+
+@pytest.mark.parametrize("flags, expected", [
+    (["--duration", "inf"], "duration_s: must be finite"),
+    (["--duration", "nan"], "duration_s: must be finite"),
+    (["--duration", "-1"], "duration_s: must be finite and > 0"),
+    (["--duration", "ten"], "--duration: invalid float value"),
+    (["--duration", "1e9"], "above the bound"),
+    (["--seed=-5"], "seed: must be in [0, 2**63)"),
+    (["--seed", "99999999999999999999"], "seed: must be in"),
+    (["--seed", "1.5"], "--seed: invalid int value"),
+    (["--controllers", "lqr"], "unknown controller(s) ['lqr']"),
+    (["--controllers", ","], "unknown controller(s)"),
+    (["--jobs", "0"], "--jobs: must be between 1 and 64"),
+    (["--jobs", "-3"], "--jobs: must be between 1 and 64"),
+    (["--jobs", "two"], "--jobs: expected a whole number"),
+    (["--backend", "ros1"], "--backend: invalid choice"),
+    (["--bogus"], "unrecognized arguments: --bogus"),
+])
+def test_a_bad_flag_is_one_line_and_starts_nothing(tmp_path, capsys, flags, expected):
+    f = tmp_path / "good.yaml"
+    f.write_text(GOOD)
+    out = tmp_path / "out"
+    try:
+        line = _refused([str(f), "--out", str(out), *flags], capsys, out)
+    except SystemExit as exit_:                     # argparse's own refusals
+        captured = capsys.readouterr()
+        lines = [ln for ln in captured.err.splitlines() if ln.strip()]
+        assert exit_.code == 2 and len(lines) == 1, captured.err
+        assert not out.exists()
+        line = lines[0]
+    assert expected in line, line
+
+
+def test_output_folders_that_cannot_be_made_are_refused(tmp_path, capsys):
+    f = tmp_path / "good.yaml"
+    f.write_text(GOOD)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    cases = [
+        (a_file, "exists and is not a folder"),
+        (a_file / "below", "is not a folder, so"),
+        (tmp_path / ("x" * 300), "at most 255"),
+    ]
+    if Path("/proc/self").is_dir():
+        cases.append((Path("/proc/self/new_folder"), "cannot write in"))
+    for out, expected in cases:
+        line = _refused([str(f), "--out", str(out)], capsys, out)
+        assert expected in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "good.yaml"]
+
+
+def test_a_scenario_path_that_is_not_a_file(tmp_path, capsys):
+    _refused([str(tmp_path)], capsys, tmp_path / "out")
+    _refused([str(tmp_path / "missing.yaml")], capsys, tmp_path / "out")
+
+
+def test_a_size_above_the_bound_runs_when_allowed(tmp_path):
+    """--allow-large lifts the bound (resolved here, not run: the bound is what is tested)."""
+    from scenarios.config import load_scenario, resolve
+    f = tmp_path / "large.yaml"
+    f.write_text("name: large\nduration_s: 1000\n")
+    r = resolve(load_scenario(f), output_dir=str(tmp_path / "out"), allow_large=True)
+    assert r["duration_s"] == 1000.0
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe\x00\x01", b"name: x\nduration_s: .inf\n"])
+def test_the_real_command_refuses_in_one_line(tmp_path, content):
+    f = tmp_path / "bad.yaml"
+    f.write_bytes(content)
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, str(ROOT / "scenarios/run.py"), str(f), "--out",
+                        str(out)], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "COLUMNS": "60"})
+    assert p.returncode == 2 and p.stdout == "", p.stdout + p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert not out.exists()
