@@ -47,7 +47,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fault_injector_node.expressions import VARIABLES, Expression, evaluate
-from puma_sim_node._jit import floats3, jit_numpy_errors
+from puma_sim_node.compiling import floats3, jit_numpy_errors
 
 __all__ = ["EffectivenessLoss", "Bias", "Backlash", "JointFaults", "FaultConfig", "FaultInjector",
            "effectiveness", "duhem_step", "FaultConstants", "kernel_constants", "fault_kernel"]

@@ -4,7 +4,7 @@ Every law is a plain class with ``reset()`` and ``update(t_s, q, qd) -> (u, diag
 (no rclpy, no clock, no I/O); time is an argument and internal states are integrated from the
 previous call's time to this one's.
 
-Each law's arithmetic is one compiled kernel (:mod:`puma_sim_node._jit`)
+Each law's arithmetic is one compiled kernel (:mod:`puma_sim_node.compiling`)
 
     kernel(k, mem, t_s, q, qd) -> (u, mem', diag)
 
@@ -20,8 +20,8 @@ import operator
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from puma_sim_node._jit import floats3, jit
-from puma_sim_node.model import NOMINAL, _coriolis, _gravity, _mass, _sym_mul
+from puma_sim_node.compiling import floats3, jit
+from puma_sim_node.model import NOMINAL, coriolis_kernel, gravity_kernel, mass_kernel, sym_mul
 from puma_sim_node import schema
 
 Vec3 = tuple[float, float, float]
@@ -168,10 +168,10 @@ def nominal_inverse_dynamics(q: Vec3, qd: Vec3, qdd: Vec3) -> Vec3:
 
     The model-based benchmarks use this; they never see the plant's perturbed constants.
     """
-    m = _mass(NOMINAL, q[1], q[2])
-    a = _sym_mul(m, qdd[0], qdd[1], qdd[2])
-    c = _coriolis(NOMINAL, q[1], q[2], qd[0], qd[1], qd[2])
-    g = _gravity(NOMINAL, q[1], q[2])
+    m = mass_kernel(NOMINAL, q[1], q[2])
+    a = sym_mul(m, qdd[0], qdd[1], qdd[2])
+    c = coriolis_kernel(NOMINAL, q[1], q[2], qd[0], qd[1], qd[2])
+    g = gravity_kernel(NOMINAL, q[1], q[2])
     return (a[0] + c[0] + g[0], a[1] + c[1] + g[1], a[2] + c[2] + g[2])
 
 

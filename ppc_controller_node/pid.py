@@ -29,7 +29,7 @@ from typing import NamedTuple
 from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, held_rate_integral,
                                       limits_or_inf, require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
-from puma_sim_node._jit import jit
+from puma_sim_node.compiling import jit
 
 
 @dataclass(frozen=True)

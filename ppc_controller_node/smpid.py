@@ -33,7 +33,7 @@ from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, hel
                                       limits_or_inf, nominal_inverse_dynamics, require_positive,
                                       saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
-from puma_sim_node._jit import jit
+from puma_sim_node.compiling import jit
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ correction in ``m22``). C is built from the Christoffel symbols of M, so that
 :math:`E = \tfrac12 \dot q^T M \dot q + V`.
 
 The hot path works on plain floats (3x3 numpy arithmetic is 10-30x slower than scalar code at
-this size), compiled by numba (:mod:`puma_sim_node._jit`); the public functions wrap it in numpy
+this size), compiled by numba (:mod:`puma_sim_node.compiling`); the public functions wrap it in numpy
 arrays. No rclpy, no I/O.
 
 References
@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from puma_sim_node._jit import jit
+from puma_sim_node.compiling import jit
 
 __all__ = [
     "PumaParams", "NOMINAL", "TOLERANCE", "INERTIAL_FIELDS", "POTENTIAL_OFFSET_J",
@@ -113,8 +113,10 @@ POTENTIAL_OFFSET_J = _potential_offset(NOMINAL)
 
 # ----------------------------------------------------------------------------- float kernels
 @jit
-def _mass(p: PumaParams, q2: float, q3: float) -> tuple[float, float, float, float, float, float]:
-    """Unique entries (m11, m12, m13, m22, m23, m33) of M at (q2, q3)."""
+def mass_kernel(p: PumaParams, q2: float, q3: float) -> tuple[float, float, float, float, float,
+                                                            float]:
+    """Unique entries (m11, m12, m13, m22, m23, m33) of M at joint angles (q2, q3) [rad] for
+    the constants ``p`` (M does not depend on q1)."""
     s2, c2 = math.sin(q2), math.cos(q2)
     s3, c3 = math.sin(q3), math.cos(q3)
     s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
@@ -153,20 +155,22 @@ def _mass_partials(p: PumaParams, q2: float, q3: float) -> tuple[tuple[float, ..
 
 
 @jit
-def _sym_mul(m: tuple[float, ...], x0: float, x1: float, x2: float) -> tuple[float, float, float]:
-    """y = S x for the symmetric S with unique entries (s11, s12, s13, s22, s23, s33)."""
+def sym_mul(m: tuple[float, ...], x0: float, x1: float, x2: float) -> tuple[float, float, float]:
+    """y = S x for the symmetric S whose unique entries (s11, s12, s13, s22, s23, s33) are
+    ``m``, and x = (x0, x1, x2)."""
     return (m[0] * x0 + m[1] * x1 + m[2] * x2,
             m[1] * x0 + m[3] * x1 + m[4] * x2,
             m[2] * x0 + m[4] * x1 + m[5] * x2)
 
 
 @jit
-def _coriolis(p: PumaParams, q2: float, q3: float, qd0: float, qd1: float,
-              qd2: float) -> tuple[float, float, float]:
-    """C(q, qd) qd from the Christoffel symbols: Mdot qd - 1/2 [qd^T (dM/dq_k) qd]_k."""
+def coriolis_kernel(p: PumaParams, q2: float, q3: float, qd0: float, qd1: float,
+                    qd2: float) -> tuple[float, float, float]:
+    """C(q, qd) qd from the Christoffel symbols: Mdot qd - 1/2 [qd^T (dM/dq_k) qd]_k, for the
+    constants ``p`` at angles (q2, q3) [rad] and rates qd = (qd0, qd1, qd2) [rad/s]."""
     d2, d3 = _mass_partials(p, q2, q3)
-    a = _sym_mul(d2, qd0, qd1, qd2)  # (dM/dq2) qd
-    b = _sym_mul(d3, qd0, qd1, qd2)  # (dM/dq3) qd
+    a = sym_mul(d2, qd0, qd1, qd2)  # (dM/dq2) qd
+    b = sym_mul(d3, qd0, qd1, qd2)  # (dM/dq3) qd
     qa = qd0 * a[0] + qd1 * a[1] + qd2 * a[2]
     qb = qd0 * b[0] + qd1 * b[1] + qd2 * b[2]
     return (a[0] * qd1 + b[0] * qd2,
@@ -175,7 +179,8 @@ def _coriolis(p: PumaParams, q2: float, q3: float, qd0: float, qd1: float,
 
 
 @jit
-def _gravity(p: PumaParams, q2: float, q3: float) -> tuple[float, float, float]:
+def gravity_kernel(p: PumaParams, q2: float, q3: float) -> tuple[float, float, float]:
+    """G(q) [N m] for the constants ``p`` at angles (q2, q3) [rad] (G does not depend on q1)."""
     s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
     g3 = (p.g2 + p.g5) * s23 + p.g4 * c23
     return 0.0, p.g1 * math.cos(q2) + p.g3 * math.sin(q2) + g3, g3
@@ -199,13 +204,14 @@ def _solve_sym(m: tuple[float, ...], r0: float, r1: float, r2: float) -> tuple[f
 
 
 @jit
-def _accel(p: PumaParams, q: tuple[float, float, float], qd: tuple[float, float, float],
-           tau: tuple[float, float, float]) -> tuple[float, float, float]:
-    """qdd = M^-1 (tau - C qd - G) on floats."""
+def accel_kernel(p: PumaParams, q: tuple[float, float, float], qd: tuple[float, float, float],
+                 tau: tuple[float, float, float]) -> tuple[float, float, float]:
+    """qdd = M^-1 (tau - C qd - G) on floats, for the constants ``p``, state (q, qd) and
+    torque tau [N m]."""
     q2, q3 = q[1], q[2]
-    c = _coriolis(p, q2, q3, qd[0], qd[1], qd[2])
-    g = _gravity(p, q2, q3)
-    return _solve_sym(_mass(p, q2, q3), tau[0] - c[0] - g[0], tau[1] - c[1] - g[1],
+    c = coriolis_kernel(p, q2, q3, qd[0], qd[1], qd[2])
+    g = gravity_kernel(p, q2, q3)
+    return _solve_sym(mass_kernel(p, q2, q3), tau[0] - c[0] - g[0], tau[1] - c[1] - g[1],
                       tau[2] - c[2] - g[2])
 
 
@@ -235,7 +241,7 @@ def mass_matrix(q: np.ndarray, params: PumaParams = NOMINAL) -> np.ndarray:
     (3, 3) symmetric positive-definite matrix [kg m^2].
     """
     q = _vec3(q, "q")
-    return _unpack(_mass(params, float(q[1]), float(q[2])))
+    return _unpack(mass_kernel(params, float(q[1]), float(q[2])))
 
 
 def mass_matrix_derivatives(q: np.ndarray, params: PumaParams = NOMINAL) -> np.ndarray:
@@ -291,7 +297,7 @@ def coriolis(q: np.ndarray, qd: np.ndarray, params: PumaParams = NOMINAL) -> np.
     (3,) torque [N m].
     """
     q, qd = _vec3(q, "q"), _vec3(qd, "qd")
-    return np.array(_coriolis(params, float(q[1]), float(q[2]), *map(float, qd)))
+    return np.array(coriolis_kernel(params, float(q[1]), float(q[2]), *map(float, qd)))
 
 
 def gravity(q: np.ndarray, params: PumaParams = NOMINAL) -> np.ndarray:
@@ -307,7 +313,7 @@ def gravity(q: np.ndarray, params: PumaParams = NOMINAL) -> np.ndarray:
     (3,) torque [N m]; G = dV/dq.
     """
     q = _vec3(q, "q")
-    return np.array(_gravity(params, float(q[1]), float(q[2])))
+    return np.array(gravity_kernel(params, float(q[1]), float(q[2])))
 
 
 def potential(q: np.ndarray, params: PumaParams = NOMINAL) -> float:
@@ -354,5 +360,5 @@ def forward_dynamics(q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
     (3,) accelerations [rad/s^2].
     """
     q, qd, tau = _vec3(q, "q"), _vec3(qd, "qd"), _vec3(tau, "tau")
-    return np.array(_accel(params, tuple(map(float, q)), tuple(map(float, qd)),
+    return np.array(accel_kernel(params, tuple(map(float, q)), tuple(map(float, qd)),
                            tuple(map(float, tau))))

@@ -83,6 +83,11 @@ class PumaSimNode(Node):
         self._tick = self.create_timer(0.02, self._on_tick, clock=steady)
         self._publish_parameters(uncertain)
 
+    @property
+    def clock_publisher(self):
+        """The /clock publisher (a composed host drives its nodes' sim clocks from it)."""
+        return self._clock_pub
+
     def _publish_parameters(self, uncertain: plant.PumaParams | None) -> None:
         msg = parameters_message(self._config)
         self._params_pub.publish(msg)

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from puma_sim_node._jit import floats3, jit
-from puma_sim_node.model import (INERTIAL_FIELDS, NOMINAL, TOLERANCE, PumaParams, _accel,
-                                 _mass)
+from puma_sim_node.compiling import floats3, jit
+from puma_sim_node.model import (INERTIAL_FIELDS, NOMINAL, TOLERANCE, PumaParams, accel_kernel,
+                                 mass_kernel)
 
 __all__ = ["PlantState", "PlantConfig", "friction_disturbance", "draw_uncertain_params",
            "min_mass_eigenvalue", "step", "advance", "Vec3"]
@@ -93,7 +93,7 @@ def min_mass_eigenvalue(params: PumaParams, grid: int = 24) -> float:
     lo = math.inf
     for q2 in angles:
         for q3 in angles:
-            m11, m12, m13, m22, m23, m33 = _mass(params, float(q2), float(q3))
+            m11, m12, m13, m22, m23, m33 = mass_kernel(params, float(q2), float(q3))
             M = np.array([[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]])
             lo = min(lo, float(np.linalg.eigvalsh(M)[0]))
     return lo
@@ -130,7 +130,7 @@ def _deriv(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3) -> Vec3:
     if friction:
         f = friction_disturbance(q, qd)
         tau = (tau[0] - f[0], tau[1] - f[1], tau[2] - f[2])
-    return _accel(p, q, qd, tau)
+    return accel_kernel(p, q, qd, tau)
 
 
 @jit
@@ -182,7 +182,7 @@ def advance(p: PumaParams, friction: bool, substeps: int, q: Vec3, qd: Vec3, tau
 
 
 def warm_up(config: PlantConfig) -> None:
-    """Load (or compile) :func:`advance` for ``config``'s argument types (see ``_jit``)."""
+    """Load (or compile) :func:`advance` for ``config``'s argument types (see ``compiling``)."""
     zero = (0.0, 0.0, 0.0)
     advance(config.params, bool(config.friction), int(config.substeps), zero, zero, zero, 1e-3)
 

@@ -206,8 +206,8 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     (a bad parameter) exits with :attr:`ExitCode.BAD_PARAMETER`. The node's kernels are loaded
     (or compiled) in its constructor, before it joins the graph.
     """
-    from puma_sim_node import _jit
-    _jit.prepare_cache()
+    from puma_sim_node import compiling
+    compiling.prepare_cache()
     rclpy.init(args=args)
     node = None
     code = int(ExitCode.OK)

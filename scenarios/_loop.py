@@ -22,7 +22,7 @@ from ppc_controller_node.pid import pid_kernel
 from ppc_controller_node.ppc import ppc_kernel
 from ppc_controller_node.smpid import smpid_kernel
 from ppc_controller_node.trajectory import trajectory_at
-from puma_sim_node._jit import floats3, jit
+from puma_sim_node.compiling import floats3, jit
 from puma_sim_node.plant import advance
 
 COMPLETED, DIVERGED, FAULT_FAILED = 0, 1, 2

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from puma_sim_node import _jit
+from puma_sim_node import compiling
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ def warm_up(r: dict, controllers: list[str], loops: bool) -> WarmUp:
     from scenarios._loop import run_loop
 
     t0 = time.monotonic()
-    before = _jit.compiled_count()
+    before = compiling.compiled_count()
     cfg = build.plant_config(r)
     plant.warm_up(cfg)
     injector = FaultInjector(build.fault_config(r))
@@ -43,4 +43,4 @@ def warm_up(r: dict, controllers: list[str], loops: bool) -> WarmUp:
         law.warm_up()
         if loops:
             run_loop(law, injector, cfg, zero, zero, 0.0, 0, 0, 1_000_000, 1e3)
-    return WarmUp(_jit.compiled_count() - before, time.monotonic() - t0, str(_jit.cache_dir()))
+    return WarmUp(compiling.compiled_count() - before, time.monotonic() - t0, str(compiling.cache_dir()))

@@ -28,7 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
-from puma_sim_node import _jit
+from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
 from scenarios.mcap_io import PROJECT_TOPICS, McapSink
@@ -59,7 +59,13 @@ def drive_sim_clocks(clock_publisher, nodes: list) -> None:
     from puma_sim_node.cdr import stamp_ns
     clocks = []
     for n in nodes:
-        ts = n._time_source
+        ts = getattr(n, "_time_source", None)
+        if ts is None or not hasattr(ts, "_clock_sub"):
+            import importlib.metadata as md
+            raise RuntimeError(
+                f"rclpy {md.version('ros-jazzy-rclpy')} has no Node._time_source._clock_sub "
+                f"(written for 7.1.6): scenarios/composed.py:drive_sim_clocks must be adapted; "
+                f"use --backend processes meanwhile")
         if ts._clock_sub is not None:
             n.destroy_subscription(ts._clock_sub)
             ts._clock_sub = None
@@ -115,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     host = [h for h in args.host.split(",") if h]
     if not set(host) <= set(NODES) or "plant" not in host:
         ap.error(f"--host must name plant and any of {sorted(NODES)}, got {args.host!r}")
-    _jit.prepare_cache()
+    compiling.prepare_cache()
     halt = rc.Halt()                # SIGINT / SIGTERM: end between callbacks, never inside one
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, halt.signal)
@@ -154,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
             return code
         sim.blame = lambda k: late_node(recorder, k)
         recorder.tap(sim)
-        drive_sim_clocks(sim._clock_pub, [n for n in nodes if n is not recorder])
+        drive_sim_clocks(sim.clock_publisher, [n for n in nodes if n is not recorder])
         nodes.append(sim)
         ex.add_node(sim)
         watched = [n for n in nodes if hasattr(n, "ending")]

@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     import signal
     import threading
 
-    from puma_sim_node import _jit
+    from puma_sim_node import compiling
     from puma_sim_node.ros_common import ExitCode
 
     ap = argparse.ArgumentParser(prog="inprocess", description=main.__doc__.splitlines()[0])
@@ -199,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controller", required=True)
     ap.add_argument("--output", required=True)
     args = ap.parse_args(argv)
-    _jit.prepare_cache()
+    compiling.prepare_cache()
     r = json.loads(Path(args.metadata).read_text())["resolved"]
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):      # no exception in the middle of a write

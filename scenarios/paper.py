@@ -24,7 +24,7 @@ if __package__ in (None, ""):
 from rich.console import Console  # noqa: E402
 
 from ppc_controller_node.laws import LABELS  # noqa: E402
-from puma_sim_node import _jit  # noqa: E402
+from puma_sim_node import compiling  # noqa: E402
 from scenarios._domain import FolderBusy, lease_domain, lock_folder  # noqa: E402
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve  # noqa: E402
 from scenarios.mcap_io import read_tapes  # noqa: E402
@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     except (FolderBusy, OSError) as err:
         console.print(f"[bold red]error:[/] {err}", highlight=False)
         return 2
-    _jit.prepare_cache()
+    compiling.prepare_cache()
     summaries, adaptive = {}, {}
     leases = [lease_domain() for _ in range(max(1, args.jobs))]
     try:

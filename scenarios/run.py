@@ -25,7 +25,7 @@ from rich.markup import escape  # noqa: E402
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: E402
 
 from ppc_controller_node.laws import LABELS, LAWS  # noqa: E402
-from puma_sim_node import _jit  # noqa: E402
+from puma_sim_node import compiling  # noqa: E402
 from scenarios._domain import FolderBusy, lease_domain, lock_folder  # noqa: E402
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve  # noqa: E402
 from scenarios.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one  # noqa: E402
@@ -82,9 +82,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def warm_up(r: dict, backend: str, console: Console) -> None:
     """Load, or the first time compile, every kernel the runs need, before any run starts."""
-    from puma_sim_node import _jit
+    from puma_sim_node import compiling
     from scenarios._warm import warm_up as load_kernels
-    if not _jit.has_compiled_code():
+    if not compiling.has_compiled_code():
         console.print("compiling the kernels (first run after installation or a change of a "
                       "core file; cached for the runs after it) ...", highlight=False)
     w = load_kernels(r, r["controllers"], loops=backend == "inprocess")
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         lock = lock_folder(out)
     except (FolderBusy, OSError) as err:
         return refuse(err)
-    _jit.prepare_cache()
+    compiling.prepare_cache()
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     jobs = max(1, min(args.jobs, len(r["controllers"])))
     leases = [lease_domain() for _ in range(jobs)]

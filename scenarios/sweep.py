@@ -155,8 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
     ap.add_argument("--replot", action="store_true", help="redraw the plot from OUT/KIND.json")
     args = ap.parse_args(argv)
-    from puma_sim_node import _jit
-    _jit.prepare_cache()
+    from puma_sim_node import compiling
+    compiling.prepare_cache()
     if args.replot:
         doc = json.loads((args.out / f"{args.kind}.json").read_text())
         print(f"plot: {_plot(args.kind, doc['results'], args.out)}")

@@ -98,15 +98,19 @@ def test_processes_run_end_to_end_and_reads_back(procs, tmp_path):
 def test_same_joint_states_bit_for_bit_across_reruns_and_backends(procs, tmp_path):
     f = write_scenario(tmp_path, duration=0.4)
     payloads = {}
-    for backend, out in [("inprocess", "a"), ("inprocess", "b"), ("composed", "c"),
-                         ("processes", "d")]:
-        res = run_cli(procs, [str(f), "--backend", backend, "--out", str(tmp_path / out),
-                              "--controllers", "ppc", "--no-plots"])
-        assert res.returncode == 0, res.stdout + res.stderr
+    # e: the classic SingleThreadedExecutor instead of the EventsExecutor (PUMA_PPC_EXECUTOR)
+    for backend, out, executor in [("inprocess", "a", "events"), ("inprocess", "b", "events"),
+                                   ("composed", "c", "events"), ("processes", "d", "events"),
+                                   ("processes", "e", "single")]:
+        p = procs.start(RUN + [str(f), "--backend", backend, "--out", str(tmp_path / out),
+                               "--controllers", "ppc", "--no-plots"],
+                        env={**procs.env, "PUMA_PPC_EXECUTOR": executor})
+        stdout, stderr = p.communicate(timeout=300)
+        assert p.returncode == 0, stdout + stderr
         payloads[out] = joint_state_payloads(tmp_path / out / "ppc.mcap")
         assert topic_counts(tmp_path / out / "ppc.mcap")[rc.TOPIC_INERTIAL_PARAMETERS] == 1
     assert len(payloads["a"]) == 800
-    assert payloads["a"] == payloads["b"] == payloads["c"] == payloads["d"]   # exact equality
+    assert payloads["a"] == payloads["b"] == payloads["c"] == payloads["d"] == payloads["e"]
     # the in-process backend encodes every other per-sample topic in bulk: the same messages
     for topic in (rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
                   rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE):

@@ -178,7 +178,7 @@ def test_inprocess_recording_of_a_failing_bias_keeps_what_came_before(tmp_path):
 
 def test_an_edit_of_a_called_kernel_is_never_served_stale_from_the_cache(tmp_path):
     """numba keys a cached function on its own file; the project keys the whole cache on every
-    core file (puma_sim_node._jit), so plant.advance follows an edit of model.py at once."""
+    core file (puma_sim_node.compiling), so plant.advance follows an edit of model.py at once."""
     import shutil
     for pkg in ("puma_sim_node", "ppc_controller_node", "fault_injector_node"):
         shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
@@ -209,7 +209,7 @@ def test_an_edit_of_a_called_kernel_is_never_served_stale_from_the_cache(tmp_pat
 def test_each_small_kernel_gives_the_bits_of_its_python_source_over_many_inputs():
     """Compiled against ``py_func`` (the same source run by CPython; callees stay compiled), on
     2000 random inputs each: catches an operation numba rounds differently (x ** 3 is x*x*x
-    compiled but pow(x, 3) in Python: the reason for the rule in puma_sim_node._jit)."""
+    compiled but pow(x, 3) in Python: the reason for the rule in puma_sim_node.compiling)."""
     from ppc_controller_node import ppc
     from ppc_controller_node._backstepping import LOG, TAN, coupling
     from ppc_controller_node.trajectory import trajectory_at
@@ -224,9 +224,9 @@ def test_each_small_kernel_gives_the_bits_of_its_python_source_over_many_inputs(
         trajectory_at: lambda: (rng.choice([1.0, 1 / (5 * math.pi)]), rng.uniform(0, 60.0)),
         plant.friction_disturbance: lambda: (tuple(rng.normal(size=3)),
                                              tuple(rng.normal(size=3))),
-        model._mass: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
+        model.mass_kernel: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
         model._mass_partials: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
-        model._gravity: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
+        model.gravity_kernel: lambda: (NOMINAL, *rng.uniform(-4, 4, size=2)),
     }
     for kernel, draw in cases.items():
         for _ in range(2000):

@@ -1,7 +1,6 @@
 """MCAP writing/reading and scoring on synthetic recordings with known answers."""
 from __future__ import annotations
 
-import io
 import math
 
 import numpy as np

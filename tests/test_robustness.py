@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from puma_sim_node import _jit
+from puma_sim_node import compiling
 from puma_sim_node import cdr
 from puma_sim_node import ros_common as rc
 from scenarios._domain import FolderBusy, lock_folder
@@ -33,8 +33,8 @@ def _old_folder(path: Path, marked: bool) -> Path:
     path.mkdir(parents=True)
     (path / "keep.txt").write_text("not the project's")
     if marked:
-        (path / _jit.MARKER).write_text("")
-        os.utime(path / _jit.MARKER, (WEEK_AGO, WEEK_AGO))
+        (path / compiling.MARKER).write_text("")
+        os.utime(path / compiling.MARKER, (WEEK_AGO, WEEK_AGO))
     os.utime(path, (WEEK_AGO, WEEK_AGO))
     return path
 
@@ -43,7 +43,7 @@ def test_importing_the_kernels_deletes_nothing_beside_a_user_cache(tmp_path):
     """The reported case: NUMBA_CACHE_DIR=/x/shared with an unrelated 10-day-old folder in it."""
     shared = tmp_path / "shared"
     stranger = _old_folder(shared / "someone_elses", marked=False)
-    code = ("import puma_sim_node._jit as j, ppc_controller_node.ppc, scenarios._loop; "
+    code = ("import puma_sim_node.compiling as j, ppc_controller_node.ppc, scenarios._loop; "
             "print(j.prepare_cache())")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(shared)}
     out = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
@@ -54,24 +54,24 @@ def test_importing_the_kernels_deletes_nothing_beside_a_user_cache(tmp_path):
 def test_pruning_removes_only_the_projects_own_stale_folders(tmp_path, monkeypatch):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     root = tmp_path / ".numba_cache"
-    monkeypatch.setattr(_jit, "_default_root", lambda *_: root)
+    monkeypatch.setattr(compiling, "_default_root", lambda *_: root)
     ours_old = _old_folder(root / "0000000000000000", marked=True)
     stranger = _old_folder(root / "not_ours", marked=False)
     current = root / "1111111111111111"
-    removed = _jit.prepare_cache(current)
+    removed = compiling.prepare_cache(current)
     assert removed == [ours_old] and not ours_old.exists()
-    assert (stranger / "keep.txt").is_file() and (current / _jit.MARKER).is_file()
+    assert (stranger / "keep.txt").is_file() and (current / compiling.MARKER).is_file()
     # a recent folder of ours stays
     recent = root / "2222222222222222"
     recent.mkdir()
-    (recent / _jit.MARKER).write_text("")
-    assert _jit.prepare_cache(current) == [] and recent.is_dir()
+    (recent / compiling.MARKER).write_text("")
+    assert compiling.prepare_cache(current) == [] and recent.is_dir()
 
 
 def test_under_a_user_cache_dir_nothing_is_pruned(tmp_path, monkeypatch):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     ours_old = _old_folder(tmp_path / "0000000000000000", marked=True)
-    assert _jit.prepare_cache(tmp_path / "1111111111111111") == [] and ours_old.is_dir()
+    assert compiling.prepare_cache(tmp_path / "1111111111111111") == [] and ours_old.is_dir()
 
 
 def test_a_second_process_loads_every_kernel_and_closed_loop_from_the_cache(tmp_path):

@@ -4,8 +4,6 @@ from __future__ import annotations
 import sys
 import time
 
-import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rcl_interfaces.srv import GetParameters
@@ -91,7 +89,7 @@ def test_bad_parameter_is_refused_with_its_name(procs):
 
 def test_graph_and_parameter_services_as_the_ros2_cli_sees_them(procs, rclpy_ctx):
     node = Node("cli_probe")
-    p = procs.start(sim_args(duration_s=1.0, startup_timeout_s=20.0, substeps=3))
+    procs.start(sim_args(duration_s=1.0, startup_timeout_s=20.0, substeps=3))
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     deadline = time.monotonic() + 20
