@@ -42,7 +42,8 @@ MAX_DEPTH = 100
 @jit_numpy_errors
 def evaluate(program: np.ndarray, constants: np.ndarray, x: tuple) -> float:
     """Run a postfix ``program`` ((n, 2) int64: opcode, argument) on the variables ``x`` (the
-    :data:`VARIABLES` in order); the value, non-finite on a math error."""
+    :data:`VARIABLES` in order) with its numeric constants; the value, non-finite on a math
+    error."""
     stack = np.empty(program.shape[0] + 1)
     top = 0
     for i in range(program.shape[0]):

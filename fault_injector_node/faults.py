@@ -157,7 +157,8 @@ def effectiveness(f: EffectivenessLoss | None, t_s: float) -> float:
 
 
 def duhem_step(p: Backlash, u0: float, ua0: float, u1: float) -> float:
-    """Exact Duhem output at u1 after a monotone input segment u0 -> u1 from output ua0 [N m]."""
+    """Exact Duhem output at u1 after a monotone input segment u0 -> u1 from output ua0 [N m],
+    for the backlash constants p."""
     return _duhem(float(p.gamma_h), float(p.delta_h), float(p.beta_h), float(u0), float(ua0),
                   float(u1))
 

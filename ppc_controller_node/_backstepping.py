@@ -58,7 +58,8 @@ class BlfConstants(NamedTuple):
 
 @jit
 def coupling(barrier: int, kb: float, rho: float) -> float:
-    """beta of rho = |e1|^2 / kb^2 in [0, 1): 1 / (kb^2 (1 - rho)) [1/rad^2] for LOG,
+    """beta of rho = |e1|^2 / kb^2 in [0, 1) for the barrier kind barrier:
+    1 / (kb^2 (1 - rho)) [1/rad^2] for LOG,
     sec^2(pi rho / 2) [-] for TAN."""
     if barrier == LOG:
         return 1.0 / (kb * kb * (1.0 - rho))
@@ -68,7 +69,8 @@ def coupling(barrier: int, kb: float, rho: float) -> float:
 
 @jit
 def blf_kernel(k: BlfConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
-    """The barrier backstepping law; mem = (barrier violations so far,)."""
+    """The barrier backstepping law with constants k at time t_s [s] for the state (q, qd);
+    mem = (barrier violations so far,)."""
     x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
     e1 = sub(q, x_d)
     e1d = sub(qd, xd_d)

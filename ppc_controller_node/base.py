@@ -97,16 +97,19 @@ class ControlLaw(Protocol):
 
 @jit
 def sub(a: Vec3, b: Vec3) -> Vec3:
+    """a - b of two 3-vectors."""
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
 @jit
 def dot(a: Vec3, b: Vec3) -> float:
+    """a^T b of two 3-vectors."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 @jit
 def scale(k: float, a: Vec3) -> Vec3:
+    """k a: the 3-vector a times the scalar k."""
     return (k * a[0], k * a[1], k * a[2])
 
 
@@ -120,7 +123,7 @@ def saturate(u: Vec3, limits: Vec3) -> tuple[Vec3, bool]:
 
 
 def limits_or_inf(limits: Vec3 | None) -> Vec3:
-    """Kernel form of an optional ``torque_limits``: None (off) becomes +inf."""
+    """Kernel form of optional torque limits: None (off) becomes +inf."""
     return INF3 if limits is None else floats3(limits)
 
 
@@ -129,14 +132,18 @@ def diag_tuple(e1: Vec3, norm_e1: float, norm_z1: float, Phi: float, kappa_hat: 
                xi: float, N_xi: float, gamma1: float, violation: bool, violations: float,
                sign_changes: float, saturated: bool, x1: float, x2: float, x3: float,
                x4: float) -> tuple:
-    """A kernel's diagnostics tuple in the :data:`DIAG_FIELDS` layout."""
+    """A kernel's diagnostics tuple in the :data:`DIAG_FIELDS` layout, from the values of
+    its fields: e1 (3), norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1, violation,
+    violations, sign_changes, saturated and the law's extra values x1, x2, x3, x4 (NaN where a
+    law has none)."""
     return (e1[0], e1[1], e1[2], norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1,
             1.0 if violation else 0.0, violations, sign_changes, 1.0 if saturated else 0.0,
             x1, x2, x3, x4)
 
 
 def check_inputs(t_s: float, q: Vec3, qd: Vec3) -> None:
-    """ValueError on non-finite time or state (checked at the edge of every law)."""
+    """ValueError on a non-finite time t_s or state (q, qd) (checked at the edge of every
+    law)."""
     if not math.isfinite(t_s) or not all(math.isfinite(x) for x in (*q, *qd)):
         raise ValueError(f"non-finite input: t={t_s}, q={q}, qd={qd}")
 

@@ -34,7 +34,8 @@ def make_gains(name: str, overrides: dict[str, object] | None = None, path: str 
 
 def make_law(name: str, overrides: dict[str, object] | None = None,
              trajectory: str | Trajectory = "slow") -> ControlLaw:
-    """A ready law ``name`` (see :data:`LAWS`) following ``trajectory``."""
+    """A ready law ``name`` (see :data:`LAWS`) with its gains' overrides applied, following
+    ``trajectory``."""
     traj = by_name(trajectory) if isinstance(trajectory, str) else trajectory
     return LAWS[name][0](make_gains(name, overrides), traj)
 

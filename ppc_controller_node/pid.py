@@ -57,8 +57,9 @@ class PidConstants(NamedTuple):
 
 @jit
 def pid_kernel(k: PidConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
-    """u = K_P e + K_I int e + K_D e_dot; mem = (int e (3), t_prev (NaN before the first sample),
-    e of the previous sample (3))."""
+    """u = K_P e + K_I int e + K_D e_dot with constants k at time t_s [s] for the state
+    (q, qd); mem = (int e (3), t_prev (NaN before the first sample), e of the previous
+    sample (3))."""
     x_d, xd_d, _ = trajectory_at(k.w, t_s)
     e = sub(x_d, q)
     ed = sub(xd_d, qd)

@@ -71,7 +71,8 @@ def _sat(x: float) -> float:
 
 @jit
 def smpid_kernel(k: SmpidConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
-    """The SMPID law; mem = (int e (3), t_prev (NaN before the first sample), previous e (3))."""
+    """The SMPID law with constants k at time t_s [s] for the state (q, qd); mem = (int e (3),
+    t_prev (NaN before the first sample), previous e (3))."""
     x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
     e = sub(q, x_d)
     ed = sub(qd, xd_d)

@@ -56,7 +56,7 @@ FAST = Trajectory("fast", 1.0)
 
 
 def by_name(name: str) -> Trajectory:
-    """``slow`` (Section 4) or ``fast`` (Appendix)."""
+    """The trajectory of that name: ``slow`` (Section 4) or ``fast`` (Appendix)."""
     table = {"slow": SLOW, "fast": FAST}
     if name not in table:
         raise ValueError(f"trajectory must be one of {sorted(table)}, got {name!r}")

@@ -67,7 +67,8 @@ def _layout(names: tuple[str, ...], kp: int, kv: int, ke: int) -> tuple[struct.S
 
 def encode_joint_state(t_ns: int, names: tuple[str, ...], position: Sequence[float] = (),
                        velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
-    """CDR bytes of a JointState stamped t_ns [ns] with an empty frame_id."""
+    """CDR bytes of a JointState stamped t_ns [ns] with an empty frame_id, the joint names
+    and the position, velocity and effort arrays (each empty or one value per name)."""
     kp, kv, ke = len(position), len(velocity), len(effort)
     st, const = _layout(tuple(names), kp, kv, ke)
     return st.pack(ENCAPSULATION, t_ns // 1_000_000_000, t_ns % 1_000_000_000, const,
@@ -75,12 +76,12 @@ def encode_joint_state(t_ns: int, names: tuple[str, ...], position: Sequence[flo
 
 
 def encode_clock(t_ns: int) -> bytes:
-    """CDR bytes of a rosgraph_msgs/Clock."""
+    """CDR bytes of a rosgraph_msgs/Clock at t_ns [ns]."""
     return ENCAPSULATION + _SEC_NSEC.pack(*_split_ns(t_ns))
 
 
 def stamp_ns(cdr: bytes) -> int:
-    """Stamp of a message whose first field is a Header or a Time."""
+    """Stamp [ns] of the message in ``cdr`` whose first field is a Header or a Time."""
     sec, nsec = _SEC_NSEC.unpack_from(cdr, 4)
     return sec * 1_000_000_000 + nsec
 
@@ -118,7 +119,7 @@ _JS333_NAMES = ["joint_1", "joint_2", "joint_3"]
 
 
 def decode_joint_state(cdr: bytes) -> tuple[int, list[str], tuple, tuple, tuple]:
-    """(stamp_ns, names, position, velocity, effort) of CDR sensor_msgs/JointState bytes."""
+    """(stamp_ns, names, position, velocity, effort) of sensor_msgs/JointState bytes ``cdr``."""
     if len(cdr) == _JS333.size and cdr[1] == 1 and cdr[12:12 + len(_JS333_CONST)] == _JS333_CONST:
         v = _JS333.unpack(cdr)          # fast path: joint_1..3 with 3 + 3 + 3 values
         if v[4] == 3 and v[8] == 3 and v[12] == 3:
@@ -171,7 +172,8 @@ def encode_joint_states(t_ns, names: tuple[str, ...], position=None, velocity=No
 
 
 def encode_clocks(t_ns):
-    """Many rosgraph_msgs/Clock messages at once: (N, 12) uint8 rows of :func:`encode_clock`."""
+    """Many rosgraph_msgs/Clock messages at once, one per stamp of t_ns [ns]: (N, 12) uint8 rows
+    of :func:`encode_clock`."""
     return _stamped_rows(encode_clock(0), np.asarray(t_ns, dtype=np.int64))
 
 

@@ -47,7 +47,7 @@ _KERNELS: list = []
 
 
 def source_digest(root: Path = _ROOT) -> str:
-    """sha256 (16 hex digits) over the names and bytes of :data:`CORE_SOURCES`."""
+    """sha256 (16 hex digits) over the names and bytes of :data:`CORE_SOURCES` under root."""
     h = hashlib.sha256()
     for pattern in CORE_SOURCES:
         for p in sorted(root.glob(pattern)):
@@ -63,8 +63,9 @@ def _default_root(root: Path = _ROOT) -> Path:
 
 
 def cache_dir(root: Path = _ROOT) -> Path:
-    """``<checkout>/.numba_cache/<digest>``, or under ``~/.cache/puma_ppc/numba`` if the
-    checkout is not writable; ``$NUMBA_CACHE_DIR/<digest>`` when that variable is set."""
+    """``<checkout>/.numba_cache/<digest>`` (checkout = root), or under
+    ``~/.cache/puma_ppc/numba`` if the checkout is not writable; ``$NUMBA_CACHE_DIR/<digest>``
+    when that variable is set."""
     user = os.environ.get("NUMBA_CACHE_DIR")
     return (Path(user) if user else _default_root(root)) / source_digest(root)
 
@@ -72,8 +73,8 @@ def cache_dir(root: Path = _ROOT) -> Path:
 def prepare_cache(folder: Path | None = None, now: float | None = None) -> list[Path]:
     """Mark ``folder`` (default: the cache in use) as in use, and remove the project's own
     digest folders beside it that have not been used for :data:`PRUNE_AFTER_S`; only in the
-    project's default root, never under a user-set ``NUMBA_CACHE_DIR``. Returns what it
-    removed."""
+    project's default root, never under a user-set ``NUMBA_CACHE_DIR``. ``now`` (default: the
+    clock) is the time ages are measured from. Returns what it removed."""
     folder = Path(config.CACHE_DIR) if folder is None else folder
     folder.mkdir(parents=True, exist_ok=True)
     marker = folder / MARKER
@@ -104,19 +105,22 @@ def compiled_count() -> int:
 config.CACHE_DIR = str(cache_dir())    # read when a cache=True function is decorated, below
 
 
-def _registered(decorate):
+def _registered(decorate, what: str):
     def register(f):
         d = decorate(f)
         _KERNELS.append(d)
         return d
+    register.__doc__ = (f"Compile ``f`` {what} (numba ``njit``, on-disk cache, no fast-math) "
+                        f"and register it for :func:`compiled_count`.")
     return register
 
 
-jit = _registered(njit(cache=True))
-jit_numpy_errors = _registered(njit(cache=True, error_model="numpy"))
+jit = _registered(njit(cache=True), "with Python's error model")
+jit_numpy_errors = _registered(njit(cache=True, error_model="numpy"),
+                               "with numpy's error model (x / 0 gives inf, never raises)")
 
 
 def floats3(v) -> tuple[float, float, float]:
-    """A 3-vector as a tuple of Python floats: the kernels' argument type (an int or numpy
+    """The 3-vector v as a tuple of Python floats: the kernels' argument type (an int or numpy
     scalar would make numba compile another specialisation)."""
     return (float(v[0]), float(v[1]), float(v[2]))

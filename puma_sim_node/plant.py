@@ -73,7 +73,8 @@ class PlantConfig:
 
 @jit
 def friction_disturbance(q: Vec3, qd: Vec3) -> Vec3:
-    """F(qd) + tau_d of the paper's Section 4, as printed [N m] (see the module docstring)."""
+    """F(qd) + tau_d of the paper's Section 4, as printed [N m], at joint angles q [rad] and
+    rates qd [rad/s] (see the module docstring)."""
     return (0.5 * qd[0] + math.sin(3.0 * q[0]) + 0.5 * math.sin(qd[0]),
             1.3 * qd[1] - 1.8 * math.sin(2.0 * q[1]) + 1.1 * math.sin(qd[1]),
             -1.8 * qd[2] + 2.0 * math.sin(3.0 * q[2]) + 0.15 * math.sin(qd[2]))

@@ -2,14 +2,18 @@
 from __future__ import annotations
 
 import inspect
+import re
 
 import pytest
 
-from fault_injector_node import faults
-from ppc_controller_node import ppc
-from puma_sim_node import model, plant
+from fault_injector_node import expressions, faults
+from ppc_controller_node import _backstepping, base, laws, logblf, pid, ppc, smpid, tanblf
+from ppc_controller_node import trajectory
+from puma_sim_node import cdr, compiling, model, plant, schema
 
-MODULES = [model, plant, ppc, faults]
+#: every law and every core module (the ROS glue and the harness are documented elsewhere)
+MODULES = [model, plant, cdr, compiling, schema, base, laws, _backstepping, pid, smpid, logblf,
+           tanblf, ppc, trajectory, faults, expressions]
 
 
 def _public_functions():
@@ -30,8 +34,9 @@ def test_public_function_documents_every_parameter(qualname, fn):
         section = doc.split("Parameters", 1)[1]
         missing = [p for p in params if f"{p} :" not in section and f"{p}:" not in section]
         assert not missing, f"{qualname}: parameters not documented: {missing}"
-    else:   # one-line plumbing docstrings: every parameter must at least be named
-        missing = [p for p in params if p not in doc]
+    else:   # short docstrings: every parameter named as a word of its own (so a one-letter
+        # name such as ``p`` is not found inside another word)
+        missing = [p for p in params if not re.search(rf"(?<![\w.]){re.escape(p)}(?!\w)", doc)]
         assert not missing, f"{qualname}: parameters not documented: {missing}"
 
 

@@ -5,6 +5,8 @@ import json
 import re
 from pathlib import Path
 
+import pytest
+
 from ppc_controller_node.laws import LABELS
 from scenarios.paper import PAPER_TABLE2, SCENARIOS, _e
 
@@ -38,10 +40,36 @@ def test_every_figure_the_report_shows_is_committed():
         assert (REPORT / f).stat().st_size > 10_000, f
 
 
-def test_paper_values_are_quoted_as_printed():
-    # spot checks against the paper's Table 2 text (shared/seed): scenario 2 PID E1 = 6.77e+3,
-    # scenario 4 SMPID E2 = 27.38, TanBLF scenario 1 = 1.75e-8 on every joint
-    assert PAPER_TABLE2["fault"]["pid"][0] == 6.77e3
-    assert PAPER_TABLE2["initial_out_of_bound"]["smpid"][1] == 27.38
-    assert PAPER_TABLE2["normal"]["tanblf"] == (1.75e-8,) * 3
-    assert PAPER_TABLE2["inertia_uncertainty"] == PAPER_TABLE2["normal"]   # as printed
+#: The paper (shared/seed beside the checkout; not redistributed with the project).
+SEED = sorted((REPORT.parents[1] / "shared" / "seed").glob("*.txt"))
+#: The paper's scenario numbers, as Section 4 names them
+SCENARIO_OF = {1: "normal", 2: "fault", 3: "backlash", 4: "initial_out_of_bound",
+               5: "inertia_uncertainty"}
+
+
+def _number(cell: str) -> float:
+    """A Table 2 cell as printed: ``0.0341``, ``$5.1e^{-4}$``, ``$1.43e^{3}$``."""
+    m = re.fullmatch(r"\$?([0-9.]+)(?:e\^\{([+-]?[0-9]+)\})?\$?", cell.strip())
+    assert m, cell
+    return float(f"{m.group(1)}e{m.group(2) or 0}")
+
+
+@pytest.mark.skipif(not SEED, reason="the paper (shared/seed) is not beside this checkout")
+def test_paper_table2_is_quoted_as_printed():
+    """PAPER_TABLE2 against Table 2 parsed from the paper's text: every scenario, controller
+    and joint."""
+    text = SEED[0].read_text()
+    block = text[text.index("Table 2"):]
+    block = block[:block.index("proposed control. These are confirmed")]
+    parsed: dict[str, dict[str, tuple]] = {}
+    numbers: list[int] = []
+    for line in block.splitlines():
+        cells = [c for c in line.split("\t") if c.strip()]
+        if cells and cells[0].strip().startswith("Scenario"):
+            numbers = [int(n) for n in re.findall(r"Scenario (\d)", line)]
+        elif cells and cells[0] in LABELS.values():
+            controller = {v: k for k, v in LABELS.items()}[cells[0]]
+            values = [_number(c) for c in cells[1:]]
+            for i, n in enumerate(numbers):
+                parsed.setdefault(SCENARIO_OF[n], {})[controller] = tuple(values[3 * i:3 * i + 3])
+    assert parsed == PAPER_TABLE2
