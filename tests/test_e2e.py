@@ -215,13 +215,13 @@ def test_parallel_jobs_give_the_same_results_as_a_sequential_run(procs, tmp_path
 
 @pytest.mark.parametrize("backend", ["processes", "composed"])
 def test_ctrl_c_stops_every_node_cleanly(procs, tmp_path, backend):
-    # no faults: nothing ends this run by itself (the PC diverges under SHORT's faults at
-    # 2 kHz after ~11 s), so the signal always finds it running, however slow the machine
+    # PID without faults: nothing ends this run by itself (at 2 kHz the PC diverges, after
+    # ~11 s under SHORT's faults and ~31 s without), so the signal always finds it running
     f = tmp_path / "steady.yaml"
-    f.write_text(f"name: e2e\nduration_s: 600\ncontrol_rate_hz: 2000\ncontrollers: [ppc]\n"
+    f.write_text(f"name: e2e\nduration_s: 600\ncontrol_rate_hz: 2000\ncontrollers: [pid]\n"
                  f"output_dir: {tmp_path / 'out'}\n")
     p = procs.start(RUN + [str(f), "--backend", backend])
-    mcap = tmp_path / "out" / "ppc.mcap"
+    mcap = tmp_path / "out" / "pid.mcap"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and not (mcap.exists() and mcap.stat().st_size > 50_000):
         time.sleep(0.2)

@@ -219,7 +219,7 @@ SCENARIO = """\
 name: robust
 duration_s: {duration}
 control_rate_hz: 2000
-controllers: [ppc]
+controllers: [{controller}]
 watchdog_timeout_s: {watchdog}
 faults:
   joint_1:
@@ -229,10 +229,13 @@ output_dir: {out}
 
 
 def _scenario(tmp: Path, duration: float = 0.5, expression: str = "1.0",
-              watchdog: float = 10.0) -> Path:
+              watchdog: float = 10.0, controller: str = "ppc") -> Path:
+    """A run of ``controller``; long runs (the signal tests) use PID, which runs for ever at
+    2 kHz, where the PC leaves its Nussbaum lobe and diverges after ~31 s: a run that ends by
+    itself before the signal arrives would test nothing."""
     f = tmp / "robust.yaml"
     f.write_text(SCENARIO.format(duration=duration, expression=expression, out=tmp / "out",
-                                 watchdog=watchdog))
+                                 watchdog=watchdog, controller=controller))
     return f
 
 
@@ -279,9 +282,9 @@ def _wait_for_samples(mcap: Path, size: int = 150_000, timeout_s: float = 120.0)
 
 
 def test_a_frozen_controller_is_named_by_the_watchdog(procs, tmp_path):
-    f = _scenario(tmp_path, duration=60.0, watchdog=3.0)
+    f = _scenario(tmp_path, duration=60.0, watchdog=3.0, controller="pid")
     p = procs.start(RUN + [str(f), "--backend", "processes"])
-    _wait_for_samples(tmp_path / "out" / "ppc.mcap")
+    _wait_for_samples(tmp_path / "out" / "pid.mcap")
     ctrl = [k for k in _descendants(p.pid) if "ppc_controller_node.node" in _cmdline(k)]
     assert ctrl, "no controller process"
     os.kill(ctrl[0], signal.SIGSTOP)
@@ -307,9 +310,10 @@ def test_kill_9_of_the_recording_process_leaves_a_recovered_indexed_mcap(procs, 
     """The process that holds the recorder dies without closing the file: the orchestrator
     names it, recovers every complete chunk into a valid, indexed MCAP marked incomplete, and
     writes the summary."""
-    f = _scenario(tmp_path, duration=600.0 if backend == "inprocess" else 60.0)
+    f = _scenario(tmp_path, duration=600.0 if backend == "inprocess" else 60.0,
+                  controller="pid")
     p = procs.start(RUN + [str(f), "--backend", backend])
-    mcap = tmp_path / "out" / "ppc.mcap"
+    mcap = tmp_path / "out" / "pid.mcap"
     _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
     module = "scenarios.composed" if backend == "composed" else "scenarios.inprocess"
     victim = [k for k in _descendants(p.pid) if module in _cmdline(k)]
@@ -331,9 +335,10 @@ def test_kill_9_of_the_recording_process_leaves_a_recovered_indexed_mcap(procs, 
 
 @pytest.mark.parametrize("backend", ["processes", "composed", "inprocess"])
 def test_sigterm_to_run_py_stops_everything_and_writes_the_summary(procs, tmp_path, backend):
-    f = _scenario(tmp_path, duration=600.0 if backend == "inprocess" else 60.0)
+    f = _scenario(tmp_path, duration=600.0 if backend == "inprocess" else 60.0,
+                  controller="pid")
     p = procs.start(RUN + [str(f), "--backend", backend])
-    mcap = tmp_path / "out" / "ppc.mcap"
+    mcap = tmp_path / "out" / "pid.mcap"
     _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
     family = _descendants(p.pid)
     os.kill(p.pid, signal.SIGTERM)
@@ -352,16 +357,16 @@ def test_sigint_to_the_host_process_itself_ends_the_run_cleanly(procs, tmp_path,
     """Ctrl-C reaches the host process alone (a user's kill -INT): rclpy's EventsExecutor never
     returns while lock-step events flow, so this is seen only if the signal wakes its spin.
     The host closes its recording itself, and the command fails naming the run."""
-    f = _scenario(tmp_path, duration=60.0)
+    f = _scenario(tmp_path, duration=60.0, controller="pid")
     p = procs.start(RUN + [str(f), "--backend", backend])
-    mcap = tmp_path / "out" / "ppc.mcap"
+    mcap = tmp_path / "out" / "pid.mcap"
     _wait_for_samples(mcap, size=150_000)
     host = [k for k in _descendants(p.pid) if "scenarios.composed" in _cmdline(k)]
     assert host, "no host process"
     os.kill(host[0], signal.SIGINT)
     out, err = p.communicate(timeout=120)
     out = " ".join(out.split())
-    assert p.returncode == 1 and "run interrupted: ppc" in out, out + err
+    assert p.returncode == 1 and "run interrupted: pid" in out, out + err
     rec = read_metadata(mcap)["recording"]
     assert is_closed(mcap) and rec["complete"] is False and not rec.get("recovered"), out
     n = topic_counts(mcap)[rc.TOPIC_JOINT_STATES]
