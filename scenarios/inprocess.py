@@ -36,6 +36,10 @@ class LoopResult:
     diverged_at_s: float | None
     final_state: plant.PlantState
 
+    def scalar(self, name: str) -> np.ndarray:
+        """The (N,) column of diagnostics scalar ``name`` (one of ``Diagnostics.SCALARS``)."""
+        return self.diag[:, Diagnostics.SCALARS.index(name)]
+
 
 def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Vec3,
              rate_hz: float, duration_s: float, faults: FaultConfig = FaultConfig(),

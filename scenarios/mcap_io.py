@@ -165,6 +165,10 @@ class JointStateTape:
     velocity: np.ndarray
     effort: np.ndarray
 
+    def column(self, name: str, field: str = "position") -> np.ndarray:
+        """The (N,) values of the joint (or diagnostics channel) ``name`` in ``field``."""
+        return getattr(self, field)[:, self.names.index(name)]
+
 
 def _rows(values: list[list[float]]) -> np.ndarray:
     width = max((len(v) for v in values), default=0)

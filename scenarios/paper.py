@@ -138,8 +138,9 @@ def adaptive_extremes(mcap: Path) -> tuple[float, float]:
     """(max kappa_hat, max |xi|) of a PC recording."""
     d = read_tapes(mcap, ["/ppc_controller/diagnostics"])["/ppc_controller/diagnostics"]
     import numpy as np
-    ok = d.position[:, 0][~np.isnan(d.position[:, 0])]
-    return float(ok.max()) if ok.size else math.nan, float(abs(d.position[:, 1]).max())
+    kappa_hat, xi = d.column("kappa_hat"), d.column("xi")
+    ok = kappa_hat[~np.isnan(kappa_hat)]
+    return float(ok.max()) if ok.size else math.nan, float(abs(xi).max())
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -119,7 +119,7 @@ def test_kappa_hat_stays_positive_and_decays_exactly_without_input():
     # kappa_hat(t) = exp(-sigma t) kappa_hat(0) when 0.5 e2^T e2 phi^2 = 0, for any step size
     assert law.kappa_hat == pytest.approx(0.7 * math.exp(-2.5), rel=1e-12)
     res = simulate(Ppc(PpcGains()), plant.PlantConfig(), ZERO, ZERO, 5000.0, 2.0)
-    k_col = res.diag[:, 0]
+    k_col = res.scalar("kappa_hat")
     assert np.all(k_col > 0.0)
 
 
@@ -134,9 +134,9 @@ def test_pc_scenario1_keeps_error_within_the_bound_after_settling(pc_scenario1):
     assert r.diverged_at_s is None
     norm_e1 = np.linalg.norm(r.e1, axis=1)
     assert norm_e1[r.t >= TS].max() < 0.1               # Theorem 1 (ii): |e1| < gamma1, t >= Ts
-    assert np.all(r.diag[:, 4] < 0.1)                   # |z1| < gamma1 throughout
-    assert int(r.diag[-1, 8]) == 0                      # no barrier violation counted
-    assert int(r.diag[-1, 9]) == 0                      # N(xi) kept its (stabilising) sign
+    assert np.all(r.scalar("norm_z1") < 0.1)            # |z1| < gamma1 throughout
+    assert r.scalar("barrier_violations")[-1] == 0      # no barrier violation counted
+    assert r.scalar("nussbaum_sign_changes")[-1] == 0   # N(xi) kept its (stabilising) sign
     assert np.abs(r.u).max() < 100.0                    # bounded, within PUMA torque scale
 
 
@@ -284,4 +284,5 @@ def test_reference_shaping_variant_keeps_the_bound_from_set2_within_torque_limit
     norm_e1 = np.linalg.norm(res.e1, axis=1)
     assert norm_e1[res.t >= TS].max() < 0.1
     assert np.all(np.abs(res.u) < np.array(limits))            # the limits were never needed
-    assert int(res.diag[-1, 8]) == 0 and int(res.diag[-1, 9]) == 0
+    assert res.scalar("barrier_violations")[-1] == 0
+    assert res.scalar("nussbaum_sign_changes")[-1] == 0
