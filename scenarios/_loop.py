@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -28,15 +29,47 @@ from puma_sim_node.plant import advance
 COMPLETED, DIVERGED, FAULT_FAILED = 0, 1, 2
 
 
+class LoopArgs(NamedTuple):
+    """Everything one block of the compiled loop reads and writes (see :func:`run_loop`)."""
+
+    k: tuple                  # the law's kernel constants
+    mem: tuple                # the law's memory at the first sample
+    fk: tuple                 # the fault kernel's constants
+    fmem: tuple               # and its memory
+    p_nom: object             # PumaParams before the uncertainty time
+    p_unc: object             # and from it on (p_nom again without uncertainty)
+    t_unc: float              # the uncertainty time [s] (inf: none)
+    friction: bool
+    substeps: int             # RK4 substeps per sample
+    q: tuple                  # plant state at the first sample [rad, rad/s]
+    qd: tuple
+    t_plant: float            # the plant's clock at the first sample [s]
+    i0: int                   # index of the first sample
+    h_ns: int                 # sample period [ns]
+    n: int                    # samples in this block
+    w: float                  # the trajectory's angular frequency [rad/s]
+    max_speed: float          # divergence bound [rad/s]
+    out_q: np.ndarray         # outputs, (n, 3) each
+    out_qd: np.ndarray
+    out_u: np.ndarray
+    out_ua: np.ndarray
+    out_g: np.ndarray         # (n, 6): Gamma1 | Gamma2
+    out_ref: np.ndarray       # (n, 9): x_d | xd_d | xdd_d
+    out_diag: np.ndarray      # (n, 18): the DIAG_FIELDS layout
+
+
 @njit(inline="always")
-def _closed_loop(law, a):
-    """Run ``law`` in the loop described by the argument tuple ``a`` (see :func:`run_loop`).
+def _closed_loop(law, a: LoopArgs):
+    """Run ``law`` in the loop described by ``a`` (see :func:`run_loop`).
 
     Inlined into each law's loop (numba IR), so the kernel stays a compile-time global there: a
     dispatcher passed as a run-time value is a process address, which numba refuses to cache
     ("dynamic globals")."""
-    (k, mem, fk, fmem, p_nom, p_unc, t_unc, friction, substeps, q, qd, t_plant, i0, h_ns, n, w,
-     max_speed, out_q, out_qd, out_u, out_ua, out_g, out_ref, out_diag) = a
+    k, mem, fk, fmem, p_nom, p_unc, t_unc = a.k, a.mem, a.fk, a.fmem, a.p_nom, a.p_unc, a.t_unc
+    friction, substeps, q, qd, t_plant = a.friction, a.substeps, a.q, a.qd, a.t_plant
+    i0, h_ns, n, w, max_speed = a.i0, a.h_ns, a.n, a.w, a.max_speed
+    out_q, out_qd, out_u, out_ua, out_g = a.out_q, a.out_qd, a.out_u, a.out_ua, a.out_g
+    out_ref, out_diag = a.out_ref, a.out_diag
     h = h_ns * 1e-9
     u = (0.0, 0.0, 0.0)
     done, status, failed = n, COMPLETED, 0
@@ -128,12 +161,15 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
     unc = cfg.uncertain_params
     arrays = {name: np.empty((n, width)) for name, width in
               (("q", 3), ("qd", 3), ("u", 3), ("u_a", 3), ("g", 6), ("ref", 9), ("diag", 18))}
-    a = (law.constants, law.memory, faults.constants, faults.memory, cfg.params,
-         unc if unc is not None else cfg.params,
-         float(cfg.uncertainty_time_s if unc is not None else math.inf), bool(cfg.friction),
-         int(cfg.substeps), floats3(q), floats3(qd), float(t_plant), int(first), int(h_ns),
-         int(n), float(law.trajectory.w), float(max_speed), arrays["q"], arrays["qd"],
-         arrays["u"], arrays["u_a"], arrays["g"], arrays["ref"], arrays["diag"])
+    a = LoopArgs(
+        k=law.constants, mem=law.memory, fk=faults.constants, fmem=faults.memory,
+        p_nom=cfg.params, p_unc=unc if unc is not None else cfg.params,
+        t_unc=float(cfg.uncertainty_time_s if unc is not None else math.inf),
+        friction=bool(cfg.friction), substeps=int(cfg.substeps), q=floats3(q), qd=floats3(qd),
+        t_plant=float(t_plant), i0=int(first), h_ns=int(h_ns), n=int(n),
+        w=float(law.trajectory.w), max_speed=float(max_speed), out_q=arrays["q"],
+        out_qd=arrays["qd"], out_u=arrays["u"], out_ua=arrays["u_a"], out_g=arrays["g"],
+        out_ref=arrays["ref"], out_diag=arrays["diag"])
     done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
         LOOPS[type(law).kernel](a)
     if done:
