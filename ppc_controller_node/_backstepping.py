@@ -56,6 +56,12 @@ class BlfConstants(NamedTuple):
     barrier: int
 
 
+class BlfMemory(NamedTuple):
+    """What the barrier laws keep from one sample to the next (the kernel's ``mem``)."""
+
+    violations: float         # barrier violations so far
+
+
 @jit
 def coupling(barrier: int, kb: float, rho: float) -> float:
     """beta of rho = |e1|^2 / kb^2 in [0, 1) for the barrier kind barrier:
@@ -68,15 +74,15 @@ def coupling(barrier: int, kb: float, rho: float) -> float:
 
 
 @jit
-def blf_kernel(k: BlfConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+def blf_kernel(k: BlfConstants, mem: BlfMemory, t_s: float, q: Vec3, qd: Vec3):
     """The barrier backstepping law with constants k at time t_s [s] for the state (q, qd);
-    mem = (barrier violations so far,)."""
+    mem: :class:`BlfMemory`."""
     x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
     e1 = sub(q, x_d)
     e1d = sub(qd, xd_d)
     rho = dot(e1, e1) / (k.kb * k.kb)
     violation = rho >= k.barrier_rho_max
-    violations = mem[0] + (1.0 if violation else 0.0)
+    violations = mem.violations + (1.0 if violation else 0.0)
     beta = coupling(k.barrier, k.kb, min(rho, k.barrier_rho_max))
     alpha1 = (xd_d[0] - k.k1 * e1[0], xd_d[1] - k.k1 * e1[1], xd_d[2] - k.k1 * e1[2])
     e2 = sub(qd, alpha1)
@@ -87,7 +93,7 @@ def blf_kernel(k: BlfConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
     n1 = math.sqrt(dot(e1, e1))
     d = diag_tuple(e1, n1, n1, NAN, NAN, NAN, NAN, k.kb, violation, violations, 0.0, sat,
                    math.sqrt(dot(e2, e2)), NAN, NAN, NAN)
-    return u, (violations,), d
+    return u, BlfMemory(violations), d
 
 
 class BarrierBackstepping(KernelLaw):
@@ -105,8 +111,8 @@ class BarrierBackstepping(KernelLaw):
         return BlfConstants(float(g.k1), float(g.k2), float(g.kb), float(g.barrier_rho_max),
                             limits_or_inf(g.torque_limits), self.trajectory.w, self.BARRIER)
 
-    def initial_memory(self) -> tuple:
-        return (0.0,)
+    def initial_memory(self) -> BlfMemory:
+        return BlfMemory(0.0)
 
     def coupling(self, rho: float) -> float:
         """beta as a function of rho = |e1|^2 / kb^2 in [0, 1)."""

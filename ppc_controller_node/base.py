@@ -9,7 +9,8 @@ Each law's arithmetic is one compiled kernel (:mod:`puma_sim_node.compiling`)
     kernel(k, mem, t_s, q, qd) -> (u, mem', diag)
 
 with ``k`` the law's constants as a NamedTuple (``KernelLaw.constants``), ``mem`` its
-whole memory as a tuple of floats and ``diag`` a tuple laid out as :data:`DIAG_FIELDS`. The class
+whole memory as a NamedTuple (``PpcMemory``, :class:`IntegralMemory`, ``BlfMemory``) and
+``diag`` a tuple laid out as :data:`DIAG_FIELDS` (named as :class:`Diagnostics`). The class
 (:class:`KernelLaw`) checks the inputs, keeps ``mem`` and builds :class:`Diagnostics`; the
 in-process closed loop calls the same kernel directly, so both give the same bits.
 """
@@ -18,7 +19,7 @@ from __future__ import annotations
 import math
 import operator
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from puma_sim_node.compiling import floats3, jit
 from puma_sim_node.model import NOMINAL, coriolis_kernel, gravity_kernel, mass_kernel, sym_mul
@@ -246,6 +247,17 @@ class KernelLaw:
         u, self.memory, d = self.kernel(self.constants, self.memory, float(t_s), floats3(q),
                                         floats3(qd))
         return u, d
+
+
+class IntegralMemory(NamedTuple):
+    """What PID and SMPID keep from one sample to the next (the kernel's ``mem``)."""
+
+    integral: Vec3            # int e dt up to the previous sample [rad s]
+    t_prev: float             # time of the previous sample [s] (NaN before the first)
+    e_prev: Vec3              # e of the previous sample [rad], held until this one
+
+
+NO_INTEGRAL = IntegralMemory((0.0, 0.0, 0.0), NAN, (0.0, 0.0, 0.0))
 
 
 @jit

@@ -26,8 +26,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, held_rate_integral,
-                                      limits_or_inf, require_positive, saturate, sub)
+from ppc_controller_node.base import (NAN, NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
+                                      diag_tuple, dot, held_rate_integral, limits_or_inf,
+                                      require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
 from puma_sim_node.compiling import jit
 
@@ -56,19 +57,19 @@ class PidConstants(NamedTuple):
 
 
 @jit
-def pid_kernel(k: PidConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+def pid_kernel(k: PidConstants, mem: IntegralMemory, t_s: float, q: Vec3, qd: Vec3):
     """u = K_P e + K_I int e + K_D e_dot with constants k at time t_s [s] for the state
     (q, qd); mem = (int e (3), t_prev (NaN before the first sample), e of the previous
     sample (3))."""
     x_d, xd_d, _ = trajectory_at(k.w, t_s)
     e = sub(x_d, q)
     ed = sub(xd_d, qd)
-    ie = held_rate_integral((mem[0], mem[1], mem[2]), mem[3], (mem[4], mem[5], mem[6]), t_s)
+    ie = held_rate_integral(mem.integral, mem.t_prev, mem.e_prev, t_s)
     u = (k.kp[0] * e[0] + k.ki[0] * ie[0] + k.kd[0] * ed[0],
          k.kp[1] * e[1] + k.ki[1] * ie[1] + k.kd[1] * ed[1],
          k.kp[2] * e[2] + k.ki[2] * ie[2] + k.kd[2] * ed[2])
     u, sat = saturate(u, k.limits)
-    mem = (ie[0], ie[1], ie[2], t_s, e[0], e[1], e[2])
+    mem = IntegralMemory(ie, t_s, e)
     d = diag_tuple((-e[0], -e[1], -e[2]), math.sqrt(dot(e, e)), NAN, NAN, NAN, NAN, NAN, NAN,
                    False, 0.0, 0.0, sat, NAN, NAN, NAN, NAN)
     return u, mem, d
@@ -86,5 +87,5 @@ class Pid(KernelLaw):
         g = self.gains
         return PidConstants(g.kp, g.ki, g.kd, limits_or_inf(g.torque_limits), self.trajectory.w)
 
-    def initial_memory(self) -> tuple:
-        return (0.0, 0.0, 0.0, NAN, 0.0, 0.0, 0.0)
+    def initial_memory(self) -> IntegralMemory:
+        return NO_INTEGRAL

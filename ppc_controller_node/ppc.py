@@ -77,7 +77,7 @@ from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, flo
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
 
 __all__ = ["PpcGains", "Ppc", "NUSSBAUM", "scaling_function", "minimum_jerk_blend",
-           "ppc_kernel"]
+           "ppc_kernel", "PpcMemory"]
 
 
 @jit
@@ -212,6 +212,20 @@ class PpcConstants(NamedTuple):
     w: float
 
 
+class PpcMemory(NamedTuple):
+    """What the PC keeps from one sample to the next (the kernel's ``mem``)."""
+
+    xi: float                 # Nussbaum argument (20)
+    kappa_hat: float          # adaptive estimate (16)
+    t_prev: float             # time of the previous sample [s] (NaN before the first)
+    xi_dot: float             # rate of xi at the previous sample, held (20)
+    kappa_in: float           # 0.5 e2^T e2 phi^2 at the previous sample, held (16)
+    violations: float         # barrier violations so far
+    sign_changes: float       # sign changes of N(xi) so far
+    sign: float               # sign of N(xi) at the previous sample
+    offset: Vec3              # q(0) - x_d(0) [rad] (the shaped reference's offset)
+
+
 @jit
 def reference(k: PpcConstants, offset: Vec3, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
     """The reference the law tracks: x_d, or the shaped x_d + beta(t) offset.
@@ -278,15 +292,13 @@ def virtual_control(k: PpcConstants, offset: Vec3, t_s: float, q: Vec3, qd: Vec3
 
 
 @jit
-def ppc_kernel(k: PpcConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, q: Vec3, qd: Vec3):
     """One sample of the PC, eqs. (11)-(20) (see the module docstring for the sampled rule).
 
     Parameters
     ----------
     k : the law's constants.
-    mem : (xi, kappa_hat, t_prev (NaN before the first sample), xi_dot and r = 0.5 e2^T e2 phi^2
-        of the previous sample, barrier violations, sign changes of N, sign of N, offset
-        q(0) - x_d(0) (3)).
+    mem : the memory of the previous sample (:class:`PpcMemory`).
     t_s : time [s], > the previous sample's.
     q : (3,) measured positions [rad].
     qd : (3,) measured velocities [rad/s].
@@ -295,8 +307,9 @@ def ppc_kernel(k: PpcConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
     -------
     (u [N m] (3,), mem', diagnostics in the ``DIAG_FIELDS`` layout).
     """
-    xi, kappa_hat, t_prev, xi_dot, kappa_in, violations, changes, sign0 = mem[:8]
-    offset = (mem[8], mem[9], mem[10])
+    xi, kappa_hat, t_prev, xi_dot, kappa_in = mem.xi, mem.kappa_hat, mem.t_prev, mem.xi_dot, \
+        mem.kappa_in
+    violations, changes, sign0, offset = mem.violations, mem.sign_changes, mem.sign, mem.offset
     if t_prev != t_prev:                       # first sample: remember the initial offset
         x0 = trajectory_at(k.w, t_s)[0]
         offset = (q[0] - x0[0], q[1] - x0[1], q[2] - x0[2])
@@ -324,8 +337,7 @@ def ppc_kernel(k: PpcConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
         sign0 = -sign0
     if k.shape_reference:      # reported against x_d itself; only a shaped reference differs
         e1 = sub(q, trajectory_at(k.w, t_s)[0])
-    mem = (xi, kappa_hat, t_s, xi_dot, kappa_in, violations, changes, sign0,
-           offset[0], offset[1], offset[2])
+    mem = PpcMemory(xi, kappa_hat, t_s, xi_dot, kappa_in, violations, changes, sign0, offset)
     d = diag_tuple(e1, math.sqrt(dot(e1, e1)), math.sqrt(dot(z1, z1)), Phi, kappa_hat, xi, N,
                    k.gamma1, violation, violations, changes, saturated,
                    Lambda1, Lambda2, math.sqrt(e2e2), xi_dot)
@@ -349,24 +361,24 @@ class Ppc(KernelLaw):
                             limits_or_inf(g.torque_limits), bool(g.shape_reference),
                             self.trajectory.w)
 
-    def initial_memory(self) -> tuple:
+    def initial_memory(self) -> PpcMemory:
         g = self.gains
         sign0 = math.copysign(1.0, NUSSBAUM[g.nussbaum](float(g.xi0)))
-        return (float(g.xi0), float(g.kappa_hat0), NAN, 0.0, 0.0, 0.0, 0.0, sign0,
-                0.0, 0.0, 0.0)
+        return PpcMemory(float(g.xi0), float(g.kappa_hat0), NAN, 0.0, 0.0, 0.0, 0.0, sign0,
+                         (0.0, 0.0, 0.0))
 
     @property
     def xi(self) -> float:
         """The Nussbaum argument xi (20)."""
-        return self.memory[0]
+        return self.memory.xi
 
     @property
     def kappa_hat(self) -> float:
         """The adaptive estimate kappa_hat (16)."""
-        return self.memory[1]
+        return self.memory.kappa_hat
 
     def _offset(self) -> Vec3:
-        return (self.memory[8], self.memory[9], self.memory[10])
+        return self.memory.offset
 
     def reference(self, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
         """The reference the law tracks at t_s (after the first sample for a shaped one)."""

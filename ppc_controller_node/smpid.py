@@ -29,9 +29,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, held_rate_integral,
-                                      limits_or_inf, nominal_inverse_dynamics, require_positive,
-                                      saturate, sub)
+from ppc_controller_node.base import (NAN, NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
+                                      diag_tuple, dot, held_rate_integral, limits_or_inf,
+                                      nominal_inverse_dynamics, require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
 from puma_sim_node.compiling import jit
 
@@ -70,13 +70,13 @@ def _sat(x: float) -> float:
 
 
 @jit
-def smpid_kernel(k: SmpidConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
+def smpid_kernel(k: SmpidConstants, mem: IntegralMemory, t_s: float, q: Vec3, qd: Vec3):
     """The SMPID law with constants k at time t_s [s] for the state (q, qd); mem = (int e (3),
     t_prev (NaN before the first sample), previous e (3))."""
     x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
     e = sub(q, x_d)
     ed = sub(qd, xd_d)
-    ie = held_rate_integral((mem[0], mem[1], mem[2]), mem[3], (mem[4], mem[5], mem[6]), t_s)
+    ie = held_rate_integral(mem.integral, mem.t_prev, mem.e_prev, t_s)
     l1, l2 = k.lambda1, k.lambda2
     s = (ed[0] + l1[0] * e[0] + l2[0] * ie[0], ed[1] + l1[1] * e[1] + l2[1] * ie[1],
          ed[2] + l1[2] * e[2] + l2[2] * ie[2])
@@ -88,7 +88,7 @@ def smpid_kernel(k: SmpidConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
          tau0[1] - k.kd[1] * s[1] - k.k_switch[1] * _sat(s[1] / b),
          tau0[2] - k.kd[2] * s[2] - k.k_switch[2] * _sat(s[2] / b))
     u, sat = saturate(u, k.limits)
-    mem = (ie[0], ie[1], ie[2], t_s, e[0], e[1], e[2])
+    mem = IntegralMemory(ie, t_s, e)
     d = diag_tuple(e, math.sqrt(dot(e, e)), NAN, NAN, NAN, NAN, NAN, NAN, False, 0.0, 0.0, sat,
                    math.sqrt(dot(s, s)), NAN, NAN, NAN)
     return u, mem, d
@@ -108,5 +108,5 @@ class Smpid(KernelLaw):
         return SmpidConstants(g.lambda1, g.lambda2, g.kd, g.k_switch, float(g.boundary_layer),
                               limits_or_inf(g.torque_limits), self.trajectory.w)
 
-    def initial_memory(self) -> tuple:
-        return (0.0, 0.0, 0.0, NAN, 0.0, 0.0, 0.0)
+    def initial_memory(self) -> IntegralMemory:
+        return NO_INTEGRAL

@@ -10,7 +10,7 @@ import pytest
 
 import reference_ppc as ref
 from ppc_controller_node.laws import make_law
-from ppc_controller_node.ppc import NUSSBAUM, ppc_kernel, virtual_control
+from ppc_controller_node.ppc import NUSSBAUM, PpcMemory, ppc_kernel, virtual_control
 
 GAINS = [{}, {"k1": 35.0, "k2": 12.0, "gamma1": 0.3, "settling_time_s": 2.0, "nu": 3.0,
               "nussbaum": "xi2_cos", "sigma": 0.4},
@@ -54,13 +54,13 @@ def test_the_kernel_computes_what_the_equations_say(overrides):
             _close(got, r[name], name)
         # one sample with dt = 0: xi and kappa_hat enter exactly as given
         sign = math.copysign(1.0, NUSSBAUM[g.nussbaum](xi))
-        mem = (xi, kappa_hat, t, 0.0, 0.0, 0.0, 0.0, sign, 0.0, 0.0, 0.0)
+        mem = PpcMemory(xi, kappa_hat, t, 0.0, 0.0, 0.0, 0.0, sign, (0.0, 0.0, 0.0))
         u, mem2, _ = ppc_kernel(k, mem, t, tuple(q), tuple(qd))
         _close(u, r["u"], "u (14)")
-        xi_dot, kappa_in = mem2[3], mem2[4]
+        xi_dot, kappa_in = mem2.xi_dot, mem2.kappa_in
         _close(xi_dot, r["xi_dot"], "xi_dot (20)")
         _close(kappa_in, r["kappa_in"], "kappa_hat input (16)")
-        assert mem2[0] == xi and mem2[1] == kappa_hat
+        assert mem2.xi == xi and mem2.kappa_hat == kappa_hat
 
 
 @pytest.mark.parametrize("overrides", GAINS)
@@ -93,12 +93,12 @@ def test_the_adaptive_states_follow_the_held_rate_rules():
     rng = np.random.default_rng(3)
     for t, q, qd, xi, kappa_hat in _states(law, rng, 20):
         sign = math.copysign(1.0, NUSSBAUM[g.nussbaum](xi))
-        mem = (xi, kappa_hat, t, 0.0, 0.0, 0.0, 0.0, sign, 0.0, 0.0, 0.0)
+        mem = PpcMemory(xi, kappa_hat, t, 0.0, 0.0, 0.0, 0.0, sign, (0.0, 0.0, 0.0))
         _, mem1, _ = ppc_kernel(k, mem, t, tuple(q), tuple(qd))
         for step in (2e-4, 0.05, 3.0):
             _, mem2, _ = ppc_kernel(k, mem1, t + step, tuple(q), tuple(qd))
             dt = (t + step) - t                   # the step the kernel sees, in floats
-            assert mem2[0] == pytest.approx(xi + dt * mem1[3], rel=1e-14)
+            assert mem2.xi == pytest.approx(xi + dt * mem1.xi_dot, rel=1e-14)
             decay = math.exp(-g.sigma * dt)
-            expected = decay * kappa_hat + (1 - decay) * mem1[4] / g.sigma
-            assert mem2[1] == pytest.approx(expected, rel=1e-14) and mem2[1] > 0.0
+            expected = decay * kappa_hat + (1 - decay) * mem1.kappa_in / g.sigma
+            assert mem2.kappa_hat == pytest.approx(expected, rel=1e-14) and mem2.kappa_hat > 0.0
