@@ -217,6 +217,13 @@ def _joint(k: FaultConstants, i: int, t_s: float, x: tuple, u_i: float, up: floa
     return out, g1, g2, up, uap
 
 
+class BacklashMemory(NamedTuple):
+    """What the backlash keeps from one sample to the next (the fault kernel's ``mem``)."""
+
+    u_prev: tuple[float, float, float]      # the commanded torque of the previous sample [N m]
+    u_a_prev: tuple[float, float, float]    # the backlash output of the previous sample [N m]
+
+
 @jit_numpy_errors
 def fault_kernel(k: FaultConstants, mem: tuple, t_s: float, q: tuple, qd: tuple, u: tuple):
     """Eq. (2) for one sample.
@@ -224,7 +231,7 @@ def fault_kernel(k: FaultConstants, mem: tuple, t_s: float, q: tuple, qd: tuple,
     Parameters
     ----------
     k : the faults, :func:`kernel_constants`.
-    mem : (u_prev (3), u_a_prev (3)) of the backlash [N m].
+    mem : the backlash memory, :class:`BacklashMemory` [N m].
     t_s : time [s].
     q : (3,) measured positions [rad] (bias variables).
     qd : (3,) measured velocities [rad/s] (bias variables).
@@ -238,15 +245,16 @@ def fault_kernel(k: FaultConstants, mem: tuple, t_s: float, q: tuple, qd: tuple,
     if k.pass_through:
         return u, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), mem, 0
     x = (t_s, q[0], q[1], q[2], qd[0], qd[1], qd[2], u[0], u[1], u[2])
-    a0, g10, g20, up0, uap0 = _joint(k, 0, t_s, x, u[0], mem[0], mem[3])
-    a1, g11, g21, up1, uap1 = _joint(k, 1, t_s, x, u[1], mem[1], mem[4])
-    a2, g12, g22, up2, uap2 = _joint(k, 2, t_s, x, u[2], mem[2], mem[5])
+    up, uap = mem.u_prev, mem.u_a_prev
+    a0, g10, g20, up0, uap0 = _joint(k, 0, t_s, x, u[0], up[0], uap[0])
+    a1, g11, g21, up1, uap1 = _joint(k, 1, t_s, x, u[1], up[1], uap[1])
+    a2, g12, g22, up2, uap2 = _joint(k, 2, t_s, x, u[2], up[2], uap[2])
     failed = 0
     for j, g in enumerate((g20, g21, g22)):
         if failed == 0 and not math.isfinite(g):
             failed = j + 1
-    return ((a0, a1, a2), (g10, g11, g12), (g20, g21, g22), (up0, up1, up2, uap0, uap1, uap2),
-            failed)
+    return ((a0, a1, a2), (g10, g11, g12), (g20, g21, g22),
+            BacklashMemory((up0, up1, up2), (uap0, uap1, uap2)), failed)
 
 
 class FaultInjector:
@@ -259,7 +267,7 @@ class FaultInjector:
 
     def reset(self) -> None:
         """Backlash memory back to u = 0, u_a = 0."""
-        self.memory = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self.memory = BacklashMemory((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
     def warm_up(self) -> None:
         """Load (or compile) the fault kernel for these constants' types; the memory is left

@@ -29,11 +29,33 @@ Vec3 = tuple[float, float, float]
 INF3: Vec3 = (math.inf, math.inf, math.inf)
 NAN = math.nan
 
-#: Layout of a kernel's diagnostics tuple: the :class:`Diagnostics` fields, then up to
-#: four law-specific values (named by the law's ``EXTRA``; NaN where unused).
-DIAG_FIELDS = ("e1_1", "e1_2", "e1_3", "norm_e1", "norm_z1", "Phi", "kappa_hat", "xi", "N_xi",
-               "gamma1", "barrier_violation", "barrier_violations", "nussbaum_sign_changes",
-               "saturated", "extra_1", "extra_2", "extra_3", "extra_4")
+class KernelDiag(NamedTuple):
+    """A kernel's diagnostics of one sample, all floats (flags 0.0 / 1.0): the
+    :class:`Diagnostics` fields, then up to four law-specific values (named by the law's
+    ``EXTRA``; NaN where unused). The in-process loop stores them as a row in this order."""
+
+    e1_1: float
+    e1_2: float
+    e1_3: float
+    norm_e1: float
+    norm_z1: float
+    Phi: float
+    kappa_hat: float
+    xi: float
+    N_xi: float
+    gamma1: float
+    barrier_violation: float
+    barrier_violations: float
+    nussbaum_sign_changes: float
+    saturated: float
+    extra_1: float
+    extra_2: float
+    extra_3: float
+    extra_4: float
+
+
+#: Layout of a kernel's diagnostics (the fields of :class:`KernelDiag`).
+DIAG_FIELDS = KernelDiag._fields
 
 # PUMA 560 maximum joint torques, joints 1-3 [N m]: Armstrong, Khatib & Burdick, ICRA 1986,
 # Table 7 "Maximum Torque" (97.6, 186.4, 89.4, 24.2, 20.1, 21.3 N m for joints 1-6), as quoted in
@@ -72,13 +94,17 @@ class Diagnostics:
         return [float(getattr(self, n)) for n in self.SCALARS]
 
     @classmethod
-    def from_kernel(cls, d: tuple, extra_names: tuple[str, ...] = ()) -> "Diagnostics":
-        """From a kernel's diagnostics tuple (layout :data:`DIAG_FIELDS`)."""
-        return cls(e1=(d[0], d[1], d[2]), norm_e1=d[3], norm_z1=d[4], Phi=d[5], kappa_hat=d[6],
-                   xi=d[7], N_xi=d[8], gamma1=d[9], barrier_violation=d[10] != 0.0,
-                   barrier_violations=int(d[11]), nussbaum_sign_changes=int(d[12]),
-                   saturated=d[13] != 0.0,
-                   extra={n: d[14 + i] for i, n in enumerate(extra_names)})
+    def from_kernel(cls, d: KernelDiag, extra_names: tuple[str, ...] = ()) -> "Diagnostics":
+        """From a kernel's diagnostics (a :class:`KernelDiag`, or a row in its layout)."""
+        d = KernelDiag(*d)
+        extras = (d.extra_1, d.extra_2, d.extra_3, d.extra_4)
+        return cls(e1=(d.e1_1, d.e1_2, d.e1_3), norm_e1=d.norm_e1, norm_z1=d.norm_z1, Phi=d.Phi,
+                   kappa_hat=d.kappa_hat, xi=d.xi, N_xi=d.N_xi, gamma1=d.gamma1,
+                   barrier_violation=d.barrier_violation != 0.0,
+                   barrier_violations=int(d.barrier_violations),
+                   nussbaum_sign_changes=int(d.nussbaum_sign_changes),
+                   saturated=d.saturated != 0.0,
+                   extra=dict(zip(extra_names, extras)))
 
 
 #: Positions in a kernel's diagnostics tuple of :attr:`Diagnostics.SCALARS`, in that order.
@@ -132,14 +158,14 @@ def limits_or_inf(limits: Vec3 | None) -> Vec3:
 def diag_tuple(e1: Vec3, norm_e1: float, norm_z1: float, Phi: float, kappa_hat: float,
                xi: float, N_xi: float, gamma1: float, violation: bool, violations: float,
                sign_changes: float, saturated: bool, x1: float, x2: float, x3: float,
-               x4: float) -> tuple:
+               x4: float) -> KernelDiag:
     """A kernel's diagnostics tuple in the :data:`DIAG_FIELDS` layout, from the values of
     its fields: e1 (3), norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1, violation,
     violations, sign_changes, saturated and the law's extra values x1, x2, x3, x4 (NaN where a
     law has none)."""
-    return (e1[0], e1[1], e1[2], norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1,
-            1.0 if violation else 0.0, violations, sign_changes, 1.0 if saturated else 0.0,
-            x1, x2, x3, x4)
+    return KernelDiag(e1[0], e1[1], e1[2], norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1,
+                      1.0 if violation else 0.0, violations, sign_changes,
+                      1.0 if saturated else 0.0, x1, x2, x3, x4)
 
 
 def check_inputs(t_s: float, q: Vec3, qd: Vec3) -> None:

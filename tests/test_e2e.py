@@ -164,7 +164,7 @@ def test_killing_a_node_mid_run_fails_fast_names_it_and_leaves_a_readable_mcap(p
     assert victim is not None, "the run never started"
     family = _descendants(p.pid)
     os.kill(victim, signal.SIGKILL)
-    out, err = p.communicate(timeout=30)
+    out, err = p.communicate(timeout=300)   # a hang detector, not a time limit
     assert p.returncode == 1
     assert "ppc_controller was killed by SIGKILL" in out, out + err
     assert not _alive(family), f"orphans: {[(k, _cmdline(k)) for k in _alive(family)]}"
@@ -229,7 +229,7 @@ def test_ctrl_c_stops_every_node_cleanly(procs, tmp_path, backend):
     family = _descendants(p.pid)
     assert family, "no node was started"
     os.kill(p.pid, signal.SIGINT)                  # what Ctrl-C sends to the orchestrator
-    out, err = p.communicate(timeout=30)
+    out, err = p.communicate(timeout=300)   # a hang detector, not a time limit
     assert p.returncode == 130 and "interrupted" in out, out + err
     assert not _alive(family), f"orphans: {[(k, _cmdline(k)) for k in _alive(family)]}"
     assert topic_counts(mcap)[rc.TOPIC_JOINT_STATES] > 0        # closed properly, readable

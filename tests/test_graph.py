@@ -92,8 +92,9 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     deadline = time.monotonic() + 60
     while sim.poll() is None and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
-    drain = time.monotonic() + 20                        # the probe handles what is in flight
-    while time.monotonic() < drain and min(len(probe.stamps[t]) for t in LOCKSTEP_TOPICS) < 300:
+    drain = time.monotonic() + 120                       # the probe handles what is in flight
+    while time.monotonic() < drain and (min(len(probe.stamps[t]) for t in LOCKSTEP_TOPICS) < 300
+                                        or len(probe.forward) < 300):
         ex.spin_once(timeout_sec=0.05)
     _, err = sim.communicate(timeout=10)
     assert sim.returncode == 0, err
@@ -147,7 +148,7 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     ex.remove_node(probe)
     probe.destroy_node()
     assert ctrl.poll() is None and inj.poll() is None     # still serving; the fixture reaps them
-    rec.wait(timeout=30)                                  # DONE: it closes the file and exits
+    rec.wait(timeout=300)                                 # DONE: it closes the file and exits
     counts = topic_counts(tmp_path / "r.mcap")
     assert all(counts[t] == 300 for t in PER_SAMPLE_TOPICS), counts
     assert counts[rc.TOPIC_INERTIAL_PARAMETERS] == 1

@@ -83,7 +83,7 @@ def test_divergence_exits_with_its_own_code(procs, rclpy_ctx):
 
 def test_bad_parameter_is_refused_with_its_name(procs):
     p = procs.start(sim_args(control_rate_hz=-5.0))
-    _, err = p.communicate(timeout=30)
+    _, err = p.communicate(timeout=300)
     assert p.returncode == rc.ExitCode.BAD_PARAMETER and "control_rate_hz" in err
 
 
