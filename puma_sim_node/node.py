@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from puma_sim_node import cdr, plant
+from puma_sim_node import cdr, plant, schema
 from puma_sim_node import ros_common as rc
 
 PARAMETERS = {
@@ -33,6 +33,8 @@ PARAMETERS = {
     "uncertainty_time_s": (10.0, "time from which the drawn constants are used [s]"),
     "uncertainty_scale": (1.0, "std of each draw = scale x published tolerance"),
     "uncertainty_seed": (0, "seed of the inertial draw"),
+    "uncertainty_constants": ("", "the drawn constants as a JSON object (PumaParams fields); "
+                                  "if set, used as they are and nothing is drawn"),
     "command_topic": (rc.TOPIC_APPLIED_EFFORT, "topic of the applied effort the plant integrates"),
     "min_state_subscribers": (1, "matched /joint_states subscribers required before sample 0"),
     "min_clock_subscribers": (0, "matched /clock subscribers required before sample 0"),
@@ -40,6 +42,21 @@ PARAMETERS = {
     "watchdog_timeout_s": (5.0, "wall-clock limit for one command to arrive [s]"),
     "max_speed_rad_s": (1000.0, "|qd_i| above this counts as divergence [rad/s]"),
 }
+
+
+def _constants(text: str) -> plant.PumaParams:
+    """PumaParams from the JSON object of ``uncertainty_constants`` (every field, finite)."""
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"uncertainty_constants: not JSON: {err}") from None
+    if not isinstance(doc, dict):
+        raise ValueError("uncertainty_constants: expected a JSON object of PumaParams fields")
+    fields = plant.PumaParams._fields
+    if sorted(doc) != sorted(fields):
+        raise ValueError(f"uncertainty_constants: expected the fields {', '.join(fields)}")
+    return plant.PumaParams(**{f: schema.convert(doc[f], float, f"uncertainty_constants.{f}")
+                               for f in fields})
 
 
 class PumaSimNode(Node):
@@ -56,7 +73,9 @@ class PumaSimNode(Node):
         if self._n_samples < 1:
             raise ValueError(f"duration_s={p['duration_s']} gives no sample")
         uncertain = None
-        if p["uncertainty_enabled"]:
+        if p["uncertainty_enabled"] and p["uncertainty_constants"]:
+            uncertain = _constants(p["uncertainty_constants"])
+        elif p["uncertainty_enabled"]:
             rng = np.random.default_rng(int(p["uncertainty_seed"]))
             uncertain = plant.draw_uncertain_params(rng, float(p["uncertainty_scale"]))
         self._config = plant.PlantConfig(

@@ -1,6 +1,7 @@
 """From a resolved scenario (``config.resolve``) to the cores and to the nodes' parameters."""
 from __future__ import annotations
 
+import json
 import math
 
 from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, FaultConfig,
@@ -72,6 +73,8 @@ def node_parameters(r: dict, controller: str, state_subscribers: int = 2,
         "uncertainty_time_s": float(u["time_s"]) if u else 0.0,
         "uncertainty_scale": float(u["scale"]) if u else 0.0,
         "uncertainty_seed": int(u["seed"]) if u else 0,
+        # the draw recorded by config.resolve, so the plant never draws it again
+        "uncertainty_constants": json.dumps(u["drawn_constants"]) if u else "",
         "min_state_subscribers": state_subscribers,
         "min_clock_subscribers": clock_subscribers,
         "watchdog_timeout_s": float(r["watchdog_timeout_s"]),

@@ -111,3 +111,25 @@ def test_graph_and_parameter_services_as_the_ros2_cli_sees_them(procs, rclpy_ctx
     assert values[0].integer_value == 3 and values[1].double_value == 5000.0
     ex.remove_node(node)
     node.destroy_node()
+
+
+def test_given_inertial_constants_are_used_as_they_are_and_not_drawn(procs, rclpy_ctx):
+    """The orchestrator passes the draw it recorded (``uncertainty_constants``): the plant uses
+    exactly those constants, whatever its seed would draw, and refuses a malformed set."""
+    import json
+
+    from puma_sim_node.model import NOMINAL
+    given = {**NOMINAL.as_dict(), "I1": 1.2345, "g2": -40.5}
+    node = Answerer()
+    p = procs.start(sim_args(duration_s=0.05, uncertainty_enabled="true", uncertainty_seed=7,
+                             uncertainty_constants=f"'{json.dumps(given)}'"))
+    spin_until_exit(node, p, 60)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    published = json.loads(err.split("inertial constants: ", 1)[1].splitlines()[0])
+    assert published["uncertain"] == given
+    node.destroy_node()
+    bad = procs.start(sim_args(uncertainty_enabled="true",
+                               uncertainty_constants="'{\"I1\": 1.0}'"))
+    _, err = bad.communicate(timeout=300)
+    assert bad.returncode == rc.ExitCode.BAD_PARAMETER and "uncertainty_constants" in err
