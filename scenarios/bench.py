@@ -16,12 +16,10 @@ import tempfile
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from scenarios._domain import lease_domain  # noqa: E402
-from scenarios.config import SCENARIO_DIR, load_scenario, resolve  # noqa: E402
-from scenarios.orchestrator import run_one  # noqa: E402
+from scenarios._domain import lease_domain
+from scenarios.config import SCENARIO_DIR, load_scenario, resolve
+from scenarios.orchestrator import run_one
 
 ROOT = Path(__file__).resolve().parents[1]
 

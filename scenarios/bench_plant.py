@@ -15,12 +15,10 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from puma_sim_node import plant  # noqa: E402
-from puma_sim_node.model import NOMINAL  # noqa: E402
+from puma_sim_node import plant
+from puma_sim_node.model import NOMINAL
 
 
 def us_per_step(substeps: int, friction: bool, steps: int, repeats: int = 5) -> float:
@@ -53,9 +51,8 @@ CONFIGS = [(substeps, friction) for substeps in (1, 2, 4) for friction in (True,
 
 def _plain_python(steps: int) -> list[float]:
     """``us_per_step`` of every configuration with the kernels as plain Python (child)."""
-    code = ("import json, sys; sys.path.insert(0, %r); from scenarios.bench_plant import *; "
-            "print(json.dumps([us_per_step(s, f, %d, 2) for s, f in CONFIGS]))"
-            % (str(Path(__file__).resolve().parents[1]), steps))
+    code = ("import json; from scenarios.bench_plant import *; "
+            "print(json.dumps([us_per_step(s, f, %d, 2) for s, f in CONFIGS]))" % steps)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=dict(os.environ, NUMBA_DISABLE_JIT="1"), check=True).stdout
     return json.loads(out.splitlines()[-1])

@@ -18,18 +18,16 @@ import shutil
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rich.console import Console  # noqa: E402
+from rich.console import Console
 
-from ppc_controller_node.laws import LABELS  # noqa: E402
-from puma_sim_node import compiling  # noqa: E402
-from scenarios._domain import FolderBusy, lease_domain, lock_folder  # noqa: E402
-from scenarios.config import SCENARIO_DIR, load_scenario, resolve  # noqa: E402
-from scenarios.mcap_io import read_tapes  # noqa: E402
-from scenarios.run import run_all  # noqa: E402
-from scenarios.score import score_recordings  # noqa: E402
+from ppc_controller_node.laws import LABELS
+from puma_sim_node import compiling
+from scenarios._domain import FolderBusy, lease_domain, lock_folder
+from scenarios.config import SCENARIO_DIR, load_scenario, resolve
+from scenarios.mcap_io import read_tapes
+from scenarios.run import run_all
+from scenarios.score import score_recordings
 
 SCENARIOS = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty",
              "fault_severe", "fast_normal", "fast_fault", "initial_out_of_bound_shaped"]

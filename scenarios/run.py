@@ -17,19 +17,17 @@ import typing
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rich.console import Console  # noqa: E402
-from rich.markup import escape  # noqa: E402
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn  # noqa: E402
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from ppc_controller_node.laws import LABELS, LAWS  # noqa: E402
-from puma_sim_node import compiling  # noqa: E402
-from scenarios._domain import FolderBusy, lease_domain, lock_folder  # noqa: E402
-from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve  # noqa: E402
-from scenarios.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one  # noqa: E402
-from scenarios.score import score_recordings  # noqa: E402
+from ppc_controller_node.laws import LABELS, LAWS
+from puma_sim_node import compiling
+from scenarios._domain import FolderBusy, lease_domain, lock_folder
+from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
+from scenarios.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one
+from scenarios.score import score_recordings
 
 
 def _controllers(text: str) -> list[str]:

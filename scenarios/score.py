@@ -11,14 +11,12 @@ import struct
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from rich.console import Console  # noqa: E402
-from rich.table import Table  # noqa: E402
+from rich.console import Console
+from rich.table import Table
 
-from ppc_controller_node.laws import LABELS  # noqa: E402
-from scenarios.scoring import load_run, score_run  # noqa: E402
+from ppc_controller_node.laws import LABELS
+from scenarios.scoring import load_run, score_run
 
 
 def _fmt(x: object) -> str:

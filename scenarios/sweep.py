@@ -19,8 +19,6 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 CONTROLLERS = ["pid", "smpid", "logblf", "tanblf", "ppc"]
 
