@@ -60,7 +60,12 @@ class RunOutcome:
 
 
 def _die_with_parent() -> None:
-    """Child-side: get SIGTERM if the orchestrator dies, so no node outlives it (Linux)."""
+    """Child-side: get SIGTERM if the orchestrator dies, so no node outlives it (Linux); and
+    SIGINT / SIGTERM at their defaults, since the orchestrator stops its nodes with SIGINT (an
+    orchestrator started in the background of a shell inherits SIGINT ignored, and would pass
+    that on)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:

@@ -27,6 +27,15 @@ def ros_env() -> dict[str, str]:
     return _LEASE.env()
 
 
+def _default_signals() -> None:
+    """Child-side: SIGINT and SIGTERM as a process normally starts with them. A test suite
+    started in the background of a non-interactive shell inherits SIGINT ignored (bash does
+    that to background jobs), and a child that inherits it never sees the Ctrl-C a test
+    sends."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 class Procs:
     """Starts child processes in their own process group and reaps every one of them."""
 
@@ -36,7 +45,8 @@ class Procs:
 
     def start(self, args: list[str], **kw) -> subprocess.Popen:
         p = subprocess.Popen(args, env=kw.pop("env", self.env), stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True, **kw)
+                             stderr=subprocess.PIPE, text=True, start_new_session=True,
+                             preexec_fn=_default_signals, **kw)
         self.started.append(p)
         return p
 
