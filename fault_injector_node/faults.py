@@ -41,7 +41,7 @@ turns a failed bias expression into a ValueError naming it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -65,9 +65,9 @@ def _finite(owner: str, **values: float) -> None:
 class EffectivenessLoss:
     """gamma_i1 of eq. (3): start time t_f [s], lost fraction b in [0, 1), rate a > 0 [1/s]."""
 
-    start_s: float
-    b: float
-    a: float
+    start_s: float = field(metadata={"doc": "t_f [s]", "idle": 0.0})
+    b: float = field(metadata={"doc": "lost fraction, 0 <= b < 1", "idle": 0.0})
+    a: float = field(metadata={"doc": "evolution rate a > 0 [1/s]", "idle": 1.0})
     joint: int = 0          # 1-based, for error messages only
 
     def __post_init__(self) -> None:
@@ -83,8 +83,9 @@ class EffectivenessLoss:
 class Bias:
     """gamma_i2: an expression, zero before start_s [s]."""
 
-    start_s: float
-    expression: str
+    start_s: float = field(metadata={"doc": "start of the bias [s]", "idle": 0.0})
+    expression: str = field(metadata={
+        "doc": "expression of t, q1..q3, qd1..qd3, u1..u3 [N m]", "idle": "0"})
     joint: int = 0
 
     def __post_init__(self) -> None:
@@ -99,9 +100,9 @@ class Bias:
 class Backlash:
     """Duhem backlash-hysteresis (44): gamma_h > 0, delta_h > beta_h > 0."""
 
-    gamma_h: float
-    delta_h: float
-    beta_h: float
+    gamma_h: float = field(metadata={"doc": "gamma_h > 0", "idle": 1.0})
+    delta_h: float = field(metadata={"doc": "slope delta_h > beta_h", "idle": 1.16})
+    beta_h: float = field(metadata={"doc": "beta_h > 0", "idle": 0.35})
     joint: int = 0
 
     def __post_init__(self) -> None:
@@ -121,6 +122,19 @@ class JointFaults:
     effectiveness: EffectivenessLoss | None = None
     bias: Bias | None = None
     backlash: Backlash | None = None
+
+
+#: stage name -> its dataclass, in the order of :class:`JointFaults` (and of application: see
+#: the module docstring). Each field's metadata holds its description (``doc``) and the value
+#: a disabled stage's ROS parameter takes (``idle``); the injector's parameters derive from it.
+STAGES: dict[str, type] = {"effectiveness": EffectivenessLoss, "bias": Bias, "backlash": Backlash}
+STAGE_TITLES = {"effectiveness": "effectiveness loss, eq. (3)", "bias": "additive bias gamma_i2",
+                "backlash": "Duhem backlash-hysteresis, eq. (44)"}
+
+
+def stage_fields(stage: str) -> list:
+    """The dataclass fields of ``stage`` that are parameters (all but ``joint``)."""
+    return [f for f in fields(STAGES[stage]) if f.name != "joint"]
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ import sys
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, FaultConfig,
-                                        FaultInjector, JointFaults)
+from fault_injector_node.faults import (STAGE_TITLES, STAGES, FaultConfig, FaultInjector,
+                                        JointFaults, stage_fields)
 from puma_sim_node import cdr
 from puma_sim_node import ros_common as rc
 
@@ -21,22 +21,14 @@ FAULT_STATE_NAMES = ("gamma1_1", "gamma1_2", "gamma1_3", "gamma2_1", "gamma2_2",
 
 
 def _parameter_spec() -> dict[str, tuple[object, str]]:
+    """``joint_<i>.<stage>.enabled`` and one parameter per field of each stage's dataclass
+    (:data:`faults.STAGES`), with the description and idle value its field declares."""
     spec: dict[str, tuple[object, str]] = {}
     for j in (1, 2, 3):
-        p = f"joint_{j}"
-        spec.update({
-            f"{p}.effectiveness.enabled": (False, "effectiveness loss, eq. (3)"),
-            f"{p}.effectiveness.start_s": (0.0, "t_f [s]"),
-            f"{p}.effectiveness.b": (0.0, "lost fraction, 0 <= b < 1"),
-            f"{p}.effectiveness.a": (1.0, "evolution rate a > 0 [1/s]"),
-            f"{p}.bias.enabled": (False, "additive bias gamma_i2"),
-            f"{p}.bias.start_s": (0.0, "start of the bias [s]"),
-            f"{p}.bias.expression": ("0", "expression of t, q1..q3, qd1..qd3, u1..u3 [N m]"),
-            f"{p}.backlash.enabled": (False, "Duhem backlash-hysteresis, eq. (44)"),
-            f"{p}.backlash.gamma_h": (1.0, "gamma_h > 0"),
-            f"{p}.backlash.delta_h": (1.16, "slope delta_h > beta_h"),
-            f"{p}.backlash.beta_h": (0.35, "beta_h > 0"),
-        })
+        for stage in STAGES:
+            spec[f"joint_{j}.{stage}.enabled"] = (False, STAGE_TITLES[stage])
+            for f in stage_fields(stage):
+                spec[f"joint_{j}.{stage}.{f.name}"] = (f.metadata["idle"], f.metadata["doc"])
     return spec
 
 
@@ -44,16 +36,12 @@ def config_from_parameters(v: dict[str, object]) -> FaultConfig:
     """Build the FaultConfig from the flat parameter dict (the dataclasses check the values)."""
     joints = []
     for j in (1, 2, 3):
-        p = f"joint_{j}"
-        eff = (EffectivenessLoss(v[f"{p}.effectiveness.start_s"], v[f"{p}.effectiveness.b"],
-                                 v[f"{p}.effectiveness.a"], joint=j)
-               if v[f"{p}.effectiveness.enabled"] else None)
-        bias = (Bias(v[f"{p}.bias.start_s"], v[f"{p}.bias.expression"], joint=j)
-                if v[f"{p}.bias.enabled"] else None)
-        bl = (Backlash(v[f"{p}.backlash.gamma_h"], v[f"{p}.backlash.delta_h"],
-                       v[f"{p}.backlash.beta_h"], joint=j)
-              if v[f"{p}.backlash.enabled"] else None)
-        joints.append(JointFaults(eff, bias, bl))
+        stages = []
+        for stage, cls in STAGES.items():
+            p = f"joint_{j}.{stage}."
+            stages.append(cls(**{f.name: v[p + f.name] for f in stage_fields(stage)}, joint=j)
+                          if v[p + "enabled"] else None)
+        joints.append(JointFaults(*stages))
     return FaultConfig(tuple(joints))  # type: ignore[arg-type]
 
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 import json
 import math
 
-from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, FaultConfig,
-                                        JointFaults)
+from fault_injector_node.faults import STAGES, FaultConfig, JointFaults
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from ppc_controller_node.laws import gain_defaults
 from puma_sim_node import plant
@@ -17,10 +16,8 @@ def fault_config(r: dict) -> FaultConfig:
     joints = []
     for j in (1, 2, 3):
         f = r["faults"][f"joint_{j}"]
-        joints.append(JointFaults(
-            EffectivenessLoss(**f["effectiveness"], joint=j) if f["effectiveness"] else None,
-            Bias(**f["bias"], joint=j) if f["bias"] else None,
-            Backlash(**f["backlash"], joint=j) if f["backlash"] else None))
+        joints.append(JointFaults(*(cls(**f[stage], joint=j) if f[stage] else None
+                                    for stage, cls in STAGES.items())))
     return FaultConfig(tuple(joints))  # type: ignore[arg-type]
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fault_injector_node.faults import Backlash, Bias, EffectivenessLoss
+from fault_injector_node.faults import STAGES
 from ppc_controller_node.laws import LAWS, make_gains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
@@ -159,8 +159,7 @@ def _check_ranges(s: Scenario) -> None:
             raise ScenarioError(str(err)) from None
     for j in (1, 2, 3):
         jf: JointFaultSection = getattr(s.faults, f"joint_{j}")
-        for key, cls in (("effectiveness", EffectivenessLoss), ("bias", Bias),
-                         ("backlash", Backlash)):
+        for key, cls in STAGES.items():
             sec = getattr(jf, key)
             if sec is not None:
                 try:
