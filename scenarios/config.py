@@ -9,13 +9,14 @@ import dataclasses
 import math
 import re
 import tempfile
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from fault_injector_node.faults import STAGES
+from fault_injector_node.faults import STAGES, stage_fields
 from ppc_controller_node.laws import LAWS, make_gains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
@@ -53,31 +54,21 @@ class InitialSection:
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)   # [rad/s]
 
 
-@dataclass(frozen=True)
-class EffectivenessSection:
-    start_s: float
-    b: float
-    a: float
+def _stage_section(stage: str) -> type:
+    """The scenario section of a fault stage: the fields of its core dataclass
+    (:data:`fault_injector_node.faults.STAGES`) but ``joint``, which the file's layout gives."""
+    hints = typing.get_type_hints(STAGES[stage])
+    return dataclasses.make_dataclass(f"{stage.title()}Section",
+                                      [(f.name, hints[f.name]) for f in stage_fields(stage)],
+                                      frozen=True)
 
 
-@dataclass(frozen=True)
-class BiasSection:
-    start_s: float
-    expression: str
-
-
-@dataclass(frozen=True)
-class BacklashSection:
-    gamma_h: float
-    delta_h: float
-    beta_h: float
-
-
-@dataclass(frozen=True)
-class JointFaultSection:
-    effectiveness: EffectivenessSection | None = None
-    bias: BiasSection | None = None
-    backlash: BacklashSection | None = None
+#: One joint's faults in a scenario file: ``effectiveness``, ``bias``, ``backlash``, each
+#: optional, each with exactly the fields of its core dataclass.
+JointFaultSection = dataclasses.make_dataclass(
+    "JointFaultSection",
+    [(stage, _stage_section(stage) | None, field(default=None)) for stage in STAGES],
+    frozen=True)
 
 
 @dataclass(frozen=True)
