@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 
-from scenarios._domain import lease_domain
+from scenarios.backends._domain import lease_domain
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
-from scenarios.orchestrator import run_one
+from scenarios.backends.orchestrator import run_one
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,8 +37,8 @@ def backend_rate(backend: str, samples: int, rate_hz: float, env: dict[str, str]
 
 
 def ring_rate(processes: int, samples: int, env: dict[str, str]) -> float:
-    """Samples/s of the bare ring (scenarios/_ring.py) in 1 or 3 processes."""
-    cmd = [sys.executable, "-m", "scenarios._ring", "--samples", str(samples)]
+    """Samples/s of the bare ring (scenarios/backends/_ring.py) in 1 or 3 processes."""
+    cmd = [sys.executable, "-m", "scenarios.backends._ring", "--samples", str(samples)]
     if processes == 1:
         out = subprocess.run(cmd + ["--role", "all"], env=env, cwd=ROOT, capture_output=True,
                              text=True, timeout=600).stdout

@@ -23,9 +23,9 @@ from rich.console import Console
 
 from ppc_controller_node.laws import LABELS
 from puma_sim_node import compiling
-from scenarios._domain import FolderBusy, lease_domain, lock_folder
+from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
-from scenarios.mcap_io import read_tapes
+from scenarios.recording.mcap_io import read_tapes
 from scenarios.run import run_all
 from scenarios.score import score_recordings
 

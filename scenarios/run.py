@@ -24,9 +24,9 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ppc_controller_node.laws import LABELS, LAWS
 from puma_sim_node import compiling
-from scenarios._domain import FolderBusy, lease_domain, lock_folder
+from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
-from scenarios.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one
+from scenarios.backends.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one
 from scenarios.score import score_recordings
 
 
@@ -81,7 +81,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def warm_up(r: dict, backend: str, console: Console) -> None:
     """Load, or the first time compile, every kernel the runs need, before any run starts."""
     from puma_sim_node import compiling
-    from scenarios._warm import warm_up as load_kernels
+    from scenarios.backends._warm import warm_up as load_kernels
     if not compiling.has_compiled_code():
         console.print("compiling the kernels (first run after installation or a change of a "
                       "core file; cached for the runs after it) ...", highlight=False)

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ppc_controller_node.laws import LABELS
-from scenarios.scoring import load_run, score_run
+from scenarios.analysis.scoring import load_run, score_run
 
 
 def _fmt(x: object) -> str:
@@ -83,7 +83,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if plots and loaded:
-        from scenarios.plots import scenario_figures
+        from scenarios.analysis.plots import scenario_figures
         figures = scenario_figures(str(scenario_name), loaded, out)
         console.print(f"figures: {', '.join(str(f) for f in figures)}")
     console.print(f"summary: {out / 'summary.json'}")
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"error: no such file: {', '.join(missing)}", file=sys.stderr)
         return 2
-    from scenarios._mcap_recover import is_closed, recover
+    from scenarios.recording._mcap_recover import is_closed, recover
     cut = [f for f in args.files if not is_closed(f)]
     if cut and not args.recover:
         print(f"error: not closed (its writer was killed?): {', '.join(map(str, cut))}; "

@@ -32,8 +32,8 @@ def run_task(task: dict) -> dict:
     from ppc_controller_node.laws import make_law
     from scenarios import build
     from scenarios.config import SCENARIO_DIR, load_scenario, resolve
-    from scenarios.inprocess import simulate
-    from scenarios.scoring import ppb, score_arrays
+    from scenarios.backends.inprocess import simulate
+    from scenarios.analysis.scoring import ppb, score_arrays
 
     s = load_scenario(SCENARIO_DIR / f"{task['scenario']}.yaml")
     if "seed" in task:                       # Monte Carlo: another draw of the inertial constants

@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from scenarios._domain import lease_domain  # noqa: E402
+from scenarios.backends._domain import lease_domain  # noqa: E402
 
 # Every DDS participant of this test process (rclpy in-test nodes) lives in a domain of its own,
 # confined to localhost. Set before any test imports rclpy.init.

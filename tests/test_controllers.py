@@ -13,7 +13,7 @@ from ppc_controller_node.base import nominal_inverse_dynamics
 from ppc_controller_node.laws import LAWS, make_gains, make_law
 from ppc_controller_node.ppc import NUSSBAUM, Ppc, PpcGains, scaling_function
 from puma_sim_node import model, plant
-from scenarios.inprocess import simulate
+from scenarios.backends.inprocess import simulate
 
 SET2 = (0.0, -math.pi / 3, -math.pi / 10)
 ZERO = (0.0, 0.0, 0.0)

@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from puma_sim_node import ros_common as rc
-from scenarios.mcap_io import PER_SAMPLE_TOPICS, decode_joint_state, read_metadata, topic_counts
+from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, decode_joint_state, read_metadata, topic_counts
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [sys.executable, str(ROOT / "scenarios/run.py")]

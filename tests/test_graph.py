@@ -70,7 +70,7 @@ def _wait_for_line(p, word: str, timeout_s: float) -> bool:
 
 
 def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
-    from scenarios.mcap_io import PER_SAMPLE_TOPICS, topic_counts
+    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, topic_counts
     probe = Probe()
     ex = SingleThreadedExecutor()
     ex.add_node(probe)
@@ -84,7 +84,7 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
         ex.spin_once(timeout_sec=0.05)
     assert probe.matched_upstream()
     # the stand-alone recorder (every topic by subscription), as for a graph started by hand
-    rec = procs.start([PY, "-m", "scenarios.recorder", "--output", str(tmp_path / "r.mcap"),
+    rec = procs.start([PY, "-m", "scenarios.recording.recorder", "--output", str(tmp_path / "r.mcap"),
                        "--samples", "300"])
     assert _wait_for_line(rec, "READY", 30.0)
     sim = procs.start(node_cmd("puma_sim_node.node", control_rate_hz=1000.0, duration_s=0.3,
@@ -155,14 +155,14 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
 
 
 def test_composed_plant_drives_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
-    """scenarios.composed.drive_sim_clocks: the nodes' clocks follow each /clock publication,
+    """scenarios.backends.composed.drive_sim_clocks: the nodes' clocks follow each /clock publication,
     without /clock subscriptions of their own, and their use_sim_time stays true."""
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from puma_sim_node import cdr
     from puma_sim_node import ros_common as rc
-    from scenarios.composed import drive_sim_clocks
+    from scenarios.backends.composed import drive_sim_clocks
     plant_node, a, b = Node("clock_owner"), Node("sim_a"), Node("sim_b")
     for n in (a, b):
         rc.use_sim_time(n)

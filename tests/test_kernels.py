@@ -1,6 +1,6 @@
 """The compiled kernels: one closed loop, three ways of running it, the same bits.
 
-* the whole loop compiled (scenarios._loop) against the same kernels stepped one sample at a
+* the whole loop compiled (scenarios.backends._loop) against the same kernels stepped one sample at a
   time from Python (the nodes' path), for every law, with every fault stage and the inertia
   switch active;
 * a run cut into blocks against one block;
@@ -23,8 +23,8 @@ from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, Fault
 from ppc_controller_node.laws import LAWS, make_law
 from puma_sim_node import plant
 from puma_sim_node.model import NOMINAL
-from scenarios._loop import COMPLETED, run_loop
-from scenarios.inprocess import simulate
+from scenarios.backends._loop import COMPLETED, run_loop
+from scenarios.backends.inprocess import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = ("t", "q", "qd", "u", "u_a", "e1", "diag")
@@ -101,7 +101,7 @@ import numpy as np
 from fault_injector_node.faults import *
 from ppc_controller_node.laws import make_law
 from puma_sim_node import plant
-from scenarios.inprocess import simulate
+from scenarios.backends.inprocess import simulate
 sys.path.insert(0, {tests!r})
 from test_kernels import ALL_FAULTS, _plant_with_switch
 from test_kernels import _law
@@ -163,8 +163,8 @@ def test_a_gain_change_at_run_time_reaches_the_kernel_and_keeps_the_memory():
 
 def test_inprocess_recording_of_a_failing_bias_keeps_what_came_before(tmp_path):
     from scenarios.config import load_scenario, resolve
-    from scenarios.inprocess import record
-    from scenarios.mcap_io import PER_SAMPLE_TOPICS, read_metadata, topic_counts
+    from scenarios.backends.inprocess import record
+    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, read_metadata, topic_counts
     f = tmp_path / "bad.yaml"
     f.write_text("name: bad\nduration_s: 1.0\ncontrol_rate_hz: 1000\ncontrollers: [pid]\n"
                  "faults:\n  joint_1:\n    bias: {start_s: 0.0, expression: \"log(0.3 - t)\"}\n")

@@ -14,8 +14,8 @@ from ppc_controller_node.trajectory import SLOW
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import sample_messages
 from puma_sim_node.plant import PlantState
-from scenarios.mcap_io import PROJECT_TOPICS, McapSink, read_metadata, topic_counts
-from scenarios.scoring import score_file
+from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink, read_metadata, topic_counts
+from scenarios.analysis.scoring import score_file
 
 
 def _synthetic(path, offset: np.ndarray, n: int = 2000, h_ns: int = 5_000_000,
@@ -167,7 +167,7 @@ def test_lean_writer_reads_back_with_the_mcap_library_message_for_message(tmp_pa
 
 
 def test_a_file_left_open_keeps_every_flushed_chunk_readable(tmp_path):
-    from scenarios.mcap_io import _message_payloads
+    from scenarios.recording.mcap_io import _message_payloads
     path = tmp_path / "open.mcap"
     written = _mixed_file(path, close=False)
     got = _message_payloads(path, [rc.TOPIC_JOINT_STATES])[rc.TOPIC_JOINT_STATES]
@@ -200,7 +200,7 @@ def test_tapes_read_back_every_message_whatever_wrote_the_file(tmp_path, writer)
     from mcap.writer import IndexType, Writer
 
     from puma_sim_node import cdr
-    from scenarios.mcap_io import read_tapes
+    from scenarios.recording.mcap_io import read_tapes
     rng = np.random.default_rng(11)
     messages = []
     for k in range(3000):

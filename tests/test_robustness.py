@@ -18,9 +18,9 @@ from mcap.reader import make_reader
 from puma_sim_node import compiling
 from puma_sim_node import cdr
 from puma_sim_node import ros_common as rc
-from scenarios._domain import FolderBusy, lock_folder
-from scenarios._mcap_recover import is_closed, recover
-from scenarios.mcap_io import McapSink, read_metadata, topic_counts
+from scenarios.backends._domain import FolderBusy, lock_folder
+from scenarios.recording._mcap_recover import is_closed, recover
+from scenarios.recording.mcap_io import McapSink, read_metadata, topic_counts
 from test_e2e import _alive, _cmdline, _descendants
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +43,7 @@ def test_importing_the_kernels_deletes_nothing_beside_a_user_cache(tmp_path):
     """The reported case: NUMBA_CACHE_DIR=/x/shared with an unrelated 10-day-old folder in it."""
     shared = tmp_path / "shared"
     stranger = _old_folder(shared / "someone_elses", marked=False)
-    code = ("import puma_sim_node.compiling as j, ppc_controller_node.ppc, scenarios._loop; "
+    code = ("import puma_sim_node.compiling as j, ppc_controller_node.ppc, scenarios.backends._loop; "
             "print(j.prepare_cache())")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(shared)}
     out = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
@@ -79,7 +79,7 @@ def test_a_second_process_loads_every_kernel_and_closed_loop_from_the_cache(tmp_
     compiled in every process)."""
     code = ("import sys; sys.path.insert(0, %r)\n"
             "from scenarios.config import find_scenario, load_scenario, resolve\n"
-            "from scenarios._warm import warm_up\n"
+            "from scenarios.backends._warm import warm_up\n"
             "r = resolve(load_scenario(find_scenario('fault')), controllers=['pid', 'ppc'])\n"
             "print(warm_up(r, r['controllers'], loops=True).compiled)\n" % str(ROOT))
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
@@ -172,7 +172,7 @@ def test_an_interrupted_in_process_run_is_marked_incomplete_with_true_counts(tmp
     """Ctrl-C (the stop event) between blocks: the file says it is incomplete, and its
     Statistics count exactly the messages in it."""
     from scenarios.config import find_scenario, load_scenario, resolve
-    from scenarios.inprocess import record
+    from scenarios.backends.inprocess import record
     r = resolve(load_scenario(find_scenario("fault")), controllers=["pid"], duration_s=1.0)
     stop = threading.Event()
     mcap = tmp_path / "pid.mcap"
@@ -201,7 +201,7 @@ def test_one_output_folder_holds_one_run_and_the_lock_dies_with_its_holder(tmp_p
     held.close()
     lock_folder(tmp_path).close()
     child = subprocess.Popen([sys.executable, "-c", "import sys, time; sys.path.insert(0, %r); "
-                              "from scenarios._domain import lock_folder; "
+                              "from scenarios.backends._domain import lock_folder; "
                               "l = lock_folder(__import__('pathlib').Path(%r)); print('held', "
                               "flush=True); time.sleep(600)" % (str(ROOT), str(tmp_path))],
                              stdout=subprocess.PIPE, text=True)
@@ -315,7 +315,7 @@ def test_kill_9_of_the_recording_process_leaves_a_recovered_indexed_mcap(procs, 
     p = procs.start(RUN + [str(f), "--backend", backend])
     mcap = tmp_path / "out" / "pid.mcap"
     _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
-    module = "scenarios.composed" if backend == "composed" else "scenarios.inprocess"
+    module = "scenarios.backends.composed" if backend == "composed" else "scenarios.backends.inprocess"
     victim = [k for k in _descendants(p.pid) if module in _cmdline(k)]
     assert victim, "no run process"
     os.kill(victim[0], signal.SIGKILL)
@@ -361,7 +361,7 @@ def test_sigint_to_the_host_process_itself_ends_the_run_cleanly(procs, tmp_path,
     p = procs.start(RUN + [str(f), "--backend", backend])
     mcap = tmp_path / "out" / "pid.mcap"
     _wait_for_samples(mcap, size=150_000)
-    host = [k for k in _descendants(p.pid) if "scenarios.composed" in _cmdline(k)]
+    host = [k for k in _descendants(p.pid) if "scenarios.backends.composed" in _cmdline(k)]
     assert host, "no host process"
     os.kill(host[0], signal.SIGINT)
     out, err = p.communicate(timeout=120)

@@ -1,6 +1,6 @@
 """``recorder``: every project topic into one MCAP, serialized bytes as received (raw).
 
-    python -m scenarios.recorder --output FILE.mcap --samples N [--metadata FILE.json] --ros-args ...
+    python -m scenarios.recording.recorder --output FILE.mcap --samples N [--metadata FILE.json] --ros-args ...
 
 Prints ``READY`` once every subscription whose publisher is not the plant is matched, then
 ``PROGRESS <t_ns> <samples>`` about five times a second, and ``DONE`` when every per-sample
@@ -26,7 +26,7 @@ from std_msgs.msg import String
 
 from puma_sim_node import ros_common as rc
 from puma_sim_node.cdr import stamp_ns
-from scenarios.mcap_io import PER_SAMPLE_TOPICS, PROJECT_TOPICS, McapSink
+from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, PROJECT_TOPICS, McapSink
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
           "std_msgs/msg/String": String}
@@ -115,7 +115,7 @@ class RecorderNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point ``python -m scenarios.recorder``."""
+    """Console entry point ``python -m scenarios.recording.recorder``."""
     argv = sys.argv[1:] if argv is None else argv
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
     own = argv[:len(argv) - len(ros_args)]

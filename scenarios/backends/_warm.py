@@ -29,7 +29,7 @@ def warm_up(r: dict, controllers: list[str], loops: bool) -> WarmUp:
     from ppc_controller_node.laws import make_law
     from puma_sim_node import plant
     from scenarios import build
-    from scenarios._loop import run_loop
+    from scenarios.backends._loop import run_loop
 
     t0 = time.monotonic()
     before = compiling.compiled_count()

@@ -16,7 +16,7 @@ import numpy as np
 from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
 from ppc_controller_node.base import SCALAR_COLUMNS, ControlLaw, Diagnostics, KernelLaw
 from puma_sim_node import plant
-from scenarios._loop import DIVERGED, FAULT_FAILED, run_loop
+from scenarios.backends._loop import DIVERGED, FAULT_FAILED, run_loop
 
 Vec3 = tuple[float, float, float]
 SampleHook = Callable[[int, int, plant.PlantState, Vec3, Diagnostics, Vec3, tuple], None]
@@ -77,7 +77,7 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
 
 
 def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopResult:
-    """:func:`simulate` by the compiled closed loop (:mod:`scenarios._loop`)."""
+    """:func:`simulate` by the compiled closed loop (:mod:`scenarios.backends._loop`)."""
     b = run_loop(law, injector, plant_config, q0, qd0, 0.0, 0, n, h_ns, max_speed)
     if b.status == FAULT_FAILED:
         raise ValueError(bias_failure(injector.config, b.failed_joint, b.done * h_ns * 1e-9, b.q,
@@ -93,7 +93,7 @@ def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopR
 def record(r: dict, controller: str, mcap: Path, progress=None,
            block_samples: int = 20_000, stop=None) -> tuple[str, float]:
     """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
-    node graph: the compiled closed loop (:mod:`scenarios._loop`) in blocks of
+    node graph: the compiled closed loop (:mod:`scenarios.backends._loop`) in blocks of
     ``block_samples``, each block's messages encoded at once (:func:`cdr.encode_joint_states`,
     byte-identical to the nodes' encoders) and written as whole chunks; sim-time stamps.
 
@@ -114,8 +114,8 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
     from puma_sim_node import ros_common as rc
     from puma_sim_node.node import parameters_message, sample_messages
     from scenarios import build
-    from scenarios.mcap_io import McapSink
-    from scenarios.orchestrator import versions
+    from scenarios.recording.mcap_io import McapSink
+    from scenarios.backends.orchestrator import versions
 
     t0 = time.monotonic()
     law = make_law(controller, r["gains"][controller], r["trajectory"])
@@ -183,7 +183,7 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m scenarios.inprocess --metadata FILE.json --controller NAME --output FILE.mcap``
+    """``python -m scenarios.backends.inprocess --metadata FILE.json --controller NAME --output FILE.mcap``
 
     Runs one controller of the resolved scenario stored in FILE.json (as the orchestrator
     writes it) and prints ``PROGRESS <t_ns> <k>`` lines; exit code 4 if the plant diverged, 5

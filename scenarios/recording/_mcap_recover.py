@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import zstandard
 
-from scenarios._mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER,
+from scenarios.recording._mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER,
                                     OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_SCHEMA,
                                     McapWriter)
 

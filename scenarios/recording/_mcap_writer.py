@@ -8,7 +8,7 @@ Channel records, Chunk + MessageIndex records, Metadata, DataEnd, then the summa
 Channel, Statistics, MetadataIndex, ChunkIndex groups, each with a SummaryOffset) and the Footer
 with the summary CRC. Chunks are written as they fill, so a file that is never closed still holds
 every completed chunk, readable record by record (the stream is flushed after each chunk), and
-:func:`scenarios._mcap_recover.recover` turns such a file into a valid, indexed one.
+:func:`scenarios.recording._mcap_recover.recover` turns such a file into a valid, indexed one.
 """
 from __future__ import annotations
 

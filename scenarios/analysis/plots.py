@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from ppc_controller_node.laws import LABELS  # noqa: E402
-from scenarios.scoring import Run, ppb  # noqa: E402
+from scenarios.analysis.scoring import Run, ppb  # noqa: E402
 
 _MAX_POINTS = 4000
 

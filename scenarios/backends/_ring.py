@@ -2,7 +2,7 @@
 
 Three nodes pass one sensor_msgs/JointState per sample around plant -> controller -> injector
 -> plant with the same QoS and executor as the real graph, and nothing else (no physics, no
-recording). ``python -m scenarios._ring --role all|plant|controller|injector --samples N``.
+recording). ``python -m scenarios.backends._ring --role all|plant|controller|injector --samples N``.
 """
 from __future__ import annotations
 

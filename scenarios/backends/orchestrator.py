@@ -31,7 +31,7 @@ from pathlib import Path
 from puma_sim_node.ros_common import ExitCode
 from scenarios import build
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
 CANCEL = threading.Event()   # set to stop every run in progress (Ctrl-C, or a failed parallel job)
 _PR_SET_PDEATHSIG = 1
@@ -188,7 +188,7 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
     rec_args = ["--output", str(mcap), "--samples", str(n), "--metadata", str(meta)]
     try:
         if backend == "inprocess":
-            sim = _Proc("inprocess", [sys.executable, "-m", "scenarios.inprocess", "--metadata",
+            sim = _Proc("inprocess", [sys.executable, "-m", "scenarios.backends.inprocess", "--metadata",
                                       str(work / "resolved.json"), "--controller", controller,
                                       "--output", str(mcap)], env, work / "inprocess.log", lines)
             procs.append(sim)
@@ -201,7 +201,7 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
                                      ("fault_injector", "fault_injector_node.node")):
                     procs.append(_Proc(name, _node_cmd(module, files[name]), env,
                                        work / f"{name}.log"))
-            args = [sys.executable, "-m", "scenarios.composed", *rec_args, "--host", host,
+            args = [sys.executable, "-m", "scenarios.backends.composed", *rec_args, "--host", host,
                     "--ros-args"]
             for name, f in files.items():
                 if backend == "composed" or name == "puma_sim":
@@ -229,7 +229,7 @@ def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
                     t0: float) -> RunOutcome:
     """The outcome of a run that did not end by itself; a recording left unclosed (its writer
     was killed) is recovered in place, every complete chunk kept."""
-    from scenarios._mcap_recover import is_closed, recover
+    from scenarios.recording._mcap_recover import is_closed, recover
     recovered = False
     if mcap.is_file() and not is_closed(mcap):
         try:

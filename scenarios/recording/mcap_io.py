@@ -2,7 +2,7 @@
 
 Writing takes already-serialized CDR payloads (from a raw rclpy subscription or from
 ``rclpy.serialization.serialize_message``), so every backend stores byte-identical messages; the
-file is written by the lean :class:`scenarios._mcap_writer.McapWriter` and read back by the mcap
+file is written by the lean :class:`scenarios.recording._mcap_writer.McapWriter` and read back by the mcap
 library (tests).
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ from rclpy.qos import HistoryPolicy
 
 from puma_sim_node import ros_common as rc
 from puma_sim_node.cdr import decode_joint_state, joint_state_layout
-from scenarios._mcap_writer import MESSAGE_HEADER_SIZE, McapWriter
+from scenarios.recording._mcap_writer import MESSAGE_HEADER_SIZE, McapWriter
 
 SEPARATOR = "=" * 80
 

@@ -1,6 +1,6 @@
 """Nodes of the graph and the recorder in one process and one executor, over real DDS topics.
 
-    python -m scenarios.composed --output FILE.mcap --samples N --metadata FILE.json \
+    python -m scenarios.backends.composed --output FILE.mcap --samples N --metadata FILE.json \
         [--host plant,controller,injector] \
         --ros-args --params-file puma_sim.yaml --params-file ppc_controller.yaml ...
 
@@ -31,8 +31,8 @@ from ppc_controller_node.node import ControllerNode
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
-from scenarios.mcap_io import PROJECT_TOPICS, McapSink
-from scenarios.recorder import RecorderNode
+from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink
+from scenarios.recording.recorder import RecorderNode
 
 #: hostable node -> (class, the recorded topics it publishes, tapped when it is hosted here)
 NODES = {
@@ -64,7 +64,7 @@ def drive_sim_clocks(clock_publisher, nodes: list) -> None:
             import importlib.metadata as md
             raise RuntimeError(
                 f"rclpy {md.version('ros-jazzy-rclpy')} has no Node._time_source._clock_sub "
-                f"(written for 7.1.6): scenarios/composed.py:drive_sim_clocks must be adapted; "
+                f"(written for 7.1.6): scenarios/backends/composed.py:drive_sim_clocks must be adapted; "
                 f"use --backend processes meanwhile")
         if ts._clock_sub is not None:
             n.destroy_subscription(ts._clock_sub)

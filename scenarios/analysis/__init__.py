@@ -1,0 +1,1 @@
+"""Scoring recordings (per-joint RMS, bound metrics) and their figures."""
