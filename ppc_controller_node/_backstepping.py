@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, limits_or_inf,
+from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, dot, limits_or_inf,
                                       nominal_inverse_dynamics, require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
 from puma_sim_node.compiling import jit
@@ -91,8 +91,8 @@ def blf_kernel(k: BlfConstants, mem: BlfMemory, t_s: float, q: Vec3, qd: Vec3):
          xdd_d[2] - k.k1 * e1d[2] - k.k2 * e2[2] - beta * e1[2])
     u, sat = saturate(nominal_inverse_dynamics(q, qd, a), k.limits)
     n1 = math.sqrt(dot(e1, e1))
-    d = diag_tuple(e1, n1, n1, NAN, NAN, NAN, NAN, k.kb, violation, violations, 0.0, sat,
-                   math.sqrt(dot(e2, e2)), NAN, NAN, NAN)
+    d = diag_tuple(e1, norm_e1=n1, saturated=sat, norm_z1=n1, gamma1=k.kb, violation=violation,
+                   violations=violations, x1=math.sqrt(dot(e2, e2)))
     return u, BlfMemory(violations), d
 
 

@@ -155,14 +155,15 @@ def limits_or_inf(limits: Vec3 | None) -> Vec3:
 
 
 @jit
-def diag_tuple(e1: Vec3, norm_e1: float, norm_z1: float, Phi: float, kappa_hat: float,
-               xi: float, N_xi: float, gamma1: float, violation: bool, violations: float,
-               sign_changes: float, saturated: bool, x1: float, x2: float, x3: float,
-               x4: float) -> KernelDiag:
-    """A kernel's diagnostics tuple in the :data:`DIAG_FIELDS` layout, from the values of
-    its fields: e1 (3), norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1, violation,
-    violations, sign_changes, saturated and the law's extra values x1, x2, x3, x4 (NaN where a
-    law has none)."""
+def diag_tuple(e1: Vec3, norm_e1: float, saturated: bool, norm_z1: float = NAN,
+               Phi: float = NAN, kappa_hat: float = NAN, xi: float = NAN, N_xi: float = NAN,
+               gamma1: float = NAN, violation: bool = False, violations: float = 0.0,
+               sign_changes: float = 0.0, x1: float = NAN, x2: float = NAN, x3: float = NAN,
+               x4: float = NAN) -> KernelDiag:
+    """A kernel's :class:`KernelDiag` from the values of its fields, given by name: e1 (3),
+    norm_e1 and saturated always; norm_z1, Phi, kappa_hat, xi, N_xi, gamma1, violation,
+    violations, sign_changes and the law's extra values x1, x2, x3, x4 where the law has them
+    (NaN, false or 0 otherwise)."""
     return KernelDiag(e1[0], e1[1], e1[2], norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1,
                       1.0 if violation else 0.0, violations, sign_changes,
                       1.0 if saturated else 0.0, x1, x2, x3, x4)

@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ppc_controller_node.base import (NAN, NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
+from ppc_controller_node.base import (NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
                                       diag_tuple, dot, held_rate_integral, limits_or_inf,
                                       require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
@@ -70,8 +70,7 @@ def pid_kernel(k: PidConstants, mem: IntegralMemory, t_s: float, q: Vec3, qd: Ve
          k.kp[2] * e[2] + k.ki[2] * ie[2] + k.kd[2] * ed[2])
     u, sat = saturate(u, k.limits)
     mem = IntegralMemory(ie, t_s, e)
-    d = diag_tuple((-e[0], -e[1], -e[2]), math.sqrt(dot(e, e)), NAN, NAN, NAN, NAN, NAN, NAN,
-                   False, 0.0, 0.0, sat, NAN, NAN, NAN, NAN)
+    d = diag_tuple((-e[0], -e[1], -e[2]), norm_e1=math.sqrt(dot(e, e)), saturated=sat)
     return u, mem, d
 
 

@@ -338,9 +338,10 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, q: Vec3, qd: Vec3):
     if k.shape_reference:      # reported against x_d itself; only a shaped reference differs
         e1 = sub(q, trajectory_at(k.w, t_s)[0])
     mem = PpcMemory(xi, kappa_hat, t_s, xi_dot, kappa_in, violations, changes, sign0, offset)
-    d = diag_tuple(e1, math.sqrt(dot(e1, e1)), math.sqrt(dot(z1, z1)), Phi, kappa_hat, xi, N,
-                   k.gamma1, violation, violations, changes, saturated,
-                   Lambda1, Lambda2, math.sqrt(e2e2), xi_dot)
+    d = diag_tuple(e1, norm_e1=math.sqrt(dot(e1, e1)), saturated=saturated,
+                   norm_z1=math.sqrt(dot(z1, z1)), Phi=Phi, kappa_hat=kappa_hat, xi=xi, N_xi=N,
+                   gamma1=k.gamma1, violation=violation, violations=violations,
+                   sign_changes=changes, x1=Lambda1, x2=Lambda2, x3=math.sqrt(e2e2), x4=xi_dot)
     return u, mem, d
 
 

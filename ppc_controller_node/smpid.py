@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ppc_controller_node.base import (NAN, NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
+from ppc_controller_node.base import (NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
                                       diag_tuple, dot, held_rate_integral, limits_or_inf,
                                       nominal_inverse_dynamics, require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
@@ -89,8 +89,7 @@ def smpid_kernel(k: SmpidConstants, mem: IntegralMemory, t_s: float, q: Vec3, qd
          tau0[2] - k.kd[2] * s[2] - k.k_switch[2] * _sat(s[2] / b))
     u, sat = saturate(u, k.limits)
     mem = IntegralMemory(ie, t_s, e)
-    d = diag_tuple(e, math.sqrt(dot(e, e)), NAN, NAN, NAN, NAN, NAN, NAN, False, 0.0, 0.0, sat,
-                   math.sqrt(dot(s, s)), NAN, NAN, NAN)
+    d = diag_tuple(e, norm_e1=math.sqrt(dot(e, e)), saturated=sat, x1=math.sqrt(dot(s, s)))
     return u, mem, d
 
 
