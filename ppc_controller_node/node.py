@@ -87,7 +87,8 @@ class ControllerNode(Node):
             values[p.name] = p.value
         try:
             for law in LAWS:              # a law not running now is checked as well
-                gain_overrides(law, values)
+                if law != self._name:
+                    gain_overrides(law, values)
             gains = make_gains(self._name, gain_overrides(self._name, values), self._name)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))

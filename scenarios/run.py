@@ -17,7 +17,6 @@ import typing
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
-
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -80,7 +79,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def warm_up(r: dict, backend: str, console: Console) -> None:
     """Load, or the first time compile, every kernel the runs need, before any run starts."""
-    from puma_sim_node import compiling
     from scenarios.backends._warm import warm_up as load_kernels
     if not compiling.has_compiled_code():
         console.print("compiling the kernels (first run after installation or a change of a "

@@ -121,7 +121,10 @@ def _exists(path: Path) -> bool:
 
 def _refused(argv: list[str], capsys, out: Path) -> str:
     existed = _exists(out)
-    code = run.main(argv)
+    try:
+        code = run.main(argv)
+    except SystemExit as exit_:                     # argparse's own refusals
+        code = exit_.code
     captured = capsys.readouterr()
     lines = [ln for ln in captured.err.splitlines() if ln.strip()]
     assert code == 2, captured.out + captured.err
@@ -170,14 +173,7 @@ def test_a_bad_flag_is_one_line_and_starts_nothing(tmp_path, capsys, flags, expe
     f = tmp_path / "good.yaml"
     f.write_text(GOOD)
     out = tmp_path / "out"
-    try:
-        line = _refused([str(f), "--out", str(out), *flags], capsys, out)
-    except SystemExit as exit_:                     # argparse's own refusals
-        captured = capsys.readouterr()
-        lines = [ln for ln in captured.err.splitlines() if ln.strip()]
-        assert exit_.code == 2 and len(lines) == 1, captured.err
-        assert not out.exists()
-        line = lines[0]
+    line = _refused([str(f), "--out", str(out), *flags], capsys, out)
     assert expected in line, line
 
 

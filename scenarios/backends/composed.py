@@ -64,8 +64,8 @@ def drive_sim_clocks(clock_publisher, nodes: list) -> None:
             import importlib.metadata as md
             raise RuntimeError(
                 f"rclpy {md.version('ros-jazzy-rclpy')} has no Node._time_source._clock_sub "
-                f"(written for 7.1.6): scenarios/backends/composed.py:drive_sim_clocks must be adapted; "
-                f"use --backend processes meanwhile")
+                f"(written for 7.1.6): scenarios/backends/composed.py:drive_sim_clocks must be "
+                f"adapted; use --backend processes meanwhile")
         if ts._clock_sub is not None:
             n.destroy_subscription(ts._clock_sub)
             ts._clock_sub = None

@@ -188,9 +188,10 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
     rec_args = ["--output", str(mcap), "--samples", str(n), "--metadata", str(meta)]
     try:
         if backend == "inprocess":
-            sim = _Proc("inprocess", [sys.executable, "-m", "scenarios.backends.inprocess", "--metadata",
-                                      str(work / "resolved.json"), "--controller", controller,
-                                      "--output", str(mcap)], env, work / "inprocess.log", lines)
+            sim = _Proc("inprocess", [sys.executable, "-m", "scenarios.backends.inprocess",
+                                      "--metadata", str(work / "resolved.json"), "--controller",
+                                      controller, "--output", str(mcap)], env,
+                        work / "inprocess.log", lines)
             procs.append(sim)
         else:
             # composed: everything in one process; processes: controller and injector in their
@@ -201,8 +202,8 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
                                      ("fault_injector", "fault_injector_node.node")):
                     procs.append(_Proc(name, _node_cmd(module, files[name]), env,
                                        work / f"{name}.log"))
-            args = [sys.executable, "-m", "scenarios.backends.composed", *rec_args, "--host", host,
-                    "--ros-args"]
+            args = [sys.executable, "-m", "scenarios.backends.composed", *rec_args, "--host",
+                    host, "--ros-args"]
             for name, f in files.items():
                 if backend == "composed" or name == "puma_sim":
                     args += ["--params-file", str(f)]
@@ -212,9 +213,9 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
             _wait_for_line(lines, procs, "READY", timeout_s=120.0)
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend])
     except RunFailed as err:
+        status = "interrupted" if str(err) in ("interrupted", "cancelled") else "failed"
         message = str(err) + _stopped_note(procs)
         stop_all(procs)
-        status = "interrupted" if message in ("interrupted", "cancelled") else "failed"
         raise RunFailed(message, _closed_outcome(controller, mcap, status, message, t0)) \
             from None
     except BaseException:
@@ -260,16 +261,14 @@ def _stopped_note(procs: list[_Proc]) -> str:
 
 def _check_deaths(procs: list[_Proc]) -> None:
     """RunFailed naming the first node process (not the plant's, which ends the run) that has
-    exited; also on CANCEL."""
+    exited; also on CANCEL. (:func:`run_one` stops the rest when it catches it.)"""
     if CANCEL.is_set():
-        stop_all(procs)
         raise RunFailed("cancelled")
     for pr in procs:
         if pr.name in ("puma_sim", "composed", "inprocess") or pr.alive():
             continue
         tail = pr.tail(1)
         message = f"node {pr.name} {_how(pr.p.returncode)}" + (f": {tail}" if tail else "")
-        stop_all(procs)
         raise RunFailed(message)
 
 

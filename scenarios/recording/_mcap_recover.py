@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import zstandard
 
-from scenarios.recording._mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER,
-                                    OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_SCHEMA,
-                                    McapWriter)
+from scenarios.recording._mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END,
+                                              OP_FOOTER, OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX,
+                                              OP_METADATA, OP_SCHEMA, McapWriter, chunk_body,
+                                              parse_chunk)
 
 _RECORD = struct.Struct("<BQ")
 
@@ -112,24 +112,13 @@ class _Copy:
                 struct.unpack_from("<H", r, 9)[0] in self.topics for r in indexes):
             self.writer.add_chunk_record(record, indexes)
             return True
-        content = record[9:]
-        t0, t1, size, crc = struct.unpack_from("<QQQI", content, 0)
-        compression, off = _str(content, 28)
-        (n,) = struct.unpack_from("<Q", content, off)
-        data = content[off + 8:off + 8 + n]
+        head = parse_chunk(record[9:])
         try:
-            if compression == "zstd":
-                body = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-            elif compression == "":
-                body = bytes(data)
-            elif compression == "lz4":
-                import lz4.frame
-                body = lz4.frame.decompress(data)
-            else:
-                return False
-        except Exception:
+            body = chunk_body(head)
+        except ValueError:
             return False
-        if len(body) != size or (crc and zlib.crc32(body) != crc):
+        crc = head.uncompressed_crc
+        if len(body) != head.uncompressed_size or (crc and zlib.crc32(body) != crc):
             return False
         index: dict[int, list[int]] = {}
         pos = 0
@@ -151,7 +140,7 @@ class _Copy:
         if not index:
             return True
         rows = {c: np.array(v, dtype="<u8").reshape(-1, 2) for c, v in index.items()}
-        self.writer.add_chunk(body, rows, t0, t1)
+        self.writer.add_chunk(body, rows, head.start_time, head.end_time)
         return True
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from typing import IO
+from typing import IO, NamedTuple
 
 import numpy as np
 import zstandard
@@ -42,6 +42,44 @@ def _map(pairs: dict[str, str]) -> bytes:
 
 def _record(op: int, content: bytes) -> bytes:
     return struct.pack("<BQ", op, len(content)) + content
+
+
+class ChunkHead(NamedTuple):
+    """The fields of a Chunk record's content, its compressed data last."""
+
+    start_time: int
+    end_time: int
+    uncompressed_size: int
+    uncompressed_crc: int
+    compression: str
+    data: bytes
+
+
+def parse_chunk(content: bytes) -> ChunkHead:
+    """The fields of a Chunk record's ``content`` (after its opcode and length)."""
+    t0, t1, size, crc = struct.unpack_from("<QQQI", content, 0)
+    (n,) = struct.unpack_from("<I", content, 28)
+    compression = bytes(content[32:32 + n]).decode()
+    (length,) = struct.unpack_from("<Q", content, 32 + n)
+    start = 40 + n
+    return ChunkHead(t0, t1, size, crc, compression, content[start:start + length])
+
+
+def chunk_body(head: ChunkHead) -> bytes:
+    """The records of a chunk, decompressed; ValueError if its compression is unknown or its
+    data does not decompress."""
+    try:
+        if head.compression == "zstd":
+            return zstandard.ZstdDecompressor().decompress(
+                head.data, max_output_size=head.uncompressed_size)
+        if head.compression == "lz4":
+            import lz4.frame
+            return lz4.frame.decompress(head.data)
+    except Exception as err:
+        raise ValueError(f"chunk data does not decompress ({head.compression}): {err}") from None
+    if head.compression == "":
+        return bytes(head.data)
+    raise ValueError(f"unknown chunk compression {head.compression!r}")
 
 
 class McapWriter:
@@ -148,10 +186,7 @@ class McapWriter:
     def _emit_chunk(self, chunk: bytes, indexes: list[bytes]) -> dict[int, int]:
         """Write a whole Chunk record and its MessageIndex records, index them in the summary;
         returns the messages per channel (from the index records)."""
-        t0, t1, size = struct.unpack_from("<QQQ", chunk, 9)
-        (n,) = struct.unpack_from("<I", chunk, 37)
-        compression = chunk[41:41 + n].decode()
-        (compressed,) = struct.unpack_from("<Q", chunk, 41 + n)
+        head = parse_chunk(memoryview(chunk)[9:])
         start = self._emit(chunk)
         offsets, counts = {}, {}
         for rec in indexes:
@@ -161,10 +196,11 @@ class McapWriter:
             self._emit(rec)
         omap = b"".join(struct.pack("<HQ", c, o) for c, o in offsets.items())
         self._chunk_indexes.append(_record(
-            OP_CHUNK_INDEX, struct.pack("<QQQQ", t0, t1, start, len(chunk))
+            OP_CHUNK_INDEX,
+            struct.pack("<QQQQ", head.start_time, head.end_time, start, len(chunk))
             + struct.pack("<I", len(omap)) + omap
-            + struct.pack("<Q", sum(len(r) for r in indexes)) + _s(compression)
-            + struct.pack("<QQ", compressed, size)))
+            + struct.pack("<Q", sum(len(r) for r in indexes)) + _s(head.compression)
+            + struct.pack("<QQ", len(head.data), head.uncompressed_size)))
         self._out.flush()        # a process killed later still leaves this chunk on disk
         return counts
 
@@ -173,8 +209,8 @@ class McapWriter:
         the MessageIndex records that followed it there: copied without recompression."""
         for cid, n in self._emit_chunk(chunk, indexes).items():
             self._counts[cid] += n
-        t0, t1 = struct.unpack_from("<QQ", chunk, 9)
-        self._times(t0, t1)
+        head = parse_chunk(memoryview(chunk)[9:])
+        self._times(head.start_time, head.end_time)
 
     def add_block(self, channels: list[int], payloads: list[np.ndarray], t_ns: np.ndarray,
                   sequences: list[int]) -> None:

@@ -23,7 +23,8 @@ from rclpy.qos import HistoryPolicy
 
 from puma_sim_node import ros_common as rc
 from puma_sim_node.cdr import decode_joint_state, joint_state_layout
-from scenarios.recording._mcap_writer import MESSAGE_HEADER_SIZE, McapWriter
+from scenarios.recording._mcap_writer import (MESSAGE_HEADER_SIZE, McapWriter, chunk_body,
+                                              parse_chunk)
 
 SEPARATOR = "=" * 80
 
@@ -186,7 +187,6 @@ def _payload_blocks(path: str | Path, topics: list[str]) -> dict[str, list]:
     indexes is walked record by record. Files without a summary (not closed) fall back to the
     mcap stream reader.
     """
-    import zstandard
     from mcap.exceptions import EndOfFile
     from mcap.records import Message
     from mcap.stream_reader import StreamReader
@@ -212,21 +212,10 @@ def _payload_blocks(path: str | Path, topics: list[str]) -> dict[str, list]:
                     out[want[rec.channel_id]].append(rec.data)
         ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in topics}
         blocks: dict[int, list] = {cid: [] for cid in ids}
-        dctx = zstandard.ZstdDecompressor()
         for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
             f.seek(ci.chunk_start_offset)
             raw = f.read(ci.chunk_length + ci.message_index_length)
-            off = 9 + 8 * 3 + 4                       # opcode, length, times, size, crc
-            (clen,) = struct.unpack_from("<I", raw, off)
-            compression = raw[off + 4:off + 4 + clen].decode()
-            off += 4 + clen
-            (rlen,) = struct.unpack_from("<Q", raw, off)
-            body = raw[off + 8:off + 8 + rlen]
-            if compression == "zstd":
-                body = dctx.decompress(body, max_output_size=ci.uncompressed_size)
-            elif compression == "lz4":
-                import lz4.frame
-                body = lz4.frame.decompress(body)
+            body = chunk_body(parse_chunk(memoryview(raw)[9:ci.chunk_length]))
             if ci.message_index_offsets:
                 _gather(body, raw, ci, blocks)
             else:
