@@ -50,9 +50,13 @@ from fault_injector_node.expressions import VARIABLES, Expression, evaluate
 from puma_sim_node.compiling import floats3, jit_numpy_errors
 
 __all__ = ["EffectivenessLoss", "Bias", "Backlash", "JointFaults", "FaultConfig", "FaultInjector",
+           "FAULT_STATE_NAMES", "parameter_spec", "fault_parameters", "config_from_parameters",
            "effectiveness", "duhem_step", "FaultConstants", "kernel_constants", "fault_kernel"]
 
 Vec3 = tuple[float, float, float]
+
+#: Channel names of /fault_injector/state: Gamma1's diagonal, then Gamma2.
+FAULT_STATE_NAMES = ("gamma1_1", "gamma1_2", "gamma1_3", "gamma2_1", "gamma2_2", "gamma2_3")
 
 
 def _finite(owner: str, **values: float) -> None:
@@ -145,6 +149,46 @@ class FaultConfig:
 
     def is_pass_through(self) -> bool:
         return all(j == JointFaults() for j in self.joints)
+
+
+def parameter_spec() -> dict[str, tuple[object, str]]:
+    """The injector node's ROS parameters (name -> (default, description)):
+    ``joint_<i>.<stage>.enabled`` and one parameter per field of each stage's dataclass
+    (:data:`STAGES`), with the description and idle value its field declares."""
+    spec: dict[str, tuple[object, str]] = {}
+    for j in (1, 2, 3):
+        for stage in STAGES:
+            spec[f"joint_{j}.{stage}.enabled"] = (False, STAGE_TITLES[stage])
+            for f in stage_fields(stage):
+                spec[f"joint_{j}.{stage}.{f.name}"] = (f.metadata["idle"], f.metadata["doc"])
+    return spec
+
+
+def fault_parameters(config: FaultConfig) -> dict[str, object]:
+    """The ROS parameters that give ``config`` (the inverse of :func:`config_from_parameters`);
+    a disabled stage gives only its ``enabled`` switch."""
+    out: dict[str, object] = {}
+    for j, joint in enumerate(config.joints, start=1):
+        for stage in STAGES:
+            sec = getattr(joint, stage)
+            out[f"joint_{j}.{stage}.enabled"] = sec is not None
+            for f in stage_fields(stage) if sec is not None else ():
+                value = getattr(sec, f.name)
+                out[f"joint_{j}.{stage}.{f.name}"] = value if isinstance(value, str) else float(value)
+    return out
+
+
+def config_from_parameters(values: dict[str, object]) -> FaultConfig:
+    """The FaultConfig of the flat parameter dict ``values`` (the dataclasses check them)."""
+    joints = []
+    for j in (1, 2, 3):
+        stages = []
+        for stage, cls in STAGES.items():
+            p = f"joint_{j}.{stage}."
+            stages.append(cls(**{f.name: values[p + f.name] for f in stage_fields(stage)},
+                              joint=j) if values[p + "enabled"] else None)
+        joints.append(JointFaults(*stages))
+    return FaultConfig(tuple(joints))  # type: ignore[arg-type]
 
 
 @jit_numpy_errors

@@ -12,37 +12,10 @@ import sys
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from fault_injector_node.faults import (STAGE_TITLES, STAGES, FaultConfig, FaultInjector,
-                                        JointFaults, stage_fields)
+from fault_injector_node.faults import FAULT_STATE_NAMES, FaultInjector, config_from_parameters, parameter_spec
 from puma_sim_node import cdr
 from puma_sim_node import ros_common as rc
 
-FAULT_STATE_NAMES = ("gamma1_1", "gamma1_2", "gamma1_3", "gamma2_1", "gamma2_2", "gamma2_3")
-
-
-def _parameter_spec() -> dict[str, tuple[object, str]]:
-    """``joint_<i>.<stage>.enabled`` and one parameter per field of each stage's dataclass
-    (:data:`faults.STAGES`), with the description and idle value its field declares."""
-    spec: dict[str, tuple[object, str]] = {}
-    for j in (1, 2, 3):
-        for stage in STAGES:
-            spec[f"joint_{j}.{stage}.enabled"] = (False, STAGE_TITLES[stage])
-            for f in stage_fields(stage):
-                spec[f"joint_{j}.{stage}.{f.name}"] = (f.metadata["idle"], f.metadata["doc"])
-    return spec
-
-
-def config_from_parameters(v: dict[str, object]) -> FaultConfig:
-    """Build the FaultConfig from the flat parameter dict (the dataclasses check the values)."""
-    joints = []
-    for j in (1, 2, 3):
-        stages = []
-        for stage, cls in STAGES.items():
-            p = f"joint_{j}.{stage}."
-            stages.append(cls(**{f.name: v[p + f.name] for f in stage_fields(stage)}, joint=j)
-                          if v[p + "enabled"] else None)
-        joints.append(JointFaults(*stages))
-    return FaultConfig(tuple(joints))  # type: ignore[arg-type]
 
 
 class FaultInjectorNode(Node):
@@ -50,9 +23,9 @@ class FaultInjectorNode(Node):
 
     def __init__(self) -> None:
         super().__init__("fault_injector")
-        values = rc.declare_parameters(self, _parameter_spec())
+        values = rc.declare_parameters(self, parameter_spec())
         rc.use_sim_time(self)
-        rc.fixed_parameters(self, _parameter_spec())
+        rc.fixed_parameters(self, parameter_spec())
         self._core = FaultInjector(config_from_parameters(values))
         self._core.warm_up()       # compiled before the graph can see this node
         self._states: dict[int, tuple] = {}

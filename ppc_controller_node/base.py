@@ -107,6 +107,8 @@ class Diagnostics:
                    extra=dict(zip(extra_names, extras)))
 
 
+#: Channel names of /ppc_controller/diagnostics (:attr:`Diagnostics.SCALARS`).
+DIAGNOSTIC_NAMES = tuple(Diagnostics.SCALARS)
 #: Positions in a kernel's diagnostics tuple of :attr:`Diagnostics.SCALARS`, in that order.
 SCALAR_COLUMNS = tuple(DIAG_FIELDS.index(n) for n in Diagnostics.SCALARS)
 

@@ -14,42 +14,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM, Diagnostics, diag_scalars
-from ppc_controller_node.laws import LAWS, gain_defaults, make_gains, make_law
+from ppc_controller_node.base import DIAGNOSTIC_NAMES, Diagnostics, diag_scalars
+from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, gain_overrides, make_gains, make_law,
+                                      parameter_spec)
 from puma_sim_node import cdr
 from puma_sim_node import ros_common as rc
 
-DIAGNOSTIC_NAMES = tuple(Diagnostics.SCALARS)
-
-
-def _parameter_spec() -> dict[str, tuple[object, str]]:
-    spec: dict[str, tuple[object, str]] = {
-        "controller": ("ppc", f"control law: one of {list(LAWS)}"),
-        "trajectory": ("slow", "desired trajectory: slow (Section 4) or fast (Appendix)"),
-        "forward_command_topic": ("", "if set, also publish Float64MultiArray efforts here"),
-    }
-    for law in LAWS:
-        for name, default in gain_defaults(law).items():
-            if name == "torque_limits":
-                spec[f"{law}.saturate"] = (False, "clip |u_i| to torque_limits")
-                spec[f"{law}.torque_limits"] = (list(PUMA560_TORQUE_LIMITS_NM), "[N m]")
-            else:
-                value = list(default) if isinstance(default, tuple) else default
-                spec[f"{law}.{name}"] = (value, f"{law} gain {name}")
-    return spec
-
-
-def gain_overrides(law: str, values: dict[str, object]) -> dict[str, object]:
-    """Law ``law``'s gains from the ROS parameters ``values``; ValueError naming the parameter
-    (``ppc.torque_limits: expected a list of 3 values, got 2``) if any is bad.
-    ``torque_limits`` is checked whether or not ``saturate`` is on."""
-    prefix = law + "."
-    out = {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
-    saturate = out.pop("saturate")
-    make_gains(law, out, law)
-    if not saturate:
-        out["torque_limits"] = None
-    return out
 
 
 class ControllerNode(Node):
@@ -57,7 +27,7 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("ppc_controller")
-        self._p = rc.declare_parameters(self, _parameter_spec())
+        self._p = rc.declare_parameters(self, parameter_spec())
         rc.use_sim_time(self)
         self._name = self._p["controller"]
         if self._name not in LAWS:
@@ -82,7 +52,7 @@ class ControllerNode(Node):
         gains' schema before any of it applies (a refusal says why and changes nothing)."""
         values = {k: self.get_parameter(k).value for k in self._p}
         for p in params:
-            if p.name in ("controller", "trajectory", "forward_command_topic"):
+            if p.name in FIXED_PARAMETERS:
                 return SetParametersResult(successful=False, reason=f"{p.name} is fixed at start")
             values[p.name] = p.value
         try:

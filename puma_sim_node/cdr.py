@@ -75,6 +75,12 @@ def encode_joint_state(t_ns: int, names: tuple[str, ...], position: Sequence[flo
                    kp, *position, kv, *velocity, ke, *effort)
 
 
+def encode_string(text: str) -> bytes:
+    """CDR bytes of a std_msgs/String holding ``text`` (UTF-8, its terminating NUL counted)."""
+    data = text.encode() + b"\x00"
+    return ENCAPSULATION + struct.pack("<I", len(data)) + data
+
+
 def encode_clock(t_ns: int) -> bytes:
     """CDR bytes of a rosgraph_msgs/Clock at t_ns [ns]."""
     return ENCAPSULATION + _SEC_NSEC.pack(*_split_ns(t_ns))

@@ -6,7 +6,6 @@ Protocol, topics and exit codes: ``msgs_conventions.md``.
 """
 from __future__ import annotations
 
-import json
 import math
 import struct
 import sys
@@ -19,45 +18,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from puma_sim_node import cdr, plant, schema
+from puma_sim_node import cdr, plant
 from puma_sim_node import ros_common as rc
-
-PARAMETERS = {
-    "control_rate_hz": (5000.0, "sample rate of the lock-step loop [Hz]"),
-    "duration_s": (60.0, "simulated horizon [s]; samples = round(duration_s * control_rate_hz)"),
-    "substeps": (1, "RK4 substeps per control period"),
-    "initial_position": ([0.0, 0.0, 0.0], "q(0) [rad]"),
-    "initial_velocity": ([0.0, 0.0, 0.0], "qd(0) [rad/s]"),
-    "friction": (True, "apply the paper's F(qd) + tau_d (Section 4)"),
-    "uncertainty_enabled": (False, "switch to randomly drawn inertial constants (scenario 5)"),
-    "uncertainty_time_s": (10.0, "time from which the drawn constants are used [s]"),
-    "uncertainty_scale": (1.0, "std of each draw = scale x published tolerance"),
-    "uncertainty_seed": (0, "seed of the inertial draw"),
-    "uncertainty_constants": ("", "the drawn constants as a JSON object (PumaParams fields); "
-                                  "if set, used as they are and nothing is drawn"),
-    "command_topic": (rc.TOPIC_APPLIED_EFFORT, "topic of the applied effort the plant integrates"),
-    "min_state_subscribers": (1, "matched /joint_states subscribers required before sample 0"),
-    "min_clock_subscribers": (0, "matched /clock subscribers required before sample 0"),
-    "startup_timeout_s": (30.0, "wall-clock limit for the graph to match at start [s]"),
-    "watchdog_timeout_s": (5.0, "wall-clock limit for one command to arrive [s]"),
-    "max_speed_rad_s": (1000.0, "|qd_i| above this counts as divergence [rad/s]"),
-}
-
-
-def _constants(text: str) -> plant.PumaParams:
-    """PumaParams from the JSON object of ``uncertainty_constants`` (every field, finite)."""
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise ValueError(f"uncertainty_constants: not JSON: {err}") from None
-    if not isinstance(doc, dict):
-        raise ValueError("uncertainty_constants: expected a JSON object of PumaParams fields")
-    fields = plant.PumaParams._fields
-    if sorted(doc) != sorted(fields):
-        raise ValueError(f"uncertainty_constants: expected the fields {', '.join(fields)}")
-    return plant.PumaParams(**{f: schema.convert(doc[f], float, f"uncertainty_constants.{f}")
-                               for f in fields})
-
+from puma_sim_node.messages import parameters_json, sample_messages
+from puma_sim_node.parameters import constants_from_json, parameter_spec
 
 class PumaSimNode(Node):
     """The plant node. ``ending`` (:class:`ros_common.Ending`) says when and how the run ended;
@@ -65,8 +29,8 @@ class PumaSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("puma_sim")
-        p = rc.declare_parameters(self, PARAMETERS)
-        rc.fixed_parameters(self, PARAMETERS)
+        p = rc.declare_parameters(self, parameter_spec())
+        rc.fixed_parameters(self, parameter_spec())
         self._h_ns = rc.period_ns(p["control_rate_hz"])
         self._h_s = self._h_ns * 1e-9
         self._n_samples = int(round(p["duration_s"] * 1e9 / self._h_ns))
@@ -74,7 +38,7 @@ class PumaSimNode(Node):
             raise ValueError(f"duration_s={p['duration_s']} gives no sample")
         uncertain = None
         if p["uncertainty_enabled"] and p["uncertainty_constants"]:
-            uncertain = _constants(p["uncertainty_constants"])
+            uncertain = constants_from_json(p["uncertainty_constants"])
         elif p["uncertainty_enabled"]:
             rng = np.random.default_rng(int(p["uncertainty_seed"]))
             uncertain = plant.draw_uncertain_params(rng, float(p["uncertainty_scale"]))
@@ -108,10 +72,10 @@ class PumaSimNode(Node):
         return self._clock_pub
 
     def _publish_parameters(self, uncertain: plant.PumaParams | None) -> None:
-        msg = parameters_message(self._config)
-        self._params_pub.publish(msg)
+        text = parameters_json(self._config)
+        self._params_pub.publish(String(data=text))
         if uncertain:
-            self.get_logger().info(f"inertial constants: {msg.data}")
+            self.get_logger().info(f"inertial constants: {text}")
 
     @property
     def sample(self) -> int:
@@ -193,21 +157,6 @@ class PumaSimNode(Node):
                          f"t_end={self._k * self._h_s:.6f} s")
         else:
             self._publish_sample()
-
-
-def parameters_message(config: plant.PlantConfig) -> String:
-    """The latched /puma_sim/inertial_parameters message (JSON) of a plant configuration."""
-    u = config.uncertain_params
-    return String(data=json.dumps({"nominal": config.params.as_dict(),
-                                   "uncertain": u.as_dict() if u else None,
-                                   "uncertainty_time_s": config.uncertainty_time_s if u else None}))
-
-
-def sample_messages(t_ns: int, s: plant.PlantState,
-                    last_effort: tuple[float, float, float]) -> tuple[bytes, bytes]:
-    """CDR of /clock and /joint_states of one sample (also used by the in-process backend)."""
-    return (cdr.encode_clock(t_ns),
-            cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, s.q, s.qd, last_effort))
 
 
 def _healthy(s: plant.PlantState, max_speed: float) -> bool:

@@ -1,12 +1,11 @@
-"""ROS 2 glue shared by the three nodes: names, QoS, stamps, parameters, exit codes, ``main``.
+"""ROS 2 glue shared by the three nodes: QoS, stamps, parameters, endings, ``main``.
 
-This is plumbing, not a core: it imports rclpy. The contract it implements is
-``msgs_conventions.md``; change both together.
+This is plumbing, not a core: it imports rclpy. The names, exit codes and checks that need no
+rclpy are in :mod:`puma_sim_node.conventions` (re-exported here). The contract both implement is
+``msgs_conventions.md``; change them together.
 """
 from __future__ import annotations
 
-import enum
-import math
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -21,38 +20,20 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
 
-JOINT_NAMES: tuple[str, str, str] = ("joint_1", "joint_2", "joint_3")
+from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' one import)
+    JOINT_NAMES, TOPIC_APPLIED_EFFORT, TOPIC_CLOCK, TOPIC_CONTROLLER_DIAGNOSTICS,
+    TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
+    TOPIC_REFERENCE, QOS, ExitCode, period_ns, read_vec3)
 
-TOPIC_CLOCK = "/clock"
-TOPIC_JOINT_STATES = "/joint_states"
-TOPIC_EFFORT_COMMAND = "/effort_command"       # controller -> fault injector
-TOPIC_APPLIED_EFFORT = "/applied_effort"       # fault injector -> plant
-TOPIC_INERTIAL_PARAMETERS = "/puma_sim/inertial_parameters"
-TOPIC_REFERENCE = "/ppc_controller/reference"
-TOPIC_CONTROLLER_DIAGNOSTICS = "/ppc_controller/diagnostics"
-TOPIC_FAULT_STATE = "/fault_injector/state"
-
-#: Lock-step data: nothing may be dropped, so reliable and keep-all (a slow reader, e.g. a
-#: recorder on a loaded machine, throttles the writer instead of losing samples; keep-last 1000
-#: was seen to drop /joint_states for a starved recorder); volatile because the plant only
-#: starts once every subscriber is matched.
-QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-#: Published once, kept for late joiners (the recorder, ``ros2 topic echo``).
-QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+def _profile(spec: dict) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy[spec["history"].upper()], depth=spec["depth"],
+                      reliability=ReliabilityPolicy[spec["reliability"].upper()],
+                      durability=DurabilityPolicy[spec["durability"].upper()])
 
 
-class ExitCode(enum.IntEnum):
-    """Process exit codes of the nodes (the orchestrator reports them by name)."""
-
-    OK = 0
-    BAD_PARAMETER = 2
-    WATCHDOG = 3
-    DIVERGED = 4
-    PROTOCOL = 5
+#: The two profiles of :data:`puma_sim_node.conventions.QOS` (why each: there).
+QOS_LOCKSTEP = _profile(QOS["lockstep"])
+QOS_LATCHED = _profile(QOS["latched"])
 
 
 class Ending:
@@ -84,16 +65,6 @@ def stamp_to_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def period_ns(rate_hz: float) -> int:
-    """Sample period in integer nanoseconds; the rate must divide 1 s into whole nanoseconds."""
-    if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
-        raise ValueError(f"control_rate_hz must be finite and > 0, got {rate_hz!r}")
-    p = round(1e9 / rate_hz)
-    if abs(p * rate_hz - 1e9) > 1e-3 * rate_hz:
-        raise ValueError(f"control_rate_hz={rate_hz} does not give a whole-nanosecond period")
-    return p
-
-
 def joint_state(t_ns: int, position: Sequence[float] = (), velocity: Sequence[float] = (),
                 effort: Sequence[float] = (), names: Sequence[str] = JOINT_NAMES) -> JointState:
     """A sensor_msgs/JointState stamped with sim time t_ns."""
@@ -104,16 +75,6 @@ def joint_state(t_ns: int, position: Sequence[float] = (), velocity: Sequence[fl
     msg.velocity = [float(x) for x in velocity]
     msg.effort = [float(x) for x in effort]
     return msg
-
-
-def read_vec3(values: Sequence[float], field: str) -> tuple[float, float, float]:
-    """Check an incoming 3-vector: length 3 and finite, else ValueError naming the field."""
-    if len(values) != 3:
-        raise ValueError(f"{field}: expected 3 values, got {len(values)}")
-    a, b, c = float(values[0]), float(values[1]), float(values[2])
-    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
-        raise ValueError(f"{field}: non-finite value in {[a, b, c]}")
-    return a, b, c
 
 
 def declare_parameters(node: Node, spec: dict[str, tuple[Any, str]]) -> dict[str, Any]:

@@ -154,3 +154,21 @@ def fields_of(cls: type) -> dict[str, object]:
     """Field name -> annotated type of dataclass ``cls``."""
     hints = typing.get_type_hints(cls)
     return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def check_parameters(node: str, spec: dict[str, tuple[object, str]],
+                     values: dict[str, object]) -> dict[str, object]:
+    """``values`` checked against a node's parameter ``spec`` (name -> (default, description)):
+    each name declared, each value of its default's ROS type (a list: as long as the default,
+    of floats). Returns ``values``; a mismatch is a SchemaError naming ``node.name`` (it means
+    a builder and a node disagree, so it is refused before anything starts)."""
+    for name, value in values.items():
+        if name not in spec:
+            raise SchemaError(f"{node}.{name}: not a parameter of {node}")
+        default = spec[name][0]
+        ok = type(value) is type(default)
+        if ok and isinstance(default, list):
+            ok = len(value) == len(default) and all(type(x) is float for x in value)  # type: ignore[arg-type]
+        if not ok:
+            raise SchemaError(f"{node}.{name}: expected {show(default)}'s type, got {show(value)}")
+    return values

@@ -9,6 +9,7 @@ and 1 process), then the ratios; the last line is one JSON object.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -26,11 +27,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def backend_rate(backend: str, samples: int, rate_hz: float, env: dict[str, str]) -> float:
     """Steady-state samples/s of one run, from the progress reports (start-up excluded)."""
-    r = resolve(load_scenario(SCENARIO_DIR / "normal.yaml"), controllers=["ppc"],
-                duration_s=samples / rate_hz, output_dir=tempfile.mkdtemp(prefix="bench_"))
-    r["control_rate_hz"] = rate_hz
+    s = dataclasses.replace(load_scenario(SCENARIO_DIR / "normal.yaml"), control_rate_hz=rate_hz)
+    r = resolve(s, controllers=["ppc"], duration_s=samples / rate_hz,
+                output_dir=tempfile.mkdtemp(prefix="bench_"))
     marks: list[tuple[float, int]] = []
-    run_one(r, "ppc", Path(r["output_dir"]), env, backend,
+    run_one(r, "ppc", Path(r.output_dir), env, backend,
             lambda t, k, n: marks.append((time.monotonic(), k)))
     (w0, k0), (w1, k1) = marks[len(marks) // 10], marks[-1]
     return (k1 - k0) / (w1 - w0)

@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fault_injector_node.faults import STAGES, stage_fields
+from fault_injector_node.faults import STAGES, FaultConfig, JointFaults, stage_fields
 from ppc_controller_node.laws import LAWS, make_gains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
-from puma_sim_node.ros_common import period_ns
+from puma_sim_node.conventions import period_ns
+from puma_sim_node.parameters import constants_from_mapping
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 
@@ -284,11 +285,144 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 # ----------------------------------------------------------------------------- resolution
+@dataclass(frozen=True)
+class InertialDraw:
+    """How scenario 5's constants were drawn (the constants and their switch time are in
+    :attr:`Resolved.plant`): the tolerance scale and the seed."""
+
+    scale: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """A scenario as it runs: overrides applied, every default filled in, the inertial draw
+    made (once). Its fields are the cores' own types: the plant's :class:`plant.PlantConfig`
+    with the drawn constants, the injector's :class:`FaultConfig`, each law's gains dataclass,
+    the initial :class:`plant.PlantState`. :meth:`record` is what a recording carries;
+    :meth:`from_record` reads it back."""
+
+    name: str
+    description: str
+    duration_s: float
+    control_rate_hz: float
+    plant: plant.PlantConfig
+    max_speed_rad_s: float
+    initial: plant.PlantState
+    trajectory: str
+    controllers: tuple[str, ...]
+    gains: dict[str, object]           # law -> its gains dataclass (LAWS)
+    faults: FaultConfig
+    inertia_draw: InertialDraw | None
+    seed: int
+    output_dir: str
+    watchdog_timeout_s: float
+    notes: str
+
+    @property
+    def period_ns(self) -> int:
+        return period_ns(self.control_rate_hz)
+
+    @property
+    def samples(self) -> int:
+        """Samples of one run: ``round(duration_s * control_rate_hz)`` on the integer period."""
+        return int(round(self.duration_s * 1e9 / self.period_ns))
+
+    def only(self, controller: str) -> Resolved:
+        """The run of one of :attr:`controllers`."""
+        if controller not in self.controllers:
+            raise ValueError(f"controller {controller!r} is not one of {list(self.controllers)}")
+        return dataclasses.replace(self, controllers=(controller,),
+                                   gains={controller: self.gains[controller]})
+
+    def record(self) -> dict:
+        """The resolved scenario as plain data (JSON), in the scenario file's layout with every
+        value filled in; a run of one controller (:meth:`only`) also names it as ``controller``."""
+        joint_faults = {f"joint_{j}": {stage: None if getattr(jf, stage) is None else
+                                       {f.name: getattr(getattr(jf, stage), f.name)
+                                        for f in stage_fields(stage)} for stage in STAGES}
+                        for j, jf in enumerate(self.faults.joints, start=1)}
+        cfg, u = self.plant, self.inertia_draw
+        doc = {
+            "name": self.name, "description": self.description, "duration_s": self.duration_s,
+            "control_rate_hz": self.control_rate_hz,
+            "plant": {"substeps": cfg.substeps, "friction": cfg.friction,
+                      "max_speed_rad_s": self.max_speed_rad_s},
+            "initial": {"position": self.initial.q, "velocity": self.initial.qd},
+            "trajectory": self.trajectory, "controllers": self.controllers,
+            "gains": {law: dataclasses.asdict(g) for law, g in self.gains.items()},
+            "faults": joint_faults,
+            "inertia_uncertainty": None if u is None else {
+                "time_s": cfg.uncertainty_time_s, "scale": u.scale, "seed": u.seed,
+                "drawn_constants": cfg.uncertain_params.as_dict()},  # type: ignore[union-attr]
+            "seed": self.seed, "output_dir": self.output_dir,
+            "watchdog_timeout_s": self.watchdog_timeout_s, "notes": self.notes}
+        if len(self.controllers) == 1:
+            doc["controller"] = self.controllers[0]
+        return _plain(doc)  # type: ignore[return-value]
+
+    @classmethod
+    def from_record(cls, doc: object, where: str = "record") -> Resolved:
+        """The Resolved of :meth:`record`'s output, checked like a scenario file (the drawn
+        constants are taken as recorded, not drawn again); ScenarioError naming the key."""
+        if not isinstance(doc, dict):
+            raise ScenarioError(f"{where}: expected a mapping, got {schema.show(doc)}")
+        data = {k: v for k, v in doc.items() if k != "controller"}
+        u = data.get("inertia_uncertainty")
+        drawn = None
+        if isinstance(u, dict):
+            u = dict(u)
+            try:
+                drawn = constants_from_mapping(u.pop("drawn_constants", None),
+                                               "inertia_uncertainty.drawn_constants")
+            except ValueError as err:
+                raise ScenarioError(f"{where}: {err}") from None
+            data["inertia_uncertainty"] = u
+        try:
+            s = _build(Scenario, data, "")
+            _check_ranges(s)  # type: ignore[arg-type]
+            if (drawn is None) != (s.inertia_uncertainty is None):  # type: ignore[attr-defined]
+                raise ScenarioError("inertia_uncertainty.drawn_constants: required key is missing")
+            if "controller" in doc:
+                s = dataclasses.replace(s, controllers=(doc["controller"],))  # type: ignore
+                _check_ranges(s)  # type: ignore[arg-type]
+        except ScenarioError as err:
+            raise ScenarioError(f"{where}: {err}") from None
+        return _resolved(s, drawn)  # type: ignore[arg-type]
+
+
+def _resolved(s: Scenario, drawn: plant.PumaParams | None = None) -> Resolved:
+    """The Resolved of a checked Scenario; the inertial draw is made here unless ``drawn``."""
+    u = s.inertia_uncertainty
+    draw = None
+    if u is not None:
+        draw = InertialDraw(u.scale, s.seed if u.seed is None else u.seed)
+        if drawn is None:
+            drawn = plant.draw_uncertain_params(np.random.default_rng(draw.seed), u.scale)
+    faults = FaultConfig(tuple(JointFaults(*(
+        None if (sec := getattr(getattr(s.faults, f"joint_{j}"), stage)) is None
+        else cls(**dataclasses.asdict(sec), joint=j) for stage, cls in STAGES.items()))
+        for j in (1, 2, 3)))  # type: ignore[arg-type]
+    return Resolved(
+        name=s.name, description=s.description, duration_s=s.duration_s,
+        control_rate_hz=s.control_rate_hz,
+        plant=plant.PlantConfig(friction=s.plant.friction, substeps=s.plant.substeps,
+                                uncertain_params=drawn,
+                                uncertainty_time_s=u.time_s if u is not None else math.inf),
+        max_speed_rad_s=s.plant.max_speed_rad_s,
+        initial=plant.PlantState(0.0, s.initial.position, s.initial.velocity),
+        trajectory=s.trajectory, controllers=s.controllers,
+        gains={law: make_gains(law, s.gains.get(law, {})) for law in s.controllers},
+        faults=faults, inertia_draw=draw, seed=s.seed,
+        output_dir=s.output_dir or f"runs/{s.name}", watchdog_timeout_s=s.watchdog_timeout_s,
+        notes=s.notes)
+
+
 def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: float | None = None,
             output_dir: str | None = None, seed: int | None = None,
-            allow_large: bool = False) -> dict:
-    """The resolved scenario as a plain dict: CLI overrides applied, every default filled in,
-    every gain spelled out, the inertial draw done. This is what runs and what is recorded.
+            allow_large: bool = False) -> Resolved:
+    """The :class:`Resolved` scenario: CLI overrides applied, every default filled in, every
+    gain spelled out, the inertial draw done. This is what runs and what is recorded.
     A run above the size bound (:data:`MAX_SAMPLES`, :data:`MAX_STEPS`) is refused unless
     ``allow_large``; the output folder is checked (see :func:`_check_output`), not made."""
     if controllers is not None:
@@ -305,18 +439,9 @@ def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: fl
         _check_size(s, allow_large)
     except ScenarioError as err:
         raise ScenarioError(f"command line: {err}" if overridden else str(err)) from None
-    doc = dataclasses.asdict(s)
-    doc["output_dir"] = s.output_dir or f"runs/{s.name}"
-    _check_output(doc["output_dir"])
-    doc["gains"] = {law: _plain(dataclasses.asdict(make_gains(law, s.gains.get(law, {}))))
-                    for law in s.controllers}
-    u = s.inertia_uncertainty
-    if u is not None:
-        seed_u = s.seed if u.seed is None else u.seed
-        drawn = plant.draw_uncertain_params(np.random.default_rng(seed_u), u.scale)
-        doc["inertia_uncertainty"] = {"time_s": u.time_s, "scale": u.scale, "seed": seed_u,
-                                      "drawn_constants": drawn.as_dict()}
-    return _plain(doc)
+    r = _resolved(s)
+    _check_output(r.output_dir)
+    return r
 
 
 def _plain(x: object) -> object:

@@ -178,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             r = resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=args.duration,
                         output_dir=str(args.out / "runs" / name))
-            out = Path(r["output_dir"])
+            out = Path(r.output_dir)
             outcomes = _completed(run_all(r, out, args.backend, leases, console))
             figs = args.out / "figures"
             summaries[name] = score_recordings(outcomes, out, plots=True, console=console)
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
                     duration_s=args.cross_check_s, output_dir=str(args.out / "runs" / "xcheck"))
         same = {}
         for backend in ("processes", args.backend):
-            out = Path(r["output_dir"]) / backend
+            out = Path(r.output_dir) / backend
             (outcome,) = _completed(run_all(r, out, backend, leases[:1], console))
             mcap = outcome.mcap
             t = read_tapes(mcap, ["/joint_states"])["/joint_states"]

@@ -24,7 +24,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from ppc_controller_node.laws import LABELS, LAWS
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
-from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
+from scenarios.config import Resolved, ScenarioError, find_scenario, load_scenario, resolve
 from scenarios.backends.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one
 from scenarios.score import score_recordings
 
@@ -77,19 +77,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
-def warm_up(r: dict, backend: str, console: Console) -> None:
+def warm_up(r: Resolved, backend: str, console: Console) -> None:
     """Load, or the first time compile, every kernel the runs need, before any run starts."""
     from scenarios.backends._warm import warm_up as load_kernels
     if not compiling.has_compiled_code():
         console.print("compiling the kernels (first run after installation or a change of a "
                       "core file; cached for the runs after it) ...", highlight=False)
-    w = load_kernels(r, r["controllers"], loops=backend == "inprocess")
+    w = load_kernels(r, r.controllers, loops=backend == "inprocess")
     if w.compiled:
         console.print(f"compiled {w.compiled} kernels in {w.seconds:.1f} s (cache: {w.cache})",
                       highlight=False)
 
 
-def run_all(r: dict, out: Path, backend: str, leases: list, console: Console) -> list[RunOutcome]:
+def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console) -> list[RunOutcome]:
     """Every controller of ``r``, ``len(leases)`` at a time (each job on its own domain); the
     outcomes in controller order. A failed run stops the others ("interrupted"); Ctrl-C
     (KeyboardInterrupt) stops every run and is raised again once all of them are stopped, with
@@ -101,8 +101,8 @@ def run_all(r: dict, out: Path, backend: str, leases: list, console: Console) ->
                TextColumn("t={task.fields[t]:.2f}/{task.total:g} s  RTF {task.fields[rtf]:.3f}"),
                TimeElapsedColumn())
     with Progress(*columns, console=console, transient=False) as bar:
-        tasks = {c: bar.add_task(f"{LABELS[c]:>6}", total=r["duration_s"], t=0.0, rtf=0.0)
-                 for c in r["controllers"]}
+        tasks = {c: bar.add_task(f"{LABELS[c]:>6}", total=r.duration_s, t=0.0, rtf=0.0)
+                 for c in r.controllers}
 
         def one(c: str) -> None:
             lease = free.pop()
@@ -120,12 +120,12 @@ def run_all(r: dict, out: Path, backend: str, leases: list, console: Console) ->
                 return
             finally:
                 free.append(lease)
-            bar.update(tasks[c], completed=r["duration_s"])
+            bar.update(tasks[c], completed=r.duration_s)
             if outcomes[c].status == "diverged":
                 console.print(f"  {LABELS[c]}: {escape(outcomes[c].message)}", highlight=False)
 
         with ThreadPoolExecutor(max_workers=len(leases)) as pool:
-            futures = [pool.submit(one, c) for c in r["controllers"]]
+            futures = [pool.submit(one, c) for c in r.controllers]
             try:
                 wait(futures)
             except BaseException as err:     # Ctrl-C / SIGTERM: stop every run, then report
@@ -136,10 +136,10 @@ def run_all(r: dict, out: Path, backend: str, leases: list, console: Console) ->
     return _in_order(r, out, outcomes)
 
 
-def _in_order(r: dict, out: Path, outcomes: dict[str, RunOutcome]) -> list[RunOutcome]:
+def _in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[RunOutcome]:
     """Outcomes in controller order; a run never started counts as interrupted."""
     return [outcomes.get(c) or RunOutcome(c, out / f"{c}.mcap", "interrupted", 0.0, "not started")
-            for c in r["controllers"]]
+            for c in r.controllers]
 
 
 def refuse(err: Exception) -> int:
@@ -161,20 +161,20 @@ def main(argv: list[str] | None = None) -> int:
                     output_dir=args.out, seed=args.seed, allow_large=args.allow_large)
     except ScenarioError as err:
         return refuse(f"{path}: {err}")
-    out = Path(r["output_dir"])
+    out = Path(r.output_dir)
     try:
         lock = lock_folder(out)
     except (FolderBusy, OSError) as err:
         return refuse(err)
     compiling.prepare_cache()
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-    jobs = max(1, min(args.jobs, len(r["controllers"])))
+    jobs = max(1, min(args.jobs, len(r.controllers)))
     leases = [lease_domain() for _ in range(jobs)]
     code = 0
     try:
         domains = ", ".join(str(lease.domain_id) for lease in leases)
-        console.print(f"scenario [bold]{r['name']}[/] ({path}): {len(r['controllers'])} run(s) of "
-                      f"{r['duration_s']:g} s at {r['control_rate_hz']:g} Hz, {jobs} at a time "
+        console.print(f"scenario [bold]{r.name}[/] ({path}): {len(r.controllers)} run(s) of "
+                      f"{r.duration_s:g} s at {r.control_rate_hz:g} Hz, {jobs} at a time "
                       f"-> {out}/")
         if args.backend == "inprocess":
             console.print("backend inprocess: no ROS graph (cores stepped directly, same MCAP)")

@@ -30,7 +30,6 @@ def run_task(task: dict) -> dict:
     import numpy as np
 
     from ppc_controller_node.laws import make_law
-    from scenarios import build
     from scenarios.config import SCENARIO_DIR, load_scenario, resolve
     from scenarios.backends.inprocess import simulate
     from scenarios.analysis.scoring import ppb, score_arrays
@@ -39,16 +38,16 @@ def run_task(task: dict) -> dict:
     if "seed" in task:                       # Monte Carlo: another draw of the inertial constants
         s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
             s.inertia_uncertainty, seed=int(task["seed"])))
-    r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"])
     if "b2" in task:                         # severity: joint 2's effectiveness loss
-        r["faults"]["joint_2"]["effectiveness"]["b"] = float(task["b2"])
-    faults = build.fault_config(r)           # refuses b2 outside [0, 1) like a scenario file
+        j2 = s.faults.joint_2
+        s = dataclasses.replace(s, faults=dataclasses.replace(s.faults, joint_2=dataclasses.replace(
+            j2, effectiveness=dataclasses.replace(j2.effectiveness, b=float(task["b2"])))))
+    # refuses b2 outside [0, 1) like a scenario file
+    r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"])
     c = task["controller"]
-    res = simulate(make_law(c, r["gains"][c], r["trajectory"]), build.plant_config(r),
-                   tuple(r["initial"]["position"]), tuple(r["initial"]["velocity"]),
-                   r["control_rate_hz"], r["duration_s"], faults,
-                   r["plant"]["max_speed_rad_s"])
-    ts, gamma1 = ppb(r)
+    res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q, r.initial.qd,
+                   r.control_rate_hz, r.duration_s, r.faults, r.max_speed_rad_s)
+    ts, gamma1 = ppb(r.record())
     x_d = res.q - res.e1
     n = len(res.t)
     t = res.t
@@ -59,7 +58,7 @@ def run_task(task: dict) -> dict:
         qd = np.vstack([qd, res.final_state.qd])
         x_d = np.vstack([x_d, x_d[-1:]])
         u = np.vstack([u, u[-1:]])
-    metrics = score_arrays(t, q, qd, x_d, u, ts, gamma1, r["plant"]["max_speed_rad_s"])
+    metrics = score_arrays(t, q, qd, x_d, u, ts, gamma1, r.max_speed_rad_s)
     return {**task, "samples_run": n, **{k: metrics[k] for k in (
         "rms_rad", "max_error_norm_after_settling_rad", "ppb_satisfied", "diverged_at_s",
         "max_abs_effort_Nm")}}

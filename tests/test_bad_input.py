@@ -206,7 +206,7 @@ def test_a_size_above_the_bound_runs_when_allowed(tmp_path):
     f = tmp_path / "large.yaml"
     f.write_text("name: large\nduration_s: 1000\n")
     r = resolve(load_scenario(f), output_dir=str(tmp_path / "out"), allow_large=True)
-    assert r["duration_s"] == 1000.0
+    assert r.duration_s == 1000.0 and r.samples == 5_000_000
     assert not (tmp_path / "out").exists()
 
 

@@ -42,6 +42,12 @@ def test_clock_is_byte_identical_to_rclpy():
         assert cdr.stamp_ns(cdr.encode_clock(t)) == t
 
 
+@pytest.mark.parametrize("text", ["", "{}", '{"nominal": {"I1": 1.43}}', "κ̂ ξ Φ", "x" * 1001])
+def test_string_is_byte_identical_to_rclpy(text):
+    from std_msgs.msg import String
+    assert cdr.encode_string(text) == serialize_message(String(data=text))
+
+
 def test_big_endian_or_garbage_is_refused():
     with pytest.raises(ValueError):
         cdr.decode_joint_state(b"\x00\x00\x00\x00" + b"\x00" * 40)

@@ -7,13 +7,13 @@ import re
 import pytest
 
 from fault_injector_node import expressions, faults
-from ppc_controller_node import _backstepping, base, laws, logblf, pid, ppc, smpid, tanblf
+from ppc_controller_node import backstepping, base, laws, logblf, pid, ppc, smpid, tanblf
 from ppc_controller_node import trajectory
-from puma_sim_node import cdr, compiling, model, plant, schema
+from puma_sim_node import cdr, compiling, conventions, messages, model, parameters, plant, schema
 
 #: every law and every core module (the ROS glue and the harness are documented elsewhere)
-MODULES = [model, plant, cdr, compiling, schema, base, laws, _backstepping, pid, smpid, logblf,
-           tanblf, ppc, trajectory, faults, expressions]
+MODULES = [model, plant, cdr, compiling, schema, conventions, messages, parameters, base, laws,
+           backstepping, pid, smpid, logblf, tanblf, ppc, trajectory, faults, expressions]
 
 
 def _public_functions():

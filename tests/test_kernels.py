@@ -211,7 +211,7 @@ def test_each_small_kernel_gives_the_bits_of_its_python_source_over_many_inputs(
     2000 random inputs each: catches an operation numba rounds differently (x ** 3 is x*x*x
     compiled but pow(x, 3) in Python: the reason for the rule in puma_sim_node.compiling)."""
     from ppc_controller_node import ppc
-    from ppc_controller_node._backstepping import LOG, TAN, coupling
+    from ppc_controller_node.backstepping import LOG, TAN, coupling
     from ppc_controller_node.trajectory import trajectory_at
     from puma_sim_node import model
     rng = np.random.default_rng(9)

@@ -12,7 +12,7 @@ from ppc_controller_node.base import Diagnostics
 from ppc_controller_node.node import controller_messages
 from ppc_controller_node.trajectory import SLOW
 from puma_sim_node import ros_common as rc
-from puma_sim_node.node import sample_messages
+from puma_sim_node.messages import sample_messages
 from puma_sim_node.plant import PlantState
 from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink, read_metadata, topic_counts
 from scenarios.analysis.scoring import score_file

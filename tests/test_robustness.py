@@ -81,7 +81,7 @@ def test_a_second_process_loads_every_kernel_and_closed_loop_from_the_cache(tmp_
             "from scenarios.config import find_scenario, load_scenario, resolve\n"
             "from scenarios.backends._warm import warm_up\n"
             "r = resolve(load_scenario(find_scenario('fault')), controllers=['pid', 'ppc'])\n"
-            "print(warm_up(r, r['controllers'], loops=True).compiled)\n" % str(ROOT))
+            "print(warm_up(r, r.controllers, loops=True).compiled)\n" % str(ROOT))
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     counts = [int(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                                  text=True, timeout=600, check=True).stdout.split()[-1])

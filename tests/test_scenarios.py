@@ -8,7 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.config import SCENARIO_DIR, ScenarioError, load_scenario, resolve
+from fault_injector_node.faults import EffectivenessLoss
+from puma_sim_node.model import NOMINAL
+from scenarios.config import SCENARIO_DIR, Resolved, ScenarioError, load_scenario, resolve
 from scenarios import build
 
 SHIPPED = ["normal", "fault", "fault_severe", "backlash", "initial_out_of_bound",
@@ -19,26 +21,32 @@ SHIPPED = ["normal", "fault", "fault_severe", "backlash", "initial_out_of_bound"
 def test_shipped_scenarios_load_and_resolve_reproducibly(name):
     s = load_scenario(SCENARIO_DIR / f"{name}.yaml")
     a, b = resolve(s), resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"))
-    assert a == b and json.loads(json.dumps(a)) == a           # load, dump, load equality
-    assert a["control_rate_hz"] == 5000.0 and a["duration_s"] == 60.0
-    assert set(a["gains"]) == set(a["controllers"]) == {"pid", "smpid", "logblf", "tanblf", "ppc"}
-    assert a["gains"]["ppc"]["k1"] == 200.0 and a["gains"]["ppc"]["nussbaum"] == "xi2_sin"
+    assert a == b                                              # the draw is seeded
+    doc = a.record()
+    assert json.loads(json.dumps(doc)) == doc                   # plain JSON data
+    assert Resolved.from_record(json.loads(json.dumps(doc))) == a   # and read back exactly
+    assert a.control_rate_hz == 5000.0 and a.duration_s == 60.0
+    assert set(a.gains) == set(a.controllers) == {"pid", "smpid", "logblf", "tanblf", "ppc"}
+    assert a.gains["ppc"].k1 == 200.0 and a.gains["ppc"].nussbaum == "xi2_sin"
     params = build.node_parameters(a, "ppc")
     assert params["puma_sim"]["control_rate_hz"] == 5000.0
-    build.fault_config(a), build.plant_config(a)               # the cores accept them
+    one = a.only("ppc")
+    assert one.record()["controller"] == "ppc" and list(one.record()["gains"]) == ["ppc"]
+    assert Resolved.from_record(one.record()) == one
 
 
 def test_paper_values_are_in_the_files():
-    f = resolve(load_scenario(SCENARIO_DIR / "fault.yaml"))
-    assert f["faults"]["joint_2"]["effectiveness"] == {"start_s": 30.0, "b": 0.15, "a": 10.0}
-    assert f["faults"]["joint_1"]["bias"]["start_s"] == 20.0
-    assert resolve(load_scenario(SCENARIO_DIR / "fault_severe.yaml"))[
-        "faults"]["joint_2"]["effectiveness"]["b"] == 0.8
+    f = resolve(load_scenario(SCENARIO_DIR / "fault.yaml")).faults.joints
+    assert f[1].effectiveness == EffectivenessLoss(start_s=30.0, b=0.15, a=10.0, joint=2)
+    assert f[0].bias.start_s == 20.0
+    assert resolve(load_scenario(SCENARIO_DIR / "fault_severe.yaml")).faults.joints[
+        1].effectiveness.b == 0.8
     s2 = resolve(load_scenario(SCENARIO_DIR / "initial_out_of_bound.yaml"))
-    assert s2["initial"]["position"] == pytest.approx([0.0, -1.0471975511965976, -0.3141592653589793])
-    u = resolve(load_scenario(SCENARIO_DIR / "inertia_uncertainty.yaml"))["inertia_uncertainty"]
-    assert u["time_s"] == 10.0 and u["seed"] == 1 and "I1" in u["drawn_constants"]
-    assert resolve(load_scenario(SCENARIO_DIR / "fast_fault.yaml"))["trajectory"] == "fast"
+    assert s2.initial.q == pytest.approx([0.0, -1.0471975511965976, -0.3141592653589793])
+    u = resolve(load_scenario(SCENARIO_DIR / "inertia_uncertainty.yaml"))
+    assert u.plant.uncertainty_time_s == 10.0 and u.inertia_draw.seed == 1
+    assert u.plant.uncertain_params != NOMINAL
+    assert resolve(load_scenario(SCENARIO_DIR / "fast_fault.yaml")).trajectory == "fast"
 
 
 BROKEN = [
@@ -95,6 +103,6 @@ def test_run_py_refuses_a_broken_file_cleanly_and_starts_nothing(tmp_path):
 def test_command_line_overrides_are_checked_too():
     s = load_scenario(SCENARIO_DIR / "normal.yaml")
     r = resolve(s, controllers=["ppc"], duration_s=2.0, seed=4, output_dir="/tmp/x")
-    assert r["controllers"] == ["ppc"] and r["duration_s"] == 2.0 and r["seed"] == 4
+    assert r.controllers == ("ppc",) and r.duration_s == 2.0 and r.seed == 4
     with pytest.raises(ScenarioError, match="command line: duration_s"):
         resolve(s, duration_s=-1.0)

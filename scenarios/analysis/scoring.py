@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from puma_sim_node import ros_common as rc
+from puma_sim_node import conventions as rc
 from scenarios.recording.mcap_io import read_metadata, read_tapes
 
 TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,

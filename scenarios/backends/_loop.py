@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from fault_injector_node.faults import fault_kernel
-from ppc_controller_node._backstepping import blf_kernel
+from ppc_controller_node.backstepping import blf_kernel
 from ppc_controller_node.pid import pid_kernel
 from ppc_controller_node.ppc import ppc_kernel
 from ppc_controller_node.smpid import smpid_kernel

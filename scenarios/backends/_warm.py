@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass
 
 from puma_sim_node import compiling
+from scenarios.config import Resolved
 
 
 @dataclass(frozen=True)
@@ -22,24 +23,23 @@ class WarmUp:
     cache: str
 
 
-def warm_up(r: dict, controllers: list[str], loops: bool) -> WarmUp:
+def warm_up(r: Resolved, controllers: list[str], loops: bool) -> WarmUp:
     """Kernels of resolved scenario ``r`` for ``controllers``: plant, faults, laws, and the
     compiled closed loops when ``loops`` (the in-process backend)."""
     from fault_injector_node.faults import FaultInjector
     from ppc_controller_node.laws import make_law
     from puma_sim_node import plant
-    from scenarios import build
     from scenarios.backends._loop import run_loop
 
     t0 = time.monotonic()
     before = compiling.compiled_count()
-    cfg = build.plant_config(r)
+    cfg = r.plant
     plant.warm_up(cfg)
-    injector = FaultInjector(build.fault_config(r))
+    injector = FaultInjector(r.faults)
     injector.warm_up()
     zero = (0.0, 0.0, 0.0)
     for c in controllers:
-        law = make_law(c, r["gains"][c], r["trajectory"])
+        law = make_law(c, r.gains[c], r.trajectory)
         law.warm_up()
         if loops:
             run_loop(law, injector, cfg, zero, zero, 0.0, 0, 0, 1_000_000, 1e3)

@@ -17,6 +17,7 @@ from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
 from ppc_controller_node.base import SCALAR_COLUMNS, ControlLaw, Diagnostics, KernelLaw
 from puma_sim_node import plant
 from scenarios.backends._loop import DIVERGED, FAULT_FAILED, run_loop
+from scenarios.config import Resolved
 
 Vec3 = tuple[float, float, float]
 SampleHook = Callable[[int, int, plant.PlantState, Vec3, Diagnostics, Vec3, tuple], None]
@@ -90,7 +91,7 @@ def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopR
                       final_state=plant.PlantState(b.t_plant, b.q, b.qd))
 
 
-def record(r: dict, controller: str, mcap: Path, progress=None,
+def record(r: Resolved, controller: str, mcap: Path, progress=None,
            block_samples: int = 20_000, stop=None) -> tuple[str, float]:
     """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
     node graph: the compiled closed loop (:mod:`scenarios.backends._loop`) in blocks of
@@ -105,31 +106,27 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
     """
     import time
 
-    from rclpy.serialization import serialize_message
-
-    from fault_injector_node.node import FAULT_STATE_NAMES
+    from fault_injector_node.faults import FAULT_STATE_NAMES
+    from ppc_controller_node.base import DIAGNOSTIC_NAMES
     from ppc_controller_node.laws import make_law
-    from ppc_controller_node.node import DIAGNOSTIC_NAMES
     from puma_sim_node import cdr
-    from puma_sim_node import ros_common as rc
-    from puma_sim_node.node import parameters_message, sample_messages
-    from scenarios import build
-    from scenarios.recording.mcap_io import McapSink
+    from puma_sim_node import conventions as rc
+    from puma_sim_node.messages import parameters_message, sample_messages
     from scenarios.backends.orchestrator import versions
+    from scenarios.recording.mcap_io import McapSink
 
     t0 = time.monotonic()
-    law = make_law(controller, r["gains"][controller], r["trajectory"])
-    cfg = build.plant_config(r)
-    injector = FaultInjector(build.fault_config(r))
+    law = make_law(controller, r.gains[controller], r.trajectory)
+    cfg = r.plant
+    injector = FaultInjector(r.faults)
     sink = McapSink(mcap, library="puma-ppc in-process backend")
-    sink.metadata("scenario", build.resolved_for_record(r, controller))
+    sink.metadata("scenario", r.only(controller).record())
     sink.metadata("versions", versions())
-    sink.write(rc.TOPIC_INERTIAL_PARAMETERS, serialize_message(parameters_message(cfg)), 0)
+    sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(cfg), 0)
     topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE,
               rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE]
-    h_ns = rc.period_ns(r["control_rate_hz"])
-    n = build.samples(r)
-    q, qd = tuple(r["initial"]["position"]), tuple(r["initial"]["velocity"])
+    h_ns, n = r.period_ns, r.samples
+    q, qd = r.initial.q, r.initial.qd
     t_plant, last_effort = 0.0, np.zeros((1, 3))
     status, error = "interrupted", None
     try:
@@ -137,7 +134,7 @@ def record(r: dict, controller: str, mcap: Path, progress=None,
             if stop is not None and stop.is_set():
                 break
             b = run_loop(law, injector, cfg, q, qd, t_plant, first, min(block_samples, n - first),
-                         h_ns, r["plant"]["max_speed_rad_s"])
+                         h_ns, r.max_speed_rad_s)
             a = b.arrays
             t_ns = (first + np.arange(b.done, dtype=np.int64)) * h_ns
             effort = np.concatenate([last_effort, a["u_a"]])[:b.done]   # the held u_a
@@ -196,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     from puma_sim_node import compiling
-    from puma_sim_node.ros_common import ExitCode
+    from puma_sim_node.conventions import ExitCode
 
     ap = argparse.ArgumentParser(prog="inprocess", description=main.__doc__.splitlines()[0])
     ap.add_argument("--metadata", required=True)
@@ -204,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--output", required=True)
     args = ap.parse_args(argv)
     compiling.prepare_cache()
-    r = json.loads(Path(args.metadata).read_text())["resolved"]
+    r = Resolved.from_record(json.loads(Path(args.metadata).read_text())["resolved"],
+                             args.metadata)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):      # no exception in the middle of a write
         signal.signal(sig, lambda *_: stop.set())

@@ -28,8 +28,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from puma_sim_node.ros_common import ExitCode
+from puma_sim_node.conventions import ExitCode
 from scenarios import build
+from scenarios.config import Resolved
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
@@ -155,7 +156,7 @@ _HOLDS = {"composed": "composed process (puma_sim, ppc_controller, fault_injecto
           "inprocess": "inprocess run (plant, law and faults in one compiled loop)"}
 
 
-def _prepare(r: dict, controller: str, out: Path,
+def _prepare(r: Resolved, controller: str, out: Path,
              backend: str) -> tuple[Path, Path, dict[str, Path], Path]:
     """Folder, MCAP path, params files and metadata file of one run."""
     work = out / "logs" / controller
@@ -167,13 +168,13 @@ def _prepare(r: dict, controller: str, out: Path,
         files[node] = work / f"{node}.params.yaml"
         files[node].write_text(build.params_file_text(node, params))
     meta = work / "metadata.json"
-    meta.write_text(json.dumps({"scenario": build.resolved_for_record(r, controller),
+    meta.write_text(json.dumps({"scenario": r.only(controller).record(),
                                 "versions": versions()}))
-    (work / "resolved.json").write_text(json.dumps({"resolved": r}))
+    (work / "resolved.json").write_text(json.dumps({"resolved": r.record()}))
     return work, out / f"{controller}.mcap", files, meta
 
 
-def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
+def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
             progress=None) -> RunOutcome:
     """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome
     ("completed" or "diverged"), else raises :class:`RunFailed` (with the outcome: "failed" or
@@ -181,7 +182,7 @@ def run_one(r: dict, controller: str, out: Path, env: dict[str, str], backend: s
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     work, mcap, files, meta = _prepare(r, controller, out, backend)
-    n = build.samples(r)
+    n = r.samples
     lines: queue.Queue = queue.Queue()
     procs: list[_Proc] = []
     t0 = time.monotonic()

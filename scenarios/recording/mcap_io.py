@@ -19,9 +19,8 @@ from typing import IO
 import numpy as np
 from mcap.reader import make_reader
 
-from rclpy.qos import HistoryPolicy
 
-from puma_sim_node import ros_common as rc
+from puma_sim_node import conventions as rc
 from puma_sim_node.cdr import decode_joint_state, joint_state_layout
 from scenarios.recording._mcap_writer import (MESSAGE_HEADER_SIZE, McapWriter, chunk_body,
                                               parse_chunk)
@@ -90,12 +89,11 @@ def message_definition(full_type: str) -> str:
 
 def qos_yaml(kind: str) -> str:
     """``offered_qos_profiles`` in the Jazzy rosbag2 style for our two QoS profiles."""
-    q = rc.QOS_LOCKSTEP if kind == "lockstep" else rc.QOS_LATCHED
+    q = rc.QOS[kind]
     inf = "\n    sec: 9223372036\n    nsec: 854775807"
-    history = "keep_all" if q.history == HistoryPolicy.KEEP_ALL else "keep_last"
-    return (f"- history: {history}\n  depth: {q.depth}\n"
-            f"  reliability: {q.reliability.name.lower()}\n"
-            f"  durability: {q.durability.name.lower()}\n"
+    return (f"- history: {q['history']}\n  depth: {q['depth']}\n"
+            f"  reliability: {q['reliability']}\n"
+            f"  durability: {q['durability']}\n"
             f"  deadline:{inf}\n  lifespan:{inf}\n  liveliness: automatic\n"
             f"  liveliness_lease_duration:{inf}\n  avoid_ros_namespace_conventions: false")
 

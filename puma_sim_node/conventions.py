@@ -1,0 +1,64 @@
+"""The graph's conventions that need no rclpy: joint and topic names, exit codes, the sample
+period, the check of an incoming 3-vector. The contract is ``msgs_conventions.md``; change both
+together. :mod:`puma_sim_node.ros_common` re-exports these for the nodes.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+
+JOINT_NAMES: tuple[str, str, str] = ("joint_1", "joint_2", "joint_3")
+
+TOPIC_CLOCK = "/clock"
+TOPIC_JOINT_STATES = "/joint_states"
+TOPIC_EFFORT_COMMAND = "/effort_command"       # controller -> fault injector
+TOPIC_APPLIED_EFFORT = "/applied_effort"       # fault injector -> plant
+TOPIC_INERTIAL_PARAMETERS = "/puma_sim/inertial_parameters"
+TOPIC_REFERENCE = "/ppc_controller/reference"
+TOPIC_CONTROLLER_DIAGNOSTICS = "/ppc_controller/diagnostics"
+TOPIC_FAULT_STATE = "/fault_injector/state"
+
+#: The graph's two QoS profiles as plain data (``ros_common`` makes the rclpy profiles of them,
+#: the recorder writes them as rosbag2's ``offered_qos_profiles``).
+#: Lock-step data: nothing may be dropped, so reliable and keep-all (a slow reader, e.g. a
+#: recorder on a loaded machine, throttles the writer instead of losing samples; keep-last 1000
+#: was seen to drop /joint_states for a starved recorder); volatile because the plant only
+#: starts once every subscriber is matched. Latched: published once, kept for late joiners
+#: (the recorder, ``ros2 topic echo``).
+QOS = {
+    "lockstep": {"history": "keep_all", "depth": 1000, "reliability": "reliable",
+                 "durability": "volatile"},
+    "latched": {"history": "keep_last", "depth": 1, "reliability": "reliable",
+                "durability": "transient_local"},
+}
+
+
+class ExitCode(enum.IntEnum):
+    """Process exit codes of the nodes (the orchestrator reports them by name)."""
+
+    OK = 0
+    BAD_PARAMETER = 2
+    WATCHDOG = 3
+    DIVERGED = 4
+    PROTOCOL = 5
+
+
+def period_ns(rate_hz: float) -> int:
+    """Sample period [ns] of ``rate_hz``, which must divide 1 s into whole nanoseconds."""
+    if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
+        raise ValueError(f"control_rate_hz must be finite and > 0, got {rate_hz!r}")
+    p = round(1e9 / rate_hz)
+    if abs(p * rate_hz - 1e9) > 1e-3 * rate_hz:
+        raise ValueError(f"control_rate_hz={rate_hz} does not give a whole-nanosecond period")
+    return p
+
+
+def read_vec3(values: Sequence[float], field: str) -> tuple[float, float, float]:
+    """``values`` as a checked 3-vector: length 3 and finite, else ValueError naming ``field``."""
+    if len(values) != 3:
+        raise ValueError(f"{field}: expected 3 values, got {len(values)}")
+    a, b, c = float(values[0]), float(values[1]), float(values[2])
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        raise ValueError(f"{field}: non-finite value in {[a, b, c]}")
+    return a, b, c

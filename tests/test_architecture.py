@@ -1,0 +1,128 @@
+"""The import graph and the one parameter contract: properties of the tree, read from its source.
+
+- a node package never imports ``scenarios`` (the harness sits on top of the nodes);
+- no module imports another package's private name (``pkg._module`` or ``from pkg.m import _x``);
+- what the nodes declare is what the orchestrator writes (``schema.check_parameters``);
+- the in-process backend and the offline scoring run without rclpy.
+"""
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from puma_sim_node import schema
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("puma_sim_node", "ppc_controller_node", "fault_injector_node", "scenarios")
+
+
+def _imports(path: Path) -> list[tuple[str, list[str]]]:
+    """(module, imported names) of every import statement of ``path`` (relative ones resolved)."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out += [(a.name, []) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            mod = node.module or ""
+            if node.level:
+                base = path.parent.relative_to(ROOT).parts
+                base = base[:len(base) - node.level + 1]
+                mod = ".".join([*base, mod] if mod else base)
+            out.append((mod, [a.name for a in node.names]))
+    return out
+
+
+def _sources() -> list[Path]:
+    return [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")]
+
+
+def test_the_tree_is_read():
+    assert len(_sources()) >= 40          # the checks below would pass vacuously on nothing
+
+
+@pytest.mark.parametrize("path", _sources(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_private_cross_package_import_and_no_arrow_up_to_scenarios(path):
+    own = path.relative_to(ROOT).parts[0]
+    for mod, names in _imports(path):
+        top = mod.split(".")[0]
+        if top not in PACKAGES:
+            continue
+        assert not (own != "scenarios" and top == "scenarios"), f"{path}: imports {mod}"
+        if top == own:
+            continue
+        private = [p for p in mod.split(".")[1:] if p.startswith("_") and p != "__init__"]
+        private += [n for n in names if n.startswith("_")]
+        assert not private, f"{path}: imports private {private} of {mod}"
+
+
+def test_every_built_parameter_is_declared_with_its_type_for_every_shipped_scenario():
+    from fault_injector_node.faults import parameter_spec as injector_spec
+    from ppc_controller_node.laws import LAWS
+    from ppc_controller_node.laws import parameter_spec as controller_spec
+    from puma_sim_node.parameters import parameter_spec as plant_spec
+    from scenarios import build
+    from scenarios.config import SCENARIO_DIR, load_scenario, resolve
+    specs = {"puma_sim": plant_spec(), "ppc_controller": controller_spec(),
+             "fault_injector": injector_spec()}
+    for f in sorted(SCENARIO_DIR.glob("*.yaml")):
+        r = resolve(load_scenario(f), controllers=list(LAWS), output_dir="/tmp/unused")
+        for law in LAWS:
+            for node, params in build.node_parameters(r, law).items():
+                for name, value in params.items():
+                    default = specs[node][name][0]
+                    assert type(value) is type(default), (f.name, node, name)
+
+
+@pytest.mark.parametrize("values, problem", [
+    ({"bogus": 1.0}, r"puma_sim\.bogus: not a parameter of puma_sim"),
+    ({"substeps": 1.0}, r"puma_sim\.substeps: expected 1's type, got 1\.0"),
+    ({"control_rate_hz": 5000}, r"puma_sim\.control_rate_hz: expected 5000\.0's type"),
+    ({"friction": 1}, r"puma_sim\.friction: expected True's type"),
+    ({"initial_position": [0.0, 0.0]}, r"puma_sim\.initial_position: expected"),
+    ({"initial_position": [0, 0, 0]}, r"puma_sim\.initial_position: expected"),
+])
+def test_a_parameter_the_node_does_not_declare_so_is_refused(values, problem):
+    from puma_sim_node.parameters import parameter_spec
+    with pytest.raises(schema.SchemaError, match=problem):
+        schema.check_parameters("puma_sim", parameter_spec(), values)
+
+
+def test_the_builder_refuses_what_a_node_no_longer_declares(monkeypatch):
+    """A node that drops or retypes a parameter stops the run before it starts (the builder
+    checks against the node's declarations, not against a copy of them)."""
+    from puma_sim_node import parameters
+    from scenarios import build
+    from scenarios.config import SCENARIO_DIR, load_scenario, resolve
+    r = resolve(load_scenario(SCENARIO_DIR / "normal.yaml"), output_dir="/tmp/unused")
+    spec = parameters.parameter_spec()
+    monkeypatch.setattr(parameters, "parameter_spec",
+                        lambda: {k: v for k, v in spec.items() if k != "max_speed_rad_s"})
+    with pytest.raises(schema.SchemaError, match="puma_sim.max_speed_rad_s: not a parameter"):
+        build.node_parameters(r, "ppc")
+    monkeypatch.setattr(parameters, "parameter_spec",
+                        lambda: {**spec, "substeps": (1.0, "retyped")})
+    with pytest.raises(schema.SchemaError, match="puma_sim.substeps: expected"):
+        build.node_parameters(r, "ppc")
+
+
+def test_the_in_process_backend_and_the_scoring_run_without_rclpy(tmp_path):
+    code = (
+        "import sys\n"
+        "from scenarios.config import find_scenario, load_scenario, resolve\n"
+        "from scenarios.backends.inprocess import record\n"
+        "from scenarios.analysis.scoring import score_file\n"
+        f"r = resolve(load_scenario(find_scenario('fault')), controllers=['pid'], duration_s=0.2,"
+        f" output_dir={str(tmp_path)!r})\n"
+        f"record(r, 'pid', __import__('pathlib').Path({str(tmp_path / 'pid.mcap')!r}))\n"
+        f"print(score_file({str(tmp_path / 'pid.mcap')!r})['samples'])\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py')))\n")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       timeout=600, env={**os.environ})
+    assert p.returncode == 0, p.stderr
+    samples, modules = p.stdout.strip().splitlines()[-2:]
+    assert samples == "1000" and modules == "[]", p.stdout
