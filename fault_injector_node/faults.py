@@ -1,6 +1,7 @@
-r"""Actuator faults between controller and plant: effectiveness loss, additive bias, backlash.
+r"""Actuator faults between controller and plant: effectiveness loss, additive bias, backlash,
+and (beyond the paper) a reversed actuator polarity.
 
-.. math:: u_a = \Gamma_1(t)\,B(u) + \Gamma_2(t, q, \dot q, u)       \qquad (2)
+.. math:: u_a = \Gamma_1(t)\,P(t)\,B(u) + \Gamma_2(t, q, \dot q, u)       \qquad (2)
 
 ==========  ===================================================  ======  ======
 symbol      meaning                                              shape   unit
@@ -9,12 +10,18 @@ u           commanded torque (controller output)                 (3,)    N m
 B(u)        Duhem backlash-hysteresis output (44), or u if off   (3,)    N m
 Gamma1      effectiveness diag gamma_i1(t - t_f), eq. (3)        (3,)    -
 Gamma2      additive bias gamma_i2(t, ...), 0 before its start   (3,)    N m
+P           polarity diag p_i(t): 1, or -1 from a reversal on    (3,)    -
 u_a         torque applied to the plant                          (3,)    N m
 ==========  ===================================================  ======  ======
 
 Order (documented contract): the backlash acts on the commanded signal first (it is the
 actuator's input characteristic), the effectiveness loss scales what the actuator delivers, and
-the bias adds last. Each stage that is not configured for a joint is skipped, so with nothing
+the bias adds last. A reversal (``Reversal``: a wiring fault, not in the paper) flips the sign of
+what the actuator delivers from its start time on; eq. (3) cannot express it, since gamma_i1 is
+in (0, 1]. It is reported in Gamma1 (/fault_injector/state), which is then negative. Reversing
+every joint at once flips the sign of the control gain g(q) = M(q)^-1, the case the PC's
+Nussbaum gain is for; reversing only some joints makes g indefinite, outside the paper's
+assumptions. Each stage that is not configured for a joint is skipped, so with nothing
 configured ``apply`` returns its input unchanged, bit for bit (not even ``x * 1.0 + 0.0``,
 which would turn -0.0 into 0.0).
 
@@ -49,7 +56,7 @@ import numpy as np
 from fault_injector_node.expressions import VARIABLES, Expression, evaluate
 from puma_sim_node.compiling import floats3, jit_numpy_errors
 
-__all__ = ["EffectivenessLoss", "Bias", "Backlash", "JointFaults", "FaultConfig", "FaultInjector",
+__all__ = ["EffectivenessLoss", "Bias", "Backlash", "Reversal", "JointFaults", "FaultConfig", "FaultInjector",
            "FAULT_STATE_NAMES", "parameter_spec", "fault_parameters", "config_from_parameters",
            "effectiveness", "duhem_step", "FaultConstants", "kernel_constants", "fault_kernel"]
 
@@ -126,14 +133,28 @@ class JointFaults:
     effectiveness: EffectivenessLoss | None = None
     bias: Bias | None = None
     backlash: Backlash | None = None
+    reversal: Reversal | None = None
+
+
+@dataclass(frozen=True)
+class Reversal:
+    """The actuator's polarity reversed from start_s [s] on (a wiring fault; not in the paper)."""
+
+    start_s: float = field(metadata={"doc": "time of the reversal [s]", "idle": 0.0})
+    joint: int = 0
+
+    def __post_init__(self) -> None:
+        _finite(f"joint_{self.joint}.reversal", start_s=self.start_s)
 
 
 #: stage name -> its dataclass, in the order of :class:`JointFaults` (and of application: see
 #: the module docstring). Each field's metadata holds its description (``doc``) and the value
 #: a disabled stage's ROS parameter takes (``idle``); the injector's parameters derive from it.
-STAGES: dict[str, type] = {"effectiveness": EffectivenessLoss, "bias": Bias, "backlash": Backlash}
+STAGES: dict[str, type] = {"effectiveness": EffectivenessLoss, "bias": Bias, "backlash": Backlash,
+                           "reversal": Reversal}
 STAGE_TITLES = {"effectiveness": "effectiveness loss, eq. (3)", "bias": "additive bias gamma_i2",
-                "backlash": "Duhem backlash-hysteresis, eq. (44)"}
+                "backlash": "Duhem backlash-hysteresis, eq. (44)",
+                "reversal": "reversed actuator polarity (not in the paper)"}
 
 
 def stage_fields(stage: str) -> list:
@@ -229,6 +250,7 @@ class FaultConstants(NamedTuple):
     backlash: np.ndarray        # (3, 4): on, gamma_h, delta_h, beta_h
     effectiveness: np.ndarray   # (3, 4): on, start_s, b, a
     bias: np.ndarray            # (3, 2): on, start_s
+    reversal: np.ndarray        # (3, 2): on, start_s
     bias_program: np.ndarray    # (3, L, 2) int64
     bias_length: np.ndarray     # (3,) int64
     bias_constants: np.ndarray  # (3, C)
@@ -237,6 +259,7 @@ class FaultConstants(NamedTuple):
 def kernel_constants(config: FaultConfig) -> FaultConstants:
     """The compiled kernel's constants for ``config``."""
     backlash, eff, bias = np.zeros((3, 4)), np.zeros((3, 4)), np.zeros((3, 2))
+    reversal = np.zeros((3, 2))
     exprs = [Expression(j.bias.expression) if j.bias else None for j in config.joints]
     length = max([1] + [len(e.program) for e in exprs if e])
     width = max([1] + [len(e.constants) for e in exprs if e])
@@ -248,13 +271,16 @@ def kernel_constants(config: FaultConfig) -> FaultConstants:
             backlash[i] = (1.0, j.backlash.gamma_h, j.backlash.delta_h, j.backlash.beta_h)
         if j.effectiveness:
             eff[i] = (1.0, j.effectiveness.start_s, j.effectiveness.b, j.effectiveness.a)
+        if j.reversal:
+            reversal[i] = (1.0, j.reversal.start_s)
         if j.bias:
             e = exprs[i]
             bias[i] = (1.0, j.bias.start_s)
             program[i, :len(e.program)] = e.program
             lengths[i] = len(e.program)
             consts[i, :len(e.constants)] = e.constants
-    return FaultConstants(config.is_pass_through(), backlash, eff, bias, program, lengths, consts)
+    return FaultConstants(config.is_pass_through(), backlash, eff, bias, reversal, program,
+                          lengths, consts)
 
 
 @jit_numpy_errors
@@ -269,6 +295,10 @@ def _joint(k: FaultConstants, i: int, t_s: float, x: tuple, u_i: float, up: floa
     if e[0] != 0.0 and t_s >= e[1]:
         g1 = _effectiveness(e[1], e[2], e[3], t_s)
         out = g1 * out
+    r = k.reversal[i]
+    if r[0] != 0.0 and t_s >= r[1]:
+        g1 = -g1
+        out = -out
     if k.bias[i, 0] != 0.0 and t_s >= k.bias[i, 1]:
         g2 = evaluate(k.bias_program[i, :k.bias_length[i]], k.bias_constants[i], x)
         out = out + g2

@@ -44,12 +44,36 @@ saturated, Lambda1 is locally constant, so the tan term of Lambda3 is dropped (c
 the saturated Lambda1).
 
 Defaults are the paper's (k1 = 200, k2 = 300, gamma1 = 0.1 rad, sigma = 1, Ts = 5 s, nu = 2,
-n_bar = 2). The paper names neither N nor xi(0) nor kappa_hat(0). Default N(xi) = xi^2 sin(xi)
-with xi(0) = 3.5: N(3.5) = -4.30, inside a stabilising (negative) lobe that reaches -22 at
-xi ~ 4.8; since xi_dot = Lambda2 |e2|^2 >= 0, xi only moves forward along that lobe. A sampled
-e2 loop is stable only while |N| Lambda2 h / lambda_min(M) < 2, so a sign search from xi(0) = 0
-(through the positive lobe first) blows up at the sample rates the lock-step graph can run.
+n_bar = 2), but for the dead zone below. The paper names neither N nor xi(0) nor kappa_hat(0).
+Default N(xi) = xi^2 sin(xi) with xi(0) = 3.5: N(3.5) = -4.30, inside a stabilising (negative)
+lobe (pi, 2 pi) that reaches -22 at xi ~ 4.8: this supplies the sign of the control gain.
 kappa_hat(0) = 0.1 (any positive value; it decays at rate sigma).
+
+Sampled Nussbaum gain (measured, ``report/report.md``). Between two samples the e2 loop is
+M e2_dot ~ N Lambda2 e2 with N Lambda2 held, which is stable only while
+G = |N(xi)| Lambda2 h / lambda_min(M) < 2 (lambda_min(M) = 1.14 kg m^2 along the slow
+trajectory). Since xi_dot = Lambda2 |e2|^2 >= 0, xi never stops drifting while a disturbance
+or the reference keeps e2 away from 0, so |N| grows until G crosses 2 (at 2 kHz after 31.6 s:
+G = 2.03 there) or xi leaves its lobe at 2 pi and the sign of N flips (at 5 kHz after 188 s in
+scenario 2, 574 s in scenario 1). Two variants, each off when 0, make the law robust:
+
+* ``xi_dead_zone`` = epsilon [rad/s] (default 0.05): xi is held while |e2| <= epsilon. Since
+  e1_dot = -Lambda1 e1 + e2 with Lambda1 >= k1 (from (11), (13)), holding xi costs at most
+  |e1| -> epsilon / k1 = 2.5e-4 rad = gamma1 / 400; xi moves again as soon as |e2| > epsilon.
+  With it every shipped scenario keeps the bound over 600 s. 0 is the paper's literal law.
+* ``sampled_gain_limit`` = L [kg m^2] (default 0, off): where |N| Lambda2 dt > L, both u = N
+  alpha2 and xi_dot = e2^T alpha2 are scaled by s = L / (|N| Lambda2 dt) < 1. Scaling both by
+  the same s keeps the Nussbaum argument of the paper's proof (the term (g N(xi) + 1) xi_dot
+  of dV/dt is unchanged in form), and bounds the sampled loop gain by G <= L / lambda_min(M);
+  L = 0.6 (G <= 0.53) needs only a lower bound on lambda_min(M), not the sign of the gain.
+  With it the PC finds the control direction from xi(0) = 0 (``unknown_direction``) and after
+  a reversal of every actuator (``polarity_reversal``), where the literal law diverges within
+  a few ms (the search through the wrong lobe drives Lambda2 = ... + 0.5 |alpha1_dot|^2 up
+  until G >> 2). The region of (rate, N, xi(0)) where it succeeds: ``sweep.py search``.
+
+``feedforward = False`` (an experiment of the report, not a variant to use) gives the law x_d
+without its derivatives (xd_d = xdd_d = 0 in (10)-(17)), as a law that cannot differentiate the
+reference would see it.
 
 Reference shaping (a documented variant, off by default; not in the paper). From an initial
 error far outside the bound (Set2) the literal law demands alpha1(0) = -Lambda1 e1(0) with
@@ -127,10 +151,17 @@ class PpcGains:
     barrier_rho_max: float = 0.99  # saturation of z1^T z1 / gamma1^2, in (0, 1)
     torque_limits: Vec3 | None = None  # |u_i| <= torque_limits_i [N m]; None = off (the paper)
     shape_reference: bool = False  # variant (not the paper): see "Reference shaping" above
+    sampled_gain_limit: float = 0.0  # bound on |N| Lambda2 h [kg m^2]; 0: none (the paper)
+    xi_dead_zone: float = 0.05   # |e2| at or below which xi is held [rad/s]; 0: the paper
+    feedforward: bool = True     # x_d's derivatives in alpha1, alpha1_dot; off: experiment only
 
     def __post_init__(self) -> None:
         require_positive(self, "k1", "k2", "gamma1", "sigma", "settling_time_s", "n_bar",
                          "kappa_hat0", "torque_limits")
+        for name in ("sampled_gain_limit", "xi_dead_zone"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"PpcGains.{name} must be finite and >= 0 (0: off), got {v!r}")
         if not self.nu >= 2.0:
             raise ValueError(f"PpcGains.nu must be >= 2, got {self.nu!r}")
         if self.nussbaum not in NUSSBAUM:
@@ -209,6 +240,9 @@ class PpcConstants(NamedTuple):
     barrier_rho_max: float
     limits: Vec3
     shape_reference: bool
+    sampled_gain_limit: float
+    xi_dead_zone: float
+    feedforward: bool
     w: float
 
 
@@ -241,6 +275,8 @@ def reference(k: PpcConstants, offset: Vec3, t_s: float) -> tuple[Vec3, Vec3, Ve
     (x_s, xd_s, xdd_s), each (3,) [rad, rad/s, rad/s^2].
     """
     x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
+    if not k.feedforward:          # the report's experiment: x_d without its derivatives
+        xd_d, xdd_d = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
     if not k.shape_reference:
         return x_d, xd_d, xdd_d
     b, bd, bdd = minimum_jerk_blend(t_s, k.settling_time_s)
@@ -326,9 +362,18 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, q: Vec3, qd: Vec3):
     Lambda2 = 0.5 * kappa_hat * phi * phi + 0.5 * dot(a1d, a1d) + k.k2   # (15)
     alpha2 = scale(Lambda2, e2)
     N = nussbaum(k.nussbaum, xi)                                # (19)
-    u, saturated = saturate(scale(N, alpha2), k.limits)         # (14)
+    s = 1.0              # sampled gain limit, off by default (see "Sampled Nussbaum gain")
+    if k.sampled_gain_limit > 0.0 and t_prev == t_prev:
+        g_h = abs(N) * Lambda2 * (t_s - t_prev)
+        if g_h > k.sampled_gain_limit:
+            s = k.sampled_gain_limit / g_h
+    u, saturated = saturate(scale(N * s if s != 1.0 else N, alpha2), k.limits)   # (14)
     e2e2 = dot(e2, e2)
     xi_dot = dot(e2, alpha2)                                    # (20)
+    if s != 1.0:
+        xi_dot *= s
+    if k.xi_dead_zone > 0.0 and e2e2 <= k.xi_dead_zone * k.xi_dead_zone:
+        xi_dot = 0.0
     kappa_in = 0.5 * e2e2 * phi * phi                           # (16), input part
     if violation:
         violations += 1.0
@@ -360,7 +405,8 @@ class Ppc(KernelLaw):
                             float(g.settling_time_s), float(g.n_bar + g.nu),
                             NUSSBAUM_CODE[g.nussbaum], float(g.barrier_rho_max),
                             limits_or_inf(g.torque_limits), bool(g.shape_reference),
-                            self.trajectory.w)
+                            float(g.sampled_gain_limit), float(g.xi_dead_zone),
+                            bool(g.feedforward), self.trajectory.w)
 
     def initial_memory(self) -> PpcMemory:
         g = self.gains

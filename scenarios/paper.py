@@ -1,12 +1,15 @@
 """Reproduce the paper: every shipped scenario x five controllers, then ``report.md`` with figures.
 
     python scenarios/paper.py [--out report] [--backend inprocess] [--jobs 2] [--duration S]
+                              [--no-sweeps]
 
 Runs every shipped scenario (default backend ``inprocess``: bit-identical to the ROS graph, see
 the determinism test; one scenario is cross-checked through the process graph), writes each
 scenario's ``summary.json`` and figures under OUT/, and OUT/report.md: our Table 2 beside the
 paper's values and a checklist of the paper's claims, each marked with the number that decides
-it. The recordings (OUT/runs/) stay out of git; report.md, the summaries and figures are
+it; then the sweeps and experiments of ``scenarios/sweep.py`` and
+``scenarios/analysis/experiments.py`` into OUT/sweeps (``--no-sweeps`` reads them as they are),
+which the report's sections beyond Table 2 quote. The recordings (OUT/runs/) stay out of git; report.md, the summaries and figures are
 committed and regenerated with this command.
 """
 from __future__ import annotations
@@ -24,16 +27,21 @@ from rich.console import Console
 from ppc_controller_node.laws import LABELS
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
+from scenarios.analysis import sections
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from scenarios.recording.mcap_io import read_tapes
 from scenarios.run import run_all
 from scenarios.score import score_recordings
 
 SCENARIOS = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty",
-             "fault_severe", "fast_normal", "fast_fault", "initial_out_of_bound_shaped"]
+             "fault_severe", "fast_normal", "fast_fault", "initial_out_of_bound_shaped",
+             "unknown_direction", "polarity_reversal"]
+#: the scenarios the paper's claims are checked on (the two beyond it have their own section)
+CLAIMED = SCENARIOS[:9]
 PAPER_NUMBER = {"normal": 1, "fault": 2, "backlash": 3, "initial_out_of_bound": 4,
                 "inertia_uncertainty": 5}
 ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc"]
+FIGURE_KINDS = ("tracking", "errors", "norm", "control", "pc")
 
 #: The paper's Table 2 (E1, E2, E3 in rad), quoted as printed. Its scenario 5 rows repeat the
 #: scenario 1 rows digit for digit.
@@ -76,40 +84,44 @@ def table2(summaries: dict[str, dict]) -> list[str]:
             cells = []
             for i in range(3):
                 cells += [_e(r["rms_rad"][i]), _e(paper[i])]
+            div = _e(r["diverged_at_s"])
+            if r["diverged_at_s"] is not None:     # E is then an RMS over what ran
+                div += f" (E over {r['samples']} samples)"
             out.append(f"| {label} | {LABELS[c]} | " + " | ".join(cells)
-                       + f" | {'yes' if r['ppb_satisfied'] else 'no'} | {_e(r['diverged_at_s'])} |")
+                       + f" | {'yes' if r['ppb_satisfied'] else 'no'} | {div} |")
     return out
 
 
 def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]]) -> list[str]:
     """The paper's claims, each marked holds / does not hold here with its deciding number."""
-    runs = {s: {r["controller"]: r for r in summaries[s]["runs"]} for s in SCENARIOS}
+    runs = {s: {r["controller"]: r for r in summaries[s]["runs"]} for s in CLAIMED}
 
     def mark(ok: bool) -> str:
         return "**holds**" if ok else "**does not hold here**"
 
-    pc_fail = [s for s in SCENARIOS if not runs[s]["ppc"]["ppb_satisfied"]]
-    pc_worst = {s: runs[s]["ppc"]["max_error_norm_after_settling_rad"] for s in SCENARIOS}
+    pc_fail = [s for s in CLAIMED if not runs[s]["ppc"]["ppb_satisfied"]]
+    pc_worst = {s: runs[s]["ppc"]["max_error_norm_after_settling_rad"] for s in CLAIMED}
     f2 = runs["fault"]
     unstable = [c for c in ("pid", "smpid") if f2[c]["diverged_at_s"] is not None]
     sev = runs["fault_severe"]
     keep = [c for c in ORDER if sev[c]["ppb_satisfied"]]
     s4 = runs["initial_out_of_bound"]["ppc"]
     v4 = runs["initial_out_of_bound_shaped"]["ppc"]
-    kmax = max(adaptive[s][0] for s in SCENARIOS if runs[s]["ppc"]["diverged_at_s"] is None)
-    umax = max(max(runs[s]["ppc"]["max_abs_effort_Nm"]) for s in SCENARIOS
+    kmax = max(adaptive[s][0] for s in CLAIMED if runs[s]["ppc"]["diverged_at_s"] is None)
+    umax = max(max(runs[s]["ppc"]["max_abs_effort_Nm"]) for s in CLAIMED
                if runs[s]["ppc"]["diverged_at_s"] is None)
     lines = [
         f"1. *The PC keeps ‖e1‖ < γ1 = 0.1 rad after Ts in every scenario* — {mark(not pc_fail)}."
         f" Max ‖e1‖ after Ts per scenario [rad]: "
-        + ", ".join(f"{s} {_e(pc_worst[s])}" for s in SCENARIOS)
+        + ", ".join(f"{s} {_e(pc_worst[s])}" for s in CLAIMED)
         + (f". Fails in: {', '.join(pc_fail)}." if pc_fail else "."),
         f"2. *PID and SMPID go unstable under the scenario 2 fault* — "
         f"{mark(len(unstable) == 2)}. Divergence time: PID {_e(f2['pid']['diverged_at_s'])}, "
         f"SMPID {_e(f2['smpid']['diverged_at_s'])}; max ‖e1‖ after Ts: PID "
         f"{_e(f2['pid']['max_error_norm_after_settling_rad'])}, SMPID "
         f"{_e(f2['smpid']['max_error_norm_after_settling_rad'])} rad (with the benchmark gains "
-        f"documented in `ppc_controller_node/`).",
+        f"documented in `ppc_controller_node/`; no scaling of them from 1/16 to 32 makes "
+        f"either diverge: see \"The benchmarks beside the PC\").",
         f"3. *Only the PC keeps the bound with b2 = 0.8* — {mark(keep == ['ppc'])}. Controllers "
         f"that keep it here: {', '.join(LABELS[c] for c in keep) or 'none'}; max ‖e1‖ after Ts: "
         + ", ".join(f"{LABELS[c]} {_e(sev[c]['max_error_norm_after_settling_rad'])}" for c in ORDER)
@@ -147,10 +159,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="inprocess")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--duration", type=float, help="override every horizon (quick looks only)")
-    ap.add_argument("--cross-check-s", type=float, default=5.0,
+    ap.add_argument("--cross-check-s", type=float, default=40.0,
                     help="horizon of the process-graph cross-check of scenario 'fault'")
     ap.add_argument("--only", help="comma-separated scenarios to run; the others' summaries "
                                    "are read from OUT")
+    ap.add_argument("--no-sweeps", action="store_true",
+                    help="skip the sweeps and experiments (their results are read from OUT/sweeps)")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite report.md from the summaries and recordings already in OUT")
     args = ap.parse_args(argv)
@@ -203,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "summaries" / "cross_check.json").write_text(json.dumps(
             {"scenario": "fault", "controller": "ppc", "duration_s": args.cross_check_s,
              "backends": ["processes", args.backend], "joint_states_identical": identical}))
+        if not args.no_sweeps:
+            run_sweeps(args.out / "sweeps", args.jobs, console)
     finally:
         for lease in leases:
             lease.close()
@@ -210,6 +226,18 @@ def main(argv: list[str] | None = None) -> int:
     write_report(args.out, summaries, adaptive, identical, args)
     console.print(f"report: {args.out / 'report.md'}")
     return 0
+
+
+def run_sweeps(out: Path, workers: int, console: Console) -> None:
+    """Every sweep and experiment the report reads, at their default horizons, into ``out``."""
+    from scenarios import sweep
+    from scenarios.analysis import experiments
+    for kind in ("severity", "montecarlo", "search", "horizon"):
+        console.print(f"sweep {kind} ...", highlight=False)
+        if sweep.main([kind, "--out", str(out), "--workers", str(workers)]) != 0:
+            raise SystemExit(f"paper.py: sweep {kind} failed")
+    console.print("experiments ...", highlight=False)
+    experiments.main(["--out", str(out), "--workers", str(workers)])
 
 
 def _completed(outcomes: list) -> list:
@@ -234,10 +262,14 @@ def _sweep_section(out: Path) -> list[str]:
         h = doc["results"][0]["duration_s"]
         lines += ["### Fault severity (`python scenarios/sweep.py severity`)", "",
                   f"Scenario 2 with joint 2's effectiveness loss b2 swept ({doc['tasks']} runs, "
-                  f"{h:g} s each). Largest b2 with ‖e1‖ < γ1 kept after Ts, all smaller b2 "
+                  f"{h:g} s each, {doc.get('wall_s', '?')} s on {doc.get('workers', '?')} "
+                  "workers). Largest b2 with ‖e1‖ < γ1 kept after Ts, all smaller b2 "
                   "kept too (the paper: other controllers fail above 0.15):", "",
                   ", ".join(f"{LABELS[c]} {_e(b)}" for c, b in
-                            doc["largest_b2_with_bound_kept"].items()) + ".", "",
+                            doc["largest_b2_with_bound_kept"].items()) + ". Runs that "
+                  "diverged: " + (", ".join(f"{LABELS[r['controller']]} at b2 = {r['b2']:g}"
+                                            for r in doc["results"] if r["diverged_at_s"]
+                                            is not None) or "none") + ".", "",
                   "![severity](sweeps/severity.png)", ""]
     if mc.exists():
         doc = json.loads(mc.read_text())
@@ -245,10 +277,11 @@ def _sweep_section(out: Path) -> list[str]:
         seeds = len({r["seed"] for r in doc["results"]})
         lines += ["### Inertia uncertainty Monte Carlo (`python scenarios/sweep.py montecarlo`)",
                   "", f"Scenario 5 over {seeds} seeds of the inertial draw ({doc['tasks']} runs, "
-                  f"{h:g} s each). Fraction of seeds with the bound kept after Ts:", "",
+                  f"{h:g} s each, {doc.get('wall_s', '?')} s on {doc.get('workers', '?')} "
+                  "workers). Fraction of seeds with the bound kept after Ts:", "",
                   ", ".join(f"{LABELS[c]} {f:.2f}" for c, f in doc["bound_kept_fraction"].items())
                   + ".", "", "![monte carlo](sweeps/montecarlo.png)", ""]
-    return (["## Sweeps beyond the paper", ""] + lines) if lines else []
+    return (["## Fault severity and inertia Monte Carlo", ""] + lines) if lines else []
 
 
 def write_report(out: Path, summaries: dict, adaptive: dict, identical: bool, args) -> None:
@@ -278,14 +311,22 @@ def write_report(out: Path, summaries: dict, adaptive: dict, identical: bool, ar
         "",
         *claims(summaries, adaptive),
         "",
-        "## Figures",
-        "",
     ]
+    sweeps = out / "sweeps"
+    lines += sections.benchmarks(summaries, sweeps)
+    lines += sections.why_differ(sweeps)
+    lines += sections.unknown_direction(summaries, sweeps)
+    lines += sections.long_horizon(summaries, sweeps, adaptive)
     lines += _sweep_section(out)
+    lines += ["## Figures", "",
+              "Per scenario: tracking; |e1,i| on a log scale against γ1; ‖e1‖ against the "
+              "funnel γ1/Φ(t); commanded u and applied u_a; the PC's Φ, ξ, N(ξ) and κ̂. Ts "
+              "(dotted) and the fault onsets (dash-dot) are marked; the paper's figure number "
+              "is in the title where one matches.", ""]
     for name in SCENARIOS:
         lines.append(f"### {name}")
         lines.append("")
-        for kind in ("tracking", "errors", "control", "adaptive"):
+        for kind in FIGURE_KINDS:
             if (out / "figures" / f"{name}_{kind}.png").exists():
                 lines.append(f"![{name} {kind}](figures/{name}_{kind}.png)")
         lines.append("")

@@ -1,11 +1,20 @@
-"""Robustness sweeps beyond the paper: fault severity and inertia Monte Carlo.
+"""Robustness sweeps beyond the paper: fault severity, inertia Monte Carlo, the Nussbaum search,
+the long horizon.
 
-    python scenarios/sweep.py severity    [--b2 0,0.1,...,0.95] [--duration 40] [--dask ADDR]
-    python scenarios/sweep.py montecarlo  [--seeds 50] [--duration 30] [--dask ADDR]
+    python scenarios/sweep.py severity    [--b2 0,0.1,...,0.95] [--duration 60] [--dask ADDR]
+    python scenarios/sweep.py montecarlo  [--seeds 50] [--duration 60] [--dask ADDR]
+    python scenarios/sweep.py search      [--rates 1000,...] [--xi0 0,1,...] [--dask ADDR]
+    python scenarios/sweep.py horizon     [--duration 600] [--dask ADDR]
 
 ``severity`` runs scenario 2 with joint 2's effectiveness loss b2 swept, for each controller, and
 reports the largest b2 each survives with the bound kept. ``montecarlo`` runs scenario 5 over
-many inertia-uncertainty seeds and reports the distribution of E and of bound satisfaction. Each
+many inertia-uncertainty seeds and reports the distribution of E and of bound satisfaction.
+``search`` runs the PC with the control direction unknown to it (``unknown_direction``, and
+``polarity_reversal``: every actuator reversed at 30 s) over control rate x Nussbaum function x
+xi(0), with the literal law and with the sampled gain limit, and reports where it keeps the bound.
+``horizon`` runs the PC without the xi dead zone (the paper's law in the paper's scenarios) and
+with the default, in every scenario for ``--duration`` (10 min), and reports when and how the
+first fails. Each
 task is one closed-loop run on the in-process cores (no recording); the same task function runs
 on a local process pool (default) or, with ``--dask ADDRESS``, on a Dask distributed cluster.
 Results (JSON) and a plot go to ``--out`` (default ``report/sweeps``).
@@ -16,6 +25,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -38,12 +48,18 @@ def run_task(task: dict) -> dict:
     if "seed" in task:                       # Monte Carlo: another draw of the inertial constants
         s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
             s.inertia_uncertainty, seed=int(task["seed"])))
+    if "rate_hz" in task:
+        s = dataclasses.replace(s, control_rate_hz=float(task["rate_hz"]))
+    if "gains" in task:                      # overrides of the task's controller's gains
+        c = task["controller"]
+        s = dataclasses.replace(s, gains={**s.gains, c: {**s.gains.get(c, {}), **task["gains"]}})
     if "b2" in task:                         # severity: joint 2's effectiveness loss
         j2 = s.faults.joint_2
         s = dataclasses.replace(s, faults=dataclasses.replace(s.faults, joint_2=dataclasses.replace(
             j2, effectiveness=dataclasses.replace(j2.effectiveness, b=float(task["b2"])))))
     # refuses b2 outside [0, 1) like a scenario file
-    r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"])
+    r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
+                allow_large=True)
     c = task["controller"]
     res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q, r.initial.qd,
                    r.control_rate_hz, r.duration_s, r.faults, r.max_speed_rad_s)
@@ -59,9 +75,14 @@ def run_task(task: dict) -> dict:
         x_d = np.vstack([x_d, x_d[-1:]])
         u = np.vstack([u, u[-1:]])
     metrics = score_arrays(t, q, qd, x_d, u, ts, gamma1, r.max_speed_rad_s)
-    return {**task, "samples_run": n, **{k: metrics[k] for k in (
+    extra = {}
+    if c == "ppc" and n:
+        xi = res.scalar("xi")
+        extra = {"xi_end": float(xi[-1]), "xi_max": float(np.max(xi)),
+                 "nussbaum_sign_changes": int(res.scalar("nussbaum_sign_changes")[-1])}
+    return {**task, "samples_run": n, **extra, **{k: metrics[k] for k in (
         "rms_rad", "max_error_norm_after_settling_rad", "ppb_satisfied", "diverged_at_s",
-        "max_abs_effort_Nm")}}
+        "max_abs_effort_Nm", "first_entry_s")}}
 
 
 def run_tasks(tasks: list[dict], dask_address: str | None = None,
@@ -85,6 +106,41 @@ def montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> l
              "duration_s": duration_s} for c in controllers for k in range(seeds)]
 
 
+#: the two variants of the PC the search compares (gain overrides)
+SEARCH_VARIANTS = {"literal": {"sampled_gain_limit": 0.0}, "limited": {"sampled_gain_limit": 0.3}}
+SEARCH_SCENARIOS = {"unknown_direction": 20.0, "polarity_reversal": 60.0}
+NUSSBAUMS = ["xi2_sin", "xi2_cos", "exp_cos"]
+
+
+def search_tasks(rates: list[float], xi0s: list[float]) -> list[dict]:
+    return [{"scenario": scen, "controller": "ppc", "duration_s": dur, "rate_hz": rate,
+             "variant": v, "gains": {**gains, "nussbaum": nus, "xi0": xi0}}
+            for scen, dur in SEARCH_SCENARIOS.items() for v, gains in SEARCH_VARIANTS.items()
+            for nus in NUSSBAUMS for rate in rates for xi0 in xi0s]
+
+
+#: the scenarios of the long-horizon runs, and the PC's two variants there
+HORIZON_SCENARIOS = ["normal", "fault", "backlash", "inertia_uncertainty", "fault_severe",
+                     "fast_normal", "fast_fault", "initial_out_of_bound_shaped",
+                     "unknown_direction", "polarity_reversal"]
+HORIZON_VARIANTS = {"no_dead_zone": {"xi_dead_zone": 0.0}, "default": {}}
+
+
+def horizon_tasks(duration_s: float) -> list[dict]:
+    return [{"scenario": scen, "controller": "ppc", "duration_s": duration_s, "variant": v,
+             "gains": gains} for scen in HORIZON_SCENARIOS for v, gains in HORIZON_VARIANTS.items()]
+
+
+def summarize_search(results: list[dict]) -> dict[str, dict[str, int]]:
+    """scenario/variant -> runs that kept the bound, of how many."""
+    out: dict[str, dict[str, int]] = {}
+    for r in results:
+        d = out.setdefault(f"{r['scenario']}/{r['variant']}", {"kept": 0, "runs": 0})
+        d["runs"] += 1
+        d["kept"] += bool(r["ppb_satisfied"])
+    return out
+
+
 def summarize_severity(results: list[dict]) -> dict[str, float | None]:
     """Largest b2 each controller survives with the bound kept, and all smaller ones too."""
     out = {}
@@ -106,9 +162,22 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
     import numpy as np
 
     from ppc_controller_node.laws import LABELS
+    if kind == "search":
+        return _plot_search(results, out)
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ctrls = list(dict.fromkeys(r["controller"] for r in results))
-    if kind == "severity":
+    if kind == "horizon":
+        scen = list(dict.fromkeys(r["scenario"] for r in results))
+        for i, v in enumerate(HORIZON_VARIANTS):
+            rs = {r["scenario"]: r for r in results if r["variant"] == v}
+            y = [rs[sc]["diverged_at_s"] or rs[sc]["duration_s"] for sc in scen]
+            ax.barh(np.arange(len(scen)) + 0.4 * i, y, height=0.4,
+                    label=f"PC {v}" + (" (xi_dead_zone 0: the paper's law but for the two "
+                                       "gain-limited scenarios)" if v == "no_dead_zone" else ""))
+        ax.set_yticks(np.arange(len(scen)) + 0.2, scen, fontsize=8)
+        ax.set_xlabel("time survived [s] (full bar: the whole horizon)")
+        ax.legend(fontsize=8)
+    elif kind == "severity":
         for c in ctrls:
             rs = sorted((r for r in results if r["controller"] == c), key=lambda r: r["b2"])
             y = [r["max_error_norm_after_settling_rad"] if r["diverged_at_s"] is None else np.nan
@@ -132,7 +201,9 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
     ax.grid(alpha=0.3)
     if kind == "severity":
         ax.legend(fontsize=8)
-    ax.set_title(f"{kind} sweep ({len(results)} runs)")
+        ax.set_title(f"{kind} sweep ({len(results)} runs, {results[0]['duration_s']:g} s each)")
+    if kind != "severity":
+        ax.set_title(f"{kind} sweep ({len(results)} runs, {results[0]['duration_s']:g} s each)")
     fig.tight_layout()
     path = out / f"{kind}.png"
     fig.savefig(path, dpi=110)
@@ -140,13 +211,52 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
     return path
 
 
+def _plot_search(results: list[dict], out: Path) -> Path:
+    """One panel per scenario x variant x N: control rate against xi(0), a mark per run."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [(sc, v) for sc in SEARCH_SCENARIOS for v in SEARCH_VARIANTS]
+    fig, axes = plt.subplots(len(rows), len(NUSSBAUMS), figsize=(11, 2.3 * len(rows)),
+                             sharex=True, sharey=True, squeeze=False)
+    for i, (sc, v) in enumerate(rows):
+        for j, nus in enumerate(NUSSBAUMS):
+            ax = axes[i][j]
+            rs = [r for r in results if r["scenario"] == sc and r["variant"] == v
+                  and r["gains"]["nussbaum"] == nus]
+            for ok, mark, color in ((True, "o", "tab:green"), (False, "x", "tab:red")):
+                pts = [(r["gains"]["xi0"], r["rate_hz"]) for r in rs if bool(r["ppb_satisfied"]) == ok]
+                if pts:
+                    ax.scatter(*zip(*pts), marker=mark, color=color, s=22,
+                               label="bound kept after Ts" if ok else "lost / diverged")
+            ax.set_yscale("log")
+            ax.set_title(f"{sc} · {v} · N={nus}", fontsize=8)
+            if j == 0:
+                ax.set_ylabel("rate [Hz]")
+            if i == len(rows) - 1:
+                ax.set_xlabel("xi(0)")
+    axes[0][0].legend(fontsize=7)
+    limit = SEARCH_VARIANTS["limited"]["sampled_gain_limit"]
+    fig.suptitle(f"PC with the control direction unknown: literal law vs sampled gain limit "
+                 f"L = {limit} ({len(results)} runs)", fontsize=10)
+    fig.tight_layout()
+    path = out / "search.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("kind", choices=["severity", "montecarlo"])
+    ap.add_argument("kind", choices=["severity", "montecarlo", "search", "horizon"])
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--b2", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95")
     ap.add_argument("--seeds", type=int, default=50)
-    ap.add_argument("--duration", type=float, help="horizon [s] (default 40 / 30)")
+    ap.add_argument("--rates", default="1000,2000,5000,10000,20000", help="search: rates [Hz]")
+    ap.add_argument("--xi0", default="0,1,2,3,3.5,4,5,6", help="search: xi(0) values")
+    ap.add_argument("--duration", type=float,
+                    help="horizon [s] (default 60; horizon: 600; search: per scenario)")
     ap.add_argument("--dask", metavar="ADDRESS", help="scheduler address of a Dask cluster")
     ap.add_argument("--workers", type=int, help="local pool size (default: cores)")
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
@@ -160,14 +270,26 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     ctrls = [c for c in args.controllers.split(",") if c]
     if args.kind == "severity":
-        tasks = severity_tasks([float(b) for b in args.b2.split(",")], ctrls, args.duration or 40.0)
+        tasks = severity_tasks([float(b) for b in args.b2.split(",")], ctrls, args.duration or 60.0)
+    elif args.kind == "montecarlo":
+        tasks = montecarlo_tasks(args.seeds, ctrls, args.duration or 60.0)
+    elif args.kind == "search":
+        tasks = search_tasks([float(x) for x in args.rates.split(",")],
+                             [float(x) for x in args.xi0.split(",")])
     else:
-        tasks = montecarlo_tasks(args.seeds, ctrls, args.duration or 30.0)
+        tasks = horizon_tasks(args.duration or 600.0)
+    t0 = time.monotonic()
     results = run_tasks(tasks, args.dask, args.workers)
     args.out.mkdir(parents=True, exist_ok=True)
-    doc = {"kind": args.kind, "tasks": len(tasks), "results": results}
+    doc = {"kind": args.kind, "tasks": len(tasks), "wall_s": round(time.monotonic() - t0, 1),
+           "workers": args.workers or os.cpu_count(), "results": results}
     if args.kind == "severity":
         doc["largest_b2_with_bound_kept"] = summarize_severity(results)
+    elif args.kind == "search":
+        doc["bound_kept"] = summarize_search(results)
+    elif args.kind == "horizon":
+        doc["bound_kept"] = {f"{r['scenario']}/{r['variant']}": bool(r["ppb_satisfied"])
+                             for r in results}
     else:
         doc["bound_kept_fraction"] = {
             c: sum(r["ppb_satisfied"] for r in results if r["controller"] == c)

@@ -65,3 +65,19 @@ def pc(g, trajectory, t: float, q: np.ndarray, qd: np.ndarray, xi: float,
     return dict(Phi=Phi, e1=e1, z1=z1, Lambda1=L1, alpha1=alpha1, Lambda3=L3, alpha1d=alpha1d,
                 e2=e2, phi=phi, Lambda2=L2, alpha2=alpha2, N=N, u=u, xi_dot=xi_dot,
                 kappa_in=kappa_in, kappa_hat_dot=kappa_hat_dot, rho=(z1 @ z1) / g.gamma1 ** 2)
+
+
+def variants(g, r: dict[str, object], dt: float) -> tuple[np.ndarray, float]:
+    """(u, xi_dot) of the two documented variants on top of (14) and (20) (``ppc.py``,
+    "Sampled Nussbaum gain"), for the symbols ``r`` of :func:`pc` and the sample step dt:
+    both scaled by s = L / (|N| Lambda2 dt) where that is < 1 (L = sampled_gain_limit > 0),
+    and xi_dot = 0 while |e2| <= xi_dead_zone (> 0)."""
+    s = 1.0
+    if g.sampled_gain_limit > 0.0:
+        G = abs(r["N"]) * r["Lambda2"] * dt
+        if G > g.sampled_gain_limit:
+            s = g.sampled_gain_limit / G
+    xi_dot = s * r["xi_dot"]
+    if g.xi_dead_zone > 0.0 and np.linalg.norm(r["e2"]) <= g.xi_dead_zone:
+        xi_dot = 0.0
+    return s * r["N"] * r["alpha2"], xi_dot

@@ -168,10 +168,19 @@ def test_pc_small_initial_offset_finding():
     assert ok.diverged_at_s is None and bad.diverged_at_s is not None
 
 
-def test_pc_at_1khz_diverges_in_scenario1_sampled_stability_finding():
-    """|N| Lambda2 h / lambda_min(M) < 2 fails at 1 kHz once |N| grows past ~7 (N(4) = -12)."""
-    res = simulate(Ppc(PpcGains()), plant.PlantConfig(), ZERO, ZERO, 1000.0, 5.0)
-    assert res.diverged_at_s is not None
+def test_pc_sampled_stability_finding_at_1khz_and_500hz():
+    """G = |N| Lambda2 h / lambda_min(M) < 2 (lambda_min = 1.14, Lambda2 ~ k2 = 300): at 1 kHz
+    G(xi(0) = 3.5) = 1.13, so the literal law diverges only once xi drifts past |N| ~ 7.6 while
+    the default, which holds xi in its dead zone, tracks; at 500 Hz G = 2.26 from the start and
+    both diverge within a few hundredths of a second."""
+    literal = simulate(Ppc(PpcGains(xi_dead_zone=0.0)), plant.PlantConfig(), ZERO, ZERO,
+                       1000.0, 5.0)
+    assert literal.diverged_at_s is not None and literal.diverged_at_s > 0.5
+    default = simulate(Ppc(PpcGains()), plant.PlantConfig(), ZERO, ZERO, 1000.0, 20.0)
+    assert default.diverged_at_s is None and np.linalg.norm(default.e1, axis=1).max() < 1e-3
+    for gains in (PpcGains(), PpcGains(xi_dead_zone=0.0)):
+        res = simulate(Ppc(gains), plant.PlantConfig(), ZERO, ZERO, 500.0, 1.0)
+        assert res.diverged_at_s is not None and res.diverged_at_s < 0.1
 
 
 def test_pid_is_stable_in_scenario1():

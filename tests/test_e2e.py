@@ -10,12 +10,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from puma_sim_node import ros_common as rc
-from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, decode_joint_state, read_metadata, topic_counts
+from scenarios.recording.mcap_io import (PER_SAMPLE_TOPICS, decode_joint_state, read_metadata,
+                                         read_tapes, topic_counts)
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [sys.executable, str(ROOT / "scenarios/run.py")]
@@ -74,7 +76,8 @@ def test_processes_run_end_to_end_and_reads_back(procs, tmp_path):
                           "max_error_norm_after_settling_rad", "ppb_satisfied",
                           "max_abs_effort_Nm", "diverged_at_s", "samples", "wall_s", "mcap"}
         assert r["samples"] == 1000 and r["diverged_at_s"] is None
-    for fig in ("e2e_tracking.png", "e2e_errors.png", "e2e_control.png", "e2e_adaptive.png"):
+    for fig in ("e2e_tracking.png", "e2e_errors.png", "e2e_norm.png", "e2e_control.png",
+                "e2e_pc.png"):
         assert (out / fig).stat().st_size > 10_000
     mcap = out / "ppc.mcap"
     counts = topic_counts(mcap)
@@ -143,6 +146,32 @@ def _cmdline(pid: int) -> str:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
     except FileNotFoundError:
         return ""
+
+
+def test_the_unknown_direction_pc_through_a_reversal_is_the_same_on_the_graph_and_in_process(
+        procs, tmp_path):
+    """The shipped polarity_reversal gains (xi(0) = 0, xi^2 cos xi, sampled gain limit) with
+    every actuator reversed at 0.3 s: the process graph (the injector node's reversal
+    parameters, the controller's new gains) gives the in-process loop's /joint_states bit for
+    bit, and the PC recovers (no divergence, the reversal shows as Gamma1 = -1)."""
+    f = tmp_path / "rev.yaml"
+    f.write_text("name: rev\nduration_s: 0.6\ncontrol_rate_hz: 5000\ncontrollers: [ppc]\n"
+                 "gains: {ppc: {xi0: 0.0, nussbaum: xi2_cos, sampled_gain_limit: 0.3}}\n"
+                 "faults:\n" + "".join(f"  joint_{j}: {{reversal: {{start_s: 0.3}}}}\n"
+                                         for j in (1, 2, 3)))
+    payloads = {}
+    for backend in ("processes", "inprocess"):
+        p = run_cli(procs, [str(f), "--backend", backend, "--out", str(tmp_path / backend),
+                            "--no-plots"])
+        assert p.returncode == 0, p.stdout + p.stderr
+        payloads[backend] = joint_state_payloads(tmp_path / backend / "ppc.mcap")
+        state = read_tapes(tmp_path / backend / "ppc.mcap",
+                           [rc.TOPIC_FAULT_STATE])[rc.TOPIC_FAULT_STATE]
+        g1 = state.position[:, :3] if state.position.size else None
+        assert g1 is not None and np.all(g1[state.t_ns < 300_000_000] == 1.0)
+        assert np.all(g1[state.t_ns >= 300_000_000] == -1.0)
+    assert len(payloads["inprocess"]) == 3000
+    assert payloads["processes"] == payloads["inprocess"]
 
 
 def test_killing_a_node_mid_run_fails_fast_names_it_and_leaves_a_readable_mcap(procs, tmp_path):

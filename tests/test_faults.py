@@ -10,7 +10,8 @@ import pytest
 
 from fault_injector_node.expressions import Expression, ExpressionError
 from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, FaultConfig,
-                                        FaultInjector, JointFaults, duhem_step, effectiveness)
+                                        FaultInjector, JointFaults, Reversal, duhem_step,
+                                        effectiveness)
 
 
 def bits(xs) -> list[bytes]:
@@ -42,6 +43,27 @@ def test_effectiveness_at_tf_one_time_constant_and_long_after():
     assert effectiveness(f, 1e6) == pytest.approx(0.85, rel=1e-15)
     abrupt = EffectivenessLoss(start_s=1.0, b=0.8, a=1e6)
     assert effectiveness(abrupt, 1.0 + 1e-4) == pytest.approx(0.2, abs=1e-12)
+
+
+def test_a_reversal_flips_what_the_actuator_delivers_from_its_start_on():
+    """u_a = Gamma1 P B(u) + Gamma2 with P = -1 from start_s: before it the joint is untouched
+    bit for bit, after it u_a is exactly the negated (effectiveness-scaled) command, reported as
+    a negative Gamma1; the bias is not reversed (it is not the actuator's)."""
+    rev = FaultConfig((JointFaults(reversal=Reversal(2.0, 1)),
+                       JointFaults(effectiveness=EffectivenessLoss(0.0, 0.5, 1e6, 2),
+                                   reversal=Reversal(2.0, 2)),
+                       JointFaults(bias=Bias(0.0, "3", 3), reversal=Reversal(2.0, 3))))
+    rng = np.random.default_rng(8)
+    for t in (0.0, 1.999, 2.0, 7.5):
+        inj = FaultInjector(rev)
+        u = tuple(float(x) for x in rng.normal(size=3) * 40)
+        out, g1, g2 = inj.apply(t, (0, 0, 0), (0, 0, 0), u)
+        p = -1.0 if t >= 2.0 else 1.0
+        g_eff = effectiveness(rev.joints[1].effectiveness, t)
+        assert bits(out) == bits((p * u[0], p * (g_eff * u[1]), p * u[2] + 3.0))
+        assert g1 == (p, p * g_eff, p) and g2 == (0.0, 0.0, 3.0)
+    with pytest.raises(ValueError, match=r"joint_2\.reversal\.start_s"):
+        Reversal(math.nan, 2)
 
 
 @pytest.mark.parametrize("kw, field", [(dict(b=1.0), "b"), (dict(b=-0.1), "b"), (dict(a=0.0), "a"),

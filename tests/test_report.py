@@ -15,7 +15,9 @@ REPORT = Path(__file__).resolve().parents[1] / "report"
 
 def test_table2_numbers_match_the_summaries_and_the_paper():
     text = (REPORT / "report.md").read_text()
-    rows = [ln for ln in text.splitlines() if re.match(r"\| \S.* \| (PID|SMPID|LogBLF|TanBLF|PC) \|", ln)]
+    table = text[text.index("## Table 2"):]
+    table = table[:table.index("\n## ", 1)]
+    rows = [ln for ln in table.splitlines() if re.match(r"\| \S.* \| (PID|SMPID|LogBLF|TanBLF|PC) \|", ln)]
     assert len(rows) == 5 * len(SCENARIOS)
     by_label = {v: k for k, v in LABELS.items()}
     for row in rows:
@@ -29,7 +31,8 @@ def test_table2_numbers_match_the_summaries_and_the_paper():
             assert cells[2 + 2 * i] == _e(run["rms_rad"][i]), (scenario, controller, i)
             assert cells[3 + 2 * i] == _e(paper[i]), (scenario, controller, i)
         assert cells[8] == ("yes" if run["ppb_satisfied"] else "no")
-        assert cells[9] == _e(run["diverged_at_s"])
+        assert cells[9] == _e(run["diverged_at_s"]) + (
+            f" (E over {run['samples']} samples)" if run["diverged_at_s"] is not None else "")
 
 
 def test_every_figure_the_report_shows_is_committed():

@@ -1,4 +1,4 @@
-"""Scenario files: the eight shipped files, strict refusal of broken ones, resolution."""
+"""Scenario files: every shipped file, strict refusal of broken ones, resolution."""
 from __future__ import annotations
 
 import json
@@ -11,10 +11,15 @@ import pytest
 from fault_injector_node.faults import EffectivenessLoss
 from puma_sim_node.model import NOMINAL
 from scenarios.config import SCENARIO_DIR, Resolved, ScenarioError, load_scenario, resolve
+from ppc_controller_node.laws import make_gains
 from scenarios import build
 
-SHIPPED = ["normal", "fault", "fault_severe", "backlash", "initial_out_of_bound",
-           "inertia_uncertainty", "fast_normal", "fast_fault", "initial_out_of_bound_shaped"]
+SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def test_the_paper_scenarios_and_the_ones_beyond_it_are_shipped():
+    assert {"normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty",
+            "unknown_direction", "polarity_reversal"} <= set(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -27,7 +32,8 @@ def test_shipped_scenarios_load_and_resolve_reproducibly(name):
     assert Resolved.from_record(json.loads(json.dumps(doc))) == a   # and read back exactly
     assert a.control_rate_hz == 5000.0 and a.duration_s == 60.0
     assert set(a.gains) == set(a.controllers) == {"pid", "smpid", "logblf", "tanblf", "ppc"}
-    assert a.gains["ppc"].k1 == 200.0 and a.gains["ppc"].nussbaum == "xi2_sin"
+    assert a.gains["ppc"] == make_gains("ppc", s.gains.get("ppc", {}))   # the file's, filled in
+    assert a.gains["ppc"].k1 == 200.0
     params = build.node_parameters(a, "ppc")
     assert params["puma_sim"]["control_rate_hz"] == 5000.0
     one = a.only("ppc")

@@ -1,6 +1,8 @@
 """Sweeps: the same answers on the local process pool and on a Dask LocalCluster."""
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from scenarios.sweep import montecarlo_tasks, run_tasks, severity_tasks, summarize_severity
@@ -37,3 +39,17 @@ def test_largest_surviving_severity_stops_at_the_first_failure():
 def test_a_bad_severity_is_refused():
     with pytest.raises(ValueError, match=r"joint_2\.effectiveness\.b"):
         run_tasks(severity_tasks([1.0], ["pid"], 0.1), workers=1)
+
+
+def test_a_search_task_runs_at_its_rate_with_its_gains():
+    """The task's rate and gain overrides are what runs: from xi(0) = 0 the literal law
+    diverges within a few hundredths of a second, the gain-limited one does not (1 s)."""
+    from scenarios.sweep import SEARCH_VARIANTS, run_task, search_tasks
+    tasks = [t for t in search_tasks([2000.0], [0.0]) if t["scenario"] == "unknown_direction"
+             and t["gains"]["nussbaum"] == "xi2_cos"]
+    assert [t["variant"] for t in tasks] == list(SEARCH_VARIANTS)
+    literal, limited = (run_task({**t, "duration_s": 1.0, "rate_hz": 5000.0}) for t in tasks)
+    assert literal["samples_run"] < 250 and literal["diverged_at_s"] < 0.05
+    assert literal["nussbaum_sign_changes"] >= 1
+    assert limited["samples_run"] == 5000 and limited["diverged_at_s"] is None
+    assert 0.5 * math.pi < limited["xi_end"] < 1.5 * math.pi       # N < 0: the right sign

@@ -1,46 +1,163 @@
-"""Figures of a scenario like the paper's: tracking, errors with the PPB, control, kappa_hat and xi."""
+"""Figures of a scenario, read at a glance: tracking, per-joint errors on a log scale, ‖e1‖
+against the prescribed bound, commanded and applied torque, and the PC's internal signals.
+
+Every time axis marks Ts (dotted) and the fault onsets (dash-dot, named); the paper's figure
+number is in the title where a figure matches one of the paper's.
+"""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 from ppc_controller_node.laws import LABELS  # noqa: E402
 from scenarios.analysis.scoring import Run, ppb  # noqa: E402
 
 _MAX_POINTS = 4000
+#: |e| below this is drawn at it on the log scales (an exact 0 has no logarithm)
+_FLOOR = 1e-9
+
+#: (scenario, figure kind) -> the paper's figure(s) it matches
+PAPER_FIGURES = {
+    ("normal", "tracking"): "1", ("normal", "errors"): "2", ("normal", "control"): "3",
+    ("normal", "pc"): "4",
+    ("fault", "tracking"): "5, 8", ("fault", "errors"): "9", ("fault", "control"): "6, 10",
+    ("fault", "pc"): "7",
+    ("fault_severe", "errors"): "11", ("fault_severe", "control"): "12",
+    ("backlash", "errors"): "13", ("backlash", "control"): "14",
+    ("initial_out_of_bound", "tracking"): "15, 18", ("initial_out_of_bound", "errors"): "16, 19",
+    ("initial_out_of_bound", "control"): "17, 20",
+    ("inertia_uncertainty", "tracking"): "21", ("inertia_uncertainty", "errors"): "22",
+    ("inertia_uncertainty", "control"): "23",
+}
 
 
 def _thin(n: int) -> slice:
     return slice(None, None, max(1, n // _MAX_POINTS))
 
 
-def _per_joint(runs: dict[str, Run], title: str, ylabel: str, series, path: Path,
-               bound: float | None = None, reference: bool = False) -> Path:
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for i, ax in enumerate(axes):
-        for name, run in runs.items():
-            s = _thin(len(run.t))
-            ax.plot(run.t[s], series(run)[s, i], lw=1.0, label=LABELS.get(name, name))
-        if reference and runs:
-            run = next(iter(runs.values()))
-            s = _thin(len(run.t))
-            ax.plot(run.t[s], run.x_d[s, i], "k--", lw=1.0, label="x_d")
-        if bound is not None:
-            for b in (bound, -bound):
-                ax.axhline(b, color="red", ls="--", lw=1.0)
-        ax.set_ylabel(f"{ylabel} {i + 1}")
-        ax.grid(alpha=0.3)
-    axes[0].set_title(title)
-    axes[0].legend(loc="upper right", ncol=3, fontsize=8)
-    axes[-1].set_xlabel("t [s]")
+def events(scenario: dict) -> list[tuple[float, str]]:
+    """(time [s], label) of every fault onset in a recorded scenario, in time order."""
+    out = []
+    for joint, stages in sorted((scenario.get("faults") or {}).items()):
+        for stage, sec in (stages or {}).items():
+            if isinstance(sec, dict) and "start_s" in sec:
+                out.append((float(sec["start_s"]), f"{stage} {joint.replace('joint_', 'j')}"))
+    return sorted(out)
+
+
+def _marks(ax, scenario: dict, ts: float, label: bool = False) -> None:
+    ax.axvline(ts, color="gray", ls=":", lw=1.0)
+    for t, what in events(scenario):
+        ax.axvline(t, color="purple", ls="-.", lw=0.8)
+        if label:
+            ax.annotate(what, (t, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                        rotation=90, va="top", ha="right", color="purple")
+    if label:
+        ax.annotate("Ts", (ts, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                    va="top", ha="right", color="gray")
+
+
+def _title(name: str, kind: str, text: str) -> str:
+    fig = PAPER_FIGURES.get((name, kind))
+    return f"{name}: {text}" + (f"  (paper Fig. {fig})" if fig else "")
+
+
+def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: str, series,
+               path: Path, log: bool = False, bound: float | None = None,
+               reference: bool = False, applied: bool = False) -> Path:
+    first = next(iter(runs.values()))
+    ts, _ = ppb(first.scenario)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for i, ax in enumerate(axes):
+        for c, (controller, run) in enumerate(runs.items()):
+            s = _thin(len(run.t))
+            y = series(run)[s, i]
+            color = f"C{c}"
+            ax.plot(run.t[s], np.maximum(np.abs(y), _FLOOR) if log else y, lw=1.0, color=color,
+                    label=LABELS.get(controller, controller))
+            if applied and not np.array_equal(run.u_a[s, i], y, equal_nan=True):
+                ax.plot(run.t[s], run.u_a[s, i], lw=0.8, ls=":", color=color,
+                        label=f"{LABELS.get(controller, controller)} applied u_a")
+        if reference:
+            s = _thin(len(first.t))
+            ax.plot(first.t[s], first.x_d[s, i], "k--", lw=1.0, label="x_d")
+        if bound is not None:
+            ax.axhline(bound, color="red", ls="--", lw=1.0)
+            if not log:
+                ax.axhline(-bound, color="red", ls="--", lw=1.0)
+        if log:
+            ax.set_yscale("log")
+        _marks(ax, first.scenario, ts, label=i == 0)
+        ax.set_ylabel(f"{ylabel} {i + 1}")
+        ax.grid(alpha=0.3, which="both" if log else "major")
+    axes[0].set_title(_title(name, kind, text), fontsize=10)
+    axes[0].legend(loc="lower right" if log else "upper right", ncol=3, fontsize=7)
+    axes[-1].set_xlabel("t [s]")
+    return _save(fig, path)
+
+
+def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
+    """‖e1‖ of every controller on a log scale against the PPB ‖e1‖ < γ1 / Φ(t)."""
+    first = next(iter(runs.values()))
+    ts, gamma1 = ppb(first.scenario)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for c, (controller, run) in enumerate(runs.items()):
+        s = _thin(len(run.t))
+        e = np.linalg.norm(run.q - run.x_d, axis=1)[s]
+        ax.semilogy(run.t[s], np.maximum(e, _FLOOR), lw=1.0, color=f"C{c}",
+                    label=LABELS.get(controller, controller))
+    t = np.linspace(0.0, float(first.t[-1]) if len(first.t) else ts, 2000)
+    order = 4.0
+    phi = np.where(t < ts, 1.0 - np.clip(1.0 - t / ts, 0.0, 1.0) ** order, 1.0)
+    with np.errstate(divide="ignore"):
+        funnel = np.where(phi > 0, gamma1 / phi, np.inf)
+    ax.semilogy(t, np.minimum(funnel, 1e3), "r--", lw=1.2, label="PPB γ1/Φ(t) (m = 4)")
+    ax.axhline(gamma1, color="red", lw=0.6)
+    _marks(ax, first.scenario, ts, label=True)
+    ax.set_ylim(bottom=_FLOOR)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖e1‖ [rad]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=3, loc="lower right")
+    ax.set_title(f"{name}: ‖e1‖ against the prescribed bound (‖z1‖ = Φ‖e1‖ < γ1)", fontsize=10)
+    return _save(fig, path)
+
+
+def _pc_figure(name: str, run: Run, path: Path) -> Path:
+    """The PC's internal signals: Φ(t), ξ(t), N(ξ(t)) and κ̂(t)."""
+    idx = {n: i for i, n in enumerate(run.diag_names)}
+    ts, _ = ppb(run.scenario)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
+    s = _thin(len(run.t))
+    panels = [("Phi", "Φ (9)"), ("xi", "ξ (20)"), ("N_xi", "N(ξ) (19)"), ("kappa_hat", "κ̂ (16)")]
+    for ax, (key, label) in zip(axes, panels):
+        ax.plot(run.t[s], run.diag[s, idx[key]], lw=1.0)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        _marks(ax, run.scenario, ts, label=ax is axes[0])
+    xi = run.diag[:, idx["xi"]]
+    ok = xi[np.isfinite(xi)]
+    if ok.size:     # the lobes' ends: where N changes sign for xi^2 sin xi
+        for k in range(math.floor(ok.min() / math.pi), math.ceil(ok.max() / math.pi) + 1):
+            axes[1].axhline(k * math.pi, color="gray", lw=0.5, ls="--")
+    axes[3].set_yscale("log")
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(_title(name, "pc", "the PC's scaling function, Nussbaum argument and "
+                                         "gain, adaptive estimate"), fontsize=10)
+    return _save(fig, path)
 
 
 def scenario_figures(name: str, runs: dict[str, Run], out: Path) -> list[Path]:
@@ -49,28 +166,16 @@ def scenario_figures(name: str, runs: dict[str, Run], out: Path) -> list[Path]:
         return []
     _, gamma1 = ppb(next(iter(runs.values())).scenario)
     paths = [
-        _per_joint(runs, f"{name}: tracking", "q [rad], joint", lambda r: r.q,
+        _per_joint(name, "tracking", runs, "tracking", "q [rad], joint", lambda r: r.q,
                    out / f"{name}_tracking.png", reference=True),
-        _per_joint(runs, f"{name}: tracking errors (dashed red: PPB ±γ1)", "e1 [rad], joint",
-                   lambda r: r.q - r.x_d, out / f"{name}_errors.png", bound=gamma1),
-        _per_joint(runs, f"{name}: control signals", "u [N m], joint", lambda r: r.u,
-                   out / f"{name}_control.png"),
+        _per_joint(name, "errors", runs, "|e1,i| on a log scale (dashed red: γ1)",
+                   "|e1| [rad], joint", lambda r: r.q - r.x_d, out / f"{name}_errors.png",
+                   log=True, bound=gamma1),
+        _norm_figure(name, runs, out / f"{name}_norm.png"),
+        _per_joint(name, "control", runs, "commanded u (solid), applied u_a (dotted) where "
+                   "they differ", "u [N m], joint", lambda r: r.u, out / f"{name}_control.png",
+                   applied=True),
     ]
     if "ppc" in runs:
-        run = runs["ppc"]
-        idx = {n: i for i, n in enumerate(run.diag_names)}
-        fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-        s = _thin(len(run.t))
-        axes[0].plot(run.t[s], run.diag[s, idx["kappa_hat"]])
-        axes[0].set_ylabel("κ̂")
-        axes[1].plot(run.t[s], run.diag[s, idx["xi"]], label="ξ")
-        axes[1].set_ylabel("ξ")
-        axes[1].set_xlabel("t [s]")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-        axes[0].set_title(f"{name}: PC adaptive states")
-        fig.tight_layout()
-        fig.savefig(out / f"{name}_adaptive.png", dpi=110)
-        plt.close(fig)
-        paths.append(out / f"{name}_adaptive.png")
+        paths.append(_pc_figure(name, runs["ppc"], out / f"{name}_pc.png"))
     return paths

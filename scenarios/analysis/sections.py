@@ -1,0 +1,280 @@
+"""Sections of ``report.md`` beyond Table 2: each reads the summaries and the sweep results and
+states its claims with the numbers that decide them (``scenarios/paper.py`` assembles them)."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+from ppc_controller_node.laws import LABELS
+
+ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc"]
+
+
+def e(x) -> str:
+    """A number as the report shows it (3 significant figures, — for none)."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "—"
+    return f"{x:.3g}"
+
+
+def _runs(summaries: dict, name: str) -> dict[str, dict]:
+    return {r["controller"]: r for r in summaries[name]["runs"]}
+
+
+def _load(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _ok(r: dict) -> bool:
+    return r["diverged_at_s"] is None
+
+
+def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
+    """The PC with the sign of the control gain left to its Nussbaum search."""
+    lines = ["## The unknown control direction (beyond the paper's runs)", ""]
+    search = _load(sweeps / "search.json")
+    for name, what in (("unknown_direction", "ξ(0) = 0, so N(ξ(0)) = 0 supplies no sign"),
+                       ("polarity_reversal", "every actuator reversed at 30 s (a wiring fault "
+                                             "that flips the sign of g(q) = M(q)⁻¹)")):
+        if name not in summaries:
+            continue
+        pc = _runs(summaries, name)["ppc"]
+        others = [c for c in ORDER[:-1] if not _runs(summaries, name)[c]["ppb_satisfied"]]
+        lines.append(
+            f"- `{name}` ({what}); the PC with N = ξ² cos ξ and the sampled gain limit "
+            f"L = 0.3 kg·m² (`ppc.py`, \"Sampled Nussbaum gain\"): bound after Ts "
+            f"{'**kept**' if pc['ppb_satisfied'] else '**lost**'}, max ‖e1‖ after Ts "
+            f"{e(pc['max_error_norm_after_settling_rad'])} rad, max |u| "
+            f"{e(max(pc['max_abs_effort_Nm']))} N·m (PUMA 560 limits 97.6 / 186.4 / 89.4 N·m: "
+            f"{'within' if all(u <= lim for u, lim in zip(pc['max_abs_effort_Nm'], PUMA560_TORQUE_LIMITS_NM)) else 'above'}"
+            f"). Benchmarks that lose the bound: "
+            f"{', '.join(LABELS[c] for c in others) or 'none'}.")
+    lines.append("")
+    if search:
+        lit = [r for r in search["results"] if r["variant"] == "literal"
+               and r["gains"]["xi0"] == 0.0]
+        worst = max((r["diverged_at_s"] for r in lit if r["scenario"] == "unknown_direction"
+                     and r["diverged_at_s"] is not None), default=None)
+        kept = search["bound_kept"]
+        rates = sorted({r["rate_hz"] for r in search["results"]})
+        lines += [
+            "**What decides it.** Between two samples the e2 loop is M ė2 ≈ N Λ2 e2 with N Λ2 "
+            "held, stable only while G = |N(ξ)| Λ2 h / λ_min(M) < 2 (λ_min(M) = 1.14 kg·m² "
+            "along the trajectory). From ξ(0) = 0 the literal law first crosses the wrong-sign "
+            "lobe: e2 grows, Λ2 = k2 + 0.5 κ̂ φ² + 0.5 |α̇1|² grows with |α̇1|² ≈ Λ1² |e2|², and G "
+            f"passes 2 long before ξ reaches the right lobe: the literal law diverges within "
+            f"{e(worst)} s at every rate from {rates[0]:g} to {rates[-1]:g} Hz and for every "
+            "shipped N. Scaling u = N α2 and ξ̇ = e2ᵀα2 by the same s = L / (|N| Λ2 h) where "
+            "that is < 1 keeps the term (g N(ξ) + 1) ξ̇ of the paper's Lyapunov argument in "
+            "form and bounds G ≤ L / λ_min(M); it needs a lower bound on λ_min(M), not the "
+            "sign of g.",
+            "",
+            f"**Where the search succeeds** (`python scenarios/sweep.py search`, "
+            f"{search['tasks']} runs, {search.get('wall_s', '?')} s on "
+            f"{search.get('workers', '?')} workers): rate {', '.join(f'{x:g}' for x in rates)} "
+            "Hz × N ∈ {ξ² sin ξ, ξ² cos ξ, e^{ξ²/2} cos(πξ/2)} × ξ(0) ∈ {0 … 6}; runs that "
+            "keep ‖e1‖ < γ1 after Ts:",
+            "", "| scenario / PC variant | bound kept |", "|---|---|",
+            *[f"| {k} | {v['kept']} of {v['runs']} |" for k, v in kept.items()], "",
+            "With the limit, `unknown_direction` succeeds from ξ(0) = 0 for every N at 5 kHz and "
+            "above; the literal law succeeds only where ξ(0) already lies in a stabilising lobe "
+            "(the sign supplied). After a reversal the literal law never recovers (it diverges "
+            "within a few ms); with the limit, ξ² cos ξ recovers at 5 kHz and above for most "
+            "ξ(0), and no N does at 1 kHz. The torque of a search is far above the PUMA 560 "
+            "limits (see the table above): the sign is found, but not within the actuators "
+            "this arm has.",
+            "", "![search](sweeps/search.png)", ""]
+    return lines
+
+
+def long_horizon(summaries: dict, sweeps: Path, adaptive: dict) -> list[str]:
+    """600 s runs: the literal law's drift of ξ and the default's dead zone."""
+    doc = _load(sweeps / "horizon.json")
+    if not doc:
+        return []
+    h = doc["results"][0]["duration_s"]
+    lines = [f"## The long horizon ({h:g} s)", "",
+             f"`python scenarios/sweep.py horizon` ({doc['tasks']} runs of {h:g} s at 5 kHz, "
+             f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers). `no_dead_zone` "
+             "is the paper's law (ξ_dead_zone = 0) but in the two gain-limited scenarios; "
+             "`default` holds ξ while |e2| ≤ 0.05 rad/s.", "",
+             "| scenario | PC | diverged at [s] | max ‖e1‖ after Ts [rad] | ξ at the end | "
+             "max ξ | sign changes of N |", "|---|---|---|---|---|---|---|"]
+    for r in doc["results"]:
+        lines.append(f"| {r['scenario']} | {r['variant']} | {e(r['diverged_at_s'])} | "
+                     f"{e(r['max_error_norm_after_settling_rad'])} | {e(r.get('xi_end'))} | "
+                     f"{e(r.get('xi_max'))} | {r.get('nussbaum_sign_changes', '—')} |")
+    failed = [r for r in doc["results"] if r["variant"] == "no_dead_zone" and not r["ppb_satisfied"]]
+    kept = [r for r in doc["results"] if r["variant"] == "default" and r["ppb_satisfied"]]
+    searching = ("unknown_direction", "polarity_reversal")
+    kmax = max((adaptive[s][0] for s in adaptive if s not in searching and s in summaries
+                and _ok(_runs(summaries, s)["ppc"]) and math.isfinite(adaptive[s][0])),
+               default=None)
+    ksearch = max((adaptive[s][0] for s in searching if s in adaptive
+                   and math.isfinite(adaptive[s][0])), default=None)
+    lines += [
+        "",
+        f"Without the dead zone ξ never stops: ξ̇ = Λ2 |e2|² > 0 while friction, gravity and the "
+        f"moving reference keep e2 ≠ 0, so |N| grows along its lobe. The paper's law loses the "
+        f"bound or diverges within {h:g} s in {len(failed)} of "
+        f"{sum(r['variant'] == 'no_dead_zone' for r in doc['results'])} scenarios, either "
+        "when G crosses 2 (at 2 kHz in scenario 1 after 31.6 s, G = 2.03 there; "
+        "`tests/test_long_horizon.py`) or when ξ passes 2π, N changes sign and the next search "
+        "throws the arm (5 kHz: scenario 2 after ≈ 188 s). With the default the bound is kept "
+        f"in {len(kept)} of {sum(r['variant'] == 'default' for r in doc['results'])}; holding ξ "
+        "costs at most ε/k1 = 2.5·10⁻⁴ rad of ‖e1‖ (ė1 = −Λ1 e1 + e2, Λ1 ≥ k1), and ξ moves "
+        "again as soon as |e2| > ε.",
+        "",
+        f"**κ̂.** κ̂ never rises above its initial 0.1 in a run where the sign is "
+        f"supplied and the arm is kept (max {e(kmax)}; in the two searches the e2 excursion drives it to "
+        f"{e(ksearch)}, after which it decays again): its "
+        "input 0.5 |e2|² φ² is 10⁻⁶–10⁻⁴ while the leakage σ κ̂ starts at 0.1, so it decays "
+        "like e^{−σt} to where input and leakage balance, 10⁻⁶–10⁻⁴ (`_pc.png`). Its term "
+        "0.5 κ̂ φ² in Λ2 is ≤ 0.2 against k2 = 300: no shipped run "
+        "needs it. It exists for the proof (it bounds the unknown κ of the lumped "
+        "uncertainty); with the paper's gains k2 dominates.",
+        "", "![horizon](sweeps/horizon.png)", ""]
+    return lines
+
+
+def why_differ(sweeps: Path) -> list[str]:
+    """Hypotheses for the paper's PC row in scenario 1, each tested."""
+    doc = _load(sweeps / "experiments.json")
+    if not doc:
+        return []
+    d = doc["differ"]
+    paper = d["paper"]
+    lines = ["## Why our numbers differ from the paper's", "",
+             "The paper's PC row in scenario 1 is E = "
+             f"{', '.join(e(x) for x in paper['E'])} rad: the three joints agree within "
+             f"{(paper['spread'] - 1) * 100:.0f} %. Ours is "
+             f"{1 / max(d['experiments']['ours (5 kHz)']['to_paper']):.0f}–"
+             f"{1 / min(d['experiments']['ours (5 kHz)']['to_paper']):.0f}× smaller with joint "
+             "2 ≫ joint 3 ≫ joint 1. The reference velocity has the same RMS on every joint here "
+             f"(RMS(ẋ_d,i) = {e(d['rms_xd_d'][0])} rad/s: x_d,1 = x_d,3 as printed, x_d,2 of the "
+             "same amplitude and frequency), so an error ∝ ẋ_d gives equal E_i. Experiments "
+             "(`python -m scenarios.analysis.experiments`, scenario 1, "
+             f"{d['duration_s']:g} s):", "",
+             "| experiment | E1 | E2 | E3 | max/min over joints | E / paper |",
+             "|---|---|---|---|---|---|",
+             f"| the paper | {' | '.join(e(x) for x in paper['E'])} | {paper['spread']:.2f} | 1 |"]
+    for name, v in d["experiments"].items():
+        lines.append(f"| {name} | {' | '.join(e(x) for x in v['E'])} | "
+                     f"{e(v['spread'])} | {', '.join(e(x) for x in v['to_paper'])} |")
+    ff = d["experiments"]["without the x_d feed-forward"]
+    lines += [
+        "",
+        f"- **Without the ẋ_d feed-forward** the pattern becomes the paper's (max/min "
+        f"{ff['spread']:.2f}) and the size comes within a factor "
+        f"{1 / min(ff['to_paper']):.1f}–{1 / max(ff['to_paper']):.1f} of it (E_i ≈ RMS(ẋ_d,i) "
+        "/ k1): **reproduces the pattern**, not the exact value.",
+        f"- **q against x_d delayed by τ = {d['tau_s'] * 1e3:.1f} ms** (τ fitted as "
+        "E_paper / RMS(ẋ_d)) gives the paper's row within its own spread: a time "
+        "misalignment of ~9 ms between q and x_d in the paper's evaluation would explain it. "
+        "**Reproduces pattern and size**, by construction of τ; we cannot tell which of the "
+        "two the paper had.",
+        "- **A one-sample measurement delay** and **1 kHz instead of 5 kHz** leave the "
+        "joint-2-dominated pattern: **do not reproduce it**. At 1 kHz the default PC gives the "
+        "5 kHz numbers to three digits (ξ is held, and the error is set by the continuous-time "
+        "loop); the literal law diverges at 1 kHz after 2.1 s.",
+        "- Our own E grows 2–3× with the dead zone (ξ held at 3.5 instead of drifting to "
+        "larger |N|): the literal law's smaller numbers are bought with its failure over "
+        "longer horizons (above).", ""]
+    return lines
+
+
+def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
+    """SMPID against the PC per joint, the backlash claim, the instability claim, torques,
+    settling and effort."""
+    lines = ["## The benchmarks beside the PC", ""]
+    paper_scen = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty"]
+    rows = ["| scenario | E1 SMPID / PC | E2 SMPID / PC | E3 SMPID / PC |", "|---|---|---|---|"]
+    better = []
+    for s in paper_scen:
+        r = _runs(summaries, s)
+        if not (_ok(r["smpid"]) and _ok(r["ppc"])):
+            rows.append(f"| {s} | — | — | — |")
+            continue
+        ratio = [a / b if b else math.inf for a, b in zip(r["smpid"]["rms_rad"],
+                                                         r["ppc"]["rms_rad"])]
+        better += [f"{s} joint {i + 1}" for i, x in enumerate(ratio) if x < 1.0]
+        rows.append(f"| {s} | " + " | ".join(e(x) for x in ratio) + " |")
+    lines += ["**SMPID against the PC, per joint** (ratio of E; < 1: SMPID tracks better). The "
+              "paper (§4.3) ranks the PC first; here SMPID is better in: "
+              f"{', '.join(better) or 'no joint'}.", "", *rows, ""]
+    n, b = _runs(summaries, "normal"), _runs(summaries, "backlash")
+    lines += ["**The backlash claim** (the paper: PID and LogBLF degrade under backlash). "
+              "E under backlash / E in scenario 1:", "",
+              "| controller | joint 1 | joint 2 | joint 3 | E grows (> 1.1×) on |",
+              "|---|---|---|---|---|"]
+    grows = {}
+    for c in ORDER:
+        ratio = [x / y if y else math.inf for x, y in zip(b[c]["rms_rad"], n[c]["rms_rad"])]
+        grows[c] = [i + 1 for i, x in enumerate(ratio) if x > 1.1]
+        lines.append(f"| {LABELS[c]} | " + " | ".join(e(x) for x in ratio)
+                     + f" | {', '.join(f'joint {j}' for j in grows[c]) or 'no joint'} |")
+    lines += ["", f"PID degrades on {len(grows['pid'])} of 3 joints and LogBLF on "
+              f"{len(grows['logblf'])} of 3: the paper's claim holds for "
+              + ("both" if grows["pid"] and grows["logblf"] else "LogBLF only" if grows["logblf"]
+                 else "PID only" if grows["pid"] else "neither")
+              + " in that sense, but every controller's E changes under backlash by less than "
+              f"{max(max(b[c]['rms_rad'][i] / n[c]['rms_rad'][i] for i in range(3)) for c in ORDER):.0f}× "
+              "and stays far inside γ1.", ""]
+    doc = _load(sweeps / "experiments.json")
+    if doc:
+        res = doc["instability"]["results"]
+        lines += ["**Where PID and SMPID go unstable under scenario 2** (the paper: both do). "
+                  "Every gain scaled by c (60 s, in-process):", "",
+                  "| c | " + " | ".join(f"{r['scale']:g}" for r in res if r["controller"] == "pid")
+                  + " |", "|---|" + "---|" * len(doc["instability"]["scales"])]
+        for c in ("pid", "smpid"):
+            cells = [("diverged " + e(r["diverged_at_s"]) if r["diverged_at_s"] is not None
+                      else ("kept" if r["ppb_satisfied"] else "lost")) for r in res
+                     if r["controller"] == c]
+            lines.append(f"| {LABELS[c]} | " + " | ".join(cells) + " |")
+        div = [r for r in res if r["diverged_at_s"] is not None]
+        sev = _load(sweeps / "severity.json")
+        sev_div = [r for r in (sev or {}).get("results", []) if r["diverged_at_s"] is not None
+                   and r["controller"] in ("pid", "smpid")]
+        lines += ["", ("No gain scale from 1/16 to 32 makes either diverge"
+                       if not div else f"{len(div)} of these runs diverge")
+                  + " in 60 s under the paper's 15 % loss: with these plant and fault equations "
+                  "the paper's instability claim is not reproduced at its severity; too low "
+                  "gains lose the bound without diverging (`lost`). What does destabilise one: "
+                  + ("; ".join(f"{LABELS[r['controller']]} diverges at b2 = {r['b2']:g} "
+                               f"(t = {e(r['diverged_at_s'])} s)" for r in sev_div)
+                     if sev_div else "no b2 up to 0.95 either")
+                  + " (the severity sweep, below).", ""]
+    lim = PUMA560_TORQUE_LIMITS_NM
+    lines += ["**Torque used against the PUMA 560 limits** (97.6 / 186.4 / 89.4 N·m): max |u_i| "
+              "/ limit_i, worst joint; > 1 marked.", "",
+              "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
+              "|---|" + "---|" * len(ORDER)]
+    for s in summaries:
+        r = _runs(summaries, s)
+        cells = []
+        for c in ORDER:
+            u = r[c]["max_abs_effort_Nm"]
+            x = max(a / b for a, b in zip(u, lim)) if u[0] is not None else None
+            cells.append("—" if x is None else (f"**{e(x)}**" if x > 1 else e(x)))
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    lines += ["", "**Settling: first time ‖e1‖ < γ1** [s] (Ts = 5 s; 0: the run starts inside "
+              "the bound, q(0) = x_d(0)):", "",
+              "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
+              "|---|" + "---|" * len(ORDER)]
+    for s in summaries:
+        r = _runs(summaries, s)
+        lines.append(f"| {s} | " + " | ".join(e(r[c]["first_entry_s"]) for c in ORDER) + " |")
+    lines += ["", "**Control effort: total variation Σ_k |u_k+1 − u_k|** [N·m], summed over "
+              "the joints (a chattering law shows here):", "",
+              "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
+              "|---|" + "---|" * len(ORDER)]
+    for s in summaries:
+        r = _runs(summaries, s)
+        lines.append(f"| {s} | " + " | ".join(
+            e(sum(r[c]["total_variation_Nm"])) if _ok(r[c]) else "diverged" for c in ORDER)
+            + " |")
+    lines.append("")
+    return lines

@@ -1,0 +1,23 @@
+# Beyond the paper: scenario 1 with the sign of the control gain left to the PC's Nussbaum
+# search (the paper's Remark 1), not supplied by xi(0).
+name: unknown_direction
+description: "Scenario 1 with the control direction unknown to the PC: xi(0) = 0, N(0) = 0."
+duration_s: 60.0
+control_rate_hz: 5000.0
+trajectory: slow
+controllers: [pid, smpid, logblf, tanblf, ppc]
+gains:
+  ppc:
+    xi0: 0.0                 # N(0) = 0: neither sign supplied
+    nussbaum: xi2_cos        # wrong-sign lobe (0, pi/2) first if g > 0, then (pi/2, 3 pi/2)
+    sampled_gain_limit: 0.3  # |N| Lambda2 h <= 0.3 kg m^2: G <= 0.26 with lambda_min(M) = 1.14
+seed: 0
+notes: >
+  The default PC starts at xi(0) = 3.5, inside the stabilising lobe of xi^2 sin xi, which
+  supplies the sign of the control gain. Here xi(0) = 0 and the law must find the sign itself.
+  The literal law (sampled_gain_limit 0) diverges within 0.03 s at every rate up to 20 kHz and
+  for every shipped N: the search through the wrong-sign lobe raises e2 and with it
+  Lambda2 = ... + 0.5 |alpha1_dot|^2 until G = |N| Lambda2 h / lambda_min(M) >> 2.
+  sampled_gain_limit scales u and xi_dot together so that G stays bounded (ppc.py, "Sampled
+  Nussbaum gain"). Where the search succeeds over (rate, N, xi(0)): sweep.py search.
+  The benchmarks are model based and know the sign; they run as in scenario 1.
