@@ -248,33 +248,30 @@ def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
                      if sev_div else "no b2 up to 0.95 either")
                   + " (the severity sweep, below).", ""]
     lim = PUMA560_TORQUE_LIMITS_NM
-    lines += ["**Torque used against the PUMA 560 limits** (97.6 / 186.4 / 89.4 N·m): max |u_i| "
-              "/ limit_i, worst joint; > 1 marked.", "",
-              "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
-              "|---|" + "---|" * len(ORDER)]
-    for s in summaries:
-        r = _runs(summaries, s)
-        cells = []
-        for c in ORDER:
-            u = r[c]["max_abs_effort_Nm"]
-            x = max(a / b for a, b in zip(u, lim)) if u[0] is not None else None
-            cells.append("—" if x is None else (f"**{e(x)}**" if x > 1 else e(x)))
-        lines.append(f"| {s} | " + " | ".join(cells) + " |")
-    lines += ["", "**Settling: first time ‖e1‖ < γ1** [s] (Ts = 5 s; 0: the run starts inside "
-              "the bound, q(0) = x_d(0)):", "",
-              "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
-              "|---|" + "---|" * len(ORDER)]
-    for s in summaries:
-        r = _runs(summaries, s)
-        lines.append(f"| {s} | " + " | ".join(e(r[c]["first_entry_s"]) for c in ORDER) + " |")
-    lines += ["", "**Control effort: total variation Σ_k |u_k+1 − u_k|** [N·m], summed over "
-              "the joints (a chattering law shows here):", "",
-              "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
-              "|---|" + "---|" * len(ORDER)]
-    for s in summaries:
-        r = _runs(summaries, s)
-        lines.append(f"| {s} | " + " | ".join(
-            e(sum(r[c]["total_variation_Nm"])) if _ok(r[c]) else "diverged" for c in ORDER)
-            + " |")
-    lines.append("")
+
+    def torque(r: dict) -> str:
+        u = r["max_abs_effort_Nm"]
+        x = max(a / b for a, b in zip(u, lim)) if u[0] is not None else None
+        return "—" if x is None else (f"**{e(x)}**" if x > 1 else e(x))
+
+    lines += _controller_table(
+        summaries, "**Torque used against the PUMA 560 limits** (97.6 / 186.4 / 89.4 N·m): "
+        "max |u_i| / limit_i, worst joint; > 1 marked.", torque)
+    lines += _controller_table(
+        summaries, "**Settling: first time ‖e1‖ < γ1** [s] (Ts = 5 s; 0: the run starts inside "
+        "the bound, q(0) = x_d(0)):", lambda r: e(r["first_entry_s"]))
+    lines += _controller_table(
+        summaries, "**Control effort: total variation Σ_k |u_k+1 − u_k|** [N·m], summed over "
+        "the joints (a chattering law shows here):",
+        lambda r: e(sum(r["total_variation_Nm"])) if _ok(r) else "diverged")
     return lines
+
+
+def _controller_table(summaries: dict, title: str, cell) -> list[str]:
+    """A scenario x controller table of ``cell(run)`` under ``title``."""
+    lines = [title, "", "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
+             "|---|" + "---|" * len(ORDER)]
+    for s in summaries:
+        r = _runs(summaries, s)
+        lines.append(f"| {s} | " + " | ".join(cell(r[c]) for c in ORDER) + " |")
+    return lines + [""]
