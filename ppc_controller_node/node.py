@@ -13,11 +13,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
 
 from ppc_controller_node.base import DIAGNOSTIC_NAMES, Diagnostics, diag_scalars
 from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, gain_overrides, make_gains, make_law,
                                       parameter_spec)
-from puma_sim_node import cdr
+from puma_sim_node import cdr, visualization
 from puma_sim_node import ros_common as rc
 
 
@@ -39,6 +40,9 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd_pub = self.create_publisher(JointState, rc.TOPIC_EFFORT_COMMAND, rc.QOS_LOCKSTEP)
         self._ref_pub = self.create_publisher(JointState, rc.TOPIC_REFERENCE, rc.QOS_LOCKSTEP)
+        self._ghost_pub = self.create_publisher(MarkerArray, rc.TOPIC_REFERENCE_MARKERS,
+                                                rc.QOS_LOCKSTEP)
+        self._last_marker_ns = None
         self._diag_pub = self.create_publisher(JointState, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
                                                rc.QOS_LOCKSTEP)
         fwd = self._p["forward_command_topic"]
@@ -82,6 +86,10 @@ class ControllerNode(Node):
         self._cmd_pub.publish(cmd)
         self._ref_pub.publish(ref)
         self._diag_pub.publish(diag_msg)
+        if visualization.marker_due(t_ns, self._last_marker_ns):
+            self._last_marker_ns = t_ns
+            self._ghost_pub.publish(visualization.reference_markers(
+                t_ns, self._law.trajectory(t_ns * 1e-9)[0]))
         if self._fwd_pub is not None:
             self._fwd_pub.publish(Float64MultiArray(data=list(u)))
 

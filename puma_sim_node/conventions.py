@@ -18,6 +18,9 @@ TOPIC_INERTIAL_PARAMETERS = "/puma_sim/inertial_parameters"
 TOPIC_REFERENCE = "/ppc_controller/reference"
 TOPIC_CONTROLLER_DIAGNOSTICS = "/ppc_controller/diagnostics"
 TOPIC_FAULT_STATE = "/fault_injector/state"
+TOPIC_ROBOT_DESCRIPTION = "/robot_description"            # URDF, latched
+TOPIC_ARM_MARKERS = "/puma_sim/markers"                    # the arm, 50 Hz of sim time
+TOPIC_REFERENCE_MARKERS = "/ppc_controller/reference_markers"   # x_d as a ghost arm
 
 #: The graph's two QoS profiles as plain data (``ros_common`` makes the rclpy profiles of them,
 #: the recorder writes them as rosbag2's ``offered_qos_profiles``).

@@ -17,9 +17,11 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import cdr, plant
 from puma_sim_node import ros_common as rc
+from puma_sim_node import visualization
 from puma_sim_node.messages import parameters_json, sample_messages
 from puma_sim_node.parameters import constants_from_json, parameter_spec
 
@@ -60,11 +62,17 @@ class PumaSimNode(Node):
         self._state_pub = self.create_publisher(JointState, rc.TOPIC_JOINT_STATES, rc.QOS_LOCKSTEP)
         self._params_pub = self.create_publisher(String, rc.TOPIC_INERTIAL_PARAMETERS,
                                                  rc.QOS_LATCHED)
+        self._description_pub = self.create_publisher(String, rc.TOPIC_ROBOT_DESCRIPTION,
+                                                      rc.QOS_LATCHED)
+        self._markers_pub = self.create_publisher(MarkerArray, rc.TOPIC_ARM_MARKERS,
+                                                  rc.QOS_LOCKSTEP)
+        self._last_marker_ns = None
         self._cmd_sub = self.create_subscription(JointState, p["command_topic"], self._on_command,
                                                  rc.QOS_LOCKSTEP, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._tick = self.create_timer(0.02, self._on_tick, clock=steady)
         self._publish_parameters(uncertain)
+        self._description_pub.publish(String(data=visualization.urdf()))
 
     @property
     def clock_publisher(self):
@@ -122,9 +130,13 @@ class PumaSimNode(Node):
         return f"not answered by {', '.join(who)} (or a node before it)"
 
     def _publish_sample(self) -> None:
-        clock, state = sample_messages(self._k * self._h_ns, self._state, self._last_effort)
+        t_ns = self._k * self._h_ns
+        clock, state = sample_messages(t_ns, self._state, self._last_effort)
         self._clock_pub.publish(clock)
         self._state_pub.publish(state)
+        if visualization.marker_due(t_ns, self._last_marker_ns):
+            self._last_marker_ns = t_ns
+            self._markers_pub.publish(visualization.arm_markers(t_ns, self._state.q))
         self._waiting_since = time.monotonic()
 
     def _on_command(self, raw: bytes) -> None:

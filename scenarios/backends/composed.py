@@ -37,9 +37,9 @@ from scenarios.recording.recorder import RecorderNode
 #: hostable node -> (class, the recorded topics it publishes, tapped when it is hosted here)
 NODES = {
     "controller": (ControllerNode, {rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE,
-                                    rc.TOPIC_CONTROLLER_DIAGNOSTICS}),
+                                    rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_REFERENCE_MARKERS}),
     "injector": (FaultInjectorNode, {rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE}),
-    "plant": (PumaSimNode, {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES}),
+    "plant": (PumaSimNode, {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_ARM_MARKERS}),
 }
 
 

@@ -109,7 +109,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     from fault_injector_node.faults import FAULT_STATE_NAMES
     from ppc_controller_node.base import DIAGNOSTIC_NAMES
     from ppc_controller_node.laws import make_law
-    from puma_sim_node import cdr
+    from puma_sim_node import cdr, visualization
     from puma_sim_node import conventions as rc
     from puma_sim_node.messages import parameters_message, sample_messages
     from scenarios.backends.orchestrator import versions
@@ -123,11 +123,13 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     sink.metadata("scenario", r.only(controller).record())
     sink.metadata("versions", versions())
     sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(cfg), 0)
+    sink.write(rc.TOPIC_ROBOT_DESCRIPTION, cdr.encode_string(visualization.urdf()), 0)
     topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE,
               rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE]
     h_ns, n = r.period_ns, r.samples
     q, qd = r.initial.q, r.initial.qd
     t_plant, last_effort = 0.0, np.zeros((1, 3))
+    t_prev = -visualization.MARKER_PERIOD_NS     # so that sample 0 carries markers
     status, error = "interrupted", None
     try:
         for first in range(0, n, block_samples):
@@ -149,6 +151,13 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                                         a["diag"][:, list(SCALAR_COLUMNS)]),
                 cdr.encode_joint_states(t_ns, names, effort=a["u_a"]),
                 cdr.encode_joint_states(t_ns, FAULT_STATE_NAMES, a["g"])], t_ns)
+            for i in visualization.marker_samples(np.concatenate([[t_prev], t_ns]))[1:] - 1:
+                t = int(t_ns[i])                   # as the plant and the controller publish them
+                sink.write(rc.TOPIC_ARM_MARKERS, visualization.arm_markers(t, a["q"][i]), t)
+                sink.write(rc.TOPIC_REFERENCE_MARKERS,
+                           visualization.reference_markers(t, a["ref"][i, 0:3]), t)
+            if b.done:
+                t_prev = int(t_ns[-1])
             if b.done:
                 last_effort = a["u_a"][-1:]
             q, qd, t_plant = b.q, b.qd, b.t_plant

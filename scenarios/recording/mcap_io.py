@@ -37,7 +37,13 @@ PROJECT_TOPICS: dict[str, tuple[str, str]] = {
     rc.TOPIC_CONTROLLER_DIAGNOSTICS: ("sensor_msgs/msg/JointState", "lockstep"),
     rc.TOPIC_FAULT_STATE: ("sensor_msgs/msg/JointState", "lockstep"),
     rc.TOPIC_INERTIAL_PARAMETERS: ("std_msgs/msg/String", "latched"),
+    rc.TOPIC_ROBOT_DESCRIPTION: ("std_msgs/msg/String", "latched"),
+    rc.TOPIC_ARM_MARKERS: ("visualization_msgs/msg/MarkerArray", "decimated"),
+    rc.TOPIC_REFERENCE_MARKERS: ("visualization_msgs/msg/MarkerArray", "decimated"),
 }
+#: QoS of each kind of topic: "decimated" topics (a message every 20 ms of simulation time,
+#: not every sample) travel like the lock-step ones.
+KIND_QOS = {"lockstep": "lockstep", "decimated": "lockstep", "latched": "latched"}
 #: Topics with exactly one message per sample.
 PER_SAMPLE_TOPICS = [t for t, (_, q) in PROJECT_TOPICS.items() if q == "lockstep"]
 
@@ -89,7 +95,7 @@ def message_definition(full_type: str) -> str:
 
 def qos_yaml(kind: str) -> str:
     """``offered_qos_profiles`` in the Jazzy rosbag2 style for our two QoS profiles."""
-    q = rc.QOS[kind]
+    q = rc.QOS[KIND_QOS[kind]]
     inf = "\n    sec: 9223372036\n    nsec: 854775807"
     return (f"- history: {q['history']}\n  depth: {q['depth']}\n"
             f"  reliability: {q['reliability']}\n"
@@ -116,12 +122,16 @@ class McapSink:
                 topic, "cdr", schemas[full_type], {"offered_qos_profiles": qos_yaml(qos)})
             self.counts[topic] = 0
         self._closed = False
+        #: a :class:`scenarios.recording.live.LiveServer` that gets every message too, or None
+        self.live = None
 
     def write(self, topic: str, cdr: bytes, t_ns: int) -> None:
         """Store one serialized message at sim time t_ns (log and publish time)."""
         n = self.counts[topic]
         self._writer.add_message(self.channels[topic], t_ns, t_ns, n, cdr)
         self.counts[topic] = n + 1
+        if self.live is not None:
+            self.live.write(topic, cdr, t_ns)
 
     def write_block(self, topics: list[str], payloads: list[np.ndarray], t_ns: np.ndarray) -> None:
         """Many samples at once: sample k stores ``payloads[i][k]`` (uint8 rows) on ``topics[i]``,
@@ -130,6 +140,10 @@ class McapSink:
                                [self.counts[t] for t in topics])
         for t in topics:
             self.counts[t] += len(t_ns)
+        if self.live is not None:         # sample by sample, in the recording's order
+            for k, stamp in enumerate(t_ns):
+                for topic, rows in zip(topics, payloads):
+                    self.live.write(topic, rows[k].tobytes(), int(stamp))
 
     def recorded_counts(self) -> dict[str, int]:
         """Messages per topic in the file (what the Statistics record will count)."""

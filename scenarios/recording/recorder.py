@@ -23,14 +23,17 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import ros_common as rc
 from puma_sim_node.cdr import stamp_ns
+from puma_sim_node.visualization import marker_array_stamp_ns
 from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, PROJECT_TOPICS, McapSink
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
-          "std_msgs/msg/String": String}
-_PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAMETERS}
+          "std_msgs/msg/String": String, "visualization_msgs/msg/MarkerArray": MarkerArray}
+_PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAMETERS,
+                 rc.TOPIC_ROBOT_DESCRIPTION, rc.TOPIC_ARM_MARKERS}
 
 
 class RecorderNode(Node):
@@ -74,9 +77,11 @@ class RecorderNode(Node):
 
     def _writer_for(self, topic: str):
         latched = PROJECT_TOPICS[topic][1] == "latched"
+        stamp_of = (marker_array_stamp_ns if PROJECT_TOPICS[topic][0].endswith("MarkerArray")
+                    else stamp_ns)
 
         def write(cdr: bytes) -> None:
-            t_ns = 0 if latched else stamp_ns(cdr)
+            t_ns = 0 if latched else stamp_of(cdr)
             self._sink.write(topic, cdr, t_ns)
             if topic == rc.TOPIC_JOINT_STATES:
                 self._last_t = t_ns

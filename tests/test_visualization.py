@@ -1,0 +1,146 @@
+"""The arm in 3D: forward kinematics in the model's frames, the URDF, the MarkerArray encoding,
+and the markers a recording carries."""
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import deserialize_message, serialize_message
+from visualization_msgs.msg import MarkerArray
+
+from puma_sim_node import conventions as rc
+from puma_sim_node import visualization as viz
+
+RNG = np.random.default_rng(14)
+RANDOM_Q = [tuple(RNG.uniform(-3.0, 3.0, 3)) for _ in range(50)]
+
+
+def test_the_poses_of_the_reference_conventions():
+    """q = 0: upper arm along +x0, forearm up, wrist 20.3 mm behind the elbow axis, shoulder
+    offset 0.1501 m along +y0; q = (0, 0, pi/2) stretched horizontally; (0, -pi/2, pi/2) up."""
+    H = viz.PEDESTAL_M
+    p = viz.forward_kinematics((0.0, 0.0, 0.0))
+    np.testing.assert_allclose(p[3], (0.4318, 0.1501, H), atol=1e-12)
+    np.testing.assert_allclose(p[5], (0.4318 - 0.0203, 0.1501, H + 0.4331), atol=1e-12)
+    p = viz.forward_kinematics((0.0, 0.0, math.pi / 2))
+    np.testing.assert_allclose(p[5], (0.4318 + 0.4331, 0.1501, H + 0.0203), atol=1e-12)
+    p = viz.forward_kinematics((0.0, -math.pi / 2, math.pi / 2))
+    np.testing.assert_allclose(p[5], (-0.0203, 0.1501, H + 0.4318 + 0.4331), atol=1e-12)
+
+
+@pytest.mark.parametrize("q", RANDOM_Q[:10])
+def test_links_are_rigid_and_joint_1_turns_about_the_vertical(q):
+    p = viz.forward_kinematics(q)
+    lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    np.testing.assert_allclose(lengths, (viz.PEDESTAL_M, viz.D2, math.hypot(viz.A2, viz.D3),
+                                         abs(viz.A3), viz.D4), atol=1e-12)
+    turned = viz.forward_kinematics((q[0] + 0.7, q[1], q[2]))
+    np.testing.assert_allclose(turned[:, 2], p[:, 2], atol=1e-12)          # heights unchanged
+    np.testing.assert_allclose(np.hypot(turned[:, 0], turned[:, 1]),
+                               np.hypot(p[:, 0], p[:, 1]), atol=1e-12)
+
+
+def test_the_signs_of_the_joints_match_the_model():
+    """+q2 lowers the upper arm; +q3 tilts the forearm forward (reference conventions)."""
+    p0 = viz.forward_kinematics((0.0, 0.0, 0.0))
+    assert viz.forward_kinematics((0.0, 0.1, 0.0))[3, 2] < p0[3, 2]
+    assert viz.forward_kinematics((0.0, 0.0, 0.1))[5, 0] > p0[5, 0]
+
+
+def test_the_urdf_has_the_same_kinematics():
+    robot = ET.fromstring(viz.urdf())
+    joints = {j.get("name"): j for j in robot.iter("joint")}
+    revolute = [n for n, j in joints.items() if j.get("type") == "revolute"]
+    assert revolute == ["joint_1", "joint_2", "joint_3"] == list(rc.JOINT_NAMES)
+    xyz = {n: tuple(float(v) for v in joints[n].find("origin").get("xyz").split())
+           for n in revolute}
+    assert xyz["joint_1"] == (0.0, 0.0, viz.PEDESTAL_M)
+    assert xyz["joint_2"] == (0.0, viz.D2, 0.0) and xyz["joint_3"] == (viz.A2, 0.0, viz.D3)
+
+
+@pytest.mark.parametrize("q", RANDOM_Q[:5])
+def test_markers_decode_with_rclpy_to_the_forward_kinematics(q):
+    t_ns = 12_340_000_000
+    for cdr, ns in ((viz.arm_markers(t_ns, q), "arm"), (viz.reference_markers(t_ns, q),
+                                                        "reference")):
+        msg = deserialize_message(cdr, MarkerArray)
+        assert viz.marker_array_stamp_ns(cdr) == t_ns
+        strip = msg.markers[0]
+        assert strip.header.frame_id == "world" and strip.ns == ns and strip.type == viz.LINE_STRIP
+        assert strip.header.stamp.sec == 12 and strip.header.stamp.nanosec == 340_000_000
+        pts = np.array([(p.x, p.y, p.z) for p in strip.points])
+        np.testing.assert_array_equal(pts, viz.forward_kinematics(q)[1:])
+        # rclpy's own bytes decode to the same message (ours differ only in padding)
+        assert deserialize_message(serialize_message(msg), MarkerArray) == msg
+
+
+def test_markers_are_due_every_20_ms_of_simulation_time_whatever_the_rate():
+    for h_ns in (200_000, 333_333, 1_000_000, 30_000_000):
+        t = np.arange(0, 2_000_000_000, h_ns, dtype=np.int64)
+        idx = viz.marker_samples(t)
+        prev = [None] + list(t[:-1])
+        assert list(idx) == [k for k in range(len(t)) if viz.marker_due(int(t[k]), prev[k])]
+        slots = t[idx] // viz.MARKER_PERIOD_NS
+        assert idx[0] == 0 and len(set(slots)) == len(slots)
+
+
+def test_a_recording_carries_the_description_and_markers_that_match_the_joint_states(tmp_path):
+    """A 3 s scenario 2 recording read with Foxglove's own MCAP libraries: one robot
+    description, a marker message every 20 ms of sim time, each at the FK of /joint_states."""
+    from scenarios.backends.inprocess import record
+    from scenarios.config import find_scenario, load_scenario, resolve
+    r = resolve(load_scenario(find_scenario("fault")), controllers=["ppc"], duration_s=3.0,
+                output_dir=str(tmp_path))
+    record(r, "ppc", tmp_path / "ppc.mcap", block_samples=4096)
+    q, arm, ghost, urdf = {}, {}, {}, []
+    with open(tmp_path / "ppc.mcap", "rb") as f:
+        for _, ch, m, msg in make_reader(f, decoder_factories=[DecoderFactory()]) \
+                .iter_decoded_messages(topics=[rc.TOPIC_JOINT_STATES, rc.TOPIC_ARM_MARKERS,
+                                               rc.TOPIC_REFERENCE_MARKERS,
+                                               rc.TOPIC_ROBOT_DESCRIPTION]):
+            if ch.topic == rc.TOPIC_JOINT_STATES:
+                q[m.log_time] = tuple(msg.position)
+            elif ch.topic == rc.TOPIC_ROBOT_DESCRIPTION:
+                urdf.append(msg.data)
+            else:
+                (arm if ch.topic == rc.TOPIC_ARM_MARKERS else ghost)[m.log_time] = msg
+    assert urdf == [viz.urdf()]
+    assert len(arm) == len(ghost) == 150 and sorted(arm) == sorted(ghost)
+    assert sorted(arm) == [k * viz.MARKER_PERIOD_NS for k in range(150)]
+    for t, msg in arm.items():
+        pts = np.array([(p.x, p.y, p.z) for p in msg.markers[0].points])
+        np.testing.assert_array_equal(pts, viz.forward_kinematics(q[t])[1:])
+
+
+def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
+    """Every plot path of scenarios/foxglove_layout.json is a recorded topic, and each
+    diagnostics index is the channel its label names (the indices follow DIAGNOSTIC_NAMES)."""
+    import json
+    import re
+    from pathlib import Path
+
+    from ppc_controller_node.base import DIAGNOSTIC_NAMES
+    from scenarios.recording.mcap_io import PROJECT_TOPICS
+    layout = json.loads((Path(__file__).resolve().parents[1] / "scenarios"
+                         / "foxglove_layout.json").read_text())
+    panels = layout["configById"]
+    assert set(panels["3D!arm"]["topics"]) == {rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS}
+    names = {"‖e1‖": "norm_e1", "γ1": "gamma1", "Φ (1 from Ts on)": "Phi", "κ̂": "kappa_hat",
+             "ξ": "xi", "N(ξ)": "N_xi"}
+    seen = 0
+    for key, panel in panels.items():
+        for p in panel.get("paths", []):
+            topic, field, index = re.fullmatch(r"(/[\w/]+)\.(\w+)\[(\d+)\]", p["value"]).groups()
+            assert topic in PROJECT_TOPICS, p
+            if topic == rc.TOPIC_CONTROLLER_DIAGNOSTICS:
+                assert DIAGNOSTIC_NAMES[int(index)] == names[p["label"]], p
+            else:
+                assert field == "effort" and int(index) == int(p["label"][-1]) - 1, p
+            seen += 1
+    assert seen == 12
+    leaves = re.findall(r'"((?:3D|Plot)![\w]+)"', json.dumps(layout["layout"]))
+    assert sorted(leaves) == sorted(panels)
