@@ -51,6 +51,10 @@ class PumaSimNode(Node):
                                        rc.read_vec3(p["initial_velocity"], "initial_velocity"))
         plant.warm_up(self._config)   # compiled before the start gate can open
         self._p = p
+        self._rtf = float(p["real_time_factor"])
+        if not (math.isfinite(self._rtf) and self._rtf >= 0.0):
+            raise ValueError(f"real_time_factor must be finite and >= 0, got {self._rtf}")
+        self._wall0: float | None = None
         self._k = 0
         self._last_effort = (0.0, 0.0, 0.0)
         self._waiting_since = time.monotonic()
@@ -131,6 +135,13 @@ class PumaSimNode(Node):
 
     def _publish_sample(self) -> None:
         t_ns = self._k * self._h_ns
+        if self._rtf > 0.0:             # pacing only delays a sample; it never changes one
+            now = time.monotonic()
+            if self._wall0 is None:
+                self._wall0 = now - t_ns * 1e-9 / self._rtf
+            wait = self._wall0 + t_ns * 1e-9 / self._rtf - now
+            if wait > 0.0:
+                time.sleep(wait)
         clock, state = sample_messages(t_ns, self._state, self._last_effort)
         self._clock_pub.publish(clock)
         self._state_pub.publish(state)

@@ -30,6 +30,8 @@ def parameter_spec() -> dict[str, tuple[object, str]]:
         "startup_timeout_s": (30.0, "wall-clock limit for the graph to match at start [s]"),
         "watchdog_timeout_s": (5.0, "wall-clock limit for one command to arrive [s]"),
         "max_speed_rad_s": (1000.0, "|qd_i| above this counts as divergence [rad/s]"),
+        "real_time_factor": (0.0, "pace the run to this many simulated seconds per wall-clock "
+                                  "second (0: as fast as the graph goes); same samples"),
     }
 
 

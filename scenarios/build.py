@@ -17,12 +17,13 @@ from scenarios.config import Resolved
 
 
 def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
-                    clock_subscribers: int = 2) -> dict[str, dict]:
+                    clock_subscribers: int = 2, real_time_factor: float = 0.0) -> dict[str, dict]:
     """node name -> its ROS parameters for the run of ``controller`` in resolved scenario ``r``.
 
     The plant starts once /joint_states has ``state_subscribers`` (controller and injector) and
     /clock ``clock_subscribers`` (their sim-time sources; 0 where the plant drives their clocks
-    directly, in the composed backend) matched subscriptions."""
+    directly, in the composed backend) matched subscriptions; ``real_time_factor`` > 0 paces
+    the plant (``--rtf``)."""
     cfg, u = r.plant, r.inertia_draw
     sim = {
         "control_rate_hz": float(r.control_rate_hz), "duration_s": float(r.duration_s),
@@ -40,6 +41,7 @@ def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
         "min_clock_subscribers": clock_subscribers,
         "watchdog_timeout_s": float(r.watchdog_timeout_s),
         "max_speed_rad_s": float(r.max_speed_rad_s),
+        "real_time_factor": float(real_time_factor),
     }
     ctrl = {"controller": controller, "trajectory": r.trajectory,
             **laws.gain_parameters(controller, r.gains[controller])}

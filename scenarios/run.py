@@ -9,6 +9,7 @@ controller, then the comparison table, ``summary.json`` and the figures in the o
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -48,6 +49,26 @@ def _jobs(text: str) -> int:
     return n
 
 
+def _port(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 1 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"must be between 1 and 65535, got {n}")
+    return n
+
+
+def _rtf(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(x) and 0.0 < x <= 1e6):
+        raise argparse.ArgumentTypeError(f"must be > 0 and <= 1e6, got {text}")
+    return x
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse, with a refusal as one line on stderr (no usage block) and exit 2."""
 
@@ -74,6 +95,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="controllers run concurrently, each on its own ROS domain (default: "
                          "min(2, cores)); results are identical to a sequential run")
     ap.add_argument("--no-plots", action="store_true", help="skip the figures")
+    ap.add_argument("--live", type=_port, nargs="?", const=8765, metavar="PORT",
+                    help="serve the run to the Foxglove app over the Foxglove WebSocket protocol "
+                         "(default port 8765; one run at a time)")
+    ap.add_argument("--rtf", type=_rtf, default=0.0, metavar="X",
+                    help="pace the run to X simulated seconds per wall-clock second (1: real "
+                         "time, for watching); the samples are the same as unpaced")
     return ap.parse_args(argv)
 
 
@@ -89,7 +116,8 @@ def warm_up(r: Resolved, backend: str, console: Console) -> None:
                       highlight=False)
 
 
-def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console) -> list[RunOutcome]:
+def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console,
+            live_port: int | None = None, rtf: float = 0.0) -> list[RunOutcome]:
     """Every controller of ``r``, ``len(leases)`` at a time (each job on its own domain); the
     outcomes in controller order. A failed run stops the others ("interrupted"); Ctrl-C
     (KeyboardInterrupt) stops every run and is raised again once all of them are stopped, with
@@ -112,7 +140,7 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                 bar.update(tasks[c], completed=t_s, t=t_s,
                            rtf=t_s / max(1e-9, time.monotonic() - t0))
             try:
-                outcomes[c] = run_one(r, c, out, lease.env(), backend, progress)
+                outcomes[c] = run_one(r, c, out, lease.env(), backend, progress, live_port, rtf)
             except RunFailed as err:
                 outcomes[c] = err.outcome
                 if err.outcome.status == "failed":
@@ -168,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         return refuse(err)
     compiling.prepare_cache()
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-    jobs = max(1, min(args.jobs, len(r.controllers)))
+    jobs = 1 if args.live is not None else max(1, min(args.jobs, len(r.controllers)))
     leases = [lease_domain() for _ in range(jobs)]
     code = 0
     try:
@@ -185,7 +213,13 @@ def main(argv: list[str] | None = None) -> int:
                           f"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic list",
                           highlight=False)
         try:
-            outcomes = run_all(r, out, args.backend, leases, console)
+            if args.live is not None:
+                console.print(f"live: connect the Foxglove app to ws://127.0.0.1:{args.live} "
+                              "(Open connection → Foxglove WebSocket), one controller after the "
+                              "other" + (f", paced at {args.rtf:g}× real time" if args.rtf else
+                                         "; add --rtf 1 to watch at real time"),
+                              highlight=False)
+            outcomes = run_all(r, out, args.backend, leases, console, args.live, args.rtf)
         except KeyboardInterrupt as err:
             outcomes = getattr(err, "outcomes", None) or _in_order(r, out, {})
             code = 130

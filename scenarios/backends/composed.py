@@ -115,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--output", required=True)
     ap.add_argument("--samples", type=int, required=True)
     ap.add_argument("--metadata", required=True)
+    ap.add_argument("--live", type=int, metavar="PORT",
+                    help="also serve every recorded message to Foxglove on this port")
     ap.add_argument("--host", default="plant,controller,injector",
                     help="nodes of this process (comma-separated; default all three)")
     args = ap.parse_args(argv[:len(argv) - len(ros_args)])
@@ -128,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     sink = McapSink(args.output, library="puma-ppc composed backend (rclpy, publisher taps)")
     for name, doc in json.loads(open(args.metadata).read()).items():
         sink.metadata(name, doc)
+    if args.live is not None:
+        from scenarios.recording.live import LiveServer
+        sink.live = LiveServer(args.live)
     rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     code, status = 130, "interrupted"
@@ -182,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
             recorder.close(status)
         else:
             sink.finish()
+        if sink.live is not None:
+            sink.live.close()
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()

@@ -92,11 +92,15 @@ def _compiled(law, injector, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopR
 
 
 def record(r: Resolved, controller: str, mcap: Path, progress=None,
-           block_samples: int = 20_000, stop=None) -> tuple[str, float]:
+           block_samples: int = 20_000, stop=None, live=None, rtf: float = 0.0) -> tuple[str, float]:
     """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
     node graph: the compiled closed loop (:mod:`scenarios.backends._loop`) in blocks of
     ``block_samples``, each block's messages encoded at once (:func:`cdr.encode_joint_states`,
     byte-identical to the nodes' encoders) and written as whole chunks; sim-time stamps.
+
+    ``live`` (a :class:`scenarios.recording.live.LiveServer`) gets every message too; ``rtf``
+    > 0 paces the run to that real-time factor. Either makes the blocks 20 ms of simulation
+    time; neither changes a sample.
 
     Returns ("completed" | "diverged" | "interrupted", wall seconds); "interrupted" when the
     event ``stop`` is set (checked between blocks) or an exception ends the run. A failed bias
@@ -120,6 +124,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     cfg = r.plant
     injector = FaultInjector(r.faults)
     sink = McapSink(mcap, library="puma-ppc in-process backend")
+    sink.live = live
     sink.metadata("scenario", r.only(controller).record())
     sink.metadata("versions", versions())
     sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(cfg), 0)
@@ -127,6 +132,8 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE,
               rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE]
     h_ns, n = r.period_ns, r.samples
+    if live is not None or rtf > 0.0:
+        block_samples = max(1, min(block_samples, visualization.MARKER_PERIOD_NS // h_ns))
     q, qd = r.initial.q, r.initial.qd
     t_plant, last_effort = 0.0, np.zeros((1, 3))
     t_prev = -visualization.MARKER_PERIOD_NS     # so that sample 0 carries markers
@@ -137,6 +144,10 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                 break
             b = run_loop(law, injector, cfg, q, qd, t_plant, first, min(block_samples, n - first),
                          h_ns, r.max_speed_rad_s)
+            if rtf > 0.0:                   # the block is shown when its last sample is due
+                wait = t0 + (first + b.done) * h_ns * 1e-9 / rtf - time.monotonic()
+                if wait > 0.0:
+                    time.sleep(wait)
             a = b.arrays
             t_ns = (first + np.arange(b.done, dtype=np.int64)) * h_ns
             effort = np.concatenate([last_effort, a["u_a"]])[:b.done]   # the held u_a
@@ -208,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--metadata", required=True)
     ap.add_argument("--controller", required=True)
     ap.add_argument("--output", required=True)
+    ap.add_argument("--live", type=int, metavar="PORT", help="serve to Foxglove on this port")
+    ap.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0: unpaced)")
     args = ap.parse_args(argv)
     compiling.prepare_cache()
     r = Resolved.from_record(json.loads(Path(args.metadata).read_text())["resolved"],
@@ -223,11 +236,19 @@ def main(argv: list[str] | None = None) -> int:
             last[0] = time.monotonic()
             print(f"PROGRESS {round(t_s * 1e9)} {k}", flush=True)
 
+    live = None
+    if args.live is not None:
+        from scenarios.recording.live import LiveServer
+        live = LiveServer(args.live)
     try:
-        status, _ = record(r, args.controller, Path(args.output), progress, stop=stop)
+        status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
+                           live=live, rtf=args.rtf)
     except ValueError as err:
         print(f"ENDED fault_injector protocol {err}", flush=True)
         return int(ExitCode.PROTOCOL)          # as the fault injector node
+    finally:
+        if live is not None:
+            live.close()
     if status == "interrupted":
         return 130
     if status == "diverged":

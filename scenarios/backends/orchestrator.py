@@ -156,15 +156,15 @@ _HOLDS = {"composed": "composed process (puma_sim, ppc_controller, fault_injecto
           "inprocess": "inprocess run (plant, law and faults in one compiled loop)"}
 
 
-def _prepare(r: Resolved, controller: str, out: Path,
-             backend: str) -> tuple[Path, Path, dict[str, Path], Path]:
+def _prepare(r: Resolved, controller: str, out: Path, backend: str,
+             rtf: float = 0.0) -> tuple[Path, Path, dict[str, Path], Path]:
     """Folder, MCAP path, params files and metadata file of one run."""
     work = out / "logs" / controller
     work.mkdir(parents=True, exist_ok=True)
     files = {}
     clock_subscribers = 0 if backend == "composed" else 2   # composed: clocks driven directly
-    for node, params in build.node_parameters(r, controller,
-                                              clock_subscribers=clock_subscribers).items():
+    for node, params in build.node_parameters(r, controller, clock_subscribers=clock_subscribers,
+                                              real_time_factor=rtf).items():
         files[node] = work / f"{node}.params.yaml"
         files[node].write_text(build.params_file_text(node, params))
     meta = work / "metadata.json"
@@ -175,13 +175,16 @@ def _prepare(r: Resolved, controller: str, out: Path,
 
 
 def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
-            progress=None) -> RunOutcome:
+            progress=None, live_port: int | None = None, rtf: float = 0.0) -> RunOutcome:
     """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome
     ("completed" or "diverged"), else raises :class:`RunFailed` (with the outcome: "failed" or
-    "interrupted") once every process is gone and the recording is closed or recovered."""
+    "interrupted") once every process is gone and the recording is closed or recovered.
+    ``live_port``: serve the run to Foxglove on that port (:mod:`scenarios.recording.live`);
+    ``rtf`` > 0: pace it to that real-time factor (the samples do not change)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    work, mcap, files, meta = _prepare(r, controller, out, backend)
+    work, mcap, files, meta = _prepare(r, controller, out, backend, rtf)
+    view = ([] if live_port is None else ["--live", str(live_port)])
     n = r.samples
     lines: queue.Queue = queue.Queue()
     procs: list[_Proc] = []
@@ -191,7 +194,8 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
         if backend == "inprocess":
             sim = _Proc("inprocess", [sys.executable, "-m", "scenarios.backends.inprocess",
                                       "--metadata", str(work / "resolved.json"), "--controller",
-                                      controller, "--output", str(mcap)], env,
+                                      controller, "--output", str(mcap), *view,
+                                      "--rtf", repr(float(rtf))], env,
                         work / "inprocess.log", lines)
             procs.append(sim)
         else:
@@ -203,8 +207,8 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
                                      ("fault_injector", "fault_injector_node.node")):
                     procs.append(_Proc(name, _node_cmd(module, files[name]), env,
                                        work / f"{name}.log"))
-            args = [sys.executable, "-m", "scenarios.backends.composed", *rec_args, "--host",
-                    host, "--ros-args"]
+            args = [sys.executable, "-m", "scenarios.backends.composed", *rec_args, *view,
+                    "--host", host, "--ros-args"]
             for name, f in files.items():
                 if backend == "composed" or name == "puma_sim":
                     args += ["--params-file", str(f)]

@@ -1,0 +1,100 @@
+"""Watching a run: ``--rtf`` paces it without changing a sample, ``--live`` serves it to a
+Foxglove WebSocket client (a real client of the protocol, over a real socket)."""
+from __future__ import annotations
+
+import json
+import socket
+import struct
+import time
+
+import pytest
+from websockets.sync.client import connect
+
+from puma_sim_node import conventions as rc
+from puma_sim_node.cdr import decode_joint_state
+from scenarios.recording.mcap_io import read_metadata
+from test_e2e import RUN, joint_state_payloads
+
+SCENARIO = "name: watch\nduration_s: {duration}\ncontrol_rate_hz: {rate}\ncontrollers: [ppc]\n"
+
+
+def _scenario(tmp_path, duration: float, rate: float = 5000.0):
+    f = tmp_path / "watch.yaml"
+    f.write_text(SCENARIO.format(duration=duration, rate=rate))
+    return f
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _run(procs, args: list[str]):
+    p = procs.start(RUN + args)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 0, out + err
+    return out
+
+
+@pytest.mark.parametrize("backend, duration, rate, rtf", [("inprocess", 1.5, 5000.0, 1.0),
+                                                          ("processes", 0.5, 1000.0, 0.5)])
+def test_a_paced_run_takes_its_real_time_and_gives_the_samples_of_an_unpaced_one(
+        procs, tmp_path, backend, duration, rate, rtf):
+    f = _scenario(tmp_path, duration, rate)
+    t0 = time.monotonic()
+    _run(procs, [str(f), "--backend", backend, "--out", str(tmp_path / "paced"), "--no-plots",
+                 "--rtf", str(rtf)])
+    wall = time.monotonic() - t0
+    _run(procs, [str(f), "--backend", backend, "--out", str(tmp_path / "free"), "--no-plots"])
+    assert wall >= duration / rtf                      # never faster than asked
+    if backend == "inprocess":                         # the loop alone: within the noise
+        loop = read_metadata(tmp_path / "paced" / "ppc.mcap")["recording"]["wall_s"]
+        assert duration / rtf <= loop < duration / rtf + 1.0
+    paced = joint_state_payloads(tmp_path / "paced" / "ppc.mcap")
+    assert len(paced) == round(duration * rate)
+    assert paced == joint_state_payloads(tmp_path / "free" / "ppc.mcap")
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+def test_a_live_run_serves_joint_states_to_a_foxglove_websocket_client(procs, tmp_path,
+                                                                       backend):
+    port = _free_port()
+    f = _scenario(tmp_path, 3.0)
+    run = procs.start(RUN + [str(f), "--backend", backend, "--out", str(tmp_path / "out"),
+                             "--no-plots", "--rtf", "1", "--live", str(port)])
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            ws = connect(f"ws://127.0.0.1:{port}", open_timeout=2,
+                         subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"])
+            break
+        except OSError:
+            assert run.poll() is None and time.monotonic() < deadline, "no live server"
+            time.sleep(0.1)
+    with ws:
+        channels, stamps, description = {}, [], None
+        while len(stamps) < 20 or description is None:
+            frame = ws.recv(timeout=30)
+            if isinstance(frame, str):
+                doc = json.loads(frame)
+                if doc["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in doc["channels"]})
+                    wanted = [rc.TOPIC_JOINT_STATES, rc.TOPIC_ROBOT_DESCRIPTION]
+                    assert all(channels[t]["encoding"] == "cdr"
+                               and channels[t]["schemaEncoding"] == "ros2msg" for t in wanted)
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": i, "channelId": channels[t]["id"]} for i, t in enumerate(wanted)]}))
+            elif frame[0] == 1:                          # MessageData
+                sub, t_log = struct.unpack_from("<IQ", frame, 1)
+                if sub == 0:
+                    t_ns, names, q, qd, _ = decode_joint_state(frame[13:])
+                    assert t_ns == t_log and tuple(names) == rc.JOINT_NAMES and len(q) == 3
+                    stamps.append(t_ns)
+                else:                                    # the latched URDF, sent on subscribe
+                    description = frame[13:]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    assert b"puma560_3dof" in description
+    out, err = run.communicate(timeout=120)
+    assert run.returncode == 0, out + err
+    assert f"ws://127.0.0.1:{port}" in out
