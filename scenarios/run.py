@@ -125,30 +125,47 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
     warm_up(r, backend, console)
     free = list(leases)
     outcomes: dict[str, RunOutcome] = {}
-    columns = (TextColumn("{task.description}"), BarColumn(),
-               TextColumn("t={task.fields[t]:.2f}/{task.total:g} s  RTF {task.fields[rtf]:.3f}"),
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
                TimeElapsedColumn())
-    with Progress(*columns, console=console, transient=False) as bar:
-        tasks = {c: bar.add_task(f"{LABELS[c]:>6}", total=r.duration_s, t=0.0, rtf=0.0)
-                 for c in r.controllers}
+    plain = not console.is_terminal     # a log file or a pipe: plain progress lines instead
+    with Progress(*columns, console=console, transient=False, disable=plain) as bar:
+        tasks = {c: bar.add_task(f"{LABELS[c]:>6}", total=r.duration_s, start=False,
+                                 info="queued") for c in r.controllers}
 
         def one(c: str) -> None:
             lease = free.pop()
             t0 = time.monotonic()
+            where = ("in-process" if backend == "inprocess"
+                     else f"ROS_DOMAIN_ID={lease.domain_id}")
+            bar.start_task(tasks[c])         # elapsed counts from here, not from the command
+            bar.update(tasks[c], description=f"{LABELS[c]:>6} ({where})", info="starting")
+            console.print(f"{LABELS[c]}: started ({where})", highlight=False)
+            shown = [0.0]
 
             def progress(t_s: float, k: int, n: int) -> None:
-                bar.update(tasks[c], completed=t_s, t=t_s,
-                           rtf=t_s / max(1e-9, time.monotonic() - t0))
+                rtf_now = t_s / max(1e-9, time.monotonic() - t0)
+                bar.update(tasks[c], completed=t_s,
+                           info=f"t={t_s:.2f}/{r.duration_s:g} s  RTF {rtf_now:.3f}")
+                if plain and (t_s - shown[0] >= 0.1 * r.duration_s or k == n):
+                    shown[0] = t_s
+                    print(f"{LABELS[c]}: t={t_s:.2f}/{r.duration_s:g} s ({k}/{n} samples), "
+                          f"RTF {rtf_now:.3f}, {time.monotonic() - t0:.1f} s", flush=True)
             try:
                 outcomes[c] = run_one(r, c, out, lease.env(), backend, progress, live_port, rtf)
             except RunFailed as err:
                 outcomes[c] = err.outcome
+                bar.update(tasks[c], info=err.outcome.status)
+                bar.stop_task(tasks[c])
                 if err.outcome.status == "failed":
                     CANCEL.set()          # a failed job stops the others too
                 return
             finally:
                 free.append(lease)
-            bar.update(tasks[c], completed=r.duration_s)
+            bar.update(tasks[c], completed=r.duration_s, info=f"{outcomes[c].status} in "
+                       f"{time.monotonic() - t0:.1f} s")
+            bar.stop_task(tasks[c])
+            console.print(f"{LABELS[c]}: {outcomes[c].status} in {time.monotonic() - t0:.1f} s",
+                          highlight=False)
             if outcomes[c].status == "diverged":
                 console.print(f"  {LABELS[c]}: {escape(outcomes[c].message)}", highlight=False)
 

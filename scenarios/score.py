@@ -1,7 +1,9 @@
-"""Score recordings: ``python scenarios/score.py FILE.mcap... [--out DIR] [--no-plots]``.
+"""Score recordings: ``python scenarios/score.py FILE.mcap... [--out DIR] [--overwrite]``.
 
-Prints the comparison table, writes ``summary.json`` and the figures into DIR (default: the
-folder of the first file). Also called at the end of every ``scenarios/run.py``.
+Prints the comparison table, writes ``summary.json`` and the figures into DIR (default:
+``rescored/`` beside the first file, so a run's own summary and figures are never replaced);
+a DIR that already holds a ``summary.json`` is refused unless ``--overwrite``. Also called at
+the end of every ``scenarios/run.py``, which writes into the run's folder.
 """
 from __future__ import annotations
 
@@ -19,9 +21,27 @@ from ppc_controller_node.laws import LABELS
 from scenarios.analysis.scoring import load_run, score_run
 
 
-def _fmt(x: object) -> str:
+#: columns of the score table: (header, cell of a scored run); the first five after the
+#: controller are the comparison, the rest describe the run
+_COLUMNS = [
+    ("E1", lambda r: _fmt(r["rms_rad"][0])), ("E2", lambda r: _fmt(r["rms_rad"][1])),
+    ("E3", lambda r: _fmt(r["rms_rad"][2])),
+    ("max‖e1‖ t≥Ts", lambda r: _fmt(r["max_error_norm_after_settling_rad"], "n/a")),
+    ("PPB", lambda r: _fmt(r["ppb_satisfied"], "n/a")),
+    ("status", lambda r: r["status"]),
+    ("entry [s]", lambda r: _fmt(r["first_entry_s"])),
+    ("max|u| [N m]", lambda r: _fmt(max((x for x in r["max_abs_effort_Nm"] if x is not None),
+                                        default=None))),
+    ("diverged [s]", lambda r: _fmt(r["diverged_at_s"])),
+    ("samples", lambda r: str(r["samples"])), ("wall [s]", lambda r: _fmt(r["wall_s"])),
+]
+#: below this console width the table is printed as two (comparison, then run facts)
+WIDE = 132
+
+
+def _fmt(x: object, none: str = "-") -> str:
     if x is None:
-        return "-"
+        return none
     if isinstance(x, bool):
         return "yes" if x else "NO"
     if isinstance(x, float):
@@ -59,23 +79,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
         rows.append(row)
         loaded[name] = run
     scenario_name = scenario_name or out.name
-    table = Table(title=f"{scenario_name}: per-joint RMS tracking error E_i [rad] "
-                        f"(paper Table 2), PPB ||e1|| < γ1 after Ts")
-    for col in ("controller", "E1", "E2", "E3", "max|e1| t≥Ts", "PPB", "entry [s]",
-                "max|u| [N m]", "diverged [s]", "samples", "wall [s]", "status"):
-        table.add_column(col, justify="right")
-    for r in rows:
-        if "rms_rad" not in r:
-            table.add_row(LABELS.get(r["controller"], r["controller"]), *["-"] * 10, r["status"])
-            continue
-        table.add_row(LABELS.get(r["controller"], r["controller"]), *map(_fmt, r["rms_rad"]),
-                      _fmt(r["max_error_norm_after_settling_rad"]), _fmt(r["ppb_satisfied"]),
-                      _fmt(r["first_entry_s"]),
-                      _fmt(max(x for x in r["max_abs_effort_Nm"] if x is not None)
-                           if any(x is not None for x in r["max_abs_effort_Nm"]) else None),
-                      _fmt(r["diverged_at_s"]), str(r["samples"]), _fmt(r["wall_s"]),
-                      r["status"])
-    console.print(table)
+    print_table(console, scenario_name, rows)
     statuses = {r["status"] for r in rows}
     overall = next((s for s in ("failed", "interrupted", "incomplete") if s in statuses),
                    "completed")
@@ -90,10 +94,32 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     return summary
 
 
+def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
+    """The score table; on a console narrower than :data:`WIDE`, as two tables that each fit."""
+    title = (f"{scenario_name}: per-joint RMS tracking error E_i [rad] (paper Table 2), "
+             f"PPB ‖e1‖ < γ1 after Ts")
+    parts = [_COLUMNS] if console.width >= WIDE else [_COLUMNS[:6], _COLUMNS[6:]]
+    for i, cols in enumerate(parts):
+        table = Table(title=title if i == 0 else f"{scenario_name}: the runs")
+        table.add_column("controller", justify="right")
+        for header, _ in cols:
+            table.add_column(header, justify="right")
+        for r in rows:
+            label = LABELS.get(r["controller"], r["controller"])
+            if "rms_rad" not in r:      # not scored: its status only
+                table.add_row(label, *[r["status"] if h == "status" else "-" for h, _ in cols])
+            else:
+                table.add_row(label, *[cell(r) for _, cell in cols])
+        console.print(table)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Score MCAP recordings of scenario runs.")
     ap.add_argument("files", nargs="+", type=Path)
-    ap.add_argument("--out", type=Path, help="output folder (default: that of the first file)")
+    ap.add_argument("--out", type=Path,
+                    help="output folder (default: rescored/ beside the first file)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace the summary.json and figures already in the output folder")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--recover", action="store_true",
                     help="rewrite a recording whose writer was killed (no summary) in place as a "
@@ -117,7 +143,12 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         print(f"recovered {f}: {kept.chunks} complete chunks, "
               f"{kept.counts.get('/joint_states', 0)} samples ({kept.reason})")
-    score_recordings(args.files, args.out or args.files[0].parent, plots=not args.no_plots)
+    out = args.out or args.files[0].parent / "rescored"
+    if (out / "summary.json").exists() and not args.overwrite:
+        print(f"error: {out / 'summary.json'} exists; --out DIR writes elsewhere, --overwrite "
+              f"replaces it", file=sys.stderr)
+        return 2
+    score_recordings(args.files, out, plots=not args.no_plots)
     return 0
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import struct
 import subprocess
@@ -68,6 +69,11 @@ def test_processes_run_end_to_end_and_reads_back(procs, tmp_path):
     res = run_cli(procs, [str(write_scenario(tmp_path)), "--backend", "processes"])
     assert res.returncode == 0, res.stdout + res.stderr
     assert "ROS_DOMAIN_ID=" in res.stdout and "ros2 topic list" in res.stdout
+    # not a terminal: plain lines say which controller runs on which domain, and how far it is
+    for label in ("PID", "PC"):
+        assert re.search(rf"^{label}: started \(ROS_DOMAIN_ID=\d+\)$", res.stdout, re.M)
+        assert re.search(rf"^{label}: t=0\.50/0\.5 s \(1000/1000 samples\)", res.stdout, re.M)
+        assert re.search(rf"^{label}: completed in [\d.]+ s$", res.stdout, re.M)
     out = tmp_path / "out"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"] == "e2e" and [r["controller"] for r in summary["runs"]] == ["pid", "ppc"]

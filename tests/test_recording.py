@@ -237,3 +237,58 @@ def test_tapes_read_back_every_message_whatever_wrote_the_file(tmp_path, writer)
                 assert got.tolist() == v[col].tolist()
             else:                                   # narrower rows are padded as missing
                 assert np.isnan(got).all()
+
+
+def test_a_run_shorter_than_ts_has_no_bound_to_keep_and_a_diverged_one_did_not_keep_it():
+    from scenarios.analysis.scoring import score_arrays
+    t = np.arange(0, 2.0, 0.01)
+    q = np.zeros((len(t), 3))
+    short = score_arrays(t, q, q, q, q, settling_time_s=5.0, gamma1=0.1)
+    assert short["ppb_satisfied"] is None and short["max_error_norm_after_settling_rad"] is None
+    q_bad = q.copy()
+    q_bad[150:] = np.nan
+    diverged = score_arrays(t, q_bad, q_bad, q, q, settling_time_s=5.0, gamma1=0.1)
+    assert diverged["ppb_satisfied"] is False and diverged["diverged_at_s"] == pytest.approx(1.5)
+
+
+def test_the_score_table_fits_80_columns_and_keeps_every_digit():
+    import io
+
+    from rich.console import Console
+
+    from scenarios.score import print_table
+    row = {"controller": "logblf", "rms_rad": [1.23e-05, 0.000456, 7.89e-07],
+           "max_error_norm_after_settling_rad": 0.000891, "ppb_satisfied": True,
+           "first_entry_s": 0.0176, "max_abs_effort_Nm": [39_800.0, 1.5, None],
+           "diverged_at_s": None, "samples": 300000, "wall_s": 46.7, "status": "completed"}
+    failed = {"controller": "ppc", "status": "failed", "samples": 0}
+    for width, tables in ((80, 2), (150, 1)):
+        buf = io.StringIO()
+        print_table(Console(file=buf, width=width), "fault", [row, failed])
+        text = buf.getvalue()
+        assert max(len(line) for line in text.splitlines()) <= width
+        assert "…" not in text and text.count("LogBLF") == tables
+        for cell in ("1.23e-05", "0.000456", "7.89e-07", "0.000891", "yes", "0.0176",
+                     "3.98e+04", "300000", "46.7", "completed", "failed"):
+            assert cell in text, (width, cell)
+
+
+def test_score_py_writes_beside_a_run_and_replaces_nothing_unless_asked(tmp_path):
+    import subprocess
+    import sys as _sys
+    from pathlib import Path as _P
+    f = tmp_path / "pid.mcap"
+    _synthetic(f, np.full((200, 3), 1e-3), n=200)
+    own = tmp_path / "summary.json"
+    own.write_text("the run's own summary")
+    score = [_sys.executable, str(_P(__file__).resolve().parents[1] / "scenarios/score.py"),
+             str(f), "--no-plots"]
+    first = subprocess.run(score, capture_output=True, text=True, timeout=120)
+    assert first.returncode == 0, first.stderr
+    assert (tmp_path / "rescored" / "summary.json").is_file()
+    again = subprocess.run(score, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+    assert len(again.stderr.strip().splitlines()) == 1 and "Traceback" not in again.stderr
+    forced = subprocess.run(score + ["--overwrite"], capture_output=True, text=True, timeout=120)
+    assert forced.returncode == 0, forced.stderr
+    assert own.read_text() == "the run's own summary"

@@ -4,7 +4,8 @@ Definitions (e1 = q - x_d per sample, from /joint_states and /ppc_controller/ref
 
 * ``rms_rad[i]`` = sqrt(mean_k e1_i(k)^2) over every sample of the run (the paper's E_i);
 * ``rms_after_settling_rad[i]``: the same over t >= Ts;
-* ``max_error_norm_after_settling_rad`` = max_{t >= Ts} |e1(t)|; ``ppb_satisfied``: that < gamma1;
+* ``max_error_norm_after_settling_rad`` = max_{t >= Ts} |e1(t)|; ``ppb_satisfied``: that < gamma1
+  and no divergence (None, "n/a": a run that ended before Ts without diverging);
 * ``first_entry_s``: first t with |e1| < gamma1 (None if never);
 * ``max_abs_effort_Nm[i]`` = max |u_i| and ``total_variation_Nm[i]`` = sum_k |u_i(k+1) - u_i(k)|
   of the commanded u (/effort_command);
@@ -98,7 +99,9 @@ def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, 
         "rms_after_settling_rad": (np.sqrt(np.mean(e1[after] ** 2, axis=0)).tolist()
                                    if after.any() else [None] * 3),
         "max_error_norm_after_settling_rad": float(norm[after].max()) if after.any() else None,
-        "ppb_satisfied": bool(after.any() and norm[after].max() < gamma1 and diverged is None),
+        # None (n/a): the run ended before Ts without diverging, so the bound was never due
+        "ppb_satisfied": (None if not after.any() and diverged is None else
+                          bool(after.any() and norm[after].max() < gamma1 and diverged is None)),
         "first_entry_s": float(tg[inside[0]]) if len(inside) else None,
         "max_abs_effort_Nm": np.nanmax(np.abs(uu), axis=0).tolist() if len(uu) else [None] * 3,
         "total_variation_Nm": np.nansum(np.abs(np.diff(uu, axis=0)), axis=0).tolist(),
