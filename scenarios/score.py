@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 
+from mcap.exceptions import McapError
 from rich.console import Console
 from rich.table import Table
 
@@ -64,7 +65,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
         name = getattr(item, "controller", None)
         try:
             run = load_run(p)
-        except (OSError, ValueError, KeyError, struct.error) as err:
+        except (OSError, ValueError, KeyError, struct.error, McapError) as err:
             rows.append({"controller": name or p.stem, "status": getattr(item, "status", "failed"),
                          "message": f"{getattr(item, 'message', '')} (no scores: {err})".strip(),
                          "samples": 0, "mcap": str(p)})

@@ -292,3 +292,26 @@ def test_score_py_writes_beside_a_run_and_replaces_nothing_unless_asked(tmp_path
     forced = subprocess.run(score + ["--overwrite"], capture_output=True, text=True, timeout=120)
     assert forced.returncode == 0, forced.stderr
     assert own.read_text() == "the run's own summary"
+
+
+@pytest.mark.parametrize("damage", ["footer", "middle", "truncated"])
+def test_a_damaged_recording_is_listed_unscored_not_a_traceback(tmp_path, damage):
+    """Whatever is wrong inside a file (a scribbled footer or chunk, a cut), scoring names it
+    and goes on with the other runs."""
+    from scenarios.score import score_recordings
+    good, bad = tmp_path / "pid.mcap", tmp_path / "ppc.mcap"
+    _synthetic(good, np.zeros((200, 3)), n=200)
+    _synthetic(bad, np.zeros((200, 3)), n=200, scenario={"name": "synthetic", "controller": "ppc"})
+    data = bytearray(bad.read_bytes())
+    if damage == "footer":
+        data[-40:-8] = b"\xff" * 32
+    elif damage == "middle":
+        data[len(data) // 2:len(data) // 2 + 64] = b"\x00" * 64
+    else:
+        data = data[: len(data) // 3]
+    bad.write_bytes(bytes(data))
+    summary = score_recordings([good, bad], tmp_path / "out", plots=False)
+    rows = {r["controller"]: r for r in summary["runs"]}
+    assert rows["pid"]["samples"] == 200 and "rms_rad" in rows["pid"]
+    if "rms_rad" not in rows["ppc"]:
+        assert "no scores" in rows["ppc"]["message"] and rows["ppc"]["status"] == "failed"
