@@ -187,6 +187,13 @@ def _in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[R
             for c in r.controllers]
 
 
+def _port_free(port: int) -> None:
+    """OSError if nothing can listen on 127.0.0.1:``port`` (in use, or not allowed)."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+
+
 def refuse(err: Exception) -> int:
     """A refused input: one line on stderr, exit code 2."""
     print(f"error: {' '.join(str(err).split())}", file=sys.stderr)
@@ -207,6 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as err:
         return refuse(f"{path}: {err}")
     out = Path(r.output_dir)
+    if args.live is not None:
+        try:
+            _port_free(args.live)
+        except OSError as err:
+            return refuse(f"--live {args.live}: cannot serve on 127.0.0.1:{args.live}: "
+                          f"{err.strerror or err}")
     try:
         lock = lock_folder(out)
     except (FolderBusy, OSError) as err:

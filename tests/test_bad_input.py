@@ -166,6 +166,13 @@ GOOD = "name: good\nduration_s: 0.01\ncontrollers: [pid, ppc]\n"
     (["--jobs", "0"], "--jobs: must be between 1 and 64"),
     (["--jobs", "-3"], "--jobs: must be between 1 and 64"),
     (["--jobs", "two"], "--jobs: expected a whole number"),
+    (["--rtf", "0"], "--rtf: must be > 0"),
+    (["--rtf", "inf"], "--rtf: must be > 0"),
+    (["--rtf", "nan"], "--rtf: must be > 0"),
+    (["--rtf", "fast"], "--rtf: expected a number"),
+    (["--live", "0"], "--live: must be between 1 and 65535"),
+    (["--live", "70000"], "--live: must be between 1 and 65535"),
+    (["--live", "web"], "--live: expected a port number"),
     (["--backend", "ros1"], "--backend: invalid choice"),
     (["--bogus"], "unrecognized arguments: --bogus"),
 ])

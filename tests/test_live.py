@@ -98,3 +98,15 @@ def test_a_live_run_serves_joint_states_to_a_foxglove_websocket_client(procs, tm
     out, err = run.communicate(timeout=120)
     assert run.returncode == 0, out + err
     assert f"ws://127.0.0.1:{port}" in out
+
+
+def test_a_live_port_in_use_is_refused_in_one_line_before_anything_starts(procs, tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        p = procs.start(RUN + [str(_scenario(tmp_path, 0.5)), "--backend", "inprocess",
+                               "--out", str(tmp_path / "out"), "--live", str(port)])
+        out, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and f"--live {port}: cannot serve" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
