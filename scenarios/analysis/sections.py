@@ -57,8 +57,8 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
                and r["gains"]["xi0"] == 0.0]
         worst = max((r["diverged_at_s"] for r in lit if r["scenario"] == "unknown_direction"
                      and r["diverged_at_s"] is not None), default=None)
-        kept = search["bound_kept"]
         rates = sorted({r["rate_hz"] for r in search["results"]})
+        xi0s = sorted({r["gains"]["xi0"] for r in search["results"]})
         lines += [
             "**What decides it.** Between two samples the e2 loop is M ė2 ≈ N Λ2 e2 with N Λ2 "
             "held, stable only while G = |N(ξ)| Λ2 h / λ_min(M) < 2 (λ_min(M) = 1.14 kg·m² "
@@ -73,18 +73,22 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
             "",
             f"**Where the search succeeds** (`python scenarios/sweep.py search`, "
             f"{search['tasks']} runs, {search.get('wall_s', '?')} s on "
-            f"{search.get('workers', '?')} workers): rate {', '.join(f'{x:g}' for x in rates)} "
-            "Hz × N ∈ {ξ² sin ξ, ξ² cos ξ, e^{ξ²/2} cos(πξ/2)} × ξ(0) ∈ {0 … 6}; runs that "
-            "keep ‖e1‖ < γ1 after Ts:",
-            "", "| scenario / PC variant | bound kept |", "|---|---|",
-            *[f"| {k} | {v['kept']} of {v['runs']} |" for k, v in kept.items()], "",
-            "With the limit, `unknown_direction` succeeds from ξ(0) = 0 for every N at 5 kHz and "
-            "above; the literal law succeeds only where ξ(0) already lies in a stabilising lobe "
-            "(the sign supplied). After a reversal the literal law never recovers (it diverges "
-            "within a few ms); with the limit, ξ² cos ξ recovers at 5 kHz and above for most "
-            "ξ(0), and no N does at 1 kHz. The torque of a search is far above the PUMA 560 "
-            "limits (see the table above): the sign is found, but not within the actuators "
-            "this arm has.",
+            f"{search.get('workers', '?')} workers): rate × N ∈ {{ξ² sin ξ, ξ² cos ξ, "
+            f"e^{{ξ²/2}} cos(πξ/2)}} × ξ(0) ∈ {{{', '.join(f'{x:g}' for x in xi0s)}}}; runs "
+            "that keep ‖e1‖ < γ1 after Ts, of the ξ(0) values:",
+            "", "| scenario | PC | N | " + " | ".join(f"{x / 1000:g} kHz" for x in rates) + " |",
+            "|---|---|---|" + "---|" * len(rates),
+            *_search_rows(search["results"], rates), "",
+            "From ξ(0) = 0 with the limit, the bound is kept at: " + "; ".join(
+                f"{scen} {nus}: " + (", ".join(f"{x / 1000:g}" for x in ok) + " kHz" if ok
+                                     else "no rate")
+                for scen in ("unknown_direction", "polarity_reversal")
+                for nus, ok in _from_zero(search["results"], scen).items()) + ". "
+            "The literal law keeps it only where ξ(0) already lies in a stabilising lobe (the "
+            "sign supplied), and after a reversal never. The region is ragged: a single (rate, "
+            "ξ(0)) can fail among successes, as the sampled search is sensitive to where ξ lands "
+            "within one sample. The torque of a search is far above the PUMA 560 limits (the "
+            "torque table above): the sign is found, but not within the actuators this arm has.",
             "", "![search](sweeps/search.png)", ""]
     return lines
 
@@ -168,7 +172,7 @@ def why_differ(sweeps: Path) -> list[str]:
         "",
         f"- **Without the ẋ_d feed-forward** the pattern becomes the paper's (max/min "
         f"{ff['spread']:.2f}) and the size comes within a factor "
-        f"{1 / min(ff['to_paper']):.1f}–{1 / max(ff['to_paper']):.1f} of it (E_i ≈ RMS(ẋ_d,i) "
+        f"{1 / max(ff['to_paper']):.1f}–{1 / min(ff['to_paper']):.1f} of it (E_i ≈ RMS(ẋ_d,i) "
         "/ k1): **reproduces the pattern**, not the exact value.",
         f"- **q against x_d delayed by τ = {d['tau_s'] * 1e3:.1f} ms** (τ fitted as "
         "E_paper / RMS(ẋ_d)) gives the paper's row within its own spread: a time "
@@ -275,3 +279,28 @@ def _controller_table(summaries: dict, title: str, cell) -> list[str]:
         r = _runs(summaries, s)
         lines.append(f"| {s} | " + " | ".join(cell(r[c]) for c in ORDER) + " |")
     return lines + [""]
+
+
+def _search_rows(results: list[dict], rates: list[float]) -> list[str]:
+    """scenario x variant x N rows: runs that kept the bound, of the xi(0) values, per rate."""
+    rows = []
+    keys = dict.fromkeys((r["scenario"], r["variant"], r["gains"]["nussbaum"]) for r in results)
+    for scen, variant, nus in keys:
+        cells = []
+        for rate in rates:
+            rs = [r for r in results if (r["scenario"], r["variant"], r["gains"]["nussbaum"],
+                                         r["rate_hz"]) == (scen, variant, nus, rate)]
+            cells.append(f"{sum(bool(r['ppb_satisfied']) for r in rs)}/{len(rs)}")
+        rows.append(f"| {scen} | {variant} | {nus} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def _from_zero(results: list[dict], scenario: str) -> dict[str, list[float]]:
+    """N -> the rates at which the gain-limited PC kept the bound from xi(0) = 0."""
+    out: dict[str, list[float]] = {}
+    for r in results:
+        if r["scenario"] == scenario and r["variant"] == "limited" and r["gains"]["xi0"] == 0.0:
+            out.setdefault(r["gains"]["nussbaum"], [])
+            if r["ppb_satisfied"]:
+                out[r["gains"]["nussbaum"]].append(r["rate_hz"])
+    return {k: sorted(v) for k, v in out.items()}
