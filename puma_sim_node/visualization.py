@@ -147,8 +147,9 @@ def _marker(w: _Cdr, t_ns: int, ns: str, mid: int, kind: int, points: np.ndarray
 
 def arm_markers(t_ns: int, q: Sequence[float], ns: str = "arm",
                 rgba: tuple = (1.0, 0.55, 0.1, 1.0)) -> bytes:
-    """CDR of a MarkerArray: the arm at ``q`` [rad] as a line strip and joint spheres (and, for
-    namespace ``arm``, the pedestal), stamped ``t_ns`` [ns] in frame ``world``."""
+    """CDR of a MarkerArray: the arm at ``q`` [rad] as a line strip and joint spheres of colour
+    ``rgba`` (and, for ``ns`` = "arm", the pedestal), namespace ``ns``, stamped ``t_ns`` [ns] in
+    frame ``world``."""
     pts = forward_kinematics(q)
     w = _Cdr()
     markers = [(0, LINE_STRIP, pts[1:], (0.06, 0.0, 0.0), rgba),
@@ -162,12 +163,13 @@ def arm_markers(t_ns: int, q: Sequence[float], ns: str = "arm",
 
 
 def reference_markers(t_ns: int, x_d: Sequence[float]) -> bytes:
-    """CDR of the MarkerArray of the reference pose x_d [rad]: a translucent ghost arm."""
+    """CDR of the MarkerArray of the reference pose ``x_d`` [rad] at ``t_ns`` [ns]: a
+    translucent ghost arm."""
     return arm_markers(t_ns, x_d, ns="reference", rgba=(0.2, 0.6, 1.0, 0.35))
 
 
 def marker_array_stamp_ns(cdr: bytes) -> int:
-    """The stamp [ns] of a MarkerArray from :func:`arm_markers` (its first marker's)."""
+    """The stamp [ns] of ``cdr``, a MarkerArray from :func:`arm_markers` (its first marker's)."""
     sec, nsec = struct.unpack_from("<iI", cdr, 8)
     return sec * 1_000_000_000 + nsec
 
@@ -178,8 +180,8 @@ MARKER_PERIOD_NS = 20_000_000
 
 
 def marker_due(t_ns: int, previous_ns: int | None) -> bool:
-    """Whether the sample at ``t_ns`` [ns] carries markers, given the previous sample's stamp
-    (None for the first sample, which always does)."""
+    """Whether the sample at ``t_ns`` [ns] carries markers, given ``previous_ns``, the previous
+    sample's stamp (None for the first sample, which always does)."""
     return previous_ns is None or t_ns // MARKER_PERIOD_NS != previous_ns // MARKER_PERIOD_NS
 
 

@@ -9,11 +9,13 @@ import pytest
 from fault_injector_node import expressions, faults
 from ppc_controller_node import backstepping, base, laws, logblf, pid, ppc, smpid, tanblf
 from ppc_controller_node import trajectory
-from puma_sim_node import cdr, compiling, conventions, messages, model, parameters, plant, schema
+from puma_sim_node import (cdr, compiling, conventions, messages, model, parameters, plant, schema,
+                           visualization)
 
 #: every law and every core module (the ROS glue and the harness are documented elsewhere)
 MODULES = [model, plant, cdr, compiling, schema, conventions, messages, parameters, base, laws,
-           backstepping, pid, smpid, logblf, tanblf, ppc, trajectory, faults, expressions]
+           backstepping, pid, smpid, logblf, tanblf, ppc, trajectory, faults, expressions,
+           visualization]
 
 
 def _public_functions():
