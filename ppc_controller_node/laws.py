@@ -1,7 +1,12 @@
-"""Registry of the five control laws: build any of them by name from a dict of gain overrides."""
+"""Registry of the control laws: the five of the paper, and plug-in laws (:mod:`.plugin`)
+named ``module:Class`` or by a short name of the entry-point group ``puma_ppc.laws`` (the
+sixth shipped law, computed torque ``ctc``, is registered that way, as a user's would be).
+Build any of them by name from its gains dataclass or a dict of gain overrides."""
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import importlib.metadata
 
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM, ControlLaw, gains_from_dict
 from ppc_controller_node.logblf import BlfGains, LogBlf
@@ -22,29 +27,86 @@ LAWS: dict[str, tuple[type, type]] = {
 
 #: Labels as in the paper's Table 2.
 LABELS = {"pid": "PID", "smpid": "SMPID", "logblf": "LogBLF", "tanblf": "TanBLF", "ppc": "PC"}
+#: The entry-point group of plug-in laws (name -> "module:Class").
+ENTRY_POINTS = "puma_ppc.laws"
+
+
+def plugin_class(name: str) -> type:
+    """The :class:`PluginLaw` subclass named ``name`` (``module:Class`` or an entry point of
+    :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
+    from ppc_controller_node.plugin import PluginLaw
+    target = name
+    if ":" not in name:
+        eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}
+        if name not in eps:
+            raise ValueError(f"controller {name!r}: not one of {list(LAWS) + sorted(eps)}, "
+                             "and not a module:Class")
+        target = eps[name]
+    module, _, attr = target.partition(":")
+    try:
+        obj = importlib.import_module(module)
+    except Exception as err:        # any failure to import the user's module is theirs to fix
+        raise ValueError(f"controller {name!r}: cannot import {module!r}: "
+                         f"{type(err).__name__}: {err}") from None
+    for part in attr.split("."):
+        obj = getattr(obj, part, None)
+    if not (isinstance(obj, type) and issubclass(obj, PluginLaw)):
+        raise ValueError(f"controller {name!r}: {target} is not a PluginLaw subclass "
+                         "(ppc_controller_node.plugin)")
+    return obj
+
+
+def check_law(name: str) -> None:
+    """ValueError unless ``name`` is a law (built-in or plug-in)."""
+    if name not in LAWS:
+        plugin_class(name)
+
+
+def gains_class(name: str) -> type | None:
+    """The gains dataclass of law ``name`` (None: a plug-in law without gains)."""
+    return LAWS[name][1] if name in LAWS else plugin_class(name).Gains
+
+
+def label(name: str) -> str:
+    """The law's name in tables and figures: the paper's label, a plug-in's ``label``."""
+    if name in LABELS:
+        return LABELS[name]
+    try:
+        return plugin_class(name).label or plugin_class(name).__name__
+    except ValueError:
+        return name
 
 
 def make_gains(name: str, overrides: dict[str, object] | None = None, path: str = "") -> object:
     """The gains dataclass of law ``name`` with ``overrides`` applied; an unknown key, a wrong
     type or length, or a value out of range is a ValueError naming ``path``.key."""
-    if name not in LAWS:
-        raise ValueError(f"controller must be one of {list(LAWS)}, got {name!r}")
-    return gains_from_dict(LAWS[name][1], dict(overrides or {}), path)
+    cls = gains_class(name)
+    if cls is None:
+        if overrides:
+            raise ValueError(f"{path or name}: {name} has no gains, got {sorted(overrides)}")
+        return None
+    return gains_from_dict(cls, dict(overrides or {}), path)
 
 
 def make_law(name: str, gains: object | dict[str, object] | None = None,
              trajectory: str | Trajectory = "slow") -> ControlLaw:
-    """A ready law ``name`` (see :data:`LAWS`) following ``trajectory``, with ``gains``: its
-    gains dataclass, or a dict of overrides of the defaults."""
+    """A ready law ``name`` (see :data:`LAWS`, or a plug-in) following ``trajectory``, with
+    ``gains``: its gains dataclass, or a dict of overrides of the defaults."""
     traj = by_name(trajectory) if isinstance(trajectory, str) else trajectory
-    if not isinstance(gains, LAWS[name][1]) if name in LAWS else True:
+    cls = gains_class(name)
+    if cls is None or not isinstance(gains, cls):
         gains = make_gains(name, gains)  # type: ignore[arg-type]
-    return LAWS[name][0](gains, traj)
+    if name in LAWS:
+        return LAWS[name][0](gains, traj)
+    from ppc_controller_node.plugin import PluginShell
+    return PluginShell(plugin_class(name)(gains, traj), name)  # type: ignore[return-value]
 
 
 def gain_defaults(name: str) -> dict[str, object]:
     """Field -> default of law ``name``'s gains (None for optional fields left off)."""
-    cls = LAWS[name][1]
+    cls = gains_class(name)
+    if cls is None:
+        return {}
     return {f.name: getattr(cls(), f.name) for f in dataclasses.fields(cls)}
 
 
@@ -52,16 +114,18 @@ def gain_defaults(name: str) -> dict[str, object]:
 FIXED_PARAMETERS = ("controller", "trajectory", "forward_command_topic")
 
 
-def parameter_spec() -> dict[str, tuple[object, str]]:
+def parameter_spec(plugins: tuple[str, ...] = ()) -> dict[str, tuple[object, str]]:
     """The controller node's ROS parameters (name -> (default, description)): the law, the
-    trajectory, the forward topic, and ``<law>.<gain>`` for every field of every law's gains
-    (``<law>.saturate`` and ``<law>.torque_limits`` for the optional torque limits)."""
+    trajectory, the forward topic, and ``<law>.<gain>`` for every field of the gains of every
+    built-in law and of the plug-in laws ``plugins`` (``<law>.saturate`` and
+    ``<law>.torque_limits`` for the optional torque limits)."""
     spec: dict[str, tuple[object, str]] = {
-        "controller": ("ppc", f"control law: one of {list(LAWS)}"),
+        "controller": ("ppc", f"control law: one of {list(LAWS)}, or a plug-in law "
+                              f"(module:Class, or a name of the {ENTRY_POINTS} entry points)"),
         "trajectory": ("slow", "desired trajectory: slow (Section 4) or fast (Appendix)"),
         "forward_command_topic": ("", "if set, also publish Float64MultiArray efforts here"),
     }
-    for law in LAWS:
+    for law in (*LAWS, *plugins):
         for name, default in gain_defaults(law).items():
             if name == "torque_limits":
                 spec[f"{law}.saturate"] = (False, "clip |u_i| to torque_limits")
@@ -76,6 +140,8 @@ def gain_parameters(law: str, gains: object) -> dict[str, object]:
     """The ROS parameters that give law ``law`` the gains dataclass ``gains``, typed as
     :func:`parameter_spec` declares them (the inverse of :func:`gain_overrides`)."""
     out: dict[str, object] = {}
+    if gains is None:
+        return out
     for f in dataclasses.fields(gains):  # type: ignore[arg-type]
         value = getattr(gains, f.name)
         if f.name == "torque_limits":
@@ -96,8 +162,8 @@ def gain_overrides(law: str, values: dict[str, object]) -> dict[str, object]:
     ``torque_limits`` is checked whether or not ``saturate`` is on."""
     prefix = law + "."
     out = {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
-    saturate = out.pop("saturate")
+    saturate = out.pop("saturate", None)
     make_gains(law, out, law)
-    if not saturate:
+    if saturate is False:
         out["torque_limits"] = None
     return out

@@ -16,8 +16,8 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from ppc_controller_node.base import DIAGNOSTIC_NAMES, Diagnostics, diag_scalars
-from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, gain_overrides, make_gains, make_law,
-                                      parameter_spec)
+from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, check_law, gain_overrides,
+                                      make_gains, make_law, parameter_spec)
 from puma_sim_node import cdr, visualization
 from puma_sim_node import ros_common as rc
 
@@ -28,11 +28,15 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("ppc_controller")
-        self._p = rc.declare_parameters(self, parameter_spec())
+        spec = parameter_spec()
+        first = rc.declare_parameters(self, {"controller": spec.pop("controller")})
+        self._name = first["controller"]
+        check_law(self._name)                # a plug-in's module is imported here
+        self._laws = (*LAWS, *(() if self._name in LAWS else (self._name,)))
+        spec = {k: v for k, v in parameter_spec(self._laws[len(LAWS):]).items()
+                if k != "controller"}
+        self._p = {**first, **rc.declare_parameters(self, spec)}
         rc.use_sim_time(self)
-        self._name = self._p["controller"]
-        if self._name not in LAWS:
-            raise ValueError(f"controller must be one of {list(LAWS)}, got {self._name!r}")
         self._law = make_law(self._name, gain_overrides(self._name, self._p),
                              self._p["trajectory"])
         self._law.warm_up()        # compiled before the graph can see this node
@@ -60,7 +64,7 @@ class ControllerNode(Node):
                 return SetParametersResult(successful=False, reason=f"{p.name} is fixed at start")
             values[p.name] = p.value
         try:
-            for law in LAWS:              # a law not running now is checked as well
+            for law in self._laws:        # a law not running now is checked as well
                 if law != self._name:
                     gain_overrides(law, values)
             gains = make_gains(self._name, gain_overrides(self._name, values), self._name)

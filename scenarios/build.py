@@ -46,8 +46,9 @@ def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
     ctrl = {"controller": controller, "trajectory": r.trajectory,
             **laws.gain_parameters(controller, r.gains[controller])}
     return {"puma_sim": schema.check_parameters("puma_sim", parameters.parameter_spec(), sim),
-            "ppc_controller": schema.check_parameters("ppc_controller", laws.parameter_spec(),
-                                                      ctrl),
+            "ppc_controller": schema.check_parameters(
+                "ppc_controller",
+                laws.parameter_spec(() if controller in laws.LAWS else (controller,)), ctrl),
             "fault_injector": schema.check_parameters("fault_injector", faults.parameter_spec(),
                                                       faults.fault_parameters(r.faults))}
 

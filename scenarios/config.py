@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 
 from fault_injector_node.faults import STAGES, FaultConfig, JointFaults, stage_fields
-from ppc_controller_node.laws import LAWS, make_gains
+from ppc_controller_node.laws import LAWS, check_law, make_gains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
 from puma_sim_node.conventions import period_ns
@@ -140,10 +140,12 @@ def _check_ranges(s: Scenario) -> None:
         raise ScenarioError(f"trajectory: {err}") from None
     need(len(s.controllers) > 0, "controllers", "must list at least one controller")
     for i, c in enumerate(s.controllers):
-        need(c in LAWS, f"controllers[{i}]", f"unknown controller {c!r}; one of {list(LAWS)}")
+        need(_law_problem(c) is None, f"controllers[{i}]", f"unknown controller {c!r}: "
+             f"{_law_problem(c)}")
     need(len(set(s.controllers)) == len(s.controllers), "controllers", "lists a controller twice")
     for law, overrides in s.gains.items():
-        need(law in LAWS, f"gains.{law}", f"unknown controller; one of {list(LAWS)}")
+        need(_law_problem(law) is None, f"gains.{law}", f"unknown controller: "
+             f"{_law_problem(law)}")
         need(isinstance(overrides, dict), f"gains.{law}", "expected a mapping of gain: value")
         try:
             make_gains(law, overrides, f"gains.{law}")
@@ -164,6 +166,15 @@ def _check_ranges(s: Scenario) -> None:
         need(u.time_s >= 0, "inertia_uncertainty.time_s", f"must be >= 0, got {u.time_s}")
         need(u.seed is None or 0 <= u.seed <= schema.INT64_MAX, "inertia_uncertainty.seed",
              f"must be in [0, 2**63), got {u.seed}")
+
+
+def _law_problem(name: str) -> str | None:
+    """Why ``name`` is not a control law (None if it is one: built-in or plug-in)."""
+    try:
+        check_law(name)
+    except ValueError as err:
+        return str(err).split(": ", 1)[-1]
+    return None
 
 
 def _check_size(s: Scenario, allow_large: bool) -> None:

@@ -22,7 +22,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from ppc_controller_node.laws import LABELS, LAWS
+from ppc_controller_node.laws import LAWS, check_law, label
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.config import Resolved, ScenarioError, find_scenario, load_scenario, resolve
@@ -32,10 +32,16 @@ from scenarios.score import score_recordings
 
 def _controllers(text: str) -> list[str]:
     names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = [c for c in names if c not in LAWS]
+    bad = []
+    for c in names:
+        try:
+            check_law(c)
+        except ValueError:
+            bad.append(c)
     if bad or not names:
         raise argparse.ArgumentTypeError(f"unknown controller(s) {bad}; choose from "
-                                         f"{','.join(LAWS)}")
+                                         f"{','.join(LAWS)}, or name a plug-in law as "
+                                         "module:Class")
     return names
 
 
@@ -80,7 +86,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = OneLineParser(prog="run.py", description=__doc__.splitlines()[0])
     ap.add_argument("scenario", help="scenario file, or its name in scenarios/")
     ap.add_argument("--controllers", type=_controllers,
-                    help=f"comma-separated subset of {','.join(LAWS)} (default: the file's)")
+                    help=f"comma-separated subset of {','.join(LAWS)}, or plug-in laws as "
+                         "module:Class (default: the file's)")
     ap.add_argument("--duration", type=float, help="override duration_s [s]")
     ap.add_argument("--out", help="output folder (default: the file's output_dir)")
     ap.add_argument("--seed", type=int, help="override the scenario seed")
@@ -129,7 +136,7 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                TimeElapsedColumn())
     plain = not console.is_terminal     # a log file or a pipe: plain progress lines instead
     with Progress(*columns, console=console, transient=False, disable=plain) as bar:
-        tasks = {c: bar.add_task(f"{LABELS[c]:>6}", total=r.duration_s, start=False,
+        tasks = {c: bar.add_task(f"{label(c):>6}", total=r.duration_s, start=False,
                                  info="queued") for c in r.controllers}
 
         def one(c: str) -> None:
@@ -138,8 +145,8 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
             where = ("in-process" if backend == "inprocess"
                      else f"ROS_DOMAIN_ID={lease.domain_id}")
             bar.start_task(tasks[c])         # elapsed counts from here, not from the command
-            bar.update(tasks[c], description=f"{LABELS[c]:>6} ({where})", info="starting")
-            console.print(f"{LABELS[c]}: started ({where})", highlight=False)
+            bar.update(tasks[c], description=f"{label(c):>6} ({where})", info="starting")
+            console.print(f"{label(c)}: started ({where})", highlight=False)
             shown = [0.0]
 
             def progress(t_s: float, k: int, n: int) -> None:
@@ -148,7 +155,7 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                            info=f"t={t_s:.2f}/{r.duration_s:g} s  RTF {rtf_now:.3f}")
                 if plain and (t_s - shown[0] >= 0.1 * r.duration_s or k == n):
                     shown[0] = t_s
-                    print(f"{LABELS[c]}: t={t_s:.2f}/{r.duration_s:g} s ({k}/{n} samples), "
+                    print(f"{label(c)}: t={t_s:.2f}/{r.duration_s:g} s ({k}/{n} samples), "
                           f"RTF {rtf_now:.3f}, {time.monotonic() - t0:.1f} s", flush=True)
             try:
                 outcomes[c] = run_one(r, c, out, lease.env(), backend, progress, live_port, rtf)
@@ -164,10 +171,10 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
             bar.update(tasks[c], completed=r.duration_s, info=f"{outcomes[c].status} in "
                        f"{time.monotonic() - t0:.1f} s")
             bar.stop_task(tasks[c])
-            console.print(f"{LABELS[c]}: {outcomes[c].status} in {time.monotonic() - t0:.1f} s",
+            console.print(f"{label(c)}: {outcomes[c].status} in {time.monotonic() - t0:.1f} s",
                           highlight=False)
             if outcomes[c].status == "diverged":
-                console.print(f"  {LABELS[c]}: {escape(outcomes[c].message)}", highlight=False)
+                console.print(f"  {label(c)}: {escape(outcomes[c].message)}", highlight=False)
 
         with ThreadPoolExecutor(max_workers=len(leases)) as pool:
             futures = [pool.submit(one, c) for c in r.controllers]

@@ -18,7 +18,7 @@ from mcap.exceptions import McapError
 from rich.console import Console
 from rich.table import Table
 
-from ppc_controller_node.laws import LABELS
+from ppc_controller_node.laws import label as law_label
 from scenarios.analysis.scoring import load_run, score_run
 
 
@@ -106,7 +106,7 @@ def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
         for header, _ in cols:
             table.add_column(header, justify="right")
         for r in rows:
-            label = LABELS.get(r["controller"], r["controller"])
+            label = law_label(r["controller"])
             if "rms_rad" not in r:      # not scored: its status only
                 table.add_row(label, *[r["status"] if h == "status" else "-" for h, _ in cols])
             else:

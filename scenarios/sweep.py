@@ -161,7 +161,7 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from ppc_controller_node.laws import LABELS
+    from ppc_controller_node.laws import label as law_label
     if kind == "search":
         return _plot_search(results, out)
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -182,7 +182,7 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
             rs = sorted((r for r in results if r["controller"] == c), key=lambda r: r["b2"])
             y = [r["max_error_norm_after_settling_rad"] if r["diverged_at_s"] is None else np.nan
                  for r in rs]
-            ax.semilogy([r["b2"] for r in rs], y, "o-", label=LABELS[c])
+            ax.semilogy([r["b2"] for r in rs], y, "o-", label=law_label(c))
         ax.axhline(0.1, color="red", ls="--", lw=1, label="γ1")
         ax.set_xlabel("effectiveness loss b2 on joint 2")
         ax.set_ylabel("max ‖e1‖ after Ts [rad] (gaps: diverged)")
@@ -195,7 +195,7 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
                           if r["controller"] == c and r["rms_rad"][0] is not None])
             med = float(np.median(e))
             data.append((e - med) / med)
-            labels.append(f"{LABELS[c]}\nmedian {med:.3g}")
+            labels.append(f"{law_label(c)}\nmedian {med:.3g}")
         ax.boxplot(data, tick_labels=labels)
         ax.set_ylabel("(max_i E_i − median) / median over the seeds")
     ax.grid(alpha=0.3)

@@ -231,7 +231,7 @@ def test_bad_gains_are_refused_by_name():
         make_gains("ppc", {"k9": 1.0})
     with pytest.raises(ValueError, match="nussbaum"):
         make_gains("ppc", {"nussbaum": "xi_cubed"})
-    with pytest.raises(ValueError, match="controller must be one of"):
+    with pytest.raises(ValueError, match=r"controller .lqr.: not one of \[.pid., .smpid., .logblf., .tanblf., .ppc., .ctc.\]"):
         make_gains("lqr")
 
 

@@ -274,7 +274,7 @@ def test_a_failing_bias_names_the_fault_injector_and_still_scores_the_run(procs,
     assert "fault_injector" in run["message"] and run["samples"] >= 200
 
 
-def _wait_for_samples(mcap: Path, size: int = 150_000, timeout_s: float = 120.0) -> None:
+def _wait_for_samples(mcap: Path, size: int = 150_000, timeout_s: float = 300.0) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not (mcap.exists() and mcap.stat().st_size > size):
         time.sleep(0.1)

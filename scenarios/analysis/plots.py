@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ppc_controller_node.laws import LABELS  # noqa: E402
+from ppc_controller_node.laws import label as law_label  # noqa: E402
 from scenarios.analysis.scoring import Run, ppb  # noqa: E402
 
 _MAX_POINTS = 4000
@@ -87,10 +87,10 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
             y = series(run)[s, i]
             color = f"C{c}"
             ax.plot(run.t[s], np.maximum(np.abs(y), _FLOOR) if log else y, lw=1.0, color=color,
-                    label=LABELS.get(controller, controller))
+                    label=law_label(controller))
             if applied and not np.array_equal(run.u_a[s, i], y, equal_nan=True):
                 ax.plot(run.t[s], run.u_a[s, i], lw=0.8, ls=":", color=color,
-                        label=f"{LABELS.get(controller, controller)} applied u_a")
+                        label=f"{law_label(controller)} applied u_a")
         if reference:
             s = _thin(len(first.t))
             ax.plot(first.t[s], first.x_d[s, i], "k--", lw=1.0, label="x_d")
@@ -118,7 +118,7 @@ def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
         s = _thin(len(run.t))
         e = np.linalg.norm(run.q - run.x_d, axis=1)[s]
         ax.semilogy(run.t[s], np.maximum(e, _FLOOR), lw=1.0, color=f"C{c}",
-                    label=LABELS.get(controller, controller))
+                    label=law_label(controller))
     t = np.linspace(0.0, float(first.t[-1]) if len(first.t) else ts, 2000)
     order = 4.0
     phi = np.where(t < ts, 1.0 - np.clip(1.0 - t / ts, 0.0, 1.0) ** order, 1.0)

@@ -106,6 +106,35 @@ def _closed_loop(law, a: LoopArgs):
     return done, status, failed, q, qd, t_plant, u, mem, fmem
 
 
+def _python_loop(law, a: LoopArgs):
+    """:func:`_closed_loop` in plain Python for a plug-in law (``PluginShell``): the same
+    kernels (faults, trajectory, plant) in the same order, the law's ``update_raw`` called as
+    the controller node calls it, so the samples are those of the node graph."""
+    fk, fmem, p_nom, p_unc, t_unc = a.fk, a.fmem, a.p_nom, a.p_unc, a.t_unc
+    q, qd, t_plant, h = a.q, a.qd, a.t_plant, a.h_ns * 1e-9
+    u = (0.0, 0.0, 0.0)
+    done, status, failed = a.n, COMPLETED, 0
+    for i in range(a.n):
+        t = ((a.i0 + i) * a.h_ns) * 1e-9
+        u, d = law.update_raw(t, q, qd)
+        ua, g1, g2, fmem, failed = fault_kernel(fk, fmem, t, q, qd, u)
+        if failed != 0:
+            done, status = i, FAULT_FAILED
+            break
+        x_d, xd_d, xdd_d = trajectory_at(a.w, t)
+        a.out_q[i], a.out_qd[i], a.out_u[i], a.out_ua[i] = q, qd, u, ua
+        a.out_g[i, :3], a.out_g[i, 3:] = g1, g2
+        a.out_ref[i, :3], a.out_ref[i, 3:6], a.out_ref[i, 6:] = x_d, xd_d, xdd_d
+        a.out_diag[i] = d
+        q, qd = advance(p_unc if t_plant >= t_unc else p_nom, a.friction, a.substeps, q, qd,
+                        ua, h)
+        t_plant += h
+        if not all(math.isfinite(x) for x in (*q, *qd)) or max(map(abs, qd)) > a.max_speed:
+            done, status = i + 1, DIVERGED
+            break
+    return done, status, failed, q, qd, t_plant, u, fmem
+
+
 # One cached loop per law (see the module docstring); _closed_loop itself is not cached.
 @jit
 def _pid_loop(a):
@@ -162,7 +191,8 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
     arrays = {name: np.empty((n, width)) for name, width in
               (("q", 3), ("qd", 3), ("u", 3), ("u_a", 3), ("g", 6), ("ref", 9), ("diag", 18))}
     a = LoopArgs(
-        k=law.constants, mem=law.memory, fk=faults.constants, fmem=faults.memory,
+        k=getattr(law, "constants", None), mem=getattr(law, "memory", None),
+        fk=faults.constants, fmem=faults.memory,
         p_nom=cfg.params, p_unc=unc if unc is not None else cfg.params,
         t_unc=float(cfg.uncertainty_time_s if unc is not None else math.inf),
         friction=bool(cfg.friction), substeps=int(cfg.substeps), q=floats3(q), qd=floats3(qd),
@@ -170,9 +200,12 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
         w=float(law.trajectory.w), max_speed=float(max_speed), out_q=arrays["q"],
         out_qd=arrays["qd"], out_u=arrays["u"], out_ua=arrays["u_a"], out_g=arrays["g"],
         out_ref=arrays["ref"], out_diag=arrays["diag"])
-    done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
-        LOOPS[type(law).kernel](a)
-    if done:
-        law._t_prev = (first + done - 1) * h_ns * 1e-9
+    if type(law).__name__ == "PluginShell":   # a plug-in law: the same loop, stepped in Python
+        done, status, failed, q, qd, t_plant, u, faults.memory = _python_loop(law, a)
+    else:
+        done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
+            LOOPS[type(law).kernel](a)
+        if done:
+            law._t_prev = (first + done - 1) * h_ns * 1e-9
     return Block(done, status, failed, q, qd, t_plant, u,
                  {k: v[:done] for k, v in arrays.items()})

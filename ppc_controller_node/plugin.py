@@ -1,0 +1,134 @@
+"""Bring your own control law: the plug-in interface.
+
+A plug-in law is a class derived from :class:`PluginLaw`::
+
+    from dataclasses import dataclass
+    from ppc_controller_node.plugin import PluginLaw
+
+    @dataclass(frozen=True)
+    class PdGains:                      # optional: the law's gains, set from the scenario file
+        kp: tuple[float, float, float] = (900.0, 1600.0, 600.0)
+        kd: tuple[float, float, float] = (90.0, 160.0, 50.0)
+
+    class Pd(PluginLaw):
+        label = "PD"                    # its name in the score tables (default: the class name)
+        Gains = PdGains
+        EXTRA = ("norm_u",)             # up to four named diagnostics of its own
+
+        def update(self, t_s, q, qd):
+            x, xd, _ = self.trajectory(t_s)
+            g = self.gains
+            u = tuple(g.kp[i] * (x[i] - q[i]) + g.kd[i] * (xd[i] - qd[i]) for i in range(3))
+            return u, {"norm_u": sum(v * v for v in u) ** 0.5}
+
+It is named ``module:Class`` wherever a controller is named (``run.py --controllers
+mymod:Pd``, ``controllers:`` and ``gains:`` of a scenario file, the controller node's
+``controller`` parameter), or by a short name registered in the entry-point group
+``puma_ppc.laws`` of the package that ships it (``pyproject.toml``: ``[project.entry-points.
+"puma_ppc.laws"] pd = "mymod:Pd"``); the module must be importable (``PYTHONPATH``).
+
+Contract: ``update(t_s, q, qd)`` gets the measured state of each sample in time order
+(t_s [s] increasing from 0, q [rad] and qd [rad/s] as 3-tuples) and returns the torque u
+[N m] (3 floats) and a dict of its ``EXTRA`` diagnostics (missing ones are NaN); ``reset()``
+returns to t = 0. The law reads ``self.gains`` (its ``Gains`` dataclass, or None) and
+``self.trajectory`` (``trajectory(t_s) -> (x_d, xd_d, xdd_d)``). It runs unchanged in the
+controller node, and stepped as plain Python in the in-process backend, with the same samples
+(tested). Cost in the in-process loop (measured on an idle 2-core machine, scenario 2): about
+80 µs a sample for the loop's own calls into the compiled faults, trajectory and plant, plus
+the law's update (computed torque: 86 µs a sample in all, so ~26 s for a 60 s run at 5 kHz;
+the built-in laws' compiled loop: about 1 µs a sample). Tracking error, ‖e1‖ and the scores
+are computed for it as for the built-in laws.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ppc_controller_node.base import Diagnostics, Vec3, check_inputs, diag_tuple
+
+__all__ = ["PluginLaw", "PluginShell"]
+
+
+class PluginLaw:
+    """Base class of a plug-in control law (see the module docstring)."""
+
+    #: the law's name in the score tables and figures (default: the class name)
+    label: str = ""
+    #: a frozen dataclass of the law's gains, or None for a law without gains
+    Gains: type | None = None
+    #: names of up to four diagnostics of the law's own, returned by :meth:`update`
+    EXTRA: tuple[str, ...] = ()
+
+    def __init__(self, gains: Any, trajectory) -> None:
+        self.gains = gains
+        self.trajectory = trajectory
+
+    def reset(self) -> None:
+        """Back to t = 0 (a law with memory clears it here)."""
+
+    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, dict[str, float]]:
+        """The torque u [N m] for the state ``q`` [rad], ``qd`` [rad/s] at ``t_s`` [s], and
+        the values of :attr:`EXTRA`."""
+        raise NotImplementedError
+
+
+class PluginShell:
+    """A :class:`PluginLaw` seen as the built-in laws are (``update``, ``update_raw`` with the
+    kernels' diagnostics layout, ``gains``, ``warm_up``): the controller node, the in-process
+    loop and the tests call it as any law. Checks the inputs, the time order and the output."""
+
+    def __init__(self, law: PluginLaw, name: str) -> None:
+        if len(law.EXTRA) > 4:
+            raise ValueError(f"{name}: at most 4 EXTRA diagnostics, got {len(law.EXTRA)}")
+        self.law = law
+        self.name = name
+        self.EXTRA = tuple(law.EXTRA)
+        self.trajectory = law.trajectory
+        self._t_prev: float | None = None
+
+    @property
+    def gains(self) -> Any:
+        return self.law.gains
+
+    @gains.setter
+    def gains(self, value: Any) -> None:
+        self.law.gains = value
+
+    def reset(self) -> None:
+        """Back to t = 0."""
+        self.law.reset()
+        self._t_prev = None
+
+    def warm_up(self) -> None:
+        """Nothing to compile; the trajectory's kernel is loaded."""
+        self.trajectory(0.0)
+
+    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
+        """Control torque u [N m] and the diagnostics, as :meth:`KernelLaw.update`."""
+        u, d = self.update_raw(t_s, q, qd)
+        return u, Diagnostics.from_kernel(d, self.EXTRA)
+
+    def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
+        """u and the diagnostics tuple (e1 = q - x_d, ‖e1‖, the law's EXTRA as x1..x4)."""
+        check_inputs(t_s, q, qd)
+        if self._t_prev is None:
+            if t_s < 0.0:
+                raise ValueError(f"t_s must be >= 0, got {t_s}")
+        elif not t_s > self._t_prev:
+            raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
+        self._t_prev = t_s
+        u, extra = self.law.update(float(t_s), tuple(q), tuple(qd))
+        try:
+            if len(u) != 3:
+                raise ValueError
+            u = (float(u[0]), float(u[1]), float(u[2]))
+            if not all(math.isfinite(x) for x in u):
+                raise ValueError
+        except (TypeError, ValueError, IndexError):
+            raise ValueError(f"{self.name}.update returned {u!r}, not 3 finite torques") from None
+        x_d = self.trajectory(t_s)[0]
+        e1 = (q[0] - x_d[0], q[1] - x_d[1], q[2] - x_d[2])
+        x = [float((extra or {}).get(n, math.nan)) for n in self.EXTRA] + [math.nan] * 4
+        d = diag_tuple(e1, norm_e1=math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]),
+                       saturated=False, x1=x[0], x2=x[1], x3=x[2], x4=x[3])
+        return u, d

@@ -1,0 +1,143 @@
+"""Plug-in control laws: a law written outside the tree runs on every backend with the same
+samples, is scored like a built-in one, and is refused clearly when it is not a law; the
+shipped computed-torque law (registered as an entry point) cancels the model it knows."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ppc_controller_node.laws import check_law, gain_overrides, label, make_gains, make_law
+from ppc_controller_node.plugin import PluginLaw, PluginShell
+from test_e2e import RUN, joint_state_payloads
+
+USER_LAW = '''
+from dataclasses import dataclass
+from ppc_controller_node.plugin import PluginLaw
+
+@dataclass(frozen=True)
+class PdGains:
+    kp: tuple[float, float, float] = (900.0, 1600.0, 600.0)
+    kd: tuple[float, float, float] = (90.0, 160.0, 50.0)
+
+class Pd(PluginLaw):
+    label = "MyPD"
+    Gains = PdGains
+    EXTRA = ("norm_u",)
+
+    def update(self, t_s, q, qd):
+        x, xd, _ = self.trajectory(t_s)
+        g = self.gains
+        u = tuple(g.kp[i] * (x[i] - q[i]) + g.kd[i] * (xd[i] - qd[i]) for i in range(3))
+        return u, {"norm_u": sum(v * v for v in u) ** 0.5}
+'''
+
+
+@pytest.fixture
+def user_module(tmp_path, monkeypatch):
+    """A module ``mylaws`` in a folder outside the tree, importable here and in children."""
+    folder = tmp_path / "user"
+    folder.mkdir()
+    (folder / "mylaws.py").write_text(USER_LAW)
+    monkeypatch.syspath_prepend(str(folder))
+    return folder
+
+
+def test_a_law_from_outside_the_tree_runs_on_every_backend_with_the_same_samples(
+        procs, tmp_path, user_module):
+    f = tmp_path / "plug.yaml"
+    f.write_text("name: plug\nduration_s: 0.4\ncontrol_rate_hz: 2000\n"
+                 "controllers: ['mylaws:Pd', ctc]\n"
+                 "gains: {'mylaws:Pd': {kp: [1000.0, 1700.0, 650.0]}}\n"
+                 "faults: {joint_1: {bias: {start_s: 0.2, expression: '5*sin(t)'}}}\n")
+    env = {**procs.env, "PYTHONPATH": f"{user_module}:{procs.env.get('PYTHONPATH', '')}"}
+    payloads = {}
+    for backend in ("inprocess", "composed", "processes"):
+        out = tmp_path / backend
+        p = procs.start(RUN + [str(f), "--backend", backend, "--out", str(out)], env=env)
+        stdout, stderr = p.communicate(timeout=300)
+        assert p.returncode == 0, stdout + stderr
+        assert "MyPD" in stdout and "CTC" in stdout                   # the score table
+        summary = json.loads((out / "summary.json").read_text())
+        assert [r["controller"] for r in summary["runs"]] == ["mylaws:Pd", "ctc"]
+        assert all(r["status"] == "completed" and r["samples"] == 800 for r in summary["runs"])
+        assert (out / "plug_norm.png").stat().st_size > 10_000           # the figures
+        meta = json.loads((out / "logs" / "mylaws:Pd" / "metadata.json").read_text())
+        assert meta["scenario"]["gains"]["mylaws:Pd"]["kp"] == [1000.0, 1700.0, 650.0]
+        payloads[backend] = [joint_state_payloads(out / f"{c}.mcap") for c in ("mylaws:Pd", "ctc")]
+    assert payloads["inprocess"] == payloads["composed"] == payloads["processes"]
+
+
+def test_computed_torque_cancels_the_model_it_knows():
+    """On the nominal plant without friction, u = M(ẍd + Kd ė + Kp e) + C q̇ + G leaves the
+    error loop ë + Kd ė + Kp e = 0 but for the zero-order hold: from e(0) = 0 the error stays
+    at the hold's size; the diagnostics carry ‖ė‖."""
+    from puma_sim_node import plant
+    from scenarios.backends.inprocess import simulate
+    law = make_law("ctc")
+    res = simulate(law, plant.PlantConfig(friction=False), (0.0,) * 3, (0.0,) * 3, 5000.0, 5.0)
+    assert res.diverged_at_s is None and np.abs(res.e1).max() < 1e-6
+    with_friction = simulate(law, plant.PlantConfig(), (0.0,) * 3, (0.0,) * 3, 5000.0, 5.0)
+    assert np.abs(with_friction.e1).max() > 10 * np.abs(res.e1).max()   # what it cannot know
+    _, d = law.update(5.0 + 1e-3, (0.1, 0.0, 0.0), (0.0, 0.2, 0.0))
+    assert d.extra["norm_e_dot"] > 0 and label("ctc") == "CTC"
+
+
+class _Bad(PluginLaw):
+    def update(self, t_s, q, qd):
+        return self.gains, {}
+
+
+@pytest.mark.parametrize("out, problem", [((1.0, 2.0), "not 3 finite torques"),
+                                          ((1.0, math.nan, 0.0), "not 3 finite torques"),
+                                          ("abc", "not 3 finite torques")])
+def test_a_law_that_returns_no_torque_is_named(out, problem):
+    shell = PluginShell(_Bad(out, make_law("ctc").trajectory), "bad:Bad")
+    with pytest.raises(ValueError, match=rf"bad:Bad\.update returned .*{problem}"):
+        shell.update(0.0, (0.0,) * 3, (0.0,) * 3)
+
+
+def test_the_shell_keeps_time_in_order_and_refuses_too_many_diagnostics():
+    law = make_law("ctc")
+    law.update(0.1, (0.0,) * 3, (0.0,) * 3)
+    with pytest.raises(ValueError, match="time must increase"):
+        law.update(0.1, (0.0,) * 3, (0.0,) * 3)
+    law.reset()
+    law.update(0.0, (0.0,) * 3, (0.0,) * 3)            # back at t = 0
+
+    class Chatty(PluginLaw):
+        EXTRA = ("a", "b", "c", "d", "e")
+    with pytest.raises(ValueError, match="at most 4 EXTRA"):
+        PluginShell(Chatty(None, law.trajectory), "x:Chatty")
+
+
+@pytest.mark.parametrize("name, problem", [
+    ("nosuchmodule:Law", "cannot import 'nosuchmodule': ModuleNotFoundError"),
+    ("math:pi", "math:pi is not a PluginLaw subclass"),
+    ("lqr", "not one of"),
+    ("ppc_controller_node.plugin:PluginShell", "is not a PluginLaw subclass"),
+])
+def test_what_is_not_a_law_is_refused_in_one_line(name, problem):
+    with pytest.raises(ValueError, match=problem):
+        check_law(name)
+
+
+def test_plug_in_gains_are_checked_like_the_built_ins(user_module):
+    g = make_gains("mylaws:Pd", {"kd": [1.0, 2.0, 3.0]})
+    assert g.kd == (1.0, 2.0, 3.0) and g.kp == (900.0, 1600.0, 600.0)
+    with pytest.raises(ValueError, match=r"gains\.mylaws:Pd\.kd"):
+        make_gains("mylaws:Pd", {"kd": [1.0, 2.0]}, "gains.mylaws:Pd")
+    with pytest.raises(ValueError, match="has no gains"):
+        make_gains("test_plugins:Gainless", {"kp": 1.0})
+    assert make_gains("test_plugins:Gainless", {}) is None
+    # ros2 param set on a plug-in's gains: the same check, naming the parameter
+    with pytest.raises(ValueError, match=r"mylaws:Pd\.kp"):
+        gain_overrides("mylaws:Pd", {"mylaws:Pd.kp": [1.0], "mylaws:Pd.kd": [1.0, 2.0, 3.0]})
+
+
+class Gainless(PluginLaw):
+    def update(self, t_s, q, qd):
+        return (0.0, 0.0, 0.0), {}
+
