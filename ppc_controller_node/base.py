@@ -212,7 +212,35 @@ def nominal_inverse_dynamics(q: Vec3, qd: Vec3, qdd: Vec3) -> Vec3:
     return (a[0] + c[0] + g[0], a[1] + c[1] + g[1], a[2] + c[2] + g[2])
 
 
-class KernelLaw:
+class SampledLaw:
+    """What every law's shell does at its edge, built-in or plug-in: the inputs checked, the
+    samples in time order, the diagnostics named (subclasses implement :meth:`update_raw`)."""
+
+    EXTRA: tuple[str, ...] = ()
+    _t_prev: float | None = None
+
+    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
+        """Control torque u(t_k) [N m] (3,) from q [rad] (3,) and qd [rad/s] (3,) at t_s [s]."""
+        u, d = self.update_raw(t_s, q, qd)
+        return u, Diagnostics.from_kernel(d, self.EXTRA)
+
+    def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
+        """As :meth:`update`, with the diagnostics tuple (:data:`DIAG_FIELDS`)."""
+        raise NotImplementedError
+
+    def _next_sample(self, t_s: float, q: Vec3, qd: Vec3) -> None:
+        """ValueError unless (t_s, q, qd) is finite and t_s the next sample's time (>= 0 for
+        the first, then increasing); records t_s."""
+        check_inputs(t_s, q, qd)
+        if self._t_prev is None:
+            if t_s < 0.0:
+                raise ValueError(f"t_s must be >= 0, got {t_s}")
+        elif not t_s > self._t_prev:
+            raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
+        self._t_prev = t_s
+
+
+class KernelLaw(SampledLaw):
     """Shell of every law around its compiled kernel (see the module docstring).
 
     Subclasses set ``kernel``, ``EXTRA`` (names of the diagnostics' extra values) and implement
@@ -220,7 +248,6 @@ class KernelLaw:
     """
 
     kernel = None
-    EXTRA: tuple[str, ...] = ()
 
     def __init__(self, gains: object, trajectory) -> None:
         self._gains = gains
@@ -259,20 +286,9 @@ class KernelLaw:
         self.kernel(self.constants, self.memory, 0.0, zero, zero)
         self.trajectory(0.0)
 
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
-        """Control torque u(t_k) [N m] (3,) from q [rad] (3,) and qd [rad/s] (3,) at t_s [s]."""
-        u, d = self.update_raw(t_s, q, qd)
-        return u, Diagnostics.from_kernel(d, self.EXTRA)
-
     def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
         """As :meth:`update`, with the kernel's diagnostics tuple (:data:`DIAG_FIELDS`)."""
-        check_inputs(t_s, q, qd)
-        if self._t_prev is None:
-            if t_s < 0.0:
-                raise ValueError(f"t_s must be >= 0, got {t_s}")
-        elif not t_s > self._t_prev:
-            raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
-        self._t_prev = t_s
+        self._next_sample(t_s, q, qd)
         u, self.memory, d = self.kernel(self.constants, self.memory, float(t_s), floats3(q),
                                         floats3(qd))
         return u, d

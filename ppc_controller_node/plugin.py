@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ppc_controller_node.base import Diagnostics, Vec3, check_inputs, diag_tuple
+from ppc_controller_node.base import SampledLaw, Vec3, diag_tuple
 
 __all__ = ["PluginLaw", "PluginShell"]
 
@@ -72,7 +72,7 @@ class PluginLaw:
         raise NotImplementedError
 
 
-class PluginShell:
+class PluginShell(SampledLaw):
     """A :class:`PluginLaw` seen as the built-in laws are (``update``, ``update_raw`` with the
     kernels' diagnostics layout, ``gains``, ``warm_up``): the controller node, the in-process
     loop and the tests call it as any law. Checks the inputs, the time order and the output."""
@@ -103,20 +103,9 @@ class PluginShell:
         """Nothing to compile; the trajectory's kernel is loaded."""
         self.trajectory(0.0)
 
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
-        """Control torque u [N m] and the diagnostics, as :meth:`KernelLaw.update`."""
-        u, d = self.update_raw(t_s, q, qd)
-        return u, Diagnostics.from_kernel(d, self.EXTRA)
-
     def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
         """u and the diagnostics tuple (e1 = q - x_d, ‖e1‖, the law's EXTRA as x1..x4)."""
-        check_inputs(t_s, q, qd)
-        if self._t_prev is None:
-            if t_s < 0.0:
-                raise ValueError(f"t_s must be >= 0, got {t_s}")
-        elif not t_s > self._t_prev:
-            raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
-        self._t_prev = t_s
+        self._next_sample(t_s, q, qd)
         u, extra = self.law.update(float(t_s), tuple(q), tuple(qd))
         try:
             if len(u) != 3:
