@@ -24,7 +24,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from ppc_controller_node.laws import LABELS
+from ppc_controller_node.laws import label
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.analysis import sections
@@ -40,7 +40,8 @@ SCENARIOS = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_unc
 CLAIMED = SCENARIOS[:9]
 PAPER_NUMBER = {"normal": 1, "fault": 2, "backlash": 3, "initial_out_of_bound": 4,
                 "inertia_uncertainty": 5}
-ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc"]
+#: the table's controllers: the paper's five, then computed torque (a shipped plug-in law)
+ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
 FIGURE_KINDS = ("tracking", "errors", "norm", "control", "pc")
 
 #: The paper's Table 2 (E1, E2, E3 in rad), quoted as printed. Its scenario 5 rows repeat the
@@ -77,7 +78,7 @@ def table2(summaries: dict[str, dict]) -> list[str]:
            "E3 paper | PPB after Ts | diverged at [s] |", "|" + "---|" * 10]
     for name in SCENARIOS:
         runs = {r["controller"]: r for r in summaries[name]["runs"]}
-        label = f"{PAPER_NUMBER[name]} ({name})" if name in PAPER_NUMBER else name
+        row = f"{PAPER_NUMBER[name]} ({name})" if name in PAPER_NUMBER else name
         for c in ORDER:
             r = runs[c]
             paper = PAPER_TABLE2.get(name, {}).get(c, (None, None, None))
@@ -87,7 +88,7 @@ def table2(summaries: dict[str, dict]) -> list[str]:
             div = _e(r["diverged_at_s"])
             if r["diverged_at_s"] is not None:     # E is then an RMS over what ran
                 div += f" (E over {r['samples']} samples)"
-            out.append(f"| {label} | {LABELS[c]} | " + " | ".join(cells)
+            out.append(f"| {row} | {label(c)} | " + " | ".join(cells)
                        + f" | {'yes' if r['ppb_satisfied'] else 'no'} | {div} |")
     return out
 
@@ -123,8 +124,8 @@ def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]])
         f"documented in `ppc_controller_node/`; no scaling of them from 1/16 to 32 makes "
         f"either diverge: see \"The benchmarks beside the PC\").",
         f"3. *Only the PC keeps the bound with b2 = 0.8* — {mark(keep == ['ppc'])}. Controllers "
-        f"that keep it here: {', '.join(LABELS[c] for c in keep) or 'none'}; max ‖e1‖ after Ts: "
-        + ", ".join(f"{LABELS[c]} {_e(sev[c]['max_error_norm_after_settling_rad'])}" for c in ORDER)
+        f"that keep it here: {', '.join(label(c) for c in keep) or 'none'}; max ‖e1‖ after Ts: "
+        + ", ".join(f"{label(c)} {_e(sev[c]['max_error_norm_after_settling_rad'])}" for c in ORDER)
         + ".",
         f"4. *Ts = 5 s is met from Set2 without control overshoot* — "
         f"{mark(s4['ppb_satisfied'])}. The literal PC from Set2: diverged at "
@@ -191,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
                 adaptive[name] = adaptive_extremes(args.out / "runs" / name / "ppc.mcap")
                 continue
             r = resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=args.duration,
-                        output_dir=str(args.out / "runs" / name))
+                        output_dir=str(args.out / "runs" / name), controllers=ORDER)
             out = Path(r.output_dir)
             outcomes = _completed(run_all(r, out, args.backend, leases, console))
             figs = args.out / "figures"
@@ -265,9 +266,9 @@ def _sweep_section(out: Path) -> list[str]:
                   f"{h:g} s each, {doc.get('wall_s', '?')} s on {doc.get('workers', '?')} "
                   "workers). Largest b2 with ‖e1‖ < γ1 kept after Ts, all smaller b2 "
                   "kept too (the paper: other controllers fail above 0.15):", "",
-                  ", ".join(f"{LABELS[c]} {_e(b)}" for c, b in
+                  ", ".join(f"{label(c)} {_e(b)}" for c, b in
                             doc["largest_b2_with_bound_kept"].items()) + ". Runs that "
-                  "diverged: " + (", ".join(f"{LABELS[r['controller']]} at b2 = {r['b2']:g}"
+                  "diverged: " + (", ".join(f"{label(r['controller'])} at b2 = {r['b2']:g}"
                                             for r in doc["results"] if r["diverged_at_s"]
                                             is not None) or "none") + ".", "",
                   "![severity](sweeps/severity.png)", ""]
@@ -279,7 +280,7 @@ def _sweep_section(out: Path) -> list[str]:
                   "", f"Scenario 5 over {seeds} seeds of the inertial draw ({doc['tasks']} runs, "
                   f"{h:g} s each, {doc.get('wall_s', '?')} s on {doc.get('workers', '?')} "
                   "workers). Fraction of seeds with the bound kept after Ts:", "",
-                  ", ".join(f"{LABELS[c]} {f:.2f}" for c, f in doc["bound_kept_fraction"].items())
+                  ", ".join(f"{label(c)} {f:.2f}" for c, f in doc["bound_kept_fraction"].items())
                   + ".", "", "![monte carlo](sweeps/montecarlo.png)", ""]
     return (["## Fault severity and inertia Monte Carlo", ""] + lines) if lines else []
 

@@ -30,7 +30,10 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 
-CONTROLLERS = ["pid", "smpid", "logblf", "tanblf", "ppc"]
+CONTROLLERS = ["pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
+#: the Monte Carlo leaves out computed torque: stepped in plain Python (86 us a sample) its 50
+#: runs of 60 s would take ~11 min of the reproduction's time on two cores
+MONTECARLO_CONTROLLERS = CONTROLLERS[:5]
 
 
 def run_task(task: dict) -> dict:
@@ -250,7 +253,9 @@ def _plot_search(results: list[dict], out: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("kind", choices=["severity", "montecarlo", "search", "horizon"])
-    ap.add_argument("--controllers", default=",".join(CONTROLLERS))
+    ap.add_argument("--controllers",
+                    help=f"default: {','.join(CONTROLLERS)} (montecarlo: "
+                         f"{','.join(MONTECARLO_CONTROLLERS)})")
     ap.add_argument("--b2", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95")
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--rates", default="1000,2000,5000,10000,20000", help="search: rates [Hz]")
@@ -268,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         doc = json.loads((args.out / f"{args.kind}.json").read_text())
         print(f"plot: {_plot(args.kind, doc['results'], args.out)}")
         return 0
-    ctrls = [c for c in args.controllers.split(",") if c]
+    default = MONTECARLO_CONTROLLERS if args.kind == "montecarlo" else CONTROLLERS
+    ctrls = [c for c in (args.controllers or ",".join(default)).split(",") if c]
     if args.kind == "severity":
         tasks = severity_tasks([float(b) for b in args.b2.split(",")], ctrls, args.duration or 60.0)
     elif args.kind == "montecarlo":

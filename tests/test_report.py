@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from ppc_controller_node.laws import LABELS
-from scenarios.paper import PAPER_TABLE2, SCENARIOS, _e
+from scenarios.paper import ORDER, PAPER_TABLE2, SCENARIOS, _e
 
 REPORT = Path(__file__).resolve().parents[1] / "report"
 
@@ -17,9 +17,10 @@ def test_table2_numbers_match_the_summaries_and_the_paper():
     text = (REPORT / "report.md").read_text()
     table = text[text.index("## Table 2"):]
     table = table[:table.index("\n## ", 1)]
-    rows = [ln for ln in table.splitlines() if re.match(r"\| \S.* \| (PID|SMPID|LogBLF|TanBLF|PC) \|", ln)]
-    assert len(rows) == 5 * len(SCENARIOS)
-    by_label = {v: k for k, v in LABELS.items()}
+    rows = [ln for ln in table.splitlines()
+            if re.match(r"\| \S.* \| (PID|SMPID|LogBLF|TanBLF|PC|CTC) \|", ln)]
+    assert len(rows) == len(ORDER) * len(SCENARIOS)
+    by_label = {**{v: k for k, v in LABELS.items()}, "CTC": "ctc"}
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         scenario = cells[0].split("(")[-1].rstrip(")") if "(" in cells[0] else cells[0]

@@ -7,9 +7,9 @@ import math
 from pathlib import Path
 
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
-from ppc_controller_node.laws import LABELS
+from ppc_controller_node.laws import label
 
-ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc"]
+ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
 
 
 def e(x) -> str:
@@ -41,7 +41,7 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
         if name not in summaries:
             continue
         pc = _runs(summaries, name)["ppc"]
-        others = [c for c in ORDER[:-1] if not _runs(summaries, name)[c]["ppb_satisfied"]]
+        others = [c for c in ORDER if c != "ppc" and not _runs(summaries, name)[c]["ppb_satisfied"]]
         lines.append(
             f"- `{name}` ({what}); the PC with N = ξ² cos ξ and the sampled gain limit "
             f"L = 0.3 kg·m² (`ppc.py`, \"Sampled Nussbaum gain\"): bound after Ts "
@@ -50,7 +50,7 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
             f"{e(max(pc['max_abs_effort_Nm']))} N·m (PUMA 560 limits 97.6 / 186.4 / 89.4 N·m: "
             f"{'within' if all(u <= lim for u, lim in zip(pc['max_abs_effort_Nm'], PUMA560_TORQUE_LIMITS_NM)) else 'above'}"
             f"). Benchmarks that lose the bound: "
-            f"{', '.join(LABELS[c] for c in others) or 'none'}.")
+            f"{', '.join(label(c) for c in others) or 'none'}.")
     lines.append("")
     if search:
         lit = [r for r in search["results"] if r["variant"] == "literal"
@@ -217,7 +217,7 @@ def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
     for c in ORDER:
         ratio = [x / y if y else math.inf for x, y in zip(b[c]["rms_rad"], n[c]["rms_rad"])]
         grows[c] = [i + 1 for i, x in enumerate(ratio) if x > 1.1]
-        lines.append(f"| {LABELS[c]} | " + " | ".join(e(x) for x in ratio)
+        lines.append(f"| {label(c)} | " + " | ".join(e(x) for x in ratio)
                      + f" | {', '.join(f'joint {j}' for j in grows[c]) or 'no joint'} |")
     lines += ["", f"PID degrades on {len(grows['pid'])} of 3 joints and LogBLF on "
               f"{len(grows['logblf'])} of 3: the paper's claim holds for "
@@ -237,7 +237,7 @@ def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
             cells = [("diverged " + e(r["diverged_at_s"]) if r["diverged_at_s"] is not None
                       else ("kept" if r["ppb_satisfied"] else "lost")) for r in res
                      if r["controller"] == c]
-            lines.append(f"| {LABELS[c]} | " + " | ".join(cells) + " |")
+            lines.append(f"| {label(c)} | " + " | ".join(cells) + " |")
         div = [r for r in res if r["diverged_at_s"] is not None]
         sev = _load(sweeps / "severity.json")
         sev_div = [r for r in (sev or {}).get("results", []) if r["diverged_at_s"] is not None
@@ -247,7 +247,7 @@ def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
                   + " in 60 s under the paper's 15 % loss: with these plant and fault equations "
                   "the paper's instability claim is not reproduced at its severity; too low "
                   "gains lose the bound without diverging (`lost`). What does destabilise one: "
-                  + ("; ".join(f"{LABELS[r['controller']]} diverges at b2 = {r['b2']:g} "
+                  + ("; ".join(f"{label(r['controller'])} diverges at b2 = {r['b2']:g} "
                                f"(t = {e(r['diverged_at_s'])} s)" for r in sev_div)
                      if sev_div else "no b2 up to 0.95 either")
                   + " (the severity sweep, below).", ""]
@@ -273,7 +273,7 @@ def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
 
 def _controller_table(summaries: dict, title: str, cell) -> list[str]:
     """A scenario x controller table of ``cell(run)`` under ``title``."""
-    lines = [title, "", "| scenario | " + " | ".join(LABELS[c] for c in ORDER) + " |",
+    lines = [title, "", "| scenario | " + " | ".join(label(c) for c in ORDER) + " |",
              "|---|" + "---|" * len(ORDER)]
     for s in summaries:
         r = _runs(summaries, s)
