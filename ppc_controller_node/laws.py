@@ -34,6 +34,7 @@ ENTRY_POINTS = "puma_ppc.laws"
 def plugin_class(name: str) -> type:
     """The :class:`PluginLaw` subclass named ``name`` (``module:Class`` or an entry point of
     :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
+    from ppc_controller_node.base import KernelLaw
     from ppc_controller_node.plugin import PluginLaw
     target = name
     if ":" not in name:
@@ -50,9 +51,10 @@ def plugin_class(name: str) -> type:
                          f"{type(err).__name__}: {err}") from None
     for part in attr.split("."):
         obj = getattr(obj, part, None)
-    if not (isinstance(obj, type) and issubclass(obj, PluginLaw)):
-        raise ValueError(f"controller {name!r}: {target} is not a PluginLaw subclass "
-                         "(ppc_controller_node.plugin)")
+    if not (isinstance(obj, type) and (issubclass(obj, PluginLaw) or (
+            issubclass(obj, KernelLaw) and obj.kernel is not None))):
+        raise ValueError(f"controller {name!r}: {target} is not a PluginLaw subclass, nor a "
+                         "KernelLaw with a kernel (ppc_controller_node.plugin)")
     return obj
 
 
@@ -64,7 +66,7 @@ def check_law(name: str) -> None:
 
 def gains_class(name: str) -> type | None:
     """The gains dataclass of law ``name`` (None: a plug-in law without gains)."""
-    return LAWS[name][1] if name in LAWS else plugin_class(name).Gains
+    return LAWS[name][1] if name in LAWS else getattr(plugin_class(name), "Gains", None)
 
 
 def label(name: str) -> str:
@@ -72,7 +74,8 @@ def label(name: str) -> str:
     if name in LABELS:
         return LABELS[name]
     try:
-        return plugin_class(name).label or plugin_class(name).__name__
+        cls = plugin_class(name)
+        return getattr(cls, "label", "") or cls.__name__
     except ValueError:
         return name
 
@@ -99,7 +102,10 @@ def make_law(name: str, gains: object | dict[str, object] | None = None,
     if name in LAWS:
         return LAWS[name][0](gains, traj)
     from ppc_controller_node.plugin import PluginShell
-    return PluginShell(plugin_class(name)(gains, traj), name)  # type: ignore[return-value]
+    cls = plugin_class(name)
+    if not hasattr(cls, "update_raw"):          # a PluginLaw: stepped through its shell
+        return PluginShell(cls(gains, traj), name)  # type: ignore[return-value]
+    return cls(gains, traj)                     # a user's KernelLaw: compiled like a built-in
 
 
 def gain_defaults(name: str) -> dict[str, object]:

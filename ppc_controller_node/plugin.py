@@ -21,6 +21,13 @@ A plug-in law is a class derived from :class:`PluginLaw`::
             u = tuple(g.kp[i] * (x[i] - q[i]) + g.kd[i] * (xd[i] - qd[i]) for i in range(3))
             return u, {"norm_u": sum(v * v for v in u) ** 0.5}
 
+A law can also bring its own compiled kernel: a subclass of ``base.KernelLaw`` (a numba
+``kernel(k, mem, t_s, q, qd) -> (u, mem, base.diag_tuple(...))`` with ``kernel_constants()``
+and ``initial_memory()``, as the built-in laws are written, plus the ``Gains`` and ``label``
+attributes above). The in-process backend then compiles the closed loop around it (once per
+process, a few seconds, not cached on disk); the samples are the same as stepping it sample by
+sample, as the node does (tested).
+
 It is named ``module:Class`` wherever a controller is named (``run.py --controllers
 mymod:Pd``, ``controllers:`` and ``gains:`` of a scenario file, the controller node's
 ``controller`` parameter), or by a short name registered in the entry-point group

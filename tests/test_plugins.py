@@ -141,3 +141,63 @@ class Gainless(PluginLaw):
     def update(self, t_s, q, qd):
         return (0.0, 0.0, 0.0), {}
 
+
+
+USER_KERNEL_LAW = '''
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from ppc_controller_node.base import KernelLaw, diag_tuple
+from puma_sim_node.compiling import jit
+from ppc_controller_node.trajectory import trajectory_at
+
+@dataclass(frozen=True)
+class PdGains:
+    kp: float = 900.0
+    kd: float = 90.0
+
+class K(NamedTuple):
+    kp: float
+    kd: float
+    w: float
+
+@jit
+def pd_kernel(k, mem, t_s, q, qd):
+    x, xd, _ = trajectory_at(k.w, t_s)
+    e = (x[0] - q[0], x[1] - q[1], x[2] - q[2])
+    u = (k.kp * e[0] + k.kd * (xd[0] - qd[0]), k.kp * e[1] + k.kd * (xd[1] - qd[1]),
+         k.kp * e[2] + k.kd * (xd[2] - qd[2]))
+    e1 = (-e[0], -e[1], -e[2])
+    return u, mem + 1.0, diag_tuple(e1, norm_e1=(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) ** 0.5,
+                                   saturated=False, x1=mem)
+
+class FastPd(KernelLaw):
+    label = "FastPD"
+    Gains = PdGains
+    EXTRA = ("samples",)
+    kernel = staticmethod(pd_kernel)
+
+    def kernel_constants(self):
+        return K(self.gains.kp, self.gains.kd, self.trajectory.w)
+
+    def initial_memory(self):
+        return 0.0
+'''
+
+
+def test_a_users_own_kernel_is_compiled_in_process_with_the_samples_of_the_stepped_law(
+        tmp_path, monkeypatch):
+    """A plug-in KernelLaw: the in-process backend compiles the closed loop around the user's
+    kernel; stepping it sample by sample (as the controller node does) gives the same bits."""
+    (tmp_path / "fastlaws.py").write_text(USER_KERNEL_LAW)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from puma_sim_node import plant
+    from scenarios.backends.inprocess import simulate
+    law = make_law("fastlaws:FastPd", {"kp": 1000.0})
+    assert law.gains.kp == 1000.0 and label("fastlaws:FastPd") == "FastPD"
+    compiled = simulate(law, plant.PlantConfig(), (0.0,) * 3, (0.0,) * 3, 5000.0, 1.0)
+    stepped = simulate(law, plant.PlantConfig(), (0.0,) * 3, (0.0,) * 3, 5000.0, 1.0,
+                       on_sample=lambda *a: None)         # the per-sample path of the node
+    assert len(compiled.t) == len(stepped.t) == 5000
+    for a, b in ((compiled.q, stepped.q), (compiled.qd, stepped.qd), (compiled.u, stepped.u)):
+        assert a.tobytes() == b.tobytes()

@@ -135,6 +135,18 @@ def _python_loop(law, a: LoopArgs):
     return done, status, failed, q, qd, t_plant, u, fmem
 
 
+def _loop_of(kernel):
+    """The compiled closed loop of a law kernel: a built-in's cached one (:data:`LOOPS`), or,
+    for a user's kernel (a plug-in ``KernelLaw``), one compiled in this process (the kernel is
+    a compile-time constant of the closure; such a loop cannot be cached on disk)."""
+    if kernel not in LOOPS:
+        @njit
+        def _user_loop(a):
+            return _closed_loop(kernel, a)
+        LOOPS[kernel] = _user_loop
+    return LOOPS[kernel]
+
+
 # One cached loop per law (see the module docstring); _closed_loop itself is not cached.
 @jit
 def _pid_loop(a):
@@ -204,7 +216,7 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
         done, status, failed, q, qd, t_plant, u, faults.memory = _python_loop(law, a)
     else:
         done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
-            LOOPS[type(law).kernel](a)
+            _loop_of(type(law).kernel)(a)
         if done:
             law._t_prev = (first + done - 1) * h_ns * 1e-9
     return Block(done, status, failed, q, qd, t_plant, u,
