@@ -140,12 +140,12 @@ def _check_ranges(s: Scenario) -> None:
         raise ScenarioError(f"trajectory: {err}") from None
     need(len(s.controllers) > 0, "controllers", "must list at least one controller")
     for i, c in enumerate(s.controllers):
-        need(_law_problem(c) is None, f"controllers[{i}]", f"unknown controller {c!r}: "
-             f"{_law_problem(c)}")
+        problem = _law_problem(c)
+        need(problem is None, f"controllers[{i}]", f"unknown controller {c!r}: {problem}")
     need(len(set(s.controllers)) == len(s.controllers), "controllers", "lists a controller twice")
     for law, overrides in s.gains.items():
-        need(_law_problem(law) is None, f"gains.{law}", f"unknown controller: "
-             f"{_law_problem(law)}")
+        problem = _law_problem(law)
+        need(problem is None, f"gains.{law}", f"unknown controller: {problem}")
         need(isinstance(overrides, dict), f"gains.{law}", "expected a mapping of gain: value")
         try:
             make_gains(law, overrides, f"gains.{law}")
@@ -391,12 +391,11 @@ class Resolved:
             data["inertia_uncertainty"] = u
         try:
             s = _build(Scenario, data, "")
+            if "controller" in doc:           # a single run's record: that run's controller
+                s = dataclasses.replace(s, controllers=(doc["controller"],))  # type: ignore
             _check_ranges(s)  # type: ignore[arg-type]
             if (drawn is None) != (s.inertia_uncertainty is None):  # type: ignore[attr-defined]
                 raise ScenarioError("inertia_uncertainty.drawn_constants: required key is missing")
-            if "controller" in doc:
-                s = dataclasses.replace(s, controllers=(doc["controller"],))  # type: ignore
-                _check_ranges(s)  # type: ignore[arg-type]
         except ScenarioError as err:
             raise ScenarioError(f"{where}: {err}") from None
         return _resolved(s, drawn)  # type: ignore[arg-type]

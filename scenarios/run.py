@@ -45,24 +45,21 @@ def _controllers(text: str) -> list[str]:
     return names
 
 
-def _jobs(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 1 <= n <= 64:
-        raise argparse.ArgumentTypeError(f"must be between 1 and 64, got {n}")
-    return n
+def _int_in(lo: int, hi: int, what: str):
+    """An argparse type: a whole number in [lo, hi], refused naming ``what`` it expected."""
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not lo <= n <= hi:
+            raise argparse.ArgumentTypeError(f"must be between {lo} and {hi}, got {n}")
+        return n
+    return parse
 
 
-def _port(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
-    if not 1 <= n <= 65535:
-        raise argparse.ArgumentTypeError(f"must be between 1 and 65535, got {n}")
-    return n
+_jobs = _int_in(1, 64, "a whole number")
+_port = _int_in(1, 65535, "a port number")
 
 
 def _rtf(text: str) -> float:
@@ -168,11 +165,10 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                 return
             finally:
                 free.append(lease)
-            bar.update(tasks[c], completed=r.duration_s, info=f"{outcomes[c].status} in "
-                       f"{time.monotonic() - t0:.1f} s")
+            ended = f"{outcomes[c].status} in {time.monotonic() - t0:.1f} s"
+            bar.update(tasks[c], completed=r.duration_s, info=ended)
             bar.stop_task(tasks[c])
-            console.print(f"{label(c)}: {outcomes[c].status} in {time.monotonic() - t0:.1f} s",
-                          highlight=False)
+            console.print(f"{label(c)}: {ended}", highlight=False)
             if outcomes[c].status == "diverged":
                 console.print(f"  {label(c)}: {escape(outcomes[c].message)}", highlight=False)
 
