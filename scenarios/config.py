@@ -18,7 +18,7 @@ import yaml
 
 from fault_injector_node.faults import STAGES, FaultConfig, JointFaults
 from fault_injector_node.sensors import SENSOR_STAGES, JointSensor, SensorConfig
-from ppc_controller_node.laws import LAWS, check_law, make_gains
+from ppc_controller_node.laws import LAWS, check_law, gains_class, make_gains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
 from puma_sim_node.conventions import period_ns
@@ -48,6 +48,24 @@ class PlantSection:
     substeps: int = 1                  # RK4 substeps per control period
     friction: bool = True              # the paper's F(qd) + tau_d
     max_speed_rad_s: float = 1000.0    # divergence bound
+
+
+@dataclass(frozen=True)
+class Bound:
+    """The scenario's prescribed performance bound, the yardstick every controller of the
+    scenario is scored against: ``‖e1(t)‖ < gamma1`` for every ``t >= settling_time_s`` (the
+    paper's PPB, Theorem 1 (ii)). The PC's own Ts and gamma1 default to it."""
+
+    settling_time_s: float = 5.0       # Ts [s], the paper's
+    gamma1: float = 0.1                # [rad], the paper's
+
+    def as_dict(self) -> dict[str, float]:
+        return {"settling_time_s": self.settling_time_s, "gamma1": self.gamma1}
+
+
+#: The gains of a law that are designed from the bound: they default to the scenario's
+#: :class:`Bound` unless the scenario's ``gains`` give them.
+BOUND_GAINS = ("settling_time_s", "gamma1")
 
 
 @dataclass(frozen=True)
@@ -115,6 +133,7 @@ class Scenario:
     plant: PlantSection = PlantSection()
     initial: InitialSection = InitialSection()
     trajectory: str = "slow"
+    bound: Bound = Bound()
     controllers: tuple[str, ...] = tuple(LAWS)
     gains: dict[str, dict[str, object]] = field(default_factory=dict)
     faults: FaultSection = FaultSection()
@@ -154,6 +173,9 @@ def _check_ranges(s: Scenario) -> None:
         raise ScenarioError(f"control_rate_hz: {err}") from None
     need(s.plant.substeps >= 1, "plant.substeps", f"must be >= 1, got {s.plant.substeps}")
     need(s.plant.max_speed_rad_s > 0, "plant.max_speed_rad_s", "must be > 0")
+    for key, value in s.bound.as_dict().items():
+        need(math.isfinite(value) and value > 0, f"bound.{key}",
+             f"must be finite and > 0, got {value}")
     need(s.watchdog_timeout_s > 0, "watchdog_timeout_s", "must be > 0")
     try:
         by_name(s.trajectory)
@@ -355,6 +377,7 @@ class Resolved:
     max_speed_rad_s: float
     initial: plant.PlantState
     trajectory: str
+    bound: Bound                       # every controller's yardstick
     controllers: tuple[str, ...]
     gains: dict[str, object]           # law -> its gains dataclass (LAWS)
     faults: FaultConfig
@@ -396,7 +419,8 @@ class Resolved:
             "plant": {"substeps": cfg.substeps, "friction": cfg.friction,
                       "max_speed_rad_s": self.max_speed_rad_s},
             "initial": {"position": self.initial.q, "velocity": self.initial.qd},
-            "trajectory": self.trajectory, "controllers": self.controllers,
+            "trajectory": self.trajectory, "bound": self.bound.as_dict(),
+            "controllers": self.controllers,
             "gains": {law: dataclasses.asdict(g) for law, g in self.gains.items()},
             "faults": joints(self.faults, STAGES),
             "sensor_faults": {"seed": self.sensors.seed, **joints(self.sensors, SENSOR_STAGES)},
@@ -416,6 +440,9 @@ class Resolved:
         if not isinstance(doc, dict):
             raise ScenarioError(f"{where}: expected a mapping, got {schema.show(doc)}")
         data = {k: v for k, v in doc.items() if k != "controller"}
+        if "bound" not in data:       # what a recording was judged against is never guessed
+            raise ScenarioError(f"{where}: bound: required key is missing (the recorded "
+                                "scenario does not say what bound its runs are scored against)")
         u = data.get("inertia_uncertainty")
         drawn = None
         if isinstance(u, dict):
@@ -460,11 +487,23 @@ def _resolved(s: Scenario, drawn: plant.PumaParams | None = None) -> Resolved:
                                 uncertainty_time_s=u.time_s if u is not None else math.inf),
         max_speed_rad_s=s.plant.max_speed_rad_s,
         initial=plant.PlantState(0.0, s.initial.position, s.initial.velocity),
-        trajectory=s.trajectory, controllers=s.controllers,
-        gains={law: make_gains(law, s.gains.get(law, {})) for law in s.controllers},
+        trajectory=s.trajectory, bound=s.bound, controllers=s.controllers,
+        gains={law: make_gains(law, _designed_from_bound(law, s)) for law in s.controllers},
         faults=faults, sensors=sensor_config, inertia_draw=draw, seed=s.seed,
         output_dir=s.output_dir or f"runs/{s.name}", watchdog_timeout_s=s.watchdog_timeout_s,
         notes=s.notes)
+
+
+def _designed_from_bound(law: str, s: Scenario) -> dict[str, object]:
+    """Law ``law``'s gain overrides of ``s``, with each of :data:`BOUND_GAINS` that its gains
+    have and the scenario does not set taken from the scenario's bound."""
+    overrides = dict(s.gains.get(law, {}))
+    cls = gains_class(law)
+    names = {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
+    for key in BOUND_GAINS:
+        if key in names and key not in overrides:
+            overrides[key] = getattr(s.bound, key)
+    return overrides
 
 
 def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: float | None = None,

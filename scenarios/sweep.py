@@ -48,7 +48,7 @@ def run_task(task: dict) -> dict:
     from ppc_controller_node.laws import make_law
     from scenarios.config import SCENARIO_DIR, load_scenario, resolve
     from scenarios.backends.inprocess import simulate
-    from scenarios.analysis.scoring import ppb, score_arrays
+    from scenarios.analysis.scoring import score_arrays
 
     s = load_scenario(SCENARIO_DIR / f"{task['scenario']}.yaml")
     if "seed" in task:                       # Monte Carlo: another draw of the inertial constants
@@ -77,7 +77,7 @@ def run_task(task: dict) -> dict:
     res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q, r.initial.qd,
                    r.control_rate_hz, r.duration_s, r.faults, r.max_speed_rad_s,
                    sensors=r.sensors)
-    ts, gamma1 = ppb(r.record())
+    ts, gamma1 = r.bound.settling_time_s, r.bound.gamma1      # the scenario's yardstick
     x_d = res.q - res.e1
     n = len(res.t)
     t = res.t

@@ -104,6 +104,38 @@ def test_processes_run_end_to_end_and_reads_back(procs, tmp_path):
     assert meta["recording"]["complete"] is True
 
 
+@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+def test_every_run_of_a_scenario_is_scored_against_its_bound(procs, tmp_path, backend):
+    """``bound: {settling_time_s: 1.0, gamma1: 0.05}``: the PID's and the PC's summary entries
+    and recordings name it, and the PID's after-Ts metrics start at t = 1 s (the same runs
+    under the paper's bound have none: the runs end before 5 s)."""
+    from scenarios.analysis.scoring import load_run
+    f = tmp_path / "bound.yaml"
+    f.write_text(SHORT.format(duration=1.5, out=tmp_path / "out")
+                 + "bound: {settling_time_s: 1.0, gamma1: 0.05}\n")
+    res = run_cli(procs, [str(f), "--backend", backend, "--no-plots"])
+    assert res.returncode == 0, res.stdout + res.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    rows = {r["controller"]: r for r in summary["runs"]}
+    bound = {"settling_time_s": 1.0, "gamma1": 0.05}
+    assert set(rows) == {"pid", "ppc"}
+    for c, r in rows.items():
+        assert r["bound"] == bound, c
+        assert read_metadata(tmp_path / "out" / f"{c}.mcap")["scenario"]["bound"] == bound
+    run = load_run(tmp_path / "out" / "pid.mcap")
+    e1 = run.q - run.x_d
+    after = run.t >= 1.0
+    expected = np.sqrt(np.mean(e1[after] ** 2, axis=0))
+    np.testing.assert_allclose(rows["pid"]["rms_after_settling_rad"], expected, rtol=1e-12)
+    assert rows["pid"]["max_error_norm_after_settling_rad"] == pytest.approx(
+        float(np.linalg.norm(e1[after], axis=1).max()), rel=1e-12)
+    assert rows["pid"]["ppb_satisfied"] is bool(np.linalg.norm(e1[after], axis=1).max() < 0.05)
+    # under the paper's bound (Ts = 5 s) the same recording has no after-Ts metrics at all
+    from scenarios.analysis.scoring import score_arrays
+    paper = score_arrays(run.t, run.q, run.qd, run.x_d, run.u, 5.0, 0.1)
+    assert paper["rms_after_settling_rad"] == [None] * 3 != rows["pid"]["rms_after_settling_rad"]
+
+
 def test_same_joint_states_bit_for_bit_across_reruns_and_backends(procs, tmp_path):
     f = write_scenario(tmp_path, duration=0.4)
     payloads = {}

@@ -18,13 +18,21 @@ from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink, read_metadata,
 from scenarios.analysis.scoring import score_file
 
 
+def _record(controller: str = "pid", **bound: float) -> dict:
+    """The recorded scenario of a run of ``controller`` (scenario 1, with ``bound``)."""
+    import dataclasses
+
+    from scenarios.config import SCENARIO_DIR, Bound, load_scenario, resolve
+    s = dataclasses.replace(load_scenario(SCENARIO_DIR / "normal.yaml"), name="synthetic",
+                            bound=Bound(**bound))
+    return resolve(s, controllers=[controller], output_dir="/tmp").only(controller).record()
+
+
 def _synthetic(path, offset: np.ndarray, n: int = 2000, h_ns: int = 5_000_000,
                diverge_at: int | None = None, scenario: dict | None = None) -> None:
     """A tape where q = x_d + offset(t) and u ramps, written as the recorder would."""
     sink = McapSink(path)
-    sink.metadata("scenario", scenario or {"name": "synthetic", "controller": "pid",
-                                           "gains": {"ppc": {"settling_time_s": 5.0,
-                                                             "gamma1": 0.1}}})
+    sink.metadata("scenario", scenario or _record())
     for k in range(n):
         t_ns = k * h_ns
         x_d, xd_d, _ = SLOW(t_ns * 1e-9)
@@ -65,6 +73,38 @@ def test_scores_of_a_tape_that_leaves_the_bound_after_settling(tmp_path):
     assert s["ppb_satisfied"] is False
     # RMS over every sample: sqrt((400*0.25 + 1200*1e-4 + 400*0.04) / 2000)
     assert s["rms_rad"][1] == pytest.approx(math.sqrt((400 * 0.25 + 1200e-4 + 400 * 0.04) / 2000))
+
+
+def test_the_bound_of_the_scenario_is_the_yardstick_whatever_the_law(tmp_path):
+    """A PID run is judged against its scenario's bound, not against the PC's default gains:
+    with Ts = 2 s and gamma1 = 0.05 rad an offset of 0.06 rad from t = 3 s breaks it, while
+    the paper's bound (5 s, 0.1 rad) is kept by the same tape; each summary row names it."""
+    t = np.arange(2000) * 0.005
+    off = np.zeros((2000, 3))
+    off[:, 0] = np.where(t < 3.0, 0.0, 0.06)
+    for bound, kept, first_after in (({}, True, 0.06),
+                                     ({"settling_time_s": 2.0, "gamma1": 0.05}, False, 0.06)):
+        f = tmp_path / f"pid{len(bound)}.mcap"
+        _synthetic(f, off, scenario=_record("pid", **bound))
+        s = score_file(f)
+        assert s["controller"] == "pid"
+        assert s["bound"] == {"settling_time_s": bound.get("settling_time_s", 5.0),
+                              "gamma1": bound.get("gamma1", 0.1)}
+        assert s["ppb_satisfied"] is kept
+        assert s["max_error_norm_after_settling_rad"] == pytest.approx(first_after)
+    # rms after Ts starts at Ts: from 2 s it includes 200 samples on target, from 5 s none
+    e_2 = score_file(tmp_path / "pid2.mcap")["rms_after_settling_rad"][0]
+    e_5 = score_file(tmp_path / "pid0.mcap")["rms_after_settling_rad"][0]
+    assert e_5 == pytest.approx(0.06) and e_2 == pytest.approx(0.06 * math.sqrt(1400 / 1600))
+
+
+def test_a_recording_without_a_bound_is_not_scored_against_a_default(tmp_path):
+    from scenarios.analysis.scoring import load_run
+    doc = _record()
+    del doc["bound"]
+    _synthetic(tmp_path / "x.mcap", np.zeros((100, 3)), n=100, scenario=doc)
+    with pytest.raises(ValueError, match="bound: required key is missing"):
+        load_run(tmp_path / "x.mcap")
 
 
 def test_divergence_time_is_the_first_non_finite_sample(tmp_path):
@@ -301,7 +341,7 @@ def test_a_damaged_recording_is_listed_unscored_not_a_traceback(tmp_path, damage
     from scenarios.score import score_recordings
     good, bad = tmp_path / "pid.mcap", tmp_path / "ppc.mcap"
     _synthetic(good, np.zeros((200, 3)), n=200)
-    _synthetic(bad, np.zeros((200, 3)), n=200, scenario={"name": "synthetic", "controller": "ppc"})
+    _synthetic(bad, np.zeros((200, 3)), n=200, scenario=_record("ppc"))
     data = bytearray(bad.read_bytes())
     if damage == "footer":
         data[-40:-8] = b"\xff" * 32

@@ -41,6 +41,26 @@ def test_shipped_scenarios_load_and_resolve_reproducibly(name):
     assert Resolved.from_record(one.record()) == one
 
 
+def test_the_bound_is_the_scenarios_and_the_pc_is_designed_for_it_unless_told_otherwise(tmp_path):
+    """``bound`` is one yardstick for every controller; the PC's Ts and gamma1 default to it,
+    a scenario may design the PC for other values, and the record carries both."""
+    f = tmp_path / "b.yaml"
+    f.write_text("name: b\nbound: {settling_time_s: 2.0, gamma1: 0.05}\n"
+                 "controllers: [pid, ppc]\n")
+    r = resolve(load_scenario(f), output_dir=str(tmp_path))
+    assert (r.bound.settling_time_s, r.bound.gamma1) == (2.0, 0.05)
+    assert (r.gains["ppc"].settling_time_s, r.gains["ppc"].gamma1) == (2.0, 0.05)
+    for c in r.controllers:                         # every run's record names the same bound
+        assert r.only(c).record()["bound"] == {"settling_time_s": 2.0, "gamma1": 0.05}
+        assert Resolved.from_record(r.only(c).record()).bound == r.bound
+    f.write_text("name: b\nbound: {settling_time_s: 2.0}\ngains: {ppc: {settling_time_s: 1.5}}\n")
+    d = resolve(load_scenario(f), output_dir=str(tmp_path))
+    assert d.gains["ppc"].settling_time_s == 1.5 and d.bound.settling_time_s == 2.0
+    assert d.gains["ppc"].gamma1 == 0.1 == d.bound.gamma1      # the bound's default, the paper's
+    doc = d.only("ppc").record()
+    assert doc["gains"]["ppc"]["settling_time_s"] == 1.5 and doc["bound"]["settling_time_s"] == 2.0
+
+
 def test_paper_values_are_in_the_files():
     f = resolve(load_scenario(SCENARIO_DIR / "fault.yaml")).faults.joints
     assert f[1].effectiveness == EffectivenessLoss(start_s=30.0, b=0.15, a=10.0, joint=2)

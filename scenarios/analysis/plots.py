@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ppc_controller_node.laws import label as law_label  # noqa: E402
-from scenarios.analysis.scoring import Run, ppb  # noqa: E402
+from scenarios.analysis.scoring import Run  # noqa: E402
 
 _MAX_POINTS = 4000
 #: |e| below this is drawn at it on the log scales (an exact 0 has no logarithm)
@@ -68,6 +68,11 @@ def _title(name: str, kind: str, text: str) -> str:
     return f"{name}: {text}" + (f"  (paper Fig. {fig})" if fig else "")
 
 
+def _bound(run: Run) -> tuple[float, float]:
+    """(Ts [s], gamma1 [rad]) of the bound ``run`` is judged against (its scenario's)."""
+    return run.bound.settling_time_s, run.bound.gamma1
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -79,7 +84,7 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
                path: Path, log: bool = False, bound: float | None = None,
                reference: bool = False, applied: bool = False) -> Path:
     first = next(iter(runs.values()))
-    ts, _ = ppb(first.scenario)
+    ts, _ = _bound(first)
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for i, ax in enumerate(axes):
         for c, (controller, run) in enumerate(runs.items()):
@@ -112,7 +117,7 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
 def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
     """‖e1‖ of every controller on a log scale against the PPB ‖e1‖ < γ1 / Φ(t)."""
     first = next(iter(runs.values()))
-    ts, gamma1 = ppb(first.scenario)
+    ts, gamma1 = _bound(first)
     fig, ax = plt.subplots(figsize=(9, 4.5))
     for c, (controller, run) in enumerate(runs.items()):
         s = _thin(len(run.t))
@@ -139,7 +144,7 @@ def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
 def _pc_figure(name: str, run: Run, path: Path) -> Path:
     """The PC's internal signals: Φ(t), ξ(t), N(ξ(t)) and κ̂(t)."""
     idx = {n: i for i, n in enumerate(run.diag_names)}
-    ts, _ = ppb(run.scenario)
+    ts, _ = _bound(run)
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
     s = _thin(len(run.t))
     panels = [("Phi", "Φ (9)"), ("xi", "ξ (20)"), ("N_xi", "N(ξ) (19)"), ("kappa_hat", "κ̂ (16)")]
@@ -164,7 +169,7 @@ def scenario_figures(name: str, runs: dict[str, Run], out: Path) -> list[Path]:
     """Write the PNG figures of one scenario into ``out``; returns their paths."""
     if not runs:
         return []
-    _, gamma1 = ppb(next(iter(runs.values())).scenario)
+    _, gamma1 = _bound(next(iter(runs.values())))
     paths = [
         _per_joint(name, "tracking", runs, "tracking", "q [rad], joint", lambda r: r.q,
                    out / f"{name}_tracking.png", reference=True),

@@ -12,7 +12,10 @@ Definitions (e1 = q - x_d per sample, from /joint_states and /ppc_controller/ref
 * ``diverged_at_s``: stamp of the first sample whose state is non-finite or faster than the
   scenario's bound, else None.
 
-Ts and gamma1 are the PC's (the paper's PPB), taken from the recorded scenario.
+Ts and gamma1 are the scenario's bound (:class:`scenarios.config.Bound`, the paper's PPB by
+default), read from the recorded scenario: every controller of a scenario is judged against the
+same bound, whatever its own gains. A recording whose scenario does not name its bound is not
+scored (ValueError), never judged against a default.
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from puma_sim_node import conventions as rc
+from scenarios.config import Bound, Resolved, ScenarioError
 from scenarios.recording.mcap_io import read_metadata, read_tapes
 
 TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
@@ -40,14 +44,26 @@ class Run:
     u_a: np.ndarray          # (N, 3) [N m]
     diag: np.ndarray         # (N, k) diagnostics channels
     diag_names: list[str]
-    scenario: dict
+    scenario: dict           # the recorded scenario document (Resolved.record())
     recording: dict
+    resolved: Resolved       # the same, parsed
+
+    @property
+    def bound(self) -> Bound:
+        """The bound this run is judged against: its scenario's."""
+        return self.resolved.bound
 
 
 def load_run(path: str | Path) -> Run:
     """Read a recording; samples are aligned on the /joint_states stamps."""
-    tapes = read_tapes(path, TOPICS)
     meta = read_metadata(path)
+    if "scenario" not in meta:
+        raise ValueError(f"{path}: no 'scenario' metadata: not a recording of scenarios/run.py")
+    try:
+        resolved = Resolved.from_record(meta["scenario"], "scenario")
+    except ScenarioError as err:
+        raise ValueError(f"{path}: its recorded scenario is not readable: {err}") from None
+    tapes = read_tapes(path, TOPICS)
     js = tapes[rc.TOPIC_JOINT_STATES]
     t_ns = js.t_ns
     n = len(t_ns)
@@ -70,16 +86,8 @@ def load_run(path: str | Path) -> Run:
                u=aligned(rc.TOPIC_EFFORT_COMMAND, "effort"),
                u_a=aligned(rc.TOPIC_APPLIED_EFFORT, "effort"),
                diag=aligned(rc.TOPIC_CONTROLLER_DIAGNOSTICS, "position"),
-               diag_names=diag_tape.names, scenario=meta.get("scenario", {}),
-               recording=meta.get("recording", {}))
-
-
-def ppb(scenario: dict) -> tuple[float, float]:
-    """(Ts [s], gamma1 [rad]) of the paper's prescribed performance bound for this scenario."""
-    from ppc_controller_node.ppc import PpcGains
-    g = dict(scenario.get("gains", {}).get("ppc", {}))
-    d = PpcGains()
-    return float(g.get("settling_time_s", d.settling_time_s)), float(g.get("gamma1", d.gamma1))
+               diag_names=diag_tape.names, scenario=meta["scenario"],
+               recording=meta.get("recording", {}), resolved=resolved)
 
 
 def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, u: np.ndarray,
@@ -111,11 +119,12 @@ def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, 
 
 
 def score_run(run: Run, path: str | Path, wall_s: float | None = None) -> dict:
-    """Scores of a loaded recording (see the module docstring) plus controller, wall time, path."""
-    ts, gamma1 = ppb(run.scenario)
-    max_speed = run.scenario.get("plant", {}).get("max_speed_rad_s", 1000.0)
-    return {"controller": run.scenario.get("controller", Path(path).stem),
-            **score_arrays(run.t, run.q, run.qd, run.x_d, run.u, ts, gamma1, max_speed),
+    """Scores of a loaded recording (see the module docstring) plus controller, the bound it
+    was judged against, wall time, path."""
+    b = run.bound
+    return {"controller": run.resolved.controllers[0], "bound": b.as_dict(),
+            **score_arrays(run.t, run.q, run.qd, run.x_d, run.u, b.settling_time_s, b.gamma1,
+                           run.resolved.max_speed_rad_s),
             "wall_s": run.recording.get("wall_s") if wall_s is None else wall_s,
             "mcap": str(path), "complete": run.recording.get("complete")}
 
