@@ -14,7 +14,7 @@ Two classes, one law. :class:`ComputedTorque` is the worked example of a plug-in
 Python (``ppc_controller_node.ctc:ComputedTorque``); :class:`ComputedTorqueKernel` is the same
 law with its own compiled kernel, the second step of the walk-through (``base.KernelLaw``), and
 is what the short name ``ctc`` runs: its closed loop is compiled (and cached) like the built-in
-laws', about a microsecond a sample in the in-process backend instead of ~86 µs. The two give
+laws'. The two give
 bit-identical samples (tested): the kernel does the same float operations in the same order.
 """
 from __future__ import annotations

@@ -44,6 +44,8 @@ class ControllerNode(Node):
         self._law.warm_up()        # compiled before the graph can see this node
         self.ending = rc.Ending()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        rc.fixed_parameters(self, FIXED_PARAMETERS)     # asked first: see its docstring
         self._cmd_pub = self.create_publisher(JointState, rc.TOPIC_EFFORT_COMMAND, rc.QOS_LOCKSTEP)
         self._ref_pub = self.create_publisher(JointState, rc.TOPIC_REFERENCE, rc.QOS_LOCKSTEP)
         self._ghost_pub = self.create_publisher(MarkerArray, rc.TOPIC_REFERENCE_MARKERS,
@@ -57,23 +59,29 @@ class ControllerNode(Node):
         self.create_subscription(JointState, self._p["state_topic"], self._on_state,
                                  rc.QOS_LOCKSTEP, raw=True)
 
+    def _gains_with(self, params: list) -> object:
+        """The running law's gains with ``params`` applied to the current parameters; every
+        law's gains are checked (ValueError naming the parameter)."""
+        values = {k: self.get_parameter(k).value for k in self._p}
+        values.update({p.name: p.value for p in params})
+        for law in self._laws:        # a law not running now is checked as well
+            if law != self._name:
+                gain_overrides(law, values)
+        return make_gains(self._name, gain_overrides(self._name, values), self._name)
+
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         """Gains of any law may change at run time; the whole set is checked against the
         gains' schema before any of it applies (a refusal says why and changes nothing)."""
-        values = {k: self.get_parameter(k).value for k in self._p}
-        for p in params:
-            if p.name in FIXED_PARAMETERS:
-                return SetParametersResult(successful=False, reason=f"{p.name} is fixed at start")
-            values[p.name] = p.value
         try:
-            for law in self._laws:        # a law not running now is checked as well
-                if law != self._name:
-                    gain_overrides(law, values)
-            gains = make_gains(self._name, gain_overrides(self._name, values), self._name)
+            self._gains_with(params)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
-        self._law.gains = gains
         return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list) -> None:
+        """An accepted set applies from the next sample on (its /parameter_events message,
+        stamped in simulation time, is what the recording keeps of it)."""
+        self._law.gains = self._gains_with(params)
 
     def _on_state(self, raw: bytes) -> None:
         try:

@@ -40,11 +40,10 @@ Contract: ``update(t_s, q, qd)`` gets the measured state of each sample in time 
 returns to t = 0. The law reads ``self.gains`` (its ``Gains`` dataclass, or None) and
 ``self.trajectory`` (``trajectory(t_s) -> (x_d, xd_d, xdd_d)``). It runs unchanged in the
 controller node, and stepped as plain Python in the in-process backend, with the same samples
-(tested). Cost in the in-process backend (measured on a 2-core machine, scenarios 1 and 2,
-recording included): 20-27 µs a sample for a PD law or computed torque, that is the loop's own
-calls into the compiled sensor path, faults, trajectory and plant plus the law's update (~1.5 s
-for a 60 s run at 5 kHz); a law with its own kernel: about 6 µs a sample. Tracking error, ‖e1‖ and the scores
-are computed for it as for the built-in laws.
+(tested). In the in-process backend a plain-Python law costs its ``update`` plus the loop's
+calls into the compiled sensor path, faults, trajectory and plant (figures:
+``docs/benchmarks.md``). Tracking error, ‖e1‖ and the scores are computed for it as for the
+built-in laws.
 """
 from __future__ import annotations
 
@@ -55,8 +54,8 @@ from ppc_controller_node.base import SampledLaw, Vec3, diag_tuple
 
 __all__ = ["PluginLaw", "PluginShell"]
 
-#: diag_tuple as plain Python: a compiled function called with keywords takes numba's slow
-#: dispatch path (~60 µs a call); the values are the same
+#: diag_tuple as plain Python: a compiled function called with keywords from Python takes
+#: numba's slow dispatch path; the values are the same
 _diag_tuple = getattr(diag_tuple, "py_func", diag_tuple)
 
 

@@ -49,27 +49,20 @@ Default N(xi) = xi^2 sin(xi) with xi(0) = 3.5: N(3.5) = -4.30, inside a stabilis
 lobe (pi, 2 pi) that reaches -22 at xi ~ 4.8: this supplies the sign of the control gain.
 kappa_hat(0) = 0.1 (any positive value; it decays at rate sigma).
 
-Sampled Nussbaum gain (measured, ``report/report.md``). Between two samples the e2 loop is
-M e2_dot ~ N Lambda2 e2 with N Lambda2 held, which is stable only while
-G = |N(xi)| Lambda2 h / lambda_min(M) < 2 (lambda_min(M) = 1.14 kg m^2 along the slow
-trajectory). Since xi_dot = Lambda2 |e2|^2 >= 0, xi never stops drifting while a disturbance
-or the reference keeps e2 away from 0, so |N| grows until G crosses 2 (at 2 kHz after 31.6 s:
-G = 2.03 there) or xi leaves its lobe at 2 pi and the sign of N flips (at 5 kHz after 188 s in
-scenario 2, 574 s in scenario 1). Two variants, each off when 0, make the law robust:
+Sampled Nussbaum gain. Between two samples the e2 loop is M e2_dot ~ N Lambda2 e2 with
+N Lambda2 held, which is stable only while G = |N(xi)| Lambda2 h / lambda_min(M) < 2; and
+xi_dot = Lambda2 |e2|^2 >= 0, so xi drifts while e2 is away from 0 (what that does to the
+sampled law: ``docs/findings.md`` and ``report/report.md``). Two variants, each off when 0:
 
 * ``xi_dead_zone`` = epsilon [rad/s] (default 0.05): xi is held while |e2| <= epsilon. Since
   e1_dot = -Lambda1 e1 + e2 with Lambda1 >= k1 (from (11), (13)), holding xi costs at most
   |e1| -> epsilon / k1 = 2.5e-4 rad = gamma1 / 400; xi moves again as soon as |e2| > epsilon.
-  With it every shipped scenario keeps the bound over 600 s. 0 is the paper's literal law.
+  0 is the paper's literal law.
 * ``sampled_gain_limit`` = L [kg m^2] (default 0, off): where |N| Lambda2 dt > L, both u = N
   alpha2 and xi_dot = e2^T alpha2 are scaled by s = L / (|N| Lambda2 dt) < 1. Scaling both by
   the same s keeps the Nussbaum argument of the paper's proof (the term (g N(xi) + 1) xi_dot
   of dV/dt is unchanged in form), and bounds the sampled loop gain by G <= L / lambda_min(M);
-  L = 0.6 (G <= 0.53) needs only a lower bound on lambda_min(M), not the sign of the gain.
-  With it the PC finds the control direction from xi(0) = 0 (``unknown_direction``) and after
-  a reversal of every actuator (``polarity_reversal``), where the literal law diverges within
-  a few ms (the search through the wrong lobe drives Lambda2 = ... + 0.5 |alpha1_dot|^2 up
-  until G >> 2). The region of (rate, N, xi(0)) where it succeeds: ``sweep.py search``.
+  it needs only a lower bound on lambda_min(M), not the sign of the gain.
 
 ``feedforward = False`` (an experiment of the report, not a variant to use) gives the law x_d
 without its derivatives (xd_d = xdd_d = 0 in (10)-(17)), as a law that cannot differentiate the

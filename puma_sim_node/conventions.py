@@ -22,6 +22,20 @@ TOPIC_FAULT_STATE = "/fault_injector/state"
 TOPIC_ROBOT_DESCRIPTION = "/robot_description"            # URDF, latched
 TOPIC_ARM_MARKERS = "/puma_sim/markers"                    # the arm, 50 Hz of sim time
 TOPIC_REFERENCE_MARKERS = "/ppc_controller/reference_markers"   # x_d as a ghost arm
+TOPIC_PARAMETER_EVENTS = "/parameter_events"    # rclpy's: every accepted parameter change
+#: The nodes of a run's graph (their fully qualified names).
+GRAPH_NODES = ("/puma_sim", "/ppc_controller", "/fault_injector", "/recorder")
+#: The one node that writes each topic of the graph (fully qualified). A publisher of one of
+#: these topics in any other node is foreign to the run (msgs_conventions.md, "Foreign
+#: publishers"); /parameter_events has a writer in every node and is not listed.
+TOPIC_WRITERS = {
+    **dict.fromkeys((TOPIC_CLOCK, TOPIC_JOINT_STATES, TOPIC_INERTIAL_PARAMETERS,
+                     TOPIC_ROBOT_DESCRIPTION, TOPIC_ARM_MARKERS), "/puma_sim"),
+    **dict.fromkeys((TOPIC_EFFORT_COMMAND, TOPIC_REFERENCE, TOPIC_CONTROLLER_DIAGNOSTICS,
+                     TOPIC_REFERENCE_MARKERS), "/ppc_controller"),
+    **dict.fromkeys((TOPIC_APPLIED_EFFORT, TOPIC_FAULT_STATE, TOPIC_MEASURED_STATES),
+                    "/fault_injector"),
+}
 #: The topics of the lock-step round itself: a node of the graph waits for each sample of them.
 LOOP_TOPICS = frozenset({TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES, TOPIC_EFFORT_COMMAND,
                          TOPIC_APPLIED_EFFORT})
@@ -29,17 +43,19 @@ LOOP_TOPICS = frozenset({TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES, TOPIC_EFFORT
 #: The graph's two QoS profiles as plain data (``ros_common`` makes the rclpy profiles of them,
 #: the recorder writes them as rosbag2's ``offered_qos_profiles``).
 #: Lock-step data: nothing may be dropped, so reliable and keep-all (a slow reader, e.g. a
-#: recorder on a loaded machine, throttles the writer instead of losing samples; keep-last 1000
-#: was seen to drop /joint_states for a starved recorder); transient-local so that a reader that
-#: matches a writer only after its first sample still gets it (with volatile durability a
-#: reader whose side of the match came late lost sample 0 and the lock-step ring waited for it
-#: forever: seen in CI under load). Latched: published once, kept for late joiners (the
-#: recorder, ``ros2 topic echo``).
+#: recorder on a loaded machine, throttles the writer instead of losing samples);
+#: transient-local so that a reader that matches a writer only after its first sample still
+#: gets it (a match has two sides, and a volatile reader whose side comes late never gets
+#: sample 0, on which the lock-step round waits). Latched: published once, kept for late
+#: joiners (the recorder, ``ros2 topic echo``).
 QOS = {
     "lockstep": {"history": "keep_all", "depth": 1000, "reliability": "reliable",
                  "durability": "transient_local"},
     "latched": {"history": "keep_last", "depth": 1, "reliability": "reliable",
                 "durability": "transient_local"},
+    # rclpy's qos_profile_parameter_events, which every node's /parameter_events writer offers
+    "events": {"history": "keep_last", "depth": 1000, "reliability": "reliable",
+               "durability": "volatile"},
 }
 
 

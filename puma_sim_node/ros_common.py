@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' one import)
     JOINT_NAMES, LOOP_TOPICS, TOPIC_APPLIED_EFFORT, TOPIC_CLOCK, TOPIC_CONTROLLER_DIAGNOSTICS,
     TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
-    TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS, TOPIC_ROBOT_DESCRIPTION,
-    ExitCode, period_ns, read_vec3)
+    TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS,
+    TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_WRITERS, GRAPH_NODES, ExitCode, period_ns, read_vec3)
 
 def _profile(spec: dict) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy[spec["history"].upper()], depth=spec["depth"],
@@ -35,6 +35,7 @@ def _profile(spec: dict) -> QoSProfile:
 #: The two profiles of :data:`puma_sim_node.conventions.QOS` (why each: there).
 QOS_LOCKSTEP = _profile(QOS["lockstep"])
 QOS_LATCHED = _profile(QOS["latched"])
+QOS_EVENTS = _profile(QOS["events"])
 
 
 class Ending:
@@ -54,6 +55,26 @@ class Ending:
         if message:
             (node.get_logger().info if code == ExitCode.OK else node.get_logger().error)(message)
         self.finished.set_result(int(code))
+
+
+#: What rmw reports for an endpoint whose node it has not discovered yet.
+_UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
+def foreign_publishers(node: Node, topics) -> list[str]:
+    """The publishers, seen from ``node``'s graph, of ``topics`` (names in
+    :data:`TOPIC_WRITERS`) that are not the topic's writer, each as ``"<node> on <topic>
+    (GID …)"``; a publisher whose node is not discovered yet is left for a later look."""
+    out = []
+    for topic in topics:
+        for info in node.get_publishers_info_by_topic(topic):
+            if info.node_name == _UNKNOWN_NODE:
+                continue
+            name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+            if name != TOPIC_WRITERS[topic]:
+                gid = ".".join(f"{x:02x}" for x in info.endpoint_gid[:16])
+                out.append(f"{name} on {topic} (GID {gid})")
+    return out
 
 
 def ns_to_stamp(t_ns: int) -> Time:
@@ -87,15 +108,24 @@ def declare_parameters(node: Node, spec: dict[str, tuple[Any, str]]) -> dict[str
     return out
 
 
-def fixed_parameters(node: Node, spec: dict[str, tuple[Any, str]]) -> None:
-    """The parameters of ``spec`` are read once, at start: a later ``ros2 param set`` of any of
-    them is refused with the reason in the reply (rather than accepted and never used)."""
+#: Parameters of every node that must not change during a run: the lock-step runs on the
+#: plant's simulation time, and a node whose clock left it would stamp its output in wall time.
+LOCKSTEP_PARAMETERS = ("use_sim_time",)
+
+
+def fixed_parameters(node: Node, names) -> None:
+    """The parameters ``names`` (and :data:`LOCKSTEP_PARAMETERS`) are read once, at start: a
+    later ``ros2 param set`` of any of them is refused with the reason in the reply (rather
+    than accepted and never used, or accepted and breaking the lock-step). Registered last,
+    so it is asked before every other callback of the node and a refused set changes nothing."""
+    fixed_names = frozenset(names) | frozenset(LOCKSTEP_PARAMETERS)
+
     def refuse(params: list) -> SetParametersResult:
-        fixed = [p.name for p in params if p.name in spec]
+        fixed = [p.name for p in params if p.name in fixed_names]
         if fixed:
             return SetParametersResult(successful=False, reason=(
-                f"{', '.join(fixed)}: fixed at start ({node.get_name()} reads its parameters "
-                f"once, when it starts); set it in the scenario file"))
+                f"{', '.join(fixed)}: fixed for the run ({node.get_name()} reads it once, when "
+                f"it starts, and the lock-step depends on it); set it in the scenario file"))
         return SetParametersResult(successful=True)
     node.add_on_set_parameters_callback(refuse)
 

@@ -187,14 +187,13 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
 def default_jobs() -> int:
     """Runs at a time by default: one more than the cores, at most 3. A run of the graph keeps
     one core busy and waits on DDS between samples; a third job on two cores fills those waits,
-    and five controllers then run in two rounds, not three (measured on 2 cores,
-    ``run.py fault.yaml``: 103 s with 3 jobs against 125 s with 2)."""
+    and five controllers then run in two rounds, not three."""
     return max(1, min(3, (os.cpu_count() or 1) + 1))
 
 
 def started_first(controllers) -> list[str]:
-    """The order runs start in: the PC first (its runs are the longest, ~1.6x the others' in
-    the graph, so it must not be the one left alone in a last round), then the rest as given.
+    """The order runs start in: the PC first (its runs are the longest in the graph, so it
+    must not be the one left alone in a last round), then the rest as given.
     Only the order of starting; results and tables keep the scenario's order."""
     return sorted(controllers, key=lambda c: c != "ppc")
 

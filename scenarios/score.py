@@ -89,6 +89,11 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
         loaded[name] = run
     scenario_name = scenario_name or out.name
     print_table(console, scenario_name, rows)
+    for r in rows:                 # the record tells what ran: gains changed during a run
+        for c in r.get("parameter_changes") or ():
+            console.print(f"{law_label(r['controller'])}: parameter change at t = "
+                          f"{c['time_s']:.4f} s: {c['node']} {c['name']} = {c['value']}",
+                          highlight=False)
     statuses = {r["status"] for r in rows}
     overall = next((s for s in ("failed", "interrupted", "incomplete") if s in statuses),
                    "completed")
@@ -105,8 +110,11 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
 
 def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
     """The score table; on a console narrower than :data:`WIDE`, as two tables that each fit."""
+    bounds = sorted({(r["bound"]["gamma1"], r["bound"]["settling_time_s"])
+                     for r in rows if "bound" in r})
+    judged = ", ".join(f"‖e1‖ < {g:g} rad for t ≥ {ts:g} s" for g, ts in bounds) or "‖e1‖ < γ1 after Ts"
     title = (f"{scenario_name}: per-joint RMS tracking error E_i [rad] (paper Table 2), "
-             f"PPB ‖e1‖ < γ1 after Ts")
+             f"PPB {judged}")
     parts = [_COLUMNS] if console.width >= WIDE else [_COLUMNS[:6], _COLUMNS[6:]]
     for i, cols in enumerate(parts):
         table = Table(title=title if i == 0 else f"{scenario_name}: the runs")

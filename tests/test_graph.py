@@ -6,6 +6,7 @@ import sys
 import time
 from collections import defaultdict
 
+import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -144,7 +145,7 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     fixed = call(ex, probe, SetParameters, "/fault_injector/set_parameters",
                  SetParameters.Request(parameters=[Parameter(
                      "joint_2.effectiveness.b", value=0.9).to_parameter_msg()]))
-    assert not fixed.results[0].successful and "fixed at start" in fixed.results[0].reason
+    assert not fixed.results[0].successful and "fixed for the run" in fixed.results[0].reason
     ex.remove_node(probe)
     probe.destroy_node()
     assert ctrl.poll() is None and inj.poll() is None     # still serving; the fixture reaps them
@@ -247,3 +248,125 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
         assert got[0] > 0, t                                   # nothing from before it joined
     counts = topic_counts(tmp_path / "ppc.mcap")
     assert all(counts[t] == r.samples for t in PER_SAMPLE_TOPICS), counts
+
+
+def _run_in_thread(r, backend: str, out, ros_env, rtf: float):
+    """run_one of ``r``'s only controller in a thread: (thread, progress list, outcome list)."""
+    import threading
+
+    from scenarios.backends.orchestrator import run_one
+    progress: list[int] = []
+    outcome: list = []
+
+    def run_it() -> None:
+        try:
+            outcome.append(run_one(r, r.controllers[0], out, ros_env, backend,
+                                   lambda t, k, n: progress.append(k), rtf=rtf))
+        except Exception as err:          # RunFailed: its message says why
+            outcome.append(err)
+    return threading.Thread(target=run_it), progress, outcome
+
+
+def _spin_until(ex, cond, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not cond():
+        ex.spin_once(timeout_sec=0.05)
+
+
+def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refused(
+        rclpy_ctx, ros_env, tmp_path):
+    """``ros2 param set /ppc_controller ppc.k2 400`` mid-run (composed): accepted, recorded
+    on /parameter_events and in the recording's metadata with its simulation time, and in the
+    summary row; use_sim_time (every node) and the plant's rate are refused with a reason."""
+    from mcap.reader import make_reader
+
+    from scenarios.analysis.scoring import score_file
+    from scenarios.config import Scenario, resolve
+    from scenarios.recording.mcap_io import read_metadata
+    r = resolve(Scenario(name="live_gain", duration_s=3.0, control_rate_hz=1000.0,
+                         controllers=("ppc",)), output_dir=str(tmp_path))
+    run, progress, outcome = _run_in_thread(r, "composed", tmp_path, ros_env, rtf=0.5)
+    probe = Node("param_probe")
+    ex = SingleThreadedExecutor()
+    ex.add_node(probe)
+    run.start()
+    try:
+        _spin_until(ex, lambda: not run.is_alive() or (progress and progress[-1] >= 500), 120)
+        assert run.is_alive(), outcome
+        k_set = progress[-1]
+        ok = call(ex, probe, SetParameters, "/ppc_controller/set_parameters",
+                  SetParameters.Request(parameters=[Parameter("ppc.k2", value=400.0)
+                                                    .to_parameter_msg()]))
+        assert ok.results[0].successful, ok
+        for node in ("ppc_controller", "fault_injector", "puma_sim"):
+            bad = call(ex, probe, SetParameters, f"/{node}/set_parameters",
+                       SetParameters.Request(parameters=[Parameter("use_sim_time", value=False)
+                                                         .to_parameter_msg()]))
+            assert not bad.results[0].successful, node
+            assert "use_sim_time: fixed for the run" in bad.results[0].reason, node
+        bad = call(ex, probe, SetParameters, "/puma_sim/set_parameters",
+                   SetParameters.Request(parameters=[Parameter("control_rate_hz", value=2000.0)
+                                                     .to_parameter_msg()]))
+        assert not bad.results[0].successful and "control_rate_hz" in bad.results[0].reason
+        got = call(ex, probe, GetParameters, "/ppc_controller/get_parameters",
+                   GetParameters.Request(names=["use_sim_time", "ppc.k2"]))
+        assert got.values[0].bool_value is True and got.values[1].double_value == 400.0
+        _spin_until(ex, lambda: False, 0.6)       # PROGRESS lines come every 0.2 s of wall time
+        k_after = progress[-1]
+        _spin_until(ex, lambda: not run.is_alive(), 300)
+    finally:
+        run.join(timeout=300)
+        ex.remove_node(probe)
+        probe.destroy_node()
+    assert outcome and getattr(outcome[0], "status", None) == "completed", outcome
+    mcap = tmp_path / "ppc.mcap"
+    changes = read_metadata(mcap)["parameter_changes"]["changes"]
+    assert [(c["node"], c["name"], c["value"]) for c in changes] == [
+        ("/ppc_controller", "ppc.k2", 400.0)]                     # the refusals changed nothing
+    # stamped in simulation time, between the samples seen before and after the call
+    assert (k_set - 1) * 1e-3 <= changes[0]["time_s"] <= (k_after + 1) * 1e-3, (changes, k_set)
+    with open(mcap, "rb") as f:
+        events = [m for _, c, m in make_reader(f).iter_messages(topics=[rc.TOPIC_PARAMETER_EVENTS])]
+    assert any(m.log_time == round(changes[0]["time_s"] * 1e9) for m in events)
+    assert score_file(mcap)["parameter_changes"] == changes
+
+
+@pytest.mark.parametrize("backend", ["processes", "composed"])
+def test_a_foreign_publisher_on_a_graph_topic_stops_the_run_and_never_enters_its_record(
+        rclpy_ctx, ros_env, tmp_path, backend):
+    """What ``ros2 topic pub --qos-durability transient_local --qos-reliability reliable
+    /effort_command sensor_msgs/JointState '{effort: [50, 50, 50]}'`` does mid-run: the run
+    fails naming the foreign node, and no message of it is in the recording or its scores."""
+    from scenarios.analysis.scoring import score_file
+    from scenarios.config import Scenario, resolve
+    from scenarios.recording.mcap_io import read_tapes
+    r = resolve(Scenario(name="foreign", duration_s=4.0, control_rate_hz=1000.0,
+                         controllers=("pid",)), output_dir=str(tmp_path))
+    run, progress, outcome = _run_in_thread(r, backend, tmp_path, ros_env, rtf=0.5)
+    intruder = Node("intruder")
+    ex = SingleThreadedExecutor()
+    ex.add_node(intruder)
+    run.start()
+    try:
+        _spin_until(ex, lambda: not run.is_alive() or (progress and progress[-1] >= 300), 120)
+        assert run.is_alive(), outcome
+        pub = intruder.create_publisher(JointState, rc.TOPIC_EFFORT_COMMAND, rc.QOS_LOCKSTEP)
+        msg = rc.joint_state(0, effort=(50.0, 50.0, 50.0))
+        for _ in range(20):
+            pub.publish(msg)
+            ex.spin_once(timeout_sec=0.05)
+        _spin_until(ex, lambda: not run.is_alive(), 120)
+    finally:
+        run.join(timeout=300)
+        ex.remove_node(intruder)
+        intruder.destroy_node()
+    assert outcome and getattr(outcome[0], "outcome", None) is not None, outcome
+    failed = outcome[0].outcome
+    assert failed.status == "failed", failed
+    assert "foreign publisher /intruder on /effort_command" in failed.message, failed.message
+    efforts = read_tapes(tmp_path / "pid.mcap", [rc.TOPIC_EFFORT_COMMAND])[
+        rc.TOPIC_EFFORT_COMMAND]
+    assert len(efforts.t_ns) and not (efforts.effort == 50.0).any()
+    assert np.all(np.diff(efforts.t_ns) > 0)                  # only the graph's own, in order
+    s = score_file(tmp_path / "pid.mcap")
+    assert max(s["max_abs_effort_Nm"]) < 50.0, s["max_abs_effort_Nm"]

@@ -47,6 +47,9 @@ class Run:
     scenario: dict           # the recorded scenario document (Resolved.record())
     recording: dict
     resolved: Resolved       # the same, parsed
+    #: parameter changes accepted during the run, in order (None: the recording does not say,
+    #: e.g. one recovered after its writer was killed; its /parameter_events channel does)
+    parameter_changes: list[dict] | None
 
     @property
     def bound(self) -> Bound:
@@ -87,7 +90,8 @@ def load_run(path: str | Path) -> Run:
                u_a=aligned(rc.TOPIC_APPLIED_EFFORT, "effort"),
                diag=aligned(rc.TOPIC_CONTROLLER_DIAGNOSTICS, "position"),
                diag_names=diag_tape.names, scenario=meta["scenario"],
-               recording=meta.get("recording", {}), resolved=resolved)
+               recording=meta.get("recording", {}), resolved=resolved,
+               parameter_changes=meta.get("parameter_changes", {}).get("changes"))
 
 
 def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, u: np.ndarray,
@@ -122,7 +126,9 @@ def score_run(run: Run, path: str | Path, wall_s: float | None = None) -> dict:
     """Scores of a loaded recording (see the module docstring) plus controller, the bound it
     was judged against, wall time, path."""
     b = run.bound
+    changes = run.parameter_changes
     return {"controller": run.resolved.controllers[0], "bound": b.as_dict(),
+            "parameter_changes": changes,
             **score_arrays(run.t, run.q, run.qd, run.x_d, run.u, b.settling_time_s, b.gamma1,
                            run.resolved.max_speed_rad_s),
             "wall_s": run.recording.get("wall_s") if wall_s is None else wall_s,

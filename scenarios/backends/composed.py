@@ -160,10 +160,16 @@ def main(argv: list[str] | None = None) -> int:
         ex = rc.make_executor()
         for n in nodes:
             ex.add_node(n)
-        if not _spin_while(ex, lambda: not recorder.ready, 60.0, halt):
+        halt.watch(recorder.ending.finished)
+        if not _spin_while(ex, lambda: not (recorder.ready or recorder.ending.finished.done()),
+                           60.0, halt):
             if not halt.signalled:
                 ended("recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s")
                 code, status = int(rc.ExitCode.WATCHDOG), "failed"
+            return code
+        if recorder.ending.finished.done():
+            ended("recorder", recorder.ending.exit_code, recorder.ending.message)
+            code, status = int(recorder.ending.exit_code), "failed"
             return code
         try:
             sim = PumaSimNode()

@@ -203,6 +203,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
             status = "completed"
     finally:
         wall = time.monotonic() - t0
+        sink.metadata("parameter_changes", {"changes": []})    # no ROS parameters here
         sink.metadata("recording", {"complete": status == "completed", "status": status,
                                     "counts": sink.recorded_counts(), "wall_s": round(wall, 3)})
         sink.finish()

@@ -46,12 +46,13 @@ PROJECT_TOPICS: dict[str, tuple[str, str]] = {
     rc.TOPIC_ROBOT_DESCRIPTION: ("std_msgs/msg/String", "latched"),
     rc.TOPIC_ARM_MARKERS: ("visualization_msgs/msg/MarkerArray", "decimated"),
     rc.TOPIC_REFERENCE_MARKERS: ("visualization_msgs/msg/MarkerArray", "decimated"),
+    rc.TOPIC_PARAMETER_EVENTS: ("rcl_interfaces/msg/ParameterEvent", "events"),
 }
 #: QoS of each kind of topic: "decimated" topics (a message every 20 ms of simulation time,
 #: not every sample) and the "measured" one (per sample, in a run with sensor faults only)
 #: travel like the lock-step ones.
 KIND_QOS = {"lockstep": "lockstep", "decimated": "lockstep", "measured": "lockstep",
-            "latched": "latched"}
+            "latched": "latched", "events": "events"}
 def run_topics(measured: bool) -> dict[str, tuple[str, str]]:
     """The topics of a run: every project topic, /measured_joint_states only in a run with
     sensor faults (``measured``)."""

@@ -20,6 +20,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
+from rcl_interfaces.msg import ParameterEvent
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -31,7 +32,9 @@ from puma_sim_node.visualization import marker_array_stamp_ns
 from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink, per_sample_topics, run_topics
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
-          "std_msgs/msg/String": String, "visualization_msgs/msg/MarkerArray": MarkerArray}
+          "std_msgs/msg/String": String, "visualization_msgs/msg/MarkerArray": MarkerArray,
+          "rcl_interfaces/msg/ParameterEvent": ParameterEvent}
+_PROFILES = {"latched": rc.QOS_LATCHED, "events": rc.QOS_EVENTS}
 _PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAMETERS,
                  rc.TOPIC_ROBOT_DESCRIPTION, rc.TOPIC_ARM_MARKERS}
 
@@ -57,6 +60,11 @@ class RecorderNode(Node):
         if subscribe is None:
             subscribe = set(run_topics(measured))
         self._last_state = None
+        self.parameter_changes: list[dict] = []
+        #: ends the run (PROTOCOL) when a publisher foreign to the graph is found
+        self.ending = rc.Ending()
+        self._watched = [t for t in run_topics(measured) if t in rc.TOPIC_WRITERS]
+        self._unnamed: dict[str, float] = {}    # topic -> when a second writer was first seen
         self.ready = False
         self._announced = False
         self._t0 = time.monotonic()
@@ -65,10 +73,13 @@ class RecorderNode(Node):
         for topic, (type_name, qos) in PROJECT_TOPICS.items():
             if topic not in subscribe:
                 continue
-            profile = rc.QOS_LATCHED if qos == "latched" else rc.QOS_LOCKSTEP
+            write = self._progress_of(topic, self._writer_for(topic))
+            if topic == rc.TOPIC_PARAMETER_EVENTS:
+                write = self._changes_of(write)
+            else:
+                write = self._only_from_the_graph(topic, write)
             self._subs[topic] = self.create_subscription(
-                _TYPES[type_name], topic, self._progress_of(topic, self._writer_for(topic)),
-                profile, raw=True)
+                _TYPES[type_name], topic, write, _PROFILES.get(qos, rc.QOS_LOCKSTEP), raw=True)
         self.create_timer(0.2, self._on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def tap(self, node: Node) -> None:
@@ -114,6 +125,33 @@ class RecorderNode(Node):
             write(cdr)
         return write_state
 
+    def _only_from_the_graph(self, topic: str, write):
+        """``write`` for a subscribed topic of the graph, which drops every message while the
+        topic has more than its one writer (:data:`TOPIC_WRITERS`): which of the two sent a
+        message cannot be told from it. The tick names the foreign one and ends the run."""
+        def write_own(cdr: bytes) -> None:
+            if self.ending.finished.done():
+                return
+            if self._subs[topic].get_publisher_count() > 1:
+                self._unnamed.setdefault(topic, time.monotonic())
+                return
+            write(cdr)
+        return write_own
+
+    def _refuse_foreign(self, publishers: list[str]) -> None:
+        self.ending.end(self, rc.ExitCode.PROTOCOL, (
+            f"foreign publisher {'; '.join(publishers)}: not a node of the run's graph, so its "
+            "messages would be taken for the graph's own; the run is stopped, with none of "
+            "them recorded (msgs_conventions.md, foreign publishers)"))
+
+    def _changes_of(self, write):
+        """``write`` for /parameter_events, which also keeps each parameter change accepted by
+        a node of the run's graph (:data:`GRAPH_NODES`) for :meth:`close`."""
+        def write_event(cdr: bytes) -> None:
+            write(cdr)
+            self.parameter_changes += parameter_changes(cdr)
+        return write_event
+
     def _writer_for(self, topic: str):
         latched = PROJECT_TOPICS[topic][1] == "latched"
         stamp_of = (marker_array_stamp_ns if PROJECT_TOPICS[topic][0].endswith("MarkerArray")
@@ -128,6 +166,13 @@ class RecorderNode(Node):
         return all(self._sink.counts[t] >= self._samples for t in self._per_sample)
 
     def _on_tick(self) -> None:
+        if not self.ending.finished.done():
+            foreign = rc.foreign_publishers(self, self._watched)
+            if not foreign:   # a second writer whose node discovery has not named in 2 s
+                foreign = [f"(not yet named) on {t}" for t, since in self._unnamed.items()
+                           if time.monotonic() - since > 2.0]
+            if foreign:
+                self._refuse_foreign(foreign)
         if not self.ready and all(s.get_publisher_count() >= 1 for t, s in self._subs.items()
                                    if t not in _PLANT_TOPICS):
             self.ready = True
@@ -155,11 +200,37 @@ class RecorderNode(Node):
             return
         self._sink.flush()
         complete = self._complete()
+        self._sink.metadata("parameter_changes", {"changes": self.parameter_changes})
         self._sink.metadata("recording", {
             "complete": complete, "status": status or ("completed" if complete else "unknown"),
             "counts": self._sink.recorded_counts(),
             "wall_s": round(time.monotonic() - self._t0, 3)})
         self._sink.finish()
+
+
+def parameter_changes(cdr: bytes) -> list[dict]:
+    """The changes of one /parameter_events message (CDR) made by a node of the run's graph,
+    as ``{"time_s", "node", "name", "value"}`` (``time_s``: the event's stamp, the node's
+    simulation time when it accepted the change; ``value`` None for a deleted parameter).
+    Declarations (``new_parameters``) are not changes."""
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.serialization import deserialize_message
+    event = deserialize_message(cdr, ParameterEvent)
+    if event.node not in rc.GRAPH_NODES:
+        return []
+    t_s = event.stamp.sec + event.stamp.nanosec * 1e-9
+    out = [{"time_s": t_s, "node": event.node, "name": p.name,
+            "value": _plain(parameter_value_to_python(p.value))}
+           for p in event.changed_parameters]
+    return out + [{"time_s": t_s, "node": event.node, "name": p.name, "value": None}
+                  for p in event.deleted_parameters]
+
+
+def _plain(value: object) -> object:
+    """A parameter value as JSON data (array parameters arrive as array.array or numpy)."""
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    return [_plain(v) for v in value]  # type: ignore[union-attr]
 
 
 def measured_run(metadata: dict) -> bool:
@@ -192,16 +263,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         ex = rc.make_executor()
         ex.add_node(node)
-        rc.spin_until(ex, node.finished)
+        done = Future()
+        for f in (node.finished, node.ending.finished):
+            f.add_done_callback(lambda _: done.done() or done.set_result(None))
+        rc.spin_until(ex, done)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)     # a second signal must not cut the close
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        node.close()
+        node.close("failed" if node.ending.finished.done() else None)
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return int(node.ending.exit_code)
 
 
 if __name__ == "__main__":
