@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mcap.exceptions import McapError
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from ppc_controller_node.laws import label as law_label
@@ -117,7 +118,7 @@ def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
              f"PPB {judged}")
     parts = [_COLUMNS] if console.width >= WIDE else [_COLUMNS[:6], _COLUMNS[6:]]
     for i, cols in enumerate(parts):
-        table = Table(title=title if i == 0 else f"{scenario_name}: the runs")
+        table = Table(title=escape(title if i == 0 else f"{scenario_name}: the runs"))
         table.add_column("controller", justify="right")
         for header, _ in cols:
             table.add_column(header, justify="right")
