@@ -35,13 +35,15 @@ class FaultInjectorNode(Node):
         self._sensors = sensors.SensorPath(sensors.config_from_parameters(values))
         self._sensors.warm_up()
         self._measured_pub = (None if self._sensors.constants.pass_through else
-                              self.create_publisher(JointState, rc.TOPIC_MEASURED_STATES,
+                              rc.GraphPublisher(self, JointState, rc.TOPIC_MEASURED_STATES,
                                                     rc.QOS_LOCKSTEP))
         self._states: dict[int, tuple] = {}
         self._commands: dict[int, tuple] = {}
         self.ending = rc.Ending()
-        self._out_pub = self.create_publisher(JointState, rc.TOPIC_APPLIED_EFFORT, rc.QOS_LOCKSTEP)
-        self._state_pub = self.create_publisher(JointState, rc.TOPIC_FAULT_STATE, rc.QOS_LOCKSTEP)
+        self._out_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_APPLIED_EFFORT,
+                                          rc.QOS_LOCKSTEP)
+        self._state_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_FAULT_STATE,
+                                            rc.QOS_LOCKSTEP)
         self.create_subscription(JointState, rc.TOPIC_EFFORT_COMMAND, self._on_command,
                                  rc.QOS_LOCKSTEP, raw=True)
         self.create_subscription(JointState, rc.TOPIC_JOINT_STATES, self._on_state,

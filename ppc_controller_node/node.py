@@ -46,12 +46,13 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
         rc.fixed_parameters(self, FIXED_PARAMETERS)     # asked first: see its docstring
-        self._cmd_pub = self.create_publisher(JointState, rc.TOPIC_EFFORT_COMMAND, rc.QOS_LOCKSTEP)
-        self._ref_pub = self.create_publisher(JointState, rc.TOPIC_REFERENCE, rc.QOS_LOCKSTEP)
-        self._ghost_pub = self.create_publisher(MarkerArray, rc.TOPIC_REFERENCE_MARKERS,
+        self._cmd_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_EFFORT_COMMAND,
+                                          rc.QOS_LOCKSTEP)
+        self._ref_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_REFERENCE, rc.QOS_LOCKSTEP)
+        self._ghost_pub = rc.GraphPublisher(self, MarkerArray, rc.TOPIC_REFERENCE_MARKERS,
                                                 rc.QOS_LOCKSTEP)
         self._last_marker_ns = None
-        self._diag_pub = self.create_publisher(JointState, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
+        self._diag_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
                                                rc.QOS_LOCKSTEP)
         fwd = self._p["forward_command_topic"]
         self._fwd_pub = (self.create_publisher(Float64MultiArray, fwd, rc.QOS_LOCKSTEP)

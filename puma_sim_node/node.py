@@ -63,13 +63,14 @@ class PumaSimNode(Node):
         self.ending = rc.Ending()
         self.blame = None
 
-        self._clock_pub = self.create_publisher(ClockMsg, rc.TOPIC_CLOCK, rc.QOS_LOCKSTEP)
-        self._state_pub = self.create_publisher(JointState, rc.TOPIC_JOINT_STATES, rc.QOS_LOCKSTEP)
-        self._params_pub = self.create_publisher(String, rc.TOPIC_INERTIAL_PARAMETERS,
+        self._clock_pub = rc.GraphPublisher(self, ClockMsg, rc.TOPIC_CLOCK, rc.QOS_LOCKSTEP)
+        self._state_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_JOINT_STATES,
+                                            rc.QOS_LOCKSTEP)
+        self._params_pub = rc.GraphPublisher(self, String, rc.TOPIC_INERTIAL_PARAMETERS,
                                                  rc.QOS_LATCHED)
-        self._description_pub = self.create_publisher(String, rc.TOPIC_ROBOT_DESCRIPTION,
+        self._description_pub = rc.GraphPublisher(self, String, rc.TOPIC_ROBOT_DESCRIPTION,
                                                       rc.QOS_LATCHED)
-        self._markers_pub = self.create_publisher(MarkerArray, rc.TOPIC_ARM_MARKERS,
+        self._markers_pub = rc.GraphPublisher(self, MarkerArray, rc.TOPIC_ARM_MARKERS,
                                                   rc.QOS_LOCKSTEP)
         self._last_marker_ns = None
         self._cmd_sub = self.create_subscription(JointState, p["command_topic"], self._on_command,
@@ -80,8 +81,8 @@ class PumaSimNode(Node):
         self._description_pub.publish(String(data=visualization.urdf()))
 
     @property
-    def clock_publisher(self):
-        """The /clock publisher (a composed host drives its nodes' sim clocks from it)."""
+    def clock_publisher(self) -> rc.GraphPublisher:
+        """The /clock publisher (a composed host sets its nodes' sim clocks from it)."""
         return self._clock_pub
 
     def _publish_parameters(self, uncertain: plant.PumaParams | None) -> None:
@@ -104,7 +105,8 @@ class PumaSimNode(Node):
         that a lagging recorder loses nothing when this process exits)."""
         from rclpy.duration import Duration
         wait = Duration(seconds=timeout_s)
-        return all(pub.wait_for_all_acked(wait) for pub in (self._state_pub, self._clock_pub))
+        return all(pub.publisher.wait_for_all_acked(wait)
+                   for pub in (self._state_pub, self._clock_pub))
 
     def _on_tick(self) -> None:
         """Wall-clock housekeeping only: start-up matching and the watchdog, never sim time."""

@@ -7,6 +7,7 @@ rclpy are in :mod:`puma_sim_node.conventions` (re-exported here). The contract b
 from __future__ import annotations
 
 import sys
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -16,6 +17,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
+from rclpy.serialization import serialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
@@ -36,6 +38,72 @@ def _profile(spec: dict) -> QoSProfile:
 QOS_LOCKSTEP = _profile(QOS["lockstep"])
 QOS_LATCHED = _profile(QOS["latched"])
 QOS_EVENTS = _profile(QOS["events"])
+
+
+#: Messages a writer of the graph keeps for a subscriber that matches late: Fast DDS's history
+#: limit of a keep-all, transient-local writer (``max_samples`` 5000).
+WRITER_BACKLOG = 5000
+
+
+class GraphPublisher:
+    """A node's publisher of one topic of the graph, through which every message it publishes
+    passes (rclpy's public API only).
+
+    Without a tap it is the rclpy publisher. With taps (:meth:`add_tap`: the recorder of the
+    same process, a composed host's sim clocks), :meth:`publish` hands every message to each
+    tap as CDR, then to DDS. A tapped
+    topic outside the lock-step round (not in :data:`LOOP_TOPICS`, not latched) is handed to
+    DDS only while it has a matched subscription; meanwhile its last :data:`WRITER_BACKLOG`
+    messages are kept, and published first when a transient-local subscription matches, so a
+    subscriber that joins mid-run gets what the writer's history would have given it (a
+    volatile one: from the live sample on), on every backend."""
+
+    def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
+        self.topic = topic
+        self._node = node
+        self.publisher = node.create_publisher(msg_type, topic, qos)
+        self._taps: list[Callable[[bytes], None]] = []
+        self._always = topic in LOOP_TOPICS or qos == QOS_LATCHED
+        self._backlog: deque | None = None
+
+    def add_tap(self, write: Callable[[bytes], None], backlog: int = WRITER_BACKLOG) -> None:
+        """Hand every message published from now on to ``write`` (CDR bytes) as well, keeping
+        the last ``backlog`` ones for a late subscriber while the topic has none."""
+        self._taps.append(write)
+        if not self._always:
+            self._backlog = deque(maxlen=backlog)
+
+    def publish(self, msg: Any) -> None:
+        """Publish ``msg`` (a message or its CDR bytes)."""
+        if not self._taps:
+            self.publisher.publish(msg)
+            return
+        raw = msg if isinstance(msg, bytes) else serialize_message(msg)
+        for tap in self._taps:
+            tap(raw)
+        backlog = self._backlog
+        if backlog is None:
+            self.publisher.publish(raw)
+        elif self.publisher.get_subscription_count():
+            if backlog and self._late_reader_wants_history():
+                while backlog:
+                    self.publisher.publish(backlog.popleft())
+            backlog.clear()
+            self.publisher.publish(raw)
+        else:
+            backlog.append(raw)
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()
+
+    def _late_reader_wants_history(self) -> bool:
+        return any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                   for info in self._node.get_subscriptions_info_by_topic(self.topic))
+
+
+def graph_publishers(node: Node) -> list[GraphPublisher]:
+    """The :class:`GraphPublisher` objects a node holds as attributes (its graph topics)."""
+    return [v for v in vars(node).values() if isinstance(v, GraphPublisher)]
 
 
 class Ending:

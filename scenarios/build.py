@@ -22,7 +22,7 @@ def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
     """node name -> its ROS parameters for the run of ``controller`` in resolved scenario ``r``.
 
     The plant starts once /joint_states has ``state_subscribers`` (controller and injector) and
-    /clock ``clock_subscribers`` (their sim-time sources; 0 where the plant drives their clocks
+    /clock ``clock_subscribers`` (their sim-time sources; 0 where the plant sets their clocks
     directly, in the composed backend) matched subscriptions; ``real_time_factor`` > 0 paces
     the plant (``--rtf``). With sensor faults the controller answers the injector's
     /measured_joint_states, so /joint_states has one subscriber fewer."""

@@ -126,3 +126,15 @@ def test_the_in_process_backend_and_the_scoring_run_without_rclpy(tmp_path):
     assert p.returncode == 0, p.stderr
     samples, modules = p.stdout.strip().splitlines()[-2:]
     assert samples == "1000" and modules == "[]", p.stdout
+
+
+def test_rclpy_internals_are_used_in_one_module_only():
+    """Everything but scenarios/backends/_sim_clocks.py goes through rclpy's public API: no
+    implementation module, no private attributes of rclpy objects, no handles, no reassigned
+    publish methods (the patterns are put together so that this file does not match them)."""
+    import re
+    banned = re.compile("|".join(["rclpy" + r"\.impl", "_time" + "_source", r"\.hand" + r"le\b",
+                                  "publish" + "_raw", r"\.publish" + " = "]))
+    hits = [f"{p.relative_to(ROOT)}:{i}" for p in ROOT.rglob("*.py") if ".venv" not in p.parts
+            for i, line in enumerate(p.read_text().splitlines(), 1) if banned.search(line)]
+    assert hits and all(h.startswith("scenarios/backends/_sim_clocks.py:") for h in hits), hits

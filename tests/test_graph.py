@@ -155,21 +155,21 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     assert counts[rc.TOPIC_INERTIAL_PARAMETERS] == 1
 
 
-def test_composed_plant_drives_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
-    """scenarios.backends.composed.drive_sim_clocks: the nodes' clocks follow each /clock publication,
-    without /clock subscriptions of their own, and their use_sim_time stays true."""
+def test_a_composed_plant_sets_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
+    """scenarios.backends._sim_clocks (the one module on rclpy internals): the nodes' clocks
+    follow each /clock publication without /clock subscriptions of their own, use_sim_time
+    stays true, and any other rclpy than the one it was written for is refused in one line."""
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from puma_sim_node import cdr
-    from puma_sim_node import ros_common as rc
-    from scenarios.backends.composed import drive_sim_clocks
+    from scenarios.backends import _sim_clocks
     plant_node, a, b = Node("clock_owner"), Node("sim_a"), Node("sim_b")
     for n in (a, b):
         rc.use_sim_time(n)
     assert a.count_subscribers(rc.TOPIC_CLOCK) >= 2        # their TimeSources subscribed
-    pub = plant_node.create_publisher(ClockMsg, rc.TOPIC_CLOCK, rc.QOS_LOCKSTEP)
-    drive_sim_clocks(pub, [a, b])
+    pub = rc.GraphPublisher(plant_node, ClockMsg, rc.TOPIC_CLOCK, rc.QOS_LOCKSTEP)
+    _sim_clocks.drive_sim_clocks(pub, [a, b])
     for t_ns in (0, 200_000, 1_234_567_891):
         pub.publish(cdr.encode_clock(t_ns))
         assert a.get_clock().now().nanoseconds == b.get_clock().now().nanoseconds == t_ns
@@ -178,9 +178,62 @@ def test_composed_plant_drives_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
     assert a.get_parameter("use_sim_time").value is True
     plain = Node("wall_clock_node")
     with pytest.raises(RuntimeError, match="use_sim_time"):
-        drive_sim_clocks(pub, [plain])
+        _sim_clocks.drive_sim_clocks(pub, [plain])
+    _sim_clocks.check_rclpy(_sim_clocks.WRITTEN_FOR)
+    with pytest.raises(RuntimeError, match=r"rclpy 7\.2\.0 is installed.*--backend processes"):
+        _sim_clocks.check_rclpy("7.2.0")
     for n in (plant_node, a, b, plain):
         n.destroy_node()
+
+
+def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(rclpy_ctx):
+    """ros_common.GraphPublisher with a tap (the recorder of its process): the tap gets every
+    message; an auxiliary topic goes to DDS only once subscribed, and its subscriber first gets
+    the kept backlog in order, as from a transient-local history; a loop topic and a latched
+    one are always handed over; without a tap it is a plain rclpy publisher."""
+    from rclpy.node import Node
+
+    from puma_sim_node import cdr
+    from puma_sim_node import ros_common as rc
+    writer, reader = Node("writer_node"), Node("reader_node")
+    ex = SingleThreadedExecutor()
+    for n in (writer, reader):
+        ex.add_node(n)
+    aux = rc.GraphPublisher(writer, JointState, rc.TOPIC_REFERENCE, rc.QOS_LOCKSTEP)
+    loop = rc.GraphPublisher(writer, JointState, rc.TOPIC_EFFORT_COMMAND, rc.QOS_LOCKSTEP)
+    plain = rc.GraphPublisher(writer, JointState, rc.TOPIC_FAULT_STATE, rc.QOS_LOCKSTEP)
+    tapped: dict[str, list[int]] = defaultdict(list)
+    keep = 20                                  # the backlog kept (WRITER_BACKLOG in a run)
+    for p in (aux, loop):
+        p.add_tap(lambda raw, t=p.topic: tapped[t].append(cdr.stamp_ns(raw)), keep)
+    got: dict[str, list[int]] = defaultdict(list)
+
+    def sub(topic):
+        return reader.create_subscription(JointState, topic, lambda m: got[topic].append(
+            rc.stamp_to_ns(m.header.stamp)), rc.QOS_LOCKSTEP)
+    sub(rc.TOPIC_EFFORT_COMMAND)
+    sub(rc.TOPIC_FAULT_STATE)
+    _spin_until(ex, lambda: loop.get_subscription_count() and plain.get_subscription_count(), 20)
+    n = keep + 10
+    for k in range(n):                         # nobody reads the auxiliary topic yet
+        for p in (aux, loop, plain):
+            p.publish(cdr.encode_joint_state(k, rc.JOINT_NAMES, effort=(0.0, 0.0, 0.0)))
+    assert aux.get_subscription_count() == 0
+    sub(rc.TOPIC_REFERENCE)
+    _spin_until(ex, lambda: aux.get_subscription_count() > 0, 20)
+    aux.publish(cdr.encode_joint_state(n, rc.JOINT_NAMES, effort=(0.0, 0.0, 0.0)))
+    expected_aux = list(range(n - keep, n + 1))   # the backlog, then live
+    _spin_until(ex, lambda: len(got[rc.TOPIC_REFERENCE]) >= len(expected_aux)
+                and len(got[rc.TOPIC_EFFORT_COMMAND]) >= n
+                and len(got[rc.TOPIC_FAULT_STATE]) >= n, 60)
+    assert got[rc.TOPIC_REFERENCE] == expected_aux
+    assert got[rc.TOPIC_EFFORT_COMMAND] == list(range(n))          # a loop topic: every one
+    assert got[rc.TOPIC_FAULT_STATE] == list(range(n))            # untapped: rclpy's own
+    assert tapped[rc.TOPIC_REFERENCE] == list(range(n + 1))       # the tap: every one
+    assert tapped[rc.TOPIC_EFFORT_COMMAND] == list(range(n))
+    for node in (writer, reader):
+        ex.remove_node(node)
+        node.destroy_node()
 
 
 def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from_then_on(

@@ -8,8 +8,8 @@ Same node classes, same topics, same lock-step protocol as the process graph (th
 the same graph); one EventsExecutor runs them all. The recorder taps what the hosted nodes
 publish (the bytes handed to DDS, no DDS round trip back into this process) and subscribes to
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
-subscribes). The plant sets the sim-time clocks of the nodes beside it directly
-(:func:`drive_sim_clocks`). ``--host plant`` is the plant process of the ``processes`` backend. Prints READY /
+subscribes). The plant sets the sim-time clocks of the nodes beside it as it publishes /clock
+(:mod:`scenarios.backends._sim_clocks`, the one module that uses rclpy internals). ``--host plant`` is the plant process of the ``processes`` backend. Prints READY /
 PROGRESS / DONE like the recorder, then ``ENDED <node> <reason> <message>`` naming the node
 whose ending ended the run (the plant when it completes or diverges, else the node that failed,
 at once), and exits with that node's exit code; SIGINT or SIGTERM end it between callbacks,
@@ -31,6 +31,7 @@ from ppc_controller_node.node import ControllerNode
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
+from scenarios.backends._sim_clocks import drive_sim_clocks
 from scenarios.recording.mcap_io import McapSink, run_topics
 from scenarios.recording.recorder import RecorderNode, measured_run
 
@@ -42,48 +43,6 @@ NODES = {
                                      rc.TOPIC_MEASURED_STATES}),
     "plant": (PumaSimNode, {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_ARM_MARKERS}),
 }
-
-
-def drive_sim_clocks(clock_publisher, nodes: list) -> None:
-    """Set the sim-time clocks of ``nodes`` (in this process, ``use_sim_time`` true) from each
-    message ``clock_publisher`` publishes, as it publishes it, instead of through their
-    TimeSource's own /clock subscription (DDS back into this process and a Clock message object
-    per sample and node, about a tenth of the composed backend's time). Their /clock
-    subscriptions are removed; /clock itself is still published for everyone else.
-
-    Relies on rclpy 7.1.6 internals (``Node._time_source``, ``TimeSource._clock_sub``,
-    ``Clock.handle``, ``rcl_time_point_t``); a change there fails loudly here, never silently
-    (tested).
-    """
-    from rclpy.clock import ClockType
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-
-    from puma_sim_node.cdr import stamp_ns
-    clocks = []
-    for n in nodes:
-        ts = getattr(n, "_time_source", None)
-        if ts is None or not hasattr(ts, "_clock_sub"):
-            import importlib.metadata as md
-            raise RuntimeError(
-                f"rclpy {md.version('ros-jazzy-rclpy')} has no Node._time_source._clock_sub "
-                f"(written for 7.1.6): scenarios/backends/composed.py:drive_sim_clocks must be "
-                f"adapted; use --backend processes meanwhile")
-        if ts._clock_sub is not None:
-            n.destroy_subscription(ts._clock_sub)
-            ts._clock_sub = None
-        clock = n.get_clock()
-        if not clock.ros_time_is_active:
-            raise RuntimeError(f"{n.get_name()}: use_sim_time is not set")
-        clocks.append(clock.handle)    # Clock.set_ros_time_override without a Time object
-    send = clock_publisher.publish
-    point, ros_time = _rclpy.rcl_time_point_t, ClockType.ROS_TIME
-
-    def publish(msg: bytes) -> None:
-        send(msg)
-        t = point(stamp_ns(msg), ros_time)
-        for c in clocks:
-            c.set_ros_time_override(t)
-    clock_publisher.publish = publish
 
 
 def _spin_while(ex, cond, timeout_s: float, halt: rc.Halt) -> bool:

@@ -162,7 +162,7 @@ def _prepare(r: Resolved, controller: str, out: Path, backend: str,
     work = out / "logs" / controller
     work.mkdir(parents=True, exist_ok=True)
     files = {}
-    clock_subscribers = 0 if backend == "composed" else 2   # composed: clocks driven directly
+    clock_subscribers = 0 if backend == "composed" else 2   # composed: clocks set directly
     for node, params in build.node_parameters(r, controller, clock_subscribers=clock_subscribers,
                                               real_time_factor=rtf).items():
         files[node] = work / f"{node}.params.yaml"

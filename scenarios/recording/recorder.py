@@ -39,11 +39,6 @@ _PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAME
                  rc.TOPIC_ROBOT_DESCRIPTION, rc.TOPIC_ARM_MARKERS}
 
 
-def _ALWAYS() -> int:
-    """The subscriber count of a lock-step round's own topic: it always has its readers."""
-    return 1
-
-
 class RecorderNode(Node):
     """Raw subscriptions to :data:`PROJECT_TOPICS`, written to a :class:`McapSink`."""
 
@@ -84,35 +79,17 @@ class RecorderNode(Node):
 
     def tap(self, node: Node) -> None:
         """Record what ``node`` publishes on the project's topics as it publishes it (same
-        process): the bytes handed to DDS, without a DDS round trip back into this process.
-
-        A tapped publisher hands a message to DDS only while the topic has a matched
-        subscriber (``ros2 topic echo``, Foxglove, a node of another process): the recording
-        has every sample either way, and a topic nobody reads costs nothing more. Its
-        per-sample messages are kept and written by blocks (:meth:`McapSink.appender`)."""
-        from rclpy.serialization import serialize_message
-        mine = [pub for pub in node.publishers
-                if pub.topic_name in PROJECT_TOPICS and pub.topic_name not in self._subs]
-        for pub in mine:
-            topic = pub.topic_name
-            write = self._progress_of(topic, self._sink.appender(topic)
-                                      if topic in self._per_sample else self._writer_for(topic))
-
-            # the matched count is asked per message (rclpy 7.1's EventsExecutor can crash on
-            # publishers with event callbacks, rclpy#1644, so no matched event keeps it), but
-            # not for the topics the lock-step round itself needs: they always have their
-            # subscribers. Both calls go to the publisher's handle, without rclpy's per-call
-            # hold on it (about 0.6 us each): the publishers are destroyed only after the
-            # executor that runs these callbacks has stopped.
-            handle = pub.handle
-            readers = (_ALWAYS if topic in rc.LOOP_TOPICS else handle.get_subscription_count)
-
-            def publish(msg, write=write, send=handle.publish_raw, readers=readers) -> None:
-                raw = msg if isinstance(msg, bytes) else serialize_message(msg)
-                write(raw)
-                if readers():
-                    send(raw)
-            pub.publish = publish
+        process): the bytes handed to DDS, without a DDS round trip back into this process,
+        through the tap of each of its :class:`ros_common.GraphPublisher` (which also decides
+        when a message goes to DDS). Its per-sample messages are kept and written by blocks
+        (:meth:`McapSink.appender`)."""
+        for pub in rc.graph_publishers(node):
+            topic = pub.topic
+            if topic not in PROJECT_TOPICS or topic in self._subs:
+                continue
+            pub.add_tap(self._progress_of(topic, self._sink.appender(topic)
+                                          if topic in self._per_sample
+                                          else self._writer_for(topic)))
 
     def _progress_of(self, topic: str, write):
         """``write``, which also keeps the last /joint_states message for the PROGRESS lines

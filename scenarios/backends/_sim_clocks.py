@@ -1,0 +1,56 @@
+"""The one place that uses rclpy beyond its public API: the sim-time clocks of the nodes of a
+composed process, set from the plant's /clock as it publishes it.
+
+rclpy offers no public way to run a node on simulation time without its time source's own
+/clock subscription, and through that subscription every sample costs a DDS delivery back into
+the process, a Clock message object and a Time object per node. :func:`drive_sim_clocks`
+removes those subscriptions and sets the clocks directly, with the C++ time point rclpy itself
+builds. It is written for the rclpy of :data:`WRITTEN_FOR` and refuses any other version
+(:func:`check_rclpy`), so a change of rclpy fails loudly at start-up, with what to do, and never
+silently (``tests/test_graph.py``); the ``processes`` backend does not use it.
+"""
+from __future__ import annotations
+
+import importlib.metadata
+
+from puma_sim_node import ros_common as rc
+from puma_sim_node.cdr import stamp_ns
+
+#: The rclpy release whose internals this module uses (``ros-jazzy-rclpy`` on PyPI).
+WRITTEN_FOR = "7.1.6"
+
+
+def check_rclpy(version: str | None = None) -> None:
+    """RuntimeError unless the installed rclpy (or ``version``) is :data:`WRITTEN_FOR`."""
+    version = version or importlib.metadata.version("ros-jazzy-rclpy")
+    if version != WRITTEN_FOR:
+        raise RuntimeError(
+            f"rclpy {version} is installed; scenarios/backends/_sim_clocks.py uses internals of "
+            f"rclpy {WRITTEN_FOR} (Node._time_source, Clock.handle, rcl_time_point_t): adapt it "
+            "to this version, or run with --backend processes meanwhile")
+
+
+def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list) -> None:
+    """Set the sim-time clocks of ``nodes`` (in this process, ``use_sim_time`` true) from each
+    message ``clock_publisher`` publishes, as it publishes it (a tap of the publisher), instead
+    of through their time sources' /clock subscriptions, which are removed. /clock itself is
+    still published for everyone else; each node's ``use_sim_time`` stays true."""
+    check_rclpy()
+    from rclpy.clock import ClockType
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    handles = []
+    for n in nodes:
+        if not n.get_clock().ros_time_is_active:
+            raise RuntimeError(f"{n.get_name()}: use_sim_time is not set")
+        ts = n._time_source
+        if ts._clock_sub is not None:
+            n.destroy_subscription(ts._clock_sub)
+            ts._clock_sub = None
+        handles.append(n.get_clock().handle)
+    point, ros_time = _rclpy.rcl_time_point_t, ClockType.ROS_TIME
+
+    def set_clocks(raw: bytes) -> None:
+        t = point(stamp_ns(raw), ros_time)
+        for h in handles:
+            h.set_ros_time_override(t)
+    clock_publisher.add_tap(set_clocks)
