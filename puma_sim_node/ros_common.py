@@ -267,6 +267,8 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     (or compiled) in its constructor, before it joins the graph.
     """
     from puma_sim_node import compiling
+    from puma_sim_node.process import adopt_parent
+    adopt_parent()
     compiling.prepare_cache()
     rclpy.init(args=args)
     node = None

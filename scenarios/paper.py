@@ -257,7 +257,7 @@ def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
         status, wall = record(r, controller, Path(mcap))
     except ValueError as err:            # the fault model failed: the recording is closed
         return "failed", 0.0, str(err)
-    # the messages the inprocess backend's process ends with (``ENDED puma_sim ...``)
+    # the messages the inprocess backend's process ends with (its Ended status)
     return status, wall, "done" if status == "completed" else f"{status} (see {mcap})"
 
 

@@ -124,8 +124,8 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
             live_port: int | None = None, rtf: float = 0.0) -> list[RunOutcome]:
     """Every controller of ``r``, ``len(leases)`` at a time (each job on its own domain); the
     outcomes in controller order. A failed run stops the others ("interrupted"); Ctrl-C
-    (KeyboardInterrupt) stops every run and is raised again once all of them are stopped, with
-    the outcomes in ``err.outcomes``."""
+    (KeyboardInterrupt) stops every run, and :class:`Interrupted` is raised once all of them
+    are stopped, with their outcomes."""
     warm_up(r, backend, console)
     free = list(leases)
     outcomes: dict[str, RunOutcome] = {}
@@ -176,12 +176,24 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
             futures = [pool.submit(one, c) for c in started_first(r.controllers)]
             try:
                 wait(futures)
-            except BaseException as err:     # Ctrl-C / SIGTERM: stop every run, then report
+            except KeyboardInterrupt:          # Ctrl-C / SIGTERM: stop every run, then report
                 CANCEL.set()
                 pool.shutdown(wait=True)
-                err.outcomes = _in_order(r, out, outcomes)
+                raise Interrupted(_in_order(r, out, outcomes)) from None
+            except BaseException:
+                CANCEL.set()
+                pool.shutdown(wait=True)
                 raise
     return _in_order(r, out, outcomes)
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during :func:`run_all`, raised once every run is stopped;
+    ``outcomes``: every run's, in controller order."""
+
+    def __init__(self, outcomes: list[RunOutcome]) -> None:
+        super().__init__("interrupted")
+        self.outcomes = outcomes
 
 
 def default_jobs() -> int:
@@ -267,9 +279,10 @@ def main(argv: list[str] | None = None) -> int:
                                          "; add --rtf 1 to watch at real time"),
                               highlight=False)
             outcomes = run_all(r, out, args.backend, leases, console, args.live, args.rtf)
-        except KeyboardInterrupt as err:
-            outcomes = getattr(err, "outcomes", None) or _in_order(r, out, {})
-            code = 130
+        except Interrupted as err:
+            outcomes, code = err.outcomes, 130
+        except KeyboardInterrupt:            # before any run started
+            outcomes, code = _in_order(r, out, {}), 130
         failed = [o for o in outcomes if o.status == "failed"]
         for o in failed:
             console.print(f"[bold red]run failed:[/] {escape(o.message)}", highlight=False)

@@ -138,3 +138,17 @@ def test_rclpy_internals_are_used_in_one_module_only():
     hits = [f"{p.relative_to(ROOT)}:{i}" for p in ROOT.rglob("*.py") if ".venv" not in p.parts
             for i, line in enumerate(p.read_text().splitlines(), 1) if banned.search(line)]
     assert hits and all(h.startswith("scenarios/backends/_sim_clocks.py:") for h in hits), hits
+
+
+def test_status_messages_round_trip_and_a_line_that_is_not_one_is_named():
+    from scenarios.backends import status as st
+    for msg in (st.Ready(), st.Progress(5_000_000, 7), st.Done(),
+                st.Ended("ppc_controller", "protocol", "sample t=0 not answered")):
+        assert st.decode(st.encode(msg)) == msg
+    for line, why in (("READY", "not JSON"), ('{"status": "go"}', "no known status"),
+                      ('{"status": "progress", "t_ns": "x", "samples": 1}', "t_ns"),
+                      ('{"status": "progress", "t_ns": 1}', "samples"),
+                      ('{"status": "ended", "node": "a", "reason": "b", "extra": 1}', "extra"),
+                      ("[1, 2]", "no known status")):
+        with pytest.raises(ValueError, match=why):
+            st.decode(line)

@@ -61,11 +61,13 @@ def call(ex, node, srv_type, name, request):
     return fut.result()
 
 
-def _wait_for_line(p, word: str, timeout_s: float) -> bool:
+def _wait_for_status(p, kind: type, timeout_s: float) -> bool:
+    """Whether process ``p`` (started by hand: its status on stdout) reports ``kind``."""
+    from scenarios.backends.status import decode
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         ready, _, _ = select.select([p.stdout], [], [], 0.1)
-        if ready and p.stdout.readline().strip() == word:
+        if ready and isinstance(decode(p.stdout.readline()), kind):
             return True
     return False
 
@@ -87,7 +89,8 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     # the stand-alone recorder (every topic by subscription), as for a graph started by hand
     rec = procs.start([PY, "-m", "scenarios.recording.recorder", "--output", str(tmp_path / "r.mcap"),
                        "--samples", "300"])
-    assert _wait_for_line(rec, "READY", 30.0)
+    from scenarios.backends.status import Ready
+    assert _wait_for_status(rec, Ready, 30.0)
     sim = procs.start(node_cmd("puma_sim_node.node", control_rate_hz=1000.0, duration_s=0.3,
                                min_state_subscribers=4, min_clock_subscribers=3))
     deadline = time.monotonic() + 60
@@ -149,7 +152,7 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     ex.remove_node(probe)
     probe.destroy_node()
     assert ctrl.poll() is None and inj.poll() is None     # still serving; the fixture reaps them
-    rec.wait(timeout=300)                                 # DONE: it closes the file and exits
+    rec.wait(timeout=300)                                 # done: it closes the file and exits
     counts = topic_counts(tmp_path / "r.mcap")
     assert all(counts[t] == 300 for t in PER_SAMPLE_TOPICS), counts
     assert counts[rc.TOPIC_INERTIAL_PARAMETERS] == 1
@@ -364,7 +367,7 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
         got = call(ex, probe, GetParameters, "/ppc_controller/get_parameters",
                    GetParameters.Request(names=["use_sim_time", "ppc.k2"]))
         assert got.values[0].bool_value is True and got.values[1].double_value == 400.0
-        _spin_until(ex, lambda: False, 0.6)       # PROGRESS lines come every 0.2 s of wall time
+        _spin_until(ex, lambda: False, 0.6)       # progress is reported every 0.2 s of wall time
         k_after = progress[-1]
         _spin_until(ex, lambda: not run.is_alive(), 300)
     finally:

@@ -9,9 +9,9 @@ the same graph); one EventsExecutor runs them all. The recorder taps what the ho
 publish (the bytes handed to DDS, no DDS round trip back into this process) and subscribes to
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
 subscribes). The plant sets the sim-time clocks of the nodes beside it as it publishes /clock
-(:mod:`scenarios.backends._sim_clocks`, the one module that uses rclpy internals). ``--host plant`` is the plant process of the ``processes`` backend. Prints READY /
-PROGRESS / DONE like the recorder, then ``ENDED <node> <reason> <message>`` naming the node
-whose ending ended the run (the plant when it completes or diverges, else the node that failed,
+(:mod:`scenarios.backends._sim_clocks`, the one module that uses rclpy internals). ``--host plant`` is the plant process of the ``processes`` backend. Reports its status like the
+recorder (:mod:`scenarios.backends.status`), then :class:`Ended` naming the node whose ending
+ended the run (the plant when it completes or diverges, else the node that failed,
 at once), and exits with that node's exit code; SIGINT or SIGTERM end it between callbacks,
 with the recording closed and marked incomplete (exit 130).
 """
@@ -31,7 +31,9 @@ from ppc_controller_node.node import ControllerNode
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
+from puma_sim_node.process import adopt_parent
 from scenarios.backends._sim_clocks import drive_sim_clocks
+from scenarios.backends.status import Ended, StatusWriter
 from scenarios.recording.mcap_io import McapSink, run_topics
 from scenarios.recording.recorder import RecorderNode, measured_run
 
@@ -65,10 +67,10 @@ def late_node(recorder: RecorderNode, sample: int) -> str:
     return "every answer was recorded (the plant did not receive it)"
 
 
-def ended(node: str, code: int, message: str) -> None:
-    """The last line of this process on stdout, read by the orchestrator."""
+def ended(status: StatusWriter, node: str, code: int, message: str) -> None:
+    """The last status of this process: the node whose ending ended the run, and why."""
     name = rc.ExitCode(code).name.lower() if code in rc.ExitCode._value2member_map_ else str(code)
-    print(f"ENDED {node} {name} {message}".rstrip(), flush=True)
+    status.send(Ended(node, name, message))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,7 +88,9 @@ def main(argv: list[str] | None = None) -> int:
     host = [h for h in args.host.split(",") if h]
     if not set(host) <= set(NODES) or "plant" not in host:
         ap.error(f"--host must name plant and any of {sorted(NODES)}, got {args.host!r}")
+    adopt_parent()
     compiling.prepare_cache()
+    status_out = StatusWriter()
     halt = rc.Halt()                # SIGINT / SIGTERM: end between callbacks, never inside one
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, halt.signal)
@@ -108,12 +112,12 @@ def main(argv: list[str] | None = None) -> int:
         try:
             nodes += [NODES[h][0]() for h in host if h != "plant"]
             recorder = RecorderNode(sink, args.samples, set(run_topics(measured)) - tapped,
-                                    measured)
+                                    measured, status_out)
             nodes.append(recorder)
             for n in nodes[:-1]:
                 recorder.tap(n)
         except ValueError as err:
-            ended("composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
+            ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
             return code
         ex = rc.make_executor()
@@ -123,17 +127,17 @@ def main(argv: list[str] | None = None) -> int:
         if not _spin_while(ex, lambda: not (recorder.ready or recorder.ending.finished.done()),
                            60.0, halt):
             if not halt.signalled:
-                ended("recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s")
+                ended(status_out, "recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s")
                 code, status = int(rc.ExitCode.WATCHDOG), "failed"
             return code
         if recorder.ending.finished.done():
-            ended("recorder", recorder.ending.exit_code, recorder.ending.message)
+            ended(status_out, "recorder", recorder.ending.exit_code, recorder.ending.message)
             code, status = int(recorder.ending.exit_code), "failed"
             return code
         try:
             sim = PumaSimNode()
         except ValueError as err:
-            ended("puma_sim", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
+            ended(status_out, "puma_sim", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
             return code
         sim.blame = lambda k: late_node(recorder, k)
@@ -154,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         if code == rc.ExitCode.OK:
             halt.watch(recorder.finished)
             _spin_while(ex, lambda: not recorder.finished.done(), 30.0, halt)
-        ended(first.get_name(), code, first.ending.message)
+        ended(status_out, first.get_name(), code, first.ending.message)
     finally:
         if recorder is not None:
             recorder.close(status)

@@ -216,9 +216,10 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m scenarios.backends.inprocess --metadata FILE.json --controller NAME --output FILE.mcap``
 
     Runs one controller of the resolved scenario stored in FILE.json (as the orchestrator
-    writes it) and prints ``PROGRESS <t_ns> <k>`` lines; exit code 4 if the plant diverged, 5
-    and a ``FAILED fault_injector ...`` line if the fault model failed, 130 on SIGINT or
-    SIGTERM (the recording is closed first, marked incomplete).
+    writes it), reporting :class:`Progress` and, at its end, :class:`Ended`
+    (:mod:`scenarios.backends.status`); exit code 0 when it completed, 4 if the plant
+    diverged, 5 if the fault model failed (``Ended`` names ``fault_injector``), 130 on SIGINT
+    or SIGTERM (the recording is closed first, marked incomplete).
     """
     import argparse
     import json
@@ -227,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from puma_sim_node import compiling
     from puma_sim_node.conventions import ExitCode
+    from puma_sim_node.process import adopt_parent
+    from scenarios.backends.status import Ended, Progress, StatusWriter
 
     ap = argparse.ArgumentParser(prog="inprocess", description=main.__doc__.splitlines()[0])
     ap.add_argument("--metadata", required=True)
@@ -235,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--live", type=int, metavar="PORT", help="serve to Foxglove on this port")
     ap.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0: unpaced)")
     args = ap.parse_args(argv)
+    adopt_parent()
+    status_out = StatusWriter()
     compiling.prepare_cache()
     r = Resolved.from_record(json.loads(Path(args.metadata).read_text())["resolved"],
                              args.metadata)
@@ -247,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         import time
         if time.monotonic() - last[0] > 0.2:
             last[0] = time.monotonic()
-            print(f"PROGRESS {round(t_s * 1e9)} {k}", flush=True)
+            status_out.send(Progress(round(t_s * 1e9), k))
 
     live = None
     if args.live is not None:
@@ -257,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
                            live=live, rtf=args.rtf)
     except ValueError as err:
-        print(f"ENDED fault_injector protocol {err}", flush=True)
+        status_out.send(Ended("fault_injector", "protocol", str(err)))
         return int(ExitCode.PROTOCOL)          # as the fault injector node
     finally:
         if live is not None:
@@ -265,9 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     if status == "interrupted":
         return 130
     if status == "diverged":
-        print(f"ENDED puma_sim diverged diverged (see {args.output})", flush=True)
+        status_out.send(Ended("puma_sim", "diverged", f"diverged (see {args.output})"))
         return int(ExitCode.DIVERGED)
-    print("ENDED puma_sim ok done", flush=True)
+    status_out.send(Ended("puma_sim", "ok", "done"))
     return 0
 
 

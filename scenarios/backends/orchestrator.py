@@ -7,14 +7,14 @@ still over real DDS. ``inprocess``: the same cores stepped directly, no DDS, wri
 MCAP.
 
 Start order per graph run: controller and fault injector; the plant's process creates the
-recorder first and says READY once it is matched with them; then the plant, which waits for its
+recorder first and reports :class:`~scenarios.backends.status.Ready` once it is matched with
+them (status messages: :mod:`scenarios.backends.status`, on a pipe of their own); then the plant, which waits for its
 own subscribers. The plant ends the run. A node that dies, a watchdog or a protocol error stops
 the rest within 2 s (SIGINT, then SIGKILL) and fails the run naming the node; a divergence is a
 result, not a failure.
 """
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import platform
@@ -29,13 +29,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from puma_sim_node.conventions import ExitCode
+from puma_sim_node.process import PARENT_PID
 from scenarios import build
+from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
 from scenarios.config import Resolved
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
 CANCEL = threading.Event()   # set to stop every run in progress (Ctrl-C, or a failed parallel job)
-_PR_SET_PDEATHSIG = 1
 _LOG_PREFIX = re.compile(r"^\[(DEBUG|INFO|WARN|ERROR|FATAL)\] \[[\d.]+\] \[[^\]]*\]: ")
 
 
@@ -60,19 +61,6 @@ class RunOutcome:
     recovered: bool = False      # the recording was not closed and was recovered
 
 
-def _die_with_parent() -> None:
-    """Child-side: get SIGTERM if the orchestrator dies, so no node outlives it (Linux); and
-    SIGINT / SIGTERM at their defaults, since the orchestrator stops its nodes with SIGINT (an
-    orchestrator started in the background of a shell inherits SIGINT ignored, and would pass
-    that on)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
-
-
 def versions() -> dict[str, str]:
     """Software versions recorded with every run."""
     from importlib.metadata import PackageNotFoundError, version
@@ -86,29 +74,44 @@ def versions() -> dict[str, str]:
 
 
 class _Proc:
-    """A node process with its log file; stdout lines can be queued (the recorder's)."""
+    """A node process with its log file (stdout and stderr); the process that reports a run's
+    status (``status`` given) writes it on a pipe of its own, decoded into that queue as
+    ``(name, Status)``, or ``(name, ValueError)`` for a line that is not one."""
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log: Path,
-                 lines: queue.Queue | None = None) -> None:
+                 status: queue.Queue | None = None) -> None:
         self.name = name
         self.log = log
         self._log_f = open(log, "w")
-        self.p = subprocess.Popen(args, env=env, cwd=ROOT, stdin=subprocess.DEVNULL,
-                                  stdout=subprocess.PIPE if lines is not None else self._log_f,
-                                  stderr=self._log_f, text=True, start_new_session=True,
-                                  preexec_fn=_die_with_parent)
+        env = {**env, PARENT_PID: str(os.getpid())}      # the child attaches itself to us
+        read_fd = write_fd = None
+        if status is not None:
+            read_fd, write_fd = os.pipe()
+            env[STATUS_FD] = str(write_fd)
+        try:
+            self.p = subprocess.Popen(args, env=env, cwd=ROOT, stdin=subprocess.DEVNULL,
+                                      stdout=self._log_f, stderr=self._log_f, text=True,
+                                      start_new_session=True,
+                                      pass_fds=() if write_fd is None else (write_fd,))
+        finally:
+            if write_fd is not None:
+                os.close(write_fd)
         self._pump_thread = None
-        if lines is not None:
-            self._pump_thread = threading.Thread(target=self._pump, args=(lines,), daemon=True)
+        if read_fd is not None:
+            self._pump_thread = threading.Thread(target=self._pump, args=(read_fd, status),
+                                                 daemon=True)
             self._pump_thread.start()
 
-    def _pump(self, lines: queue.Queue) -> None:
-        assert self.p.stdout is not None
-        for line in self.p.stdout:
-            lines.put((self.name, line.strip()))
+    def _pump(self, read_fd: int, out: queue.Queue) -> None:
+        with os.fdopen(read_fd, "r") as lines:
+            for line in lines:
+                try:
+                    out.put((self.name, decode(line)))
+                except ValueError as err:
+                    out.put((self.name, err))
 
     def drain(self) -> None:
-        """Wait (briefly) until every line the exited process wrote is queued."""
+        """Wait (briefly) until every status the exited process sent is queued."""
         if self._pump_thread is not None:
             self._pump_thread.join(timeout=1.0)
 
@@ -215,7 +218,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
             name = "composed" if backend == "composed" else "puma_sim"
             sim = _Proc(name, args + ["--log-level", "warn"], env, work / f"{name}.log", lines)
             procs.append(sim)
-            _wait_for_line(lines, procs, "READY", timeout_s=120.0)
+            _wait_for_ready(lines, procs, timeout_s=120.0)
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend])
     except RunFailed as err:
         status = "interrupted" if str(err) in ("interrupted", "cancelled") else "failed"
@@ -286,43 +289,54 @@ def _how(code: int) -> str:
     return f"died (exit {code})"
 
 
-def _wait_for_line(lines: queue.Queue, procs: list[_Proc], word: str, timeout_s: float) -> None:
+def _failed_by(ended: Ended) -> RunFailed:
+    return RunFailed(f"node {ended.node} failed ({ended.reason}): {ended.message}")
+
+
+def _next_status(lines: queue.Queue, timeout_s: float):
+    """The next status from the queue (None after ``timeout_s``); a line that is not a status
+    fails the run (RunFailed naming the process)."""
+    try:
+        name, status = lines.get(timeout=timeout_s)
+    except queue.Empty:
+        return None
+    if isinstance(status, ValueError):
+        raise RunFailed(f"node {name} failed (protocol): {status}")
+    return status
+
+
+def _wait_for_ready(lines: queue.Queue, procs: list[_Proc], timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        try:
-            _, line = lines.get(timeout=0.05)
-            if line == word:
-                return
-            if line.startswith("ENDED "):
-                _, node, reason, *rest = line.split(" ", 3)
-                raise RunFailed(f"node {node} failed ({reason}): {' '.join(rest)}")
-        except queue.Empty:
-            pass
+        status = _next_status(lines, 0.05)
+        if isinstance(status, Ready):
+            return
+        if isinstance(status, Ended):
+            raise _failed_by(status)
         _check_deaths(procs)
         if not procs[-1].alive():
             raise RunFailed(f"node {procs[-1].name} {_how(procs[-1].p.returncode)} before it was "
                             f"ready: {procs[-1].tail()}")
-    raise RunFailed(f"node recorder: no {word} within {timeout_s:.0f} s")
+    raise RunFailed(f"node recorder: not ready within {timeout_s:.0f} s")
 
 
 def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress,
                holds: str) -> tuple[str, str]:
     """Wait until the process that ends the run (the plant's; it closes the recording first)
     has exited; returns ("completed" | "diverged", message), else raises RunFailed naming the
-    node from its ``ENDED`` line, or the process if it died without one."""
-    ended = None
+    node from its :class:`Ended` status, or the process if it died without one."""
+    ended: Ended | None = None
     exited = False
     while True:
-        try:
-            _, line = lines.get(timeout=0.05)
-            if progress is not None and line.startswith("PROGRESS"):
-                progress(int(line.split()[1]) * 1e-9, int(line.split()[2]), n)
-            elif line.startswith("ENDED "):
-                ended = line.split(" ", 3)[1:]
+        status = _next_status(lines, 0.05)
+        if status is not None:
+            if progress is not None and isinstance(status, Progress):
+                progress(status.t_ns * 1e-9, status.samples, n)
+            elif isinstance(status, Ended):
+                ended = status
             continue
-        except queue.Empty:
-            if exited:
-                break
+        if exited:
+            break
         if not sim.alive():
             sim.drain()             # then read what is left in the queue, and stop
             exited = True
@@ -330,7 +344,7 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
         _check_deaths(procs)
     sim.p.wait()
     code = sim.p.returncode
-    message = ended[2] if ended and len(ended) > 2 else ""
+    message = ended.message if ended else ""
     if code == ExitCode.OK:
         return "completed", message
     if code == ExitCode.DIVERGED:
@@ -338,5 +352,5 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
     if code == 130:
         raise RunFailed("interrupted")
     if ended:
-        raise RunFailed(f"node {ended[0]} failed ({ended[1]}): {message}")
+        raise _failed_by(ended)
     raise RunFailed(f"node {holds} {_how(code)}: {sim.tail()}")

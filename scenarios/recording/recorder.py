@@ -2,9 +2,10 @@
 
     python -m scenarios.recording.recorder --output FILE.mcap --samples N [--metadata FILE.json] --ros-args ...
 
-Prints ``READY`` once every subscription whose publisher is not the plant is matched, then
-``PROGRESS <t_ns> <samples>`` about five times a second, and ``DONE`` when every per-sample
-topic holds N messages; it closes the file (index and summary) on DONE, SIGINT or SIGTERM, so a
+Reports :class:`Ready` once every subscription whose publisher is not the plant is matched,
+then :class:`Progress` about five times a second, and :class:`Done` when every per-sample topic
+holds N messages (:mod:`scenarios.backends.status`: on the orchestrator's pipe, or stdout); it
+closes the file (index and summary) when done, on SIGINT or on SIGTERM, so a
 run that fails still leaves a readable recording up to its last sample.
 """
 from __future__ import annotations
@@ -27,8 +28,10 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import ros_common as rc
+from puma_sim_node.process import adopt_parent
 from puma_sim_node.cdr import stamp_ns
 from puma_sim_node.visualization import marker_array_stamp_ns
+from scenarios.backends.status import Done, Progress, Ready, StatusWriter
 from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink, per_sample_topics, run_topics
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
@@ -43,13 +46,15 @@ class RecorderNode(Node):
     """Raw subscriptions to :data:`PROJECT_TOPICS`, written to a :class:`McapSink`."""
 
     def __init__(self, sink: McapSink, samples: int, subscribe: frozenset[str] | set[str] | None = None,
-                 measured: bool = False) -> None:
+                 measured: bool = False, status: StatusWriter | None = None) -> None:
         """Record ``subscribe`` (default: every topic of the run, :func:`run_topics`) through
         raw subscriptions; the other topics come from :meth:`tap` on the nodes of this process.
         ``measured``: the run has sensor faults, so /measured_joint_states is one of its
-        per-sample topics."""
+        per-sample topics; ``status``: where its status goes (default: a new
+        :class:`StatusWriter`)."""
         super().__init__("recorder")
         self._sink = sink
+        self._status = status or StatusWriter()
         self._samples = samples
         self._per_sample = per_sample_topics(measured)
         if subscribe is None:
@@ -92,7 +97,7 @@ class RecorderNode(Node):
                                           else self._writer_for(topic)))
 
     def _progress_of(self, topic: str, write):
-        """``write``, which also keeps the last /joint_states message for the PROGRESS lines
+        """``write``, which also keeps the last /joint_states message for the progress reports
         (for that topic; any other topic's ``write`` as it is)."""
         if topic != rc.TOPIC_JOINT_STATES:
             return write
@@ -155,11 +160,11 @@ class RecorderNode(Node):
             self.ready = True
         if self.ready and not self._announced:
             self._announced = True
-            print("READY", flush=True)
+            self._status.send(Ready())
         last_t = 0 if self._last_state is None else stamp_ns(self._last_state)
-        print(f"PROGRESS {last_t} {self._sink.counts[rc.TOPIC_JOINT_STATES]}", flush=True)
+        self._status.send(Progress(last_t, self._sink.counts[rc.TOPIC_JOINT_STATES]))
         if self._complete() and not self.finished.done():
-            print("DONE", flush=True)
+            self._status.send(Done())
             self.finished.set_result(True)
 
     def count(self, topic: str) -> int:
@@ -229,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, required=True)
     ap.add_argument("--metadata", help="JSON file {name: document} written as MCAP metadata")
     args = ap.parse_args(own)
+    adopt_parent()
     meta = json.loads(open(args.metadata).read()) if args.metadata else {}
     measured = measured_run(meta)
     sink = McapSink(args.output, run_topics(measured),
