@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, dot, limits_or_inf,
                                       nominal_inverse_dynamics, require_positive, saturate, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from ppc_controller_node.trajectory import SLOW, Trajectory
 from puma_sim_node.compiling import jit
 
 LOG, TAN = 0, 1     # BlfConstants.barrier
@@ -45,14 +45,13 @@ class BlfGains:
 
 
 class BlfConstants(NamedTuple):
-    """Kernel constants: gains, torque limits (inf = off), trajectory w [rad/s], barrier kind."""
+    """Kernel constants: gains, torque limits (inf = off), barrier kind."""
 
     k1: float
     k2: float
     kb: float
     barrier_rho_max: float
     limits: Vec3
-    w: float
     barrier: int
 
 
@@ -74,10 +73,12 @@ def coupling(barrier: int, kb: float, rho: float) -> float:
 
 
 @jit
-def blf_kernel(k: BlfConstants, mem: BlfMemory, t_s: float, q: Vec3, qd: Vec3):
-    """The barrier backstepping law with constants k at time t_s [s] for the state (q, qd);
-    mem: :class:`BlfMemory`."""
-    x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
+def blf_kernel(k: BlfConstants, mem: BlfMemory, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
+               ref):
+    """The barrier backstepping law with constants k at time t_s [s] (dt_s [s] after the
+    previous sample; the law keeps no integral) for the state (q, qd) and the reference
+    ``ref`` = (x_d, xd_d, xdd_d); mem: :class:`BlfMemory`."""
+    x_d, xd_d, xdd_d = ref
     e1 = sub(q, x_d)
     e1d = sub(qd, xd_d)
     rho = dot(e1, e1) / (k.kb * k.kb)
@@ -109,7 +110,7 @@ class BarrierBackstepping(KernelLaw):
     def kernel_constants(self) -> BlfConstants:
         g = self.gains
         return BlfConstants(float(g.k1), float(g.k2), float(g.kb), float(g.barrier_rho_max),
-                            limits_or_inf(g.torque_limits), self.trajectory.w, self.BARRIER)
+                            limits_or_inf(g.torque_limits), self.BARRIER)
 
     def initial_memory(self) -> BlfMemory:
         return BlfMemory(0.0)

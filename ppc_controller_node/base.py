@@ -1,18 +1,21 @@
 """The one interface of every control law, and small float helpers shared by the laws.
 
-Every law is a plain class with ``reset()`` and ``update(t_s, q, qd) -> (u, diagnostics)``: pure
-(no rclpy, no clock, no I/O); time is an argument and internal states are integrated from the
-previous call's time to this one's.
+Every law is pure (no rclpy, no clock, no I/O) and is given, for each sample, its time, the
+time since the previous sample and the reference sample, as control_toolbox's
+``compute_command(error, dt)`` is: it never evaluates the trajectory or keeps the time itself.
 
 Each law's arithmetic is one compiled kernel (:mod:`puma_sim_node.compiling`)
 
-    kernel(k, mem, t_s, q, qd) -> (u, mem', diag)
+    kernel(k, mem, t_s, dt_s, q, qd, ref) -> (u, mem', diag)
 
-with ``k`` the law's constants as a NamedTuple (``KernelLaw.constants``), ``mem`` its
-whole memory as a NamedTuple (``PpcMemory``, :class:`IntegralMemory`, ``BlfMemory``) and
-``diag`` a tuple laid out as :data:`DIAG_FIELDS` (named as :class:`Diagnostics`). The class
-(:class:`KernelLaw`) checks the inputs, keeps ``mem`` and builds :class:`Diagnostics`; the
-in-process closed loop calls the same kernel directly, so both give the same bits.
+with ``k`` the law's constants as a NamedTuple (``KernelLaw.constants``), ``mem`` its whole
+memory as a NamedTuple (``PpcMemory``, :class:`IntegralMemory`, ``BlfMemory``), ``dt_s`` the
+time since the previous sample (0 at the first), ``ref`` = (x_d, xd_d, xdd_d) and ``diag`` a
+tuple laid out as :data:`DIAG_FIELDS` (named as :class:`Diagnostics`). What a sample gives the
+law is computed in one place, :func:`sample_inputs`, for the controller node and the compiled
+closed loop alike. The class (:class:`KernelLaw`) checks the inputs, keeps ``mem`` and builds
+:class:`Diagnostics`; the in-process closed loop calls the same kernel directly, so both give
+the same bits.
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ import operator
 from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
+from ppc_controller_node.trajectory import trajectory_at
 from puma_sim_node.compiling import Direct, floats3, jit
 from puma_sim_node.model import NOMINAL, coriolis_kernel, gravity_kernel, mass_kernel, sym_mul
 from puma_sim_node import schema
@@ -116,12 +120,27 @@ SCALAR_COLUMNS = tuple(DIAG_FIELDS.index(n) for n in Diagnostics.SCALARS)
 diag_scalars = operator.itemgetter(*SCALAR_COLUMNS)
 
 
+Ref = tuple[Vec3, Vec3, Vec3]
+
+
 class ControlLaw(Protocol):
     """What the node and the in-process runner call."""
 
     def reset(self) -> None: ...
 
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]: ...
+    def step(self, t_ns: int, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple, Ref]: ...
+
+
+@jit
+def sample_inputs(w: float, t_ns: int, prev_ns: int) -> tuple[float, float, Ref]:
+    """What the law gets of the sample stamped ``t_ns`` [ns] after the one stamped
+    ``prev_ns`` (< 0: none, the first sample): (t [s], dt [s], ref) with t = t_ns 1e-9,
+    dt = t - prev_ns 1e-9 (0.0 for the first) and ref = (x_d, xd_d, xdd_d) of the reference
+    trajectory of angular frequency ``w`` [rad/s] at t. The one place where this is computed:
+    the controller node (:meth:`SampledLaw.step`) and the compiled closed loop call it."""
+    t = t_ns * 1e-9
+    dt = 0.0 if prev_ns < 0 else t - prev_ns * 1e-9
+    return t, dt, trajectory_at(w, t)
 
 
 @jit
@@ -171,13 +190,13 @@ def diag_tuple(e1: Vec3, norm_e1: float, saturated: bool, norm_z1: float = NAN,
                       1.0 if saturated else 0.0, x1, x2, x3, x4)
 
 
-def check_inputs(t_s: float, q: Vec3, qd: Vec3) -> None:
-    """ValueError on a non-finite time t_s or state (q, qd) (checked at the edge of every
-    law)."""
+def check_inputs(t_s: float, dt_s: float, q: Vec3, qd: Vec3) -> None:
+    """ValueError on a non-finite time t_s, a time step dt_s that is not finite and >= 0, or a
+    non-finite state (q, qd) (checked at the edge of every law)."""
     # x - x is 0.0 for a finite x and NaN for an infinite or NaN one
-    if not ((t_s - t_s) + (q[0] - q[0]) + (q[1] - q[1]) + (q[2] - q[2]) + (qd[0] - qd[0])
-            + (qd[1] - qd[1]) + (qd[2] - qd[2]) == 0.0):
-        raise ValueError(f"non-finite input: t={t_s}, q={q}, qd={qd}")
+    if not ((t_s - t_s) + (dt_s - dt_s) + (q[0] - q[0]) + (q[1] - q[1]) + (q[2] - q[2])
+            + (qd[0] - qd[0]) + (qd[1] - qd[1]) + (qd[2] - qd[2]) == 0.0) or dt_s < 0.0:
+        raise ValueError(f"non-finite input: t={t_s}, dt={dt_s}, q={q}, qd={qd}")
 
 
 def require_positive(obj: object, *names: str) -> None:
@@ -215,31 +234,46 @@ def nominal_inverse_dynamics(q: Vec3, qd: Vec3, qdd: Vec3) -> Vec3:
 
 
 class SampledLaw:
-    """What every law's shell does at its edge, built-in or plug-in: the inputs checked, the
-    samples in time order, the diagnostics named (subclasses implement :meth:`update_raw`)."""
+    """What every law's shell does at its edge, built-in or plug-in: the samples in time order
+    and what each gives the law (:func:`sample_inputs`), the inputs checked, the diagnostics
+    named (subclasses implement :meth:`update_raw`; ``trajectory`` is the reference the
+    caller gives the law)."""
 
     EXTRA: tuple[str, ...] = ()
-    _t_prev: float | None = None
+    _prev_ns: int = -1
+
+    def step(self, t_ns: int, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple, Ref]:
+        """One sample, stamped t_ns [ns] (>= 0 for the first, then increasing), of the state
+        q [rad] (3,), qd [rad/s] (3,): (u [N m] (3,), the diagnostics tuple, the reference
+        sample given to the law). What the controller node calls."""
+        if t_ns < 0 or t_ns <= self._prev_ns:
+            raise ValueError(f"time must increase from 0: {t_ns} ns after {self._prev_ns} ns")
+        t, dt, ref = sample_inputs(self.trajectory.w, t_ns, self._prev_ns)
+        u, d = self.update_raw(t, dt, q, qd, ref)
+        self._prev_ns = t_ns
+        return u, d, ref
 
     def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, Diagnostics]:
-        """Control torque u(t_k) [N m] (3,) from q [rad] (3,) and qd [rad/s] (3,) at t_s [s]."""
-        u, d = self.update_raw(t_s, q, qd)
+        """u [N m] (3,) and the named diagnostics of the sample at t_s [s] (rounded to whole
+        nanoseconds): :meth:`step` for scripts and tests."""
+        u, d, _ = self.step(round(t_s * 1e9), q, qd)
         return u, Diagnostics.from_kernel(d, self.EXTRA)
 
-    def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
-        """As :meth:`update`, with the diagnostics tuple (:data:`DIAG_FIELDS`)."""
+    def update_raw(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
+                   ref: Ref) -> tuple[Vec3, tuple]:
+        """The law on one sample: u [N m] (3,) and its diagnostics tuple
+        (:data:`DIAG_FIELDS`) at t_s [s], dt_s [s] after the previous sample (0 at the first),
+        for the state q [rad] (3,), qd [rad/s] (3,) and the reference ``ref`` = (x_d [rad],
+        xd_d [rad/s], xdd_d [rad/s^2])."""
         raise NotImplementedError
 
-    def _next_sample(self, t_s: float, q: Vec3, qd: Vec3) -> None:
-        """ValueError unless (t_s, q, qd) is finite and t_s the next sample's time (>= 0 for
-        the first, then increasing); records t_s."""
-        check_inputs(t_s, q, qd)
-        if self._t_prev is None:
-            if t_s < 0.0:
-                raise ValueError(f"t_s must be >= 0, got {t_s}")
-        elif not t_s > self._t_prev:
-            raise ValueError(f"time must increase: {t_s} after {self._t_prev}")
-        self._t_prev = t_s
+    def continue_after(self, t_ns: int) -> None:
+        """The next sample follows the one stamped ``t_ns`` [ns] (which a caller such as the
+        compiled closed loop stepped without :meth:`step`)."""
+        self._prev_ns = int(t_ns)
+
+    def _restart(self) -> None:
+        self._prev_ns = -1
 
 
 class KernelLaw(SampledLaw):
@@ -270,7 +304,7 @@ class KernelLaw(SampledLaw):
         self.constants = self.kernel_constants()
 
     def kernel_constants(self) -> tuple:
-        """The kernel's constant argument ``k`` (gains and trajectory as a NamedTuple)."""
+        """The kernel's constant argument ``k`` (the gains as a NamedTuple)."""
         raise NotImplementedError
 
     def initial_memory(self) -> tuple:
@@ -280,20 +314,20 @@ class KernelLaw(SampledLaw):
     def reset(self) -> None:
         """Back to t = 0: memory re-initialised, time origin forgotten."""
         self.memory = self.initial_memory()
-        self._t_prev: float | None = None
+        self._restart()
 
     def warm_up(self) -> None:
         """Load (or compile) the kernel and the trajectory for this law's argument types, so
         that no sample ever waits for the compiler; the memory is left as it is."""
         zero = (0.0, 0.0, 0.0)
-        self.kernel(self.constants, self.memory, 0.0, zero, zero)
-        self.trajectory(0.0)
+        self.kernel(self.constants, self.memory, 0.0, 0.0, zero, zero, (zero, zero, zero))
+        sample_inputs(self.trajectory.w, 0, -1)
 
-    def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
-        """As :meth:`update`, with the kernel's diagnostics tuple (:data:`DIAG_FIELDS`)."""
-        self._next_sample(t_s, q, qd)
-        u, self.memory, d = self._kernel(self.constants, self.memory, float(t_s), floats3(q),
-                                        floats3(qd))
+    def update_raw(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
+                   ref: Ref) -> tuple[Vec3, tuple]:
+        check_inputs(t_s, dt_s, q, qd)
+        u, self.memory, d = self._kernel(self.constants, self.memory, float(t_s), float(dt_s),
+                                        floats3(q), floats3(qd), ref)
         return u, d
 
 
@@ -301,18 +335,16 @@ class IntegralMemory(NamedTuple):
     """What PID and SMPID keep from one sample to the next (the kernel's ``mem``)."""
 
     integral: Vec3            # int e dt up to the previous sample [rad s]
-    t_prev: float             # time of the previous sample [s] (NaN before the first)
     e_prev: Vec3              # e of the previous sample [rad], held until this one
 
 
-NO_INTEGRAL = IntegralMemory((0.0, 0.0, 0.0), NAN, (0.0, 0.0, 0.0))
+NO_INTEGRAL = IntegralMemory((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
 @jit
-def held_rate_integral(value: Vec3, t_prev: float, rate: Vec3, t_s: float) -> Vec3:
-    """Integral of a signal sampled at t_k, advanced to t_s with the previous sample's value
-    ``rate`` held since t_prev (NaN t_prev: first sample, the integral stays as it is)."""
-    if t_prev != t_prev:
+def held_rate_integral(value: Vec3, dt_s: float, rate: Vec3) -> Vec3:
+    """Integral of a signal sampled at t_k, advanced by dt_s [s] with the previous sample's
+    value ``rate`` held (dt_s = 0 at the first sample: the integral stays as it is)."""
+    if dt_s == 0.0:
         return value
-    dt = t_s - t_prev
-    return (value[0] + dt * rate[0], value[1] + dt * rate[1], value[2] + dt * rate[2])
+    return (value[0] + dt_s * rate[0], value[1] + dt_s * rate[1], value[2] + dt_s * rate[2])

@@ -10,12 +10,12 @@ cancels the rigid-body dynamics it knows and leaves friction, faults and the ine
 uncertainty to the PD terms. Defaults: K_p = ω² and K_d = 2ζω per joint with ω = 20 rad/s,
 ζ = 1 (a critically damped 20 rad/s error loop on the nominal model).
 
-Two classes, one law. :class:`ComputedTorque` is the worked example of a plug-in in plain
-Python (``ppc_controller_node.ctc:ComputedTorque``); :class:`ComputedTorqueKernel` is the same
-law with its own compiled kernel, the second step of the walk-through (``base.KernelLaw``), and
-is what the short name ``ctc`` runs: its closed loop is compiled (and cached) like the built-in
-laws'. The two give
-bit-identical samples (tested): the kernel does the same float operations in the same order.
+The law is written once, :func:`computed_torque`. :class:`ComputedTorqueKernel` runs it as a
+compiled kernel (``base.KernelLaw``), and is what the short name ``ctc`` runs: its closed loop
+is compiled (and cached) like the built-in laws'. :class:`ComputedTorque` runs the same
+function's source as plain Python through the plug-in contract
+(``ppc_controller_node.ctc:ComputedTorque``), which the tests use to check that a plug-in and a
+kernel law give the same samples.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from typing import NamedTuple
 from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, nominal_inverse_dynamics,
                                       require_positive)
 from ppc_controller_node.plugin import PluginLaw
-from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from ppc_controller_node.trajectory import SLOW, Trajectory
 from puma_sim_node.compiling import jit
 
 
@@ -42,46 +42,55 @@ class CtcGains:
         require_positive(self, "kp", "kd")
 
 
+@jit
+def computed_torque(kp: Vec3, kd: Vec3, q: Vec3, qd: Vec3, ref) -> tuple[Vec3, Vec3, float]:
+    """The law: u [N m] (3,) for gains kp [1/s^2], kd [1/s] (3,), the state q [rad],
+    qd [rad/s] (3,) and the reference ``ref`` = (x_d, xd_d, xdd_d); also e1 = q - x_d [rad]
+    and ‖ė‖ [rad/s]."""
+    x, xd, xdd = ref
+    e = (x[0] - q[0], x[1] - q[1], x[2] - q[2])
+    ed = (xd[0] - qd[0], xd[1] - qd[1], xd[2] - qd[2])
+    a = (xdd[0] + kd[0] * ed[0] + kp[0] * e[0], xdd[1] + kd[1] * ed[1] + kp[1] * e[1],
+         xdd[2] + kd[2] * ed[2] + kp[2] * e[2])
+    u = nominal_inverse_dynamics(q, qd, a)
+    e1 = (q[0] - x[0], q[1] - x[1], q[2] - x[2])
+    return u, e1, math.sqrt(ed[0] * ed[0] + ed[1] * ed[1] + ed[2] * ed[2])
+
+
+#: :func:`computed_torque`'s source run as plain Python (not compiled)
+_computed_torque_py = getattr(computed_torque, "py_func", computed_torque)
+
+
 class ComputedTorque(PluginLaw):
-    """u = M̂(q)(ẍ_d + K_d ė + K_p e) + Ĉ q̇ + Ĝ (see the module docstring)."""
+    """:func:`computed_torque` as a plain-Python plug-in law."""
 
     label = "CTC"
     Gains = CtcGains
     EXTRA = ("norm_e_dot",)
 
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, dict[str, float]]:
-        """The torque u [N m] for ``q`` [rad], ``qd`` [rad/s] at ``t_s`` [s], and ‖ė‖."""
-        x, xd, xdd = self.trajectory(t_s)
-        g = self.gains
-        e = [x[i] - q[i] for i in range(3)]
-        ed = [xd[i] - qd[i] for i in range(3)]
-        a = tuple(xdd[i] + g.kd[i] * ed[i] + g.kp[i] * e[i] for i in range(3))
-        u = nominal_inverse_dynamics(tuple(q), tuple(qd), a)
-        return u, {"norm_e_dot": math.sqrt(sum(v * v for v in ed))}
+    def update(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
+               ref) -> tuple[Vec3, dict[str, float]]:
+        """The torque u [N m] for ``q`` [rad], ``qd`` [rad/s] and the reference ``ref`` at
+        ``t_s`` [s], and ‖ė‖."""
+        u, _, norm_ed = _computed_torque_py(self.gains.kp, self.gains.kd, tuple(q), tuple(qd),
+                                            ref)
+        return u, {"norm_e_dot": norm_ed}
 
 
 class CtcConstants(NamedTuple):
-    """Kernel constants: the gains and the trajectory's w [rad/s]."""
+    """Kernel constants: the gains."""
 
     kp: Vec3
     kd: Vec3
-    w: float
 
 
 @jit
-def ctc_kernel(k: CtcConstants, mem: tuple, t_s: float, q: Vec3, qd: Vec3):
-    """:meth:`ComputedTorque.update` compiled: u with constants k at time t_s [s] for the
-    state (q, qd); mem is empty (the law keeps nothing between samples)."""
-    x, xd, xdd = trajectory_at(k.w, t_s)
-    e = (x[0] - q[0], x[1] - q[1], x[2] - q[2])
-    ed = (xd[0] - qd[0], xd[1] - qd[1], xd[2] - qd[2])
-    a = (xdd[0] + k.kd[0] * ed[0] + k.kp[0] * e[0], xdd[1] + k.kd[1] * ed[1] + k.kp[1] * e[1],
-         xdd[2] + k.kd[2] * ed[2] + k.kp[2] * e[2])
-    u = nominal_inverse_dynamics(q, qd, a)
-    e1 = (q[0] - x[0], q[1] - x[1], q[2] - x[2])
+def ctc_kernel(k: CtcConstants, mem: tuple, t_s: float, dt_s: float, q: Vec3, qd: Vec3, ref):
+    """:func:`computed_torque` as a law kernel (constants k, time t_s [s], dt_s [s], state
+    (q, qd), reference ``ref``); mem is empty (the law keeps nothing between samples)."""
+    u, e1, norm_ed = computed_torque(k.kp, k.kd, q, qd, ref)
     d = diag_tuple(e1, norm_e1=math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]),
-                   saturated=False,
-                   x1=math.sqrt(0.0 + ed[0] * ed[0] + ed[1] * ed[1] + ed[2] * ed[2]))
+                   saturated=False, x1=norm_ed)
     return u, mem, d
 
 
@@ -97,7 +106,7 @@ class ComputedTorqueKernel(KernelLaw):
         super().__init__(gains, trajectory)
 
     def kernel_constants(self) -> CtcConstants:
-        return CtcConstants(self.gains.kp, self.gains.kd, self.trajectory.w)
+        return CtcConstants(self.gains.kp, self.gains.kd)
 
     def initial_memory(self) -> tuple:
         return ()

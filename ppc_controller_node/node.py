@@ -90,29 +90,29 @@ class ControllerNode(Node):
         except (ValueError, struct.error):
             return   # a diverged last sample: the plant is ending the run
         try:
-            u, diag = self._law.update_raw(t_ns * 1e-9, q, qd)
+            u, diag, ref = self._law.step(t_ns, q, qd)
         except ValueError as err:    # the node fails at once, naming the sample
             self.ending.end(self, rc.ExitCode.PROTOCOL,
                             f"sample t={t_ns} ns not answered: {err}")
             return
-        cmd, ref, diag_msg = controller_messages(t_ns, u, diag, self._law.trajectory)
+        cmd, ref_msg, diag_msg = controller_messages(t_ns, u, diag, ref)
         self._cmd_pub.publish(cmd)
-        self._ref_pub.publish(ref)
+        self._ref_pub.publish(ref_msg)
         self._diag_pub.publish(diag_msg)
         if visualization.marker_due(t_ns, self._last_marker_ns):
             self._last_marker_ns = t_ns
-            self._ghost_pub.publish(visualization.reference_markers(
-                t_ns, self._law.trajectory(t_ns * 1e-9)[0]))
+            self._ghost_pub.publish(visualization.reference_markers(t_ns, ref[0]))
         if self._fwd_pub is not None:
             self._fwd_pub.publish(Float64MultiArray(data=list(u)))
 
 
-def controller_messages(t_ns: int, u, diag: Diagnostics | tuple, trajectory) -> tuple[bytes, ...]:
+def controller_messages(t_ns: int, u, diag: Diagnostics | tuple, ref) -> tuple[bytes, ...]:
     """CDR of /effort_command, reference and diagnostics of one sample; ``diag`` is a
-    Diagnostics or a kernel's diagnostics tuple (``base.DIAG_FIELDS``)."""
+    Diagnostics or a kernel's diagnostics tuple (``base.DIAG_FIELDS``), ``ref`` the reference
+    sample the law was given (x_d, xd_d, xdd_d)."""
     scalars = diag.scalars() if isinstance(diag, Diagnostics) else diag_scalars(diag)
     return (cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, effort=u),
-            _REFERENCE(t_ns, *trajectory(t_ns * 1e-9)),
+            _REFERENCE(t_ns, *ref),
             cdr.encode_joint_state(t_ns, DIAGNOSTIC_NAMES, scalars))
 
 

@@ -29,7 +29,7 @@ from typing import NamedTuple
 from ppc_controller_node.base import (NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
                                       diag_tuple, dot, held_rate_integral, limits_or_inf,
                                       require_positive, saturate, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from ppc_controller_node.trajectory import SLOW, Trajectory
 from puma_sim_node.compiling import jit
 
 
@@ -47,29 +47,29 @@ class PidGains:
 
 
 class PidConstants(NamedTuple):
-    """Kernel constants: the gains, torque limits (inf = off) and the trajectory's w [rad/s]."""
+    """Kernel constants: the gains and torque limits (inf = off)."""
 
     kp: Vec3
     ki: Vec3
     kd: Vec3
     limits: Vec3
-    w: float
 
 
 @jit
-def pid_kernel(k: PidConstants, mem: IntegralMemory, t_s: float, q: Vec3, qd: Vec3):
-    """u = K_P e + K_I int e + K_D e_dot with constants k at time t_s [s] for the state
-    (q, qd); mem = (int e (3), t_prev (NaN before the first sample), e of the previous
-    sample (3))."""
-    x_d, xd_d, _ = trajectory_at(k.w, t_s)
+def pid_kernel(k: PidConstants, mem: IntegralMemory, t_s: float, dt_s: float, q: Vec3,
+               qd: Vec3, ref):
+    """u = K_P e + K_I int e + K_D e_dot with constants k at time t_s [s], dt_s [s] after the
+    previous sample, for the state (q, qd) and the reference ``ref`` = (x_d, xd_d, xdd_d);
+    mem = (int e (3), e of the previous sample (3))."""
+    x_d, xd_d, _ = ref
     e = sub(x_d, q)
     ed = sub(xd_d, qd)
-    ie = held_rate_integral(mem.integral, mem.t_prev, mem.e_prev, t_s)
+    ie = held_rate_integral(mem.integral, dt_s, mem.e_prev)
     u = (k.kp[0] * e[0] + k.ki[0] * ie[0] + k.kd[0] * ed[0],
          k.kp[1] * e[1] + k.ki[1] * ie[1] + k.kd[1] * ed[1],
          k.kp[2] * e[2] + k.ki[2] * ie[2] + k.kd[2] * ed[2])
     u, sat = saturate(u, k.limits)
-    mem = IntegralMemory(ie, t_s, e)
+    mem = IntegralMemory(ie, e)
     d = diag_tuple((-e[0], -e[1], -e[2]), norm_e1=math.sqrt(dot(e, e)), saturated=sat)
     return u, mem, d
 
@@ -84,7 +84,7 @@ class Pid(KernelLaw):
 
     def kernel_constants(self) -> PidConstants:
         g = self.gains
-        return PidConstants(g.kp, g.ki, g.kd, limits_or_inf(g.torque_limits), self.trajectory.w)
+        return PidConstants(g.kp, g.ki, g.kd, limits_or_inf(g.torque_limits))
 
     def initial_memory(self) -> IntegralMemory:
         return NO_INTEGRAL

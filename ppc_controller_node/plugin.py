@@ -15,14 +15,14 @@ A plug-in law is a class derived from :class:`PluginLaw`::
         Gains = PdGains
         EXTRA = ("norm_u",)             # up to four named diagnostics of its own
 
-        def update(self, t_s, q, qd):
-            x, xd, _ = self.trajectory(t_s)
+        def update(self, t_s, dt_s, q, qd, ref):
+            x, xd, _ = ref
             g = self.gains
             u = tuple(g.kp[i] * (x[i] - q[i]) + g.kd[i] * (xd[i] - qd[i]) for i in range(3))
             return u, {"norm_u": sum(v * v for v in u) ** 0.5}
 
 A law can also bring its own compiled kernel: a subclass of ``base.KernelLaw`` (a numba
-``kernel(k, mem, t_s, q, qd) -> (u, mem, base.diag_tuple(...))`` with ``kernel_constants()``
+``kernel(k, mem, t_s, dt_s, q, qd, ref) -> (u, mem, base.diag_tuple(...))`` with ``kernel_constants()``
 and ``initial_memory()``, as the built-in laws are written, plus the ``Gains`` and ``label``
 attributes above). The in-process backend then compiles the closed loop around it (once per
 process, a few seconds, not cached on disk); the samples are the same as stepping it sample by
@@ -34,11 +34,13 @@ mymod:Pd``, ``controllers:`` and ``gains:`` of a scenario file, the controller n
 ``puma_ppc.laws`` of the package that ships it (``pyproject.toml``: ``[project.entry-points.
 "puma_ppc.laws"] pd = "mymod:Pd"``); the module must be importable (``PYTHONPATH``).
 
-Contract: ``update(t_s, q, qd)`` gets the measured state of each sample in time order
-(t_s [s] increasing from 0, q [rad] and qd [rad/s] as 3-tuples) and returns the torque u
-[N m] (3 floats) and a dict of its ``EXTRA`` diagnostics (missing ones are NaN); ``reset()``
-returns to t = 0. The law reads ``self.gains`` (its ``Gains`` dataclass, or None) and
-``self.trajectory`` (``trajectory(t_s) -> (x_d, xd_d, xdd_d)``). It runs unchanged in the
+Contract: ``update(t_s, dt_s, q, qd, ref)`` gets each sample in time order: t_s [s]
+(increasing from 0), dt_s [s] since the previous sample (0 at the first), the measured state q
+[rad] and qd [rad/s] as 3-tuples and the reference sample ``ref`` = (x_d [rad], xd_d [rad/s],
+xdd_d [rad/s^2]); it returns the torque u [N m] (3 floats) and a dict of its ``EXTRA``
+diagnostics (missing ones are NaN); ``reset()`` returns to t = 0. The law reads
+``self.gains`` (its ``Gains`` dataclass, or None); the caller (the controller node, the
+in-process loop) evaluates the reference, the law never does. It runs unchanged in the
 controller node, and stepped as plain Python in the in-process backend, with the same samples
 (tested). In the in-process backend a plain-Python law costs its ``update`` plus the loop's
 calls into the compiled sensor path, faults, trajectory and plant (figures:
@@ -50,7 +52,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ppc_controller_node.base import SampledLaw, Vec3, diag_tuple
+from ppc_controller_node.base import (Ref, SampledLaw, Vec3, check_inputs, diag_tuple,
+                                      sample_inputs)
 
 __all__ = ["PluginLaw", "PluginShell"]
 
@@ -76,9 +79,11 @@ class PluginLaw:
     def reset(self) -> None:
         """Back to t = 0 (a law with memory clears it here)."""
 
-    def update(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, dict[str, float]]:
-        """The torque u [N m] for the state ``q`` [rad], ``qd`` [rad/s] at ``t_s`` [s], and
-        the values of :attr:`EXTRA`."""
+    def update(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
+               ref: Ref) -> tuple[Vec3, dict[str, float]]:
+        """The torque u [N m] for the state ``q`` [rad], ``qd`` [rad/s] at ``t_s`` [s],
+        ``dt_s`` [s] after the previous sample, tracking ``ref`` = (x_d, xd_d, xdd_d); and the
+        values of :attr:`EXTRA`."""
         raise NotImplementedError
 
 
@@ -94,7 +99,6 @@ class PluginShell(SampledLaw):
         self.name = name
         self.EXTRA = tuple(law.EXTRA)
         self.trajectory = law.trajectory
-        self._t_prev: float | None = None
 
     @property
     def gains(self) -> Any:
@@ -107,16 +111,17 @@ class PluginShell(SampledLaw):
     def reset(self) -> None:
         """Back to t = 0."""
         self.law.reset()
-        self._t_prev = None
+        self._restart()
 
     def warm_up(self) -> None:
-        """Nothing to compile; the trajectory's kernel is loaded."""
-        self.trajectory(0.0)
+        """Nothing to compile; the kernel of the sample inputs is loaded."""
+        sample_inputs(self.trajectory.w, 0, -1)
 
-    def update_raw(self, t_s: float, q: Vec3, qd: Vec3) -> tuple[Vec3, tuple]:
+    def update_raw(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
+                   ref: Ref) -> tuple[Vec3, tuple]:
         """u and the diagnostics tuple (e1 = q - x_d, ‖e1‖, the law's EXTRA as x1..x4)."""
-        self._next_sample(t_s, q, qd)
-        u, extra = self.law.update(float(t_s), tuple(q), tuple(qd))
+        check_inputs(t_s, dt_s, q, qd)
+        u, extra = self.law.update(float(t_s), float(dt_s), tuple(q), tuple(qd), ref)
         try:
             if len(u) != 3:
                 raise ValueError
@@ -125,7 +130,7 @@ class PluginShell(SampledLaw):
                 raise ValueError
         except (TypeError, ValueError, IndexError):
             raise ValueError(f"{self.name}.update returned {u!r}, not 3 finite torques") from None
-        x_d = self.trajectory(t_s)[0]
+        x_d = ref[0]
         e1 = (q[0] - x_d[0], q[1] - x_d[1], q[2] - x_d[2])
         x = [float((extra or {}).get(n, math.nan)) for n in self.EXTRA] + [math.nan] * 4
         d = _diag_tuple(e1, norm_e1=math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]),

@@ -91,10 +91,10 @@ from typing import NamedTuple
 
 from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, floats3, jit,
                                       limits_or_inf, require_positive, saturate, scale, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from ppc_controller_node.trajectory import SLOW, Trajectory
 
 __all__ = ["PpcGains", "Ppc", "NUSSBAUM", "scaling_function", "minimum_jerk_blend",
-           "ppc_kernel", "PpcMemory"]
+           "ppc_kernel", "PpcMemory", "VirtualControl"]
 
 
 @jit
@@ -221,7 +221,7 @@ def minimum_jerk_blend(t_s: float, settling_time_s: float) -> tuple[float, float
 
 class PpcConstants(NamedTuple):
     """Kernel constants: the gains (``order`` = n_bar + nu, ``nussbaum`` as its index in
-    :data:`NUSSBAUM`, torque limits inf = off) and the trajectory's w [rad/s]."""
+    :data:`NUSSBAUM`, torque limits inf = off)."""
 
     k1: float
     k2: float
@@ -236,7 +236,6 @@ class PpcConstants(NamedTuple):
     sampled_gain_limit: float
     xi_dead_zone: float
     feedforward: bool
-    w: float
 
 
 class PpcMemory(NamedTuple):
@@ -244,7 +243,7 @@ class PpcMemory(NamedTuple):
 
     xi: float                 # Nussbaum argument (20)
     kappa_hat: float          # adaptive estimate (16)
-    t_prev: float             # time of the previous sample [s] (NaN before the first)
+    started: bool             # a sample has been taken (the offset below is set)
     xi_dot: float             # rate of xi at the previous sample, held (20)
     kappa_in: float           # 0.5 e2^T e2 phi^2 at the previous sample, held (16)
     violations: float         # barrier violations so far
@@ -253,8 +252,22 @@ class PpcMemory(NamedTuple):
     offset: Vec3              # q(0) - x_d(0) [rad] (the shaped reference's offset)
 
 
+class VirtualControl(NamedTuple):
+    """What eqs. (9)-(13), (17) give (:func:`virtual_control`)."""
+
+    e1: Vec3                  # q - x_s (10) [rad]
+    z1: Vec3                  # Phi e1 (12) [rad]
+    Phi: float                # (9) [-]
+    rho: float                # z1^T z1 / gamma1^2 [-]
+    violation: bool           # rho >= barrier_rho_max (saturated there)
+    Lambda1: float            # (13) [1/s]
+    Lambda3: float            # d Lambda1 / dt (17) [1/s^2]
+    alpha1: Vec3              # (13) [rad/s]
+    alpha1_dot: Vec3          # (17) [rad/s^2]
+
+
 @jit
-def reference(k: PpcConstants, offset: Vec3, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
+def reference(k: PpcConstants, offset: Vec3, t_s: float, ref) -> tuple[Vec3, Vec3, Vec3]:
     """The reference the law tracks: x_d, or the shaped x_d + beta(t) offset.
 
     Parameters
@@ -262,12 +275,13 @@ def reference(k: PpcConstants, offset: Vec3, t_s: float) -> tuple[Vec3, Vec3, Ve
     k : the law's constants.
     offset : (3,) q(0) - x_d(0) [rad] (used only with ``k.shape_reference``).
     t_s : time [s].
+    ref : the reference sample (x_d, xd_d, xdd_d) at t_s, each (3,).
 
     Returns
     -------
     (x_s, xd_s, xdd_s), each (3,) [rad, rad/s, rad/s^2].
     """
-    x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
+    x_d, xd_d, xdd_d = ref
     if not k.feedforward:          # the report's experiment: x_d without its derivatives
         xd_d, xdd_d = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
     if not k.shape_reference:
@@ -280,7 +294,8 @@ def reference(k: PpcConstants, offset: Vec3, t_s: float) -> tuple[Vec3, Vec3, Ve
 
 
 @jit
-def virtual_control(k: PpcConstants, offset: Vec3, t_s: float, q: Vec3, qd: Vec3):
+def virtual_control(k: PpcConstants, offset: Vec3, t_s: float, q: Vec3, qd: Vec3,
+                    ref) -> VirtualControl:
     """Eqs. (9)-(13), (17): everything up to alpha1 and its analytic derivative.
 
     Parameters
@@ -290,12 +305,13 @@ def virtual_control(k: PpcConstants, offset: Vec3, t_s: float, q: Vec3, qd: Vec3
     t_s : time [s].
     q : (3,) measured positions [rad].
     qd : (3,) measured velocities [rad/s].
+    ref : the reference sample (x_d, xd_d, xdd_d) at t_s, each (3,).
 
     Returns
     -------
-    (e1, z1, Phi, rho, violation, Lambda1, Lambda3, alpha1, alpha1_dot).
+    :class:`VirtualControl`.
     """
-    x_d, xd_d, xdd_d = reference(k, offset, t_s)
+    x_d, xd_d, xdd_d = reference(k, offset, t_s, ref)
     Phi, Phid, Phidd = scaling_function(t_s, k.settling_time_s, k.order)
     e1 = sub(q, x_d)
     e1d = sub(qd, xd_d)
@@ -317,38 +333,39 @@ def virtual_control(k: PpcConstants, offset: Vec3, t_s: float, q: Vec3, qd: Vec3
     alpha1_dot = (xdd_d[0] - Lambda1 * e1d[0] - Lambda3 * e1[0],
                   xdd_d[1] - Lambda1 * e1d[1] - Lambda3 * e1[1],
                   xdd_d[2] - Lambda1 * e1d[2] - Lambda3 * e1[2])
-    return e1, z1, Phi, rho, violation, Lambda1, Lambda3, alpha1, alpha1_dot
+    return VirtualControl(e1, z1, Phi, rho, violation, Lambda1, Lambda3, alpha1, alpha1_dot)
 
 
 @jit
-def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, q: Vec3, qd: Vec3):
+def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
+               ref):
     """One sample of the PC, eqs. (11)-(20) (see the module docstring for the sampled rule).
 
     Parameters
     ----------
     k : the law's constants.
     mem : the memory of the previous sample (:class:`PpcMemory`).
-    t_s : time [s], > the previous sample's.
+    t_s : time [s].
+    dt_s : time since the previous sample [s] (0 at the first).
     q : (3,) measured positions [rad].
     qd : (3,) measured velocities [rad/s].
+    ref : the reference sample (x_d, xd_d, xdd_d) at t_s, each (3,).
 
     Returns
     -------
     (u [N m] (3,), mem', diagnostics in the ``DIAG_FIELDS`` layout).
     """
-    xi, kappa_hat, t_prev, xi_dot, kappa_in = mem.xi, mem.kappa_hat, mem.t_prev, mem.xi_dot, \
-        mem.kappa_in
+    xi, kappa_hat, xi_dot, kappa_in = mem.xi, mem.kappa_hat, mem.xi_dot, mem.kappa_in
     violations, changes, sign0, offset = mem.violations, mem.sign_changes, mem.sign, mem.offset
-    if t_prev != t_prev:                       # first sample: remember the initial offset
-        x0 = trajectory_at(k.w, t_s)[0]
+    if not mem.started:                        # first sample: remember the initial offset
+        x0 = ref[0]
         offset = (q[0] - x0[0], q[1] - x0[1], q[2] - x0[2])
     else:                                      # adaptive states advanced with held rates
-        dt = t_s - t_prev
-        decay = math.exp(-k.sigma * dt)
+        decay = math.exp(-k.sigma * dt_s)
         kappa_hat = decay * kappa_hat + (1.0 - decay) * kappa_in / k.sigma
-        xi += dt * xi_dot
+        xi += dt_s * xi_dot
     e1, z1, Phi, rho, violation, Lambda1, Lambda3, alpha1, a1d = virtual_control(
-        k, offset, t_s, q, qd)
+        k, offset, t_s, q, qd, ref)
     e2 = sub(qd, alpha1)                                        # (11)
     nqd = math.sqrt(dot(qd, qd))
     phi = nqd * nqd + nqd + 1.0 + 1.0                           # (7), (8)
@@ -356,8 +373,8 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, q: Vec3, qd: Vec3):
     alpha2 = scale(Lambda2, e2)
     N = nussbaum(k.nussbaum, xi)                                # (19)
     s = 1.0              # sampled gain limit, off by default (see "Sampled Nussbaum gain")
-    if k.sampled_gain_limit > 0.0 and t_prev == t_prev:
-        g_h = abs(N) * Lambda2 * (t_s - t_prev)
+    if k.sampled_gain_limit > 0.0 and mem.started:
+        g_h = abs(N) * Lambda2 * dt_s
         if g_h > k.sampled_gain_limit:
             s = k.sampled_gain_limit / g_h
     u, saturated = saturate(scale(N * s if s != 1.0 else N, alpha2), k.limits)   # (14)
@@ -374,8 +391,8 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, q: Vec3, qd: Vec3):
         changes += 1.0
         sign0 = -sign0
     if k.shape_reference:      # reported against x_d itself; only a shaped reference differs
-        e1 = sub(q, trajectory_at(k.w, t_s)[0])
-    mem = PpcMemory(xi, kappa_hat, t_s, xi_dot, kappa_in, violations, changes, sign0, offset)
+        e1 = sub(q, ref[0])
+    mem = PpcMemory(xi, kappa_hat, True, xi_dot, kappa_in, violations, changes, sign0, offset)
     d = diag_tuple(e1, norm_e1=math.sqrt(dot(e1, e1)), saturated=saturated,
                    norm_z1=math.sqrt(dot(z1, z1)), Phi=Phi, kappa_hat=kappa_hat, xi=xi, N_xi=N,
                    gamma1=k.gamma1, violation=violation, violations=violations,
@@ -399,12 +416,12 @@ class Ppc(KernelLaw):
                             NUSSBAUM_CODE[g.nussbaum], float(g.barrier_rho_max),
                             limits_or_inf(g.torque_limits), bool(g.shape_reference),
                             float(g.sampled_gain_limit), float(g.xi_dead_zone),
-                            bool(g.feedforward), self.trajectory.w)
+                            bool(g.feedforward))
 
     def initial_memory(self) -> PpcMemory:
         g = self.gains
         sign0 = math.copysign(1.0, NUSSBAUM[g.nussbaum](float(g.xi0)))
-        return PpcMemory(float(g.xi0), float(g.kappa_hat0), NAN, 0.0, 0.0, 0.0, 0.0, sign0,
+        return PpcMemory(float(g.xi0), float(g.kappa_hat0), False, 0.0, 0.0, 0.0, 0.0, sign0,
                          (0.0, 0.0, 0.0))
 
     @property
@@ -421,12 +438,12 @@ class Ppc(KernelLaw):
         return self.memory.offset
 
     def reference(self, t_s: float) -> tuple[Vec3, Vec3, Vec3]:
-        """The reference the law tracks at t_s (after the first sample for a shaped one)."""
-        return reference(self.constants, self._offset(), float(t_s))
+        """The reference the law tracks at t_s, given its trajectory's sample there (after the
+        first sample for a shaped one)."""
+        return reference(self.constants, self._offset(), float(t_s), self.trajectory(t_s))
 
-    def virtual_control(self, t_s: float, q: Vec3, qd: Vec3) -> dict[str, object]:
-        """Eqs. (9)-(13), (17): everything up to alpha1 and its derivative (no state change)."""
-        keys = ("e1", "z1", "Phi", "rho", "violation", "Lambda1", "Lambda3", "alpha1",
-                "alpha1_dot")
-        return dict(zip(keys, virtual_control(self.constants, self._offset(), float(t_s),
-                                              floats3(q), floats3(qd))))
+    def virtual_control(self, t_s: float, q: Vec3, qd: Vec3) -> VirtualControl:
+        """Eqs. (9)-(13), (17) at t_s for its trajectory's sample there: everything up to
+        alpha1 and its derivative (no state change)."""
+        return VirtualControl(*virtual_control(self.constants, self._offset(), float(t_s),
+                                               floats3(q), floats3(qd), self.trajectory(t_s)))

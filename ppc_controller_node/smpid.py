@@ -32,7 +32,7 @@ from typing import NamedTuple
 from ppc_controller_node.base import (NO_INTEGRAL, IntegralMemory, KernelLaw, Vec3,
                                       diag_tuple, dot, held_rate_integral, limits_or_inf,
                                       nominal_inverse_dynamics, require_positive, saturate, sub)
-from ppc_controller_node.trajectory import SLOW, Trajectory, trajectory_at
+from ppc_controller_node.trajectory import SLOW, Trajectory
 from puma_sim_node.compiling import jit
 
 
@@ -53,7 +53,7 @@ class SmpidGains:
 
 
 class SmpidConstants(NamedTuple):
-    """Kernel constants: the gains, torque limits (inf = off) and the trajectory's w [rad/s]."""
+    """Kernel constants: the gains and torque limits (inf = off)."""
 
     lambda1: Vec3
     lambda2: Vec3
@@ -61,7 +61,6 @@ class SmpidConstants(NamedTuple):
     k_switch: Vec3
     boundary_layer: float
     limits: Vec3
-    w: float
 
 
 @jit
@@ -70,13 +69,15 @@ def _sat(x: float) -> float:
 
 
 @jit
-def smpid_kernel(k: SmpidConstants, mem: IntegralMemory, t_s: float, q: Vec3, qd: Vec3):
-    """The SMPID law with constants k at time t_s [s] for the state (q, qd); mem = (int e (3),
-    t_prev (NaN before the first sample), previous e (3))."""
-    x_d, xd_d, xdd_d = trajectory_at(k.w, t_s)
+def smpid_kernel(k: SmpidConstants, mem: IntegralMemory, t_s: float, dt_s: float, q: Vec3,
+                 qd: Vec3, ref):
+    """The SMPID law with constants k at time t_s [s], dt_s [s] after the previous sample, for
+    the state (q, qd) and the reference ``ref`` = (x_d, xd_d, xdd_d); mem = (int e (3),
+    previous e (3))."""
+    x_d, xd_d, xdd_d = ref
     e = sub(q, x_d)
     ed = sub(qd, xd_d)
-    ie = held_rate_integral(mem.integral, mem.t_prev, mem.e_prev, t_s)
+    ie = held_rate_integral(mem.integral, dt_s, mem.e_prev)
     l1, l2 = k.lambda1, k.lambda2
     s = (ed[0] + l1[0] * e[0] + l2[0] * ie[0], ed[1] + l1[1] * e[1] + l2[1] * ie[1],
          ed[2] + l1[2] * e[2] + l2[2] * ie[2])
@@ -88,7 +89,7 @@ def smpid_kernel(k: SmpidConstants, mem: IntegralMemory, t_s: float, q: Vec3, qd
          tau0[1] - k.kd[1] * s[1] - k.k_switch[1] * _sat(s[1] / b),
          tau0[2] - k.kd[2] * s[2] - k.k_switch[2] * _sat(s[2] / b))
     u, sat = saturate(u, k.limits)
-    mem = IntegralMemory(ie, t_s, e)
+    mem = IntegralMemory(ie, e)
     d = diag_tuple(e, norm_e1=math.sqrt(dot(e, e)), saturated=sat, x1=math.sqrt(dot(s, s)))
     return u, mem, d
 
@@ -105,7 +106,7 @@ class Smpid(KernelLaw):
     def kernel_constants(self) -> SmpidConstants:
         g = self.gains
         return SmpidConstants(g.lambda1, g.lambda2, g.kd, g.k_switch, float(g.boundary_layer),
-                              limits_or_inf(g.torque_limits), self.trajectory.w)
+                              limits_or_inf(g.torque_limits))
 
     def initial_memory(self) -> IntegralMemory:
         return NO_INTEGRAL

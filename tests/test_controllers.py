@@ -57,9 +57,9 @@ def _alpha1_dot_check(law: Ppc, t0: float, s: plant.PlantState, u) -> float:
     d = 1e-5
     mid = plant.step(s, u, d, cfg)
     end = plant.step(mid, u, d, cfg)
-    a0 = np.array(law.virtual_control(t0, s.q, s.qd)["alpha1"])
-    a2 = np.array(law.virtual_control(t0 + 2 * d, end.q, end.qd)["alpha1"])
-    analytic = np.array(law.virtual_control(t0 + d, mid.q, mid.qd)["alpha1_dot"])
+    a0 = np.array(law.virtual_control(t0, s.q, s.qd).alpha1)
+    a2 = np.array(law.virtual_control(t0 + 2 * d, end.q, end.qd).alpha1)
+    analytic = np.array(law.virtual_control(t0 + d, mid.q, mid.qd).alpha1_dot)
     numeric = (a2 - a0) / (2 * d)
     return float(np.linalg.norm(analytic - numeric) / np.linalg.norm(analytic))
 
@@ -92,7 +92,7 @@ def test_a_wrong_lambda3_would_be_caught():
     good = _alpha1_dot_check(law, t, s, (0.0, -30.0, 0.0))
     assert good < 1e-6
     vc = law.virtual_control(t, s.q, s.qd)
-    assert vc["Lambda3"] != 0.0 and vc["rho"] > 0.1   # the tan term is active here
+    assert vc.Lambda3 != 0.0 and vc.rho > 0.1   # the tan term is active here
 
 
 # ----------------------------------------------------------------------------- Nussbaum

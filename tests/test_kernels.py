@@ -155,7 +155,7 @@ def test_a_gain_change_at_run_time_reaches_the_kernel_and_keeps_the_memory():
     law.gains = make_gains("pid", {"kp": [1600.0, 3000.0, 1000.0]})   # as ros2 param set does
     assert law.memory == memory
     twin = make_law("pid", {"kp": [1600.0, 3000.0, 1000.0]})
-    twin.update(0.0, q, qd)
+    twin.continue_after(1_000_000)            # the same previous sample (t = 1 ms) as law's
     twin.memory = memory
     u_after, _ = law.update(0.002, q, qd)
     assert u_after == twin.update(0.002, q, qd)[0] and u_after != u_before

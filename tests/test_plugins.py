@@ -27,8 +27,8 @@ class Pd(PluginLaw):
     Gains = PdGains
     EXTRA = ("norm_u",)
 
-    def update(self, t_s, q, qd):
-        x, xd, _ = self.trajectory(t_s)
+    def update(self, t_s, dt_s, q, qd, ref):
+        x, xd, _ = ref
         g = self.gains
         u = tuple(g.kp[i] * (x[i] - q[i]) + g.kd[i] * (xd[i] - qd[i]) for i in range(3))
         return u, {"norm_u": sum(v * v for v in u) ** 0.5}
@@ -105,7 +105,7 @@ def test_the_compiled_computed_torque_gives_the_bits_of_the_plain_python_one():
 
 
 class _Bad(PluginLaw):
-    def update(self, t_s, q, qd):
+    def update(self, t_s, dt_s, q, qd, ref):
         return self.gains, {}
 
 
@@ -157,7 +157,7 @@ def test_plug_in_gains_are_checked_like_the_built_ins(user_module):
 
 
 class Gainless(PluginLaw):
-    def update(self, t_s, q, qd):
+    def update(self, t_s, dt_s, q, qd, ref):
         return (0.0, 0.0, 0.0), {}
 
 
@@ -168,7 +168,6 @@ from typing import NamedTuple
 
 from ppc_controller_node.base import KernelLaw, diag_tuple
 from puma_sim_node.compiling import jit
-from ppc_controller_node.trajectory import trajectory_at
 
 @dataclass(frozen=True)
 class PdGains:
@@ -178,11 +177,10 @@ class PdGains:
 class K(NamedTuple):
     kp: float
     kd: float
-    w: float
 
 @jit
-def pd_kernel(k, mem, t_s, q, qd):
-    x, xd, _ = trajectory_at(k.w, t_s)
+def pd_kernel(k, mem, t_s, dt_s, q, qd, ref):
+    x, xd, _ = ref
     e = (x[0] - q[0], x[1] - q[1], x[2] - q[2])
     u = (k.kp * e[0] + k.kd * (xd[0] - qd[0]), k.kp * e[1] + k.kd * (xd[1] - qd[1]),
          k.kp * e[2] + k.kd * (xd[2] - qd[2]))
@@ -197,7 +195,7 @@ class FastPd(KernelLaw):
     kernel = staticmethod(pd_kernel)
 
     def kernel_constants(self):
-        return K(self.gains.kp, self.gains.kd, self.trajectory.w)
+        return K(self.gains.kp, self.gains.kd)
 
     def initial_memory(self):
         return 0.0

@@ -34,13 +34,13 @@ def test_benchmark_kernels_compute_their_textbook_laws(name, overrides):
     rng = np.random.default_rng(11)
     for t, q, qd, integral in _states(law, rng, getattr(g, "kb", 0.1)):
         if name in ("pid", "smpid"):
-            # the integral as given: the previous sample at t itself, so nothing is added
-            mem = IntegralMemory(tuple(integral), t, (0.0, 0.0, 0.0))
+            # the integral as given: no time since the previous sample, so nothing is added
+            mem = IntegralMemory(tuple(integral), (0.0, 0.0, 0.0))
             expected = getattr(ref, name)(g, law.trajectory, t, q, qd, integral)
         else:
             mem = law.initial_memory()
             expected = ref.blf(g, law.trajectory, t, q, qd, name[:3])
-        u, _, _ = law.kernel(law.constants, mem, t, tuple(q), tuple(qd))
+        u, _, _ = law.kernel(law.constants, mem, t, 0.0, tuple(q), tuple(qd), law.trajectory(t))
         _close(u, expected, f"{name} u")
 
 
@@ -53,10 +53,12 @@ def test_the_error_integral_holds_each_sample_until_the_next(name):
     total = np.zeros(3)
     prev_e, prev_t = None, None
     for _ in range(50):
-        t += float(rng.uniform(1e-4, 0.05))
+        dt = float(rng.uniform(1e-4, 0.05)) if prev_t is not None else 0.0
+        t += dt
         q = np.asarray(law.trajectory(t)[0]) + rng.normal(scale=0.01, size=3)
-        _, mem, _ = law.kernel(law.constants, mem, t, tuple(q), (0.0, 0.0, 0.0))
+        _, mem, _ = law.kernel(law.constants, mem, t, dt, tuple(q), (0.0, 0.0, 0.0),
+                               law.trajectory(t))
         if prev_e is not None:
-            total = total + (t - prev_t) * prev_e
+            total = total + dt * prev_e
         _close(mem.integral, total, "int e")
         prev_e, prev_t = np.asarray(mem.e_prev), t

@@ -46,16 +46,17 @@ def test_the_kernel_computes_what_the_equations_say(overrides):
     for t, q, qd, xi, kappa_hat in _states(law, rng):
         r = ref.pc(g, law.trajectory, t, q, qd, xi, kappa_hat)
         assert r["rho"] < 0.9
+        ref_t = law.trajectory(t)
         e1, z1, Phi, rho, violation, L1, L3, alpha1, alpha1d = virtual_control(
-            k, (0.0, 0.0, 0.0), t, tuple(q), tuple(qd))
+            k, (0.0, 0.0, 0.0), t, tuple(q), tuple(qd), ref_t)
         assert not violation
         for name, got in (("e1", e1), ("z1", z1), ("Phi", Phi), ("rho", rho), ("Lambda1", L1),
                           ("Lambda3", L3), ("alpha1", alpha1), ("alpha1d", alpha1d)):
             _close(got, r[name], name)
         # one sample with dt = 0: xi and kappa_hat enter exactly as given
         sign = math.copysign(1.0, NUSSBAUM[g.nussbaum](xi))
-        mem = PpcMemory(xi, kappa_hat, t, 0.0, 0.0, 0.0, 0.0, sign, (0.0, 0.0, 0.0))
-        u, mem2, _ = ppc_kernel(k, mem, t, tuple(q), tuple(qd))
+        mem = PpcMemory(xi, kappa_hat, True, 0.0, 0.0, 0.0, 0.0, sign, (0.0, 0.0, 0.0))
+        u, mem2, _ = ppc_kernel(k, mem, t, 0.0, tuple(q), tuple(qd), ref_t)
         _close(u, r["u"], "u (14)")
         xi_dot, kappa_in = mem2.xi_dot, mem2.kappa_in
         _close(xi_dot, ref.variants(g, r, 0.0)[1], "xi_dot (20), held in the dead zone")
@@ -81,12 +82,11 @@ def test_the_sampled_variants_scale_u_and_xi_dot_together_and_hold_xi_in_the_dea
                 + rng.normal(scale=1e-3, size=3)
         sign = math.copysign(1.0, NUSSBAUM[g.nussbaum](xi))
         # xi_dot = 0 held over the step, so xi and kappa_hat enter as given
-        mem = PpcMemory(xi, kappa_hat * math.exp(g.sigma * dt), t - dt, 0.0, 0.0, 0.0, 0.0,
+        mem = PpcMemory(xi, kappa_hat * math.exp(g.sigma * dt), True, 0.0, 0.0, 0.0, 0.0,
                         sign, (0.0, 0.0, 0.0))
-        u, mem2, _ = ppc_kernel(k, mem, t, tuple(q), tuple(qd))
+        u, mem2, _ = ppc_kernel(k, mem, t, dt, tuple(q), tuple(qd), law.trajectory(t))
         assert mem2.xi == xi
         r = ref.pc(g, law.trajectory, t, q, qd, xi, mem2.kappa_hat)
-        dt = t - (t - dt)                                    # the step the kernel sees
         u_ref, xi_dot_ref = ref.variants(g, r, dt)
         _close(u, u_ref, "u, scaled")
         _close(mem2.xi_dot, xi_dot_ref, "xi_dot, scaled or held")
@@ -129,11 +129,11 @@ def test_the_adaptive_states_follow_the_held_rate_rules():
     rng = np.random.default_rng(3)
     for t, q, qd, xi, kappa_hat in _states(law, rng, 20):
         sign = math.copysign(1.0, NUSSBAUM[g.nussbaum](xi))
-        mem = PpcMemory(xi, kappa_hat, t, 0.0, 0.0, 0.0, 0.0, sign, (0.0, 0.0, 0.0))
-        _, mem1, _ = ppc_kernel(k, mem, t, tuple(q), tuple(qd))
-        for step in (2e-4, 0.05, 3.0):
-            _, mem2, _ = ppc_kernel(k, mem1, t + step, tuple(q), tuple(qd))
-            dt = (t + step) - t                   # the step the kernel sees, in floats
+        mem = PpcMemory(xi, kappa_hat, True, 0.0, 0.0, 0.0, 0.0, sign, (0.0, 0.0, 0.0))
+        _, mem1, _ = ppc_kernel(k, mem, t, 0.0, tuple(q), tuple(qd), law.trajectory(t))
+        for dt in (2e-4, 0.05, 3.0):
+            _, mem2, _ = ppc_kernel(k, mem1, t + dt, dt, tuple(q), tuple(qd),
+                                    law.trajectory(t + dt))
             assert mem2.xi == pytest.approx(xi + dt * mem1.xi_dot, rel=1e-14)
             decay = math.exp(-g.sigma * dt)
             expected = decay * kappa_hat + (1 - decay) * mem1.kappa_in / g.sigma

@@ -67,6 +67,8 @@ def load_run(path: str | Path) -> Run:
     except ScenarioError as err:
         raise ValueError(f"{path}: its recorded scenario is not readable: {err}") from None
     tapes = read_tapes(path, TOPICS)
+    if not len(tapes[rc.TOPIC_JOINT_STATES].t_ns):
+        raise ValueError(f"{path}: no /joint_states sample was recorded")
     js = tapes[rc.TOPIC_JOINT_STATES]
     t_ns = js.t_ns
     n = len(t_ns)

@@ -1,10 +1,14 @@
-"""The closed loop compiled whole: sensor kernel -> law kernel -> fault kernel -> RK4 plant,
-sample after sample.
+"""The closed loop: one sample defined once (:func:`closed_loop_sample`), compiled whole or
+stepped in Python, sample after sample.
 
-The same kernels the nodes call one sample at a time (``sensor_kernel``, ``Ppc.kernel``,
-``fault_kernel``, ``plant.advance``), in the same order and with the same time arithmetic as the node graph
-(t_k = k h_ns * 1e-9 for the law and the faults, the plant's clock accumulated t += h), so the
-samples are bit-identical to the graph's. One compiled loop per law (``LOOPS``), each a
+A sample is the sensor path (``sensor_kernel``, the injector's measurement), the law on what
+it measured with what the sample gives it (``base.sample_inputs``: t, dt and the reference;
+the law's kernel), the faults on its command (``fault_kernel``), then the RK4 plant holding
+the applied effort over the period (``plant.advance``, its clock accumulated t += h). The
+nodes call exactly these stages one at a time, each in its own callback (the injector's
+``SensorPath.measure`` and ``FaultInjector.apply``, the controller's ``SampledLaw.step``, the
+plant's ``plant.step``), so the backends agree by construction (and bit for bit, tested). A
+new stage or law is added here and in its node's callback, nowhere else. One compiled loop per law (``LOOPS``), each a
 module-level function that names its law kernel as a global, so that numba can cache it on disk
 like the kernels (a closure over the kernel, or the kernel passed as an argument, cannot be
 cached: numba keys those on the function object of one process).
@@ -25,7 +29,7 @@ from ppc_controller_node.ctc import ctc_kernel
 from ppc_controller_node.pid import pid_kernel
 from ppc_controller_node.ppc import ppc_kernel
 from ppc_controller_node.smpid import smpid_kernel
-from ppc_controller_node.trajectory import trajectory_at
+from ppc_controller_node.base import sample_inputs
 from puma_sim_node.compiling import floats3, jit_nogil
 from puma_sim_node.plant import advance
 
@@ -65,89 +69,106 @@ class LoopArgs(NamedTuple):
 
 
 @njit(inline="always")
+def closed_loop_sample(law, k, mem, fk, fmem, sk, smem, w: float, t_ns: int, prev_ns: int,
+                       q, qd):
+    """One sample of the closed loop at stamp ``t_ns`` [ns] (``prev_ns``: the previous one's,
+    -1 for the first), from the true state (q, qd): the sensor path (constants ``sk``, memory
+    ``smem``, advanced in place), the law ``law`` (a kernel, or a callable of the kernel's
+    signature; constants ``k``, memory ``mem``) on the measured state with the sample's inputs
+    (trajectory of angular frequency ``w``), the faults (``fk``, ``fmem``) on its command.
+
+    Returns (t [s], ref, qm, qdm, u, mem', d, u_a, Gamma1, Gamma2, fmem', failed joint or 0);
+    the plant then holds u_a over the period. Inlined into the compiled loops (numba IR), and
+    its source (``.py_func``) is the Python loop's, so there is one definition of a sample."""
+    qm, qdm = sensor_kernel(sk, smem, t_ns, q, qd)
+    t, dt, ref = sample_inputs(w, t_ns, prev_ns)
+    u, mem, d = law(k, mem, t, dt, qm, qdm, ref)
+    ua, g1, g2, fmem, failed = fault_kernel(fk, fmem, t, q, qd, u)
+    return t, ref, qm, qdm, u, mem, d, ua, g1, g2, fmem, failed
+
+
+@njit(inline="always")
+def _store(a: LoopArgs, i: int, q, qd, u, ua, g1, g2, ref, qm, qdm, d) -> None:
+    """Row ``i`` of the loop's outputs."""
+    for j in range(3):
+        a.out_q[i, j] = q[j]
+        a.out_qd[i, j] = qd[j]
+        a.out_u[i, j] = u[j]
+        a.out_ua[i, j] = ua[j]
+        a.out_g[i, j] = g1[j]
+        a.out_g[i, 3 + j] = g2[j]
+        a.out_ref[i, j] = ref[0][j]
+        a.out_ref[i, 3 + j] = ref[1][j]
+        a.out_ref[i, 6 + j] = ref[2][j]
+        a.out_m[i, j] = qm[j]
+        a.out_m[i, 3 + j] = qdm[j]
+    for j in range(len(d)):
+        a.out_diag[i, j] = d[j]
+
+
+@njit(inline="always")
+def _healthy(q, qd, max_speed: float) -> bool:
+    ok = True
+    for j in range(3):
+        if not (math.isfinite(q[j]) and math.isfinite(qd[j])) or abs(qd[j]) > max_speed:
+            ok = False
+    return ok
+
+
+@njit(inline="always")
 def _closed_loop(law, a: LoopArgs):
     """Run ``law`` in the loop described by ``a`` (see :func:`run_loop`).
 
     Inlined into each law's loop (numba IR), so the kernel stays a compile-time global there: a
     dispatcher passed as a run-time value is a process address, which numba refuses to cache
     ("dynamic globals")."""
-    k, mem, fk, fmem, p_nom, p_unc, t_unc = a.k, a.mem, a.fk, a.fmem, a.p_nom, a.p_unc, a.t_unc
-    sk, smem, out_m = a.sk, a.smem, a.out_m
-    friction, substeps, q, qd, t_plant = a.friction, a.substeps, a.q, a.qd, a.t_plant
-    i0, h_ns, n, w, max_speed = a.i0, a.h_ns, a.n, a.w, a.max_speed
-    out_q, out_qd, out_u, out_ua, out_g = a.out_q, a.out_qd, a.out_u, a.out_ua, a.out_g
-    out_ref, out_diag = a.out_ref, a.out_diag
-    h = h_ns * 1e-9
+    mem, fmem, q, qd, t_plant = a.mem, a.fmem, a.q, a.qd, a.t_plant
+    h = a.h_ns * 1e-9
     u = (0.0, 0.0, 0.0)
-    done, status, failed = n, COMPLETED, 0
-    for i in range(n):
-        t_ns = (i0 + i) * h_ns
-        t = t_ns * 1e-9
-        qm, qdm = sensor_kernel(sk, smem, t_ns, q, qd)
-        u, mem, d = law(k, mem, t, qm, qdm)
-        ua, g1, g2, fmem, failed = fault_kernel(fk, fmem, t, q, qd, u)
+    done, status, failed = a.n, COMPLETED, 0
+    for i in range(a.n):
+        t_ns = (a.i0 + i) * a.h_ns
+        prev_ns = t_ns - a.h_ns if a.i0 + i > 0 else -1
+        t, ref, qm, qdm, u, mem, d, ua, g1, g2, fmem, failed = closed_loop_sample(
+            law, a.k, mem, a.fk, fmem, a.sk, a.smem, a.w, t_ns, prev_ns, q, qd)
         if failed != 0:
             done, status = i, FAULT_FAILED
             break
-        x_d, xd_d, xdd_d = trajectory_at(w, t)
-        for j in range(3):
-            out_q[i, j] = q[j]
-            out_qd[i, j] = qd[j]
-            out_u[i, j] = u[j]
-            out_ua[i, j] = ua[j]
-            out_g[i, j] = g1[j]
-            out_g[i, 3 + j] = g2[j]
-            out_ref[i, j] = x_d[j]
-            out_ref[i, 3 + j] = xd_d[j]
-            out_ref[i, 6 + j] = xdd_d[j]
-            out_m[i, j] = qm[j]
-            out_m[i, 3 + j] = qdm[j]
-        for j in range(len(d)):
-            out_diag[i, j] = d[j]
-        p = p_unc if t_plant >= t_unc else p_nom
-        q, qd = advance(p, friction, substeps, q, qd, ua, h)
+        _store(a, i, q, qd, u, ua, g1, g2, ref, qm, qdm, d)
+        p = a.p_unc if t_plant >= a.t_unc else a.p_nom
+        q, qd = advance(p, a.friction, a.substeps, q, qd, ua, h)
         t_plant += h
-        healthy = True
-        for j in range(3):
-            if not (math.isfinite(q[j]) and math.isfinite(qd[j])) or abs(qd[j]) > max_speed:
-                healthy = False
-        if not healthy:
+        if not _healthy(q, qd, a.max_speed):
             done, status = i + 1, DIVERGED
             break
     return done, status, failed, q, qd, t_plant, u, mem, fmem
 
 
 def _python_loop(law, a: LoopArgs):
-    """:func:`_closed_loop` in plain Python for a plug-in law (``PluginShell``): the same
-    kernels (faults, trajectory, plant) in the same order, the law's ``update_raw`` called as
-    the controller node calls it, so the samples are those of the node graph."""
-    fk, fmem, p_nom, p_unc, t_unc = a.fk, a.fmem, a.p_nom, a.p_unc, a.t_unc
-    q, qd, t_plant, h = a.q, a.qd, a.t_plant, a.h_ns * 1e-9
+    """:func:`_closed_loop` in Python for a plug-in law (``PluginShell``): the same sample
+    (:func:`closed_loop_sample`'s source) with the law's ``update_raw`` as the controller node
+    calls it, so the samples are those of the node graph."""
+    def step(k, mem, t, dt, qm, qdm, ref):
+        u, d = law.update_raw(t, dt, qm, qdm, ref)
+        return u, mem, d
+    sample = closed_loop_sample.py_func
+    store = _store.py_func
+    fmem, q, qd, t_plant, h = a.fmem, a.q, a.qd, a.t_plant, a.h_ns * 1e-9
     u = (0.0, 0.0, 0.0)
     done, status, failed = a.n, COMPLETED, 0
     for i in range(a.n):
         t_ns = (a.i0 + i) * a.h_ns
-        t = t_ns * 1e-9
-        # the kernels return their input for a pass-through stage: skip the call (~3 us each)
-        qm, qdm = (q, qd) if a.sk.pass_through else sensor_kernel(a.sk, a.smem, t_ns, q, qd)
-        u, d = law.update_raw(t, qm, qdm)
-        if fk.pass_through:
-            ua, g1, g2 = u, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
-        else:
-            ua, g1, g2, fmem, failed = fault_kernel(fk, fmem, t, q, qd, u)
+        prev_ns = t_ns - a.h_ns if a.i0 + i > 0 else -1
+        t, ref, qm, qdm, u, _, d, ua, g1, g2, fmem, failed = sample(
+            step, None, None, a.fk, fmem, a.sk, a.smem, a.w, t_ns, prev_ns, q, qd)
         if failed != 0:
             done, status = i, FAULT_FAILED
             break
-        x_d, xd_d, xdd_d = trajectory_at(a.w, t)
-        a.out_q[i], a.out_qd[i], a.out_u[i], a.out_ua[i] = q, qd, u, ua
-        a.out_g[i, :3], a.out_g[i, 3:] = g1, g2
-        a.out_ref[i, :3], a.out_ref[i, 3:6], a.out_ref[i, 6:] = x_d, xd_d, xdd_d
-        a.out_diag[i] = d
-        a.out_m[i, :3], a.out_m[i, 3:] = qm, qdm
-        q, qd = advance(p_unc if t_plant >= t_unc else p_nom, a.friction, a.substeps, q, qd,
-                        ua, h)
+        store(a, i, q, qd, u, ua, g1, g2, ref, qm, qdm, d)
+        q, qd = advance(a.p_unc if t_plant >= a.t_unc else a.p_nom, a.friction, a.substeps,
+                        q, qd, ua, h)
         t_plant += h
-        if not all(math.isfinite(x) for x in (*q, *qd)) or max(map(abs, qd)) > a.max_speed:
+        if not _healthy.py_func(q, qd, a.max_speed):
             done, status = i + 1, DIVERGED
             break
     return done, status, failed, q, qd, t_plant, u, fmem
@@ -244,7 +265,7 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
     else:
         done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
             _loop_of(type(law).kernel)(a)
-        if done:
-            law._t_prev = (first + done - 1) * h_ns * 1e-9
+    if done:
+        law.continue_after((first + done - 1) * h_ns)
     return Block(done, status, failed, q, qd, t_plant, u,
                  {k: v[:done] for k, v in arrays.items()})

@@ -52,7 +52,11 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
     """Run the lock-step loop for round(duration_s * rate_hz) samples (see the module docstring);
     the law reads the state through the sensor path of ``sensors``.
 
-    ``on_sample(k, t_ns, state, u, diag, u_a, (gamma1, gamma2))`` is called for every sample.
+    ``on_sample(k, t_ns, state, u, diag, u_a, (gamma1, gamma2))`` is called for every sample;
+    with it (or a plug-in law) the samples are stepped through the nodes' own stage calls
+    (``SensorPath.measure``, ``law.step``, ``FaultInjector.apply``, ``plant.step``, in the
+    graph's order, without DDS), otherwise by the compiled closed loop: the two agree bit for
+    bit (tested).
     Stops early, with ``diverged_at_s`` set, when the state stops being finite or a speed
     exceeds ``max_speed_rad_s``.
     """
@@ -70,7 +74,8 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
     for k in range(n):
         t_ns = k * h_ns
         qm, qdm = path.measure(t_ns, s.q, s.qd)
-        u, d = law.update(t_ns * 1e-9, qm, qdm)
+        u, raw, _ = law.step(t_ns, qm, qdm)
+        d = Diagnostics.from_kernel(raw, law.EXTRA)
         u_a, g1, g2 = injector.apply(t_ns * 1e-9, s.q, s.qd, u)
         if on_sample is not None:
             on_sample(k, t_ns, s, u, d, u_a, (g1, g2))
