@@ -269,15 +269,45 @@ def duhem_step(p: Backlash, u0: float, ua0: float, u1: float) -> float:
                   float(u1))
 
 
+class BacklashStage(NamedTuple):
+    """One joint's backlash in kernel form (``on`` False: the stage is off)."""
+
+    on: bool
+    gamma_h: float
+    delta_h: float
+    beta_h: float
+
+
+class EffectivenessStage(NamedTuple):
+    """One joint's effectiveness loss in kernel form."""
+
+    on: bool
+    start_s: float
+    b: float
+    a: float
+
+
+class TimedStage(NamedTuple):
+    """A stage that only starts: the bias (its program apart) or the reversal."""
+
+    on: bool
+    start_s: float
+
+
+_NO_BACKLASH = BacklashStage(False, 0.0, 0.0, 0.0)
+_NO_LOSS = EffectivenessStage(False, 0.0, 0.0, 1.0)
+_NOT_TIMED = TimedStage(False, 0.0)
+
+
 class FaultConstants(NamedTuple):
-    """Kernel form of a :class:`FaultConfig`: per joint (index 0..2) which stages are on, their
-    parameters, and the bias programs (padded to one length; ``bias_length`` rows are used)."""
+    """Kernel form of a :class:`FaultConfig`: per joint (index 0..2) each stage, and the bias
+    programs (padded to one length; ``bias_length`` rows are used)."""
 
     pass_through: bool
-    backlash: np.ndarray        # (3, 4): on, gamma_h, delta_h, beta_h
-    effectiveness: np.ndarray   # (3, 4): on, start_s, b, a
-    bias: np.ndarray            # (3, 2): on, start_s
-    reversal: np.ndarray        # (3, 2): on, start_s
+    backlash: tuple             # 3 x BacklashStage
+    effectiveness: tuple        # 3 x EffectivenessStage
+    bias: tuple                 # 3 x TimedStage
+    reversal: tuple             # 3 x TimedStage
     bias_program: np.ndarray    # (3, L, 2) int64
     bias_length: np.ndarray     # (3,) int64
     bias_constants: np.ndarray  # (3, C)
@@ -285,8 +315,8 @@ class FaultConstants(NamedTuple):
 
 def kernel_constants(config: FaultConfig) -> FaultConstants:
     """The compiled kernel's constants for ``config``."""
-    backlash, eff, bias = np.zeros((3, 4)), np.zeros((3, 4)), np.zeros((3, 2))
-    reversal = np.zeros((3, 2))
+    backlash, eff = [_NO_BACKLASH] * 3, [_NO_LOSS] * 3
+    bias, reversal = [_NOT_TIMED] * 3, [_NOT_TIMED] * 3
     exprs = [Expression(j.bias.expression) if j.bias else None for j in config.joints]
     length = max([1] + [len(e.program) for e in exprs if e])
     width = max([1] + [len(e.constants) for e in exprs if e])
@@ -295,19 +325,21 @@ def kernel_constants(config: FaultConfig) -> FaultConstants:
     consts = np.zeros((3, width))
     for i, j in enumerate(config.joints):
         if j.backlash:
-            backlash[i] = (1.0, j.backlash.gamma_h, j.backlash.delta_h, j.backlash.beta_h)
+            backlash[i] = BacklashStage(True, float(j.backlash.gamma_h),
+                                        float(j.backlash.delta_h), float(j.backlash.beta_h))
         if j.effectiveness:
-            eff[i] = (1.0, j.effectiveness.start_s, j.effectiveness.b, j.effectiveness.a)
+            eff[i] = EffectivenessStage(True, float(j.effectiveness.start_s),
+                                        float(j.effectiveness.b), float(j.effectiveness.a))
         if j.reversal:
-            reversal[i] = (1.0, j.reversal.start_s)
+            reversal[i] = TimedStage(True, float(j.reversal.start_s))
         if j.bias:
             e = exprs[i]
-            bias[i] = (1.0, j.bias.start_s)
+            bias[i] = TimedStage(True, float(j.bias.start_s))
             program[i, :len(e.program)] = e.program
             lengths[i] = len(e.program)
             consts[i, :len(e.constants)] = e.constants
-    return FaultConstants(config.is_pass_through(), backlash, eff, bias, reversal, program,
-                          lengths, consts)
+    return FaultConstants(config.is_pass_through(), tuple(backlash), tuple(eff), tuple(bias),
+                          tuple(reversal), program, lengths, consts)
 
 
 @jit_numpy_errors
@@ -315,18 +347,18 @@ def _joint(k: FaultConstants, i: int, t_s: float, x: tuple, u_i: float, up: floa
     """(u_a, gamma_1, gamma_2, u_prev, u_a_prev) of joint i; see the module docstring."""
     out, g1, g2 = u_i, 1.0, 0.0
     b = k.backlash[i]
-    if b[0] != 0.0:
-        out = _duhem(b[1], b[2], b[3], up, uap, u_i)
+    if b.on:
+        out = _duhem(b.gamma_h, b.delta_h, b.beta_h, up, uap, u_i)
         up, uap = u_i, out
     e = k.effectiveness[i]
-    if e[0] != 0.0 and t_s >= e[1]:
-        g1 = _effectiveness(e[1], e[2], e[3], t_s)
+    if e.on and t_s >= e.start_s:
+        g1 = _effectiveness(e.start_s, e.b, e.a, t_s)
         out = g1 * out
     r = k.reversal[i]
-    if r[0] != 0.0 and t_s >= r[1]:
+    if r.on and t_s >= r.start_s:
         g1 = -g1
         out = -out
-    if k.bias[i, 0] != 0.0 and t_s >= k.bias[i, 1]:
+    if k.bias[i].on and t_s >= k.bias[i].start_s:
         g2 = evaluate(k.bias_program[i, :k.bias_length[i]], k.bias_constants[i], x)
         out = out + g2
     return out, g1, g2, up, uap

@@ -254,16 +254,46 @@ _CH_Q, _CH_QD, _CH_DROP = 0, 1, 4       # normal channels 0, 1 use uniform chann
 
 
 # ----------------------------------------------------------------------------- the kernel
+class NoiseStage(NamedTuple):
+    """One joint's noise in kernel form (``on`` False: the stage is off)."""
+
+    on: bool
+    q_std: float               # [rad]
+    qd_std: float              # [rad/s]
+
+
+class QuantizationStage(NamedTuple):
+    """One joint's encoder in kernel form."""
+
+    on: bool
+    quantum: float             # 2 pi / counts per revolution [rad]
+    differenced: bool          # the velocity is the backward difference of the position
+
+
+class StuckStage(NamedTuple):
+    """One joint's stuck sensor in kernel form."""
+
+    on: bool
+    start_s: float
+
+
+class DropoutStage(NamedTuple):
+    """One joint's dropouts in kernel form."""
+
+    on: bool
+    probability: float
+
+
 class SensorConstants(NamedTuple):
     """Kernel form of a :class:`SensorConfig`, per joint (index 0..2)."""
 
     pass_through: bool
     seed: int
-    noise: np.ndarray          # (3, 3): on, q_std, qd_std
-    quantization: np.ndarray   # (3, 3): on, quantum 2 pi / counts [rad], velocity differenced
-    stuck: np.ndarray          # (3, 2): on, start_s
-    delay: np.ndarray          # (3,) int64 samples
-    dropout: np.ndarray        # (3, 2): on, probability
+    noise: tuple               # 3 x NoiseStage
+    quantization: tuple        # 3 x QuantizationStage
+    stuck: tuple               # 3 x StuckStage
+    delay: tuple               # 3 x int: samples
+    dropout: tuple             # 3 x DropoutStage
     depth: int                 # the delay line's length, max delay + 1
 
 
@@ -278,23 +308,24 @@ class SensorMemory(NamedTuple):
 
 def kernel_constants(config: SensorConfig) -> SensorConstants:
     """The compiled kernel's constants for ``config``."""
-    noise, quant = np.zeros((3, 3)), np.zeros((3, 3))
-    stuck, drop = np.zeros((3, 2)), np.zeros((3, 2))
-    delay = np.zeros(3, dtype=np.int64)
+    noise, quant = [NoiseStage(False, 0.0, 0.0)] * 3, [QuantizationStage(False, 1.0, False)] * 3
+    stuck, drop = [StuckStage(False, 0.0)] * 3, [DropoutStage(False, 0.0)] * 3
+    delay = [0, 0, 0]
     for i, j in enumerate(config.joints):
         if j.noise:
-            noise[i] = (1.0, j.noise.q_std, j.noise.qd_std)
+            noise[i] = NoiseStage(True, float(j.noise.q_std), float(j.noise.qd_std))
         if j.quantization:
-            quant[i] = (1.0, 2.0 * math.pi / j.quantization.counts_per_rev,
-                        float(j.quantization.velocity == "difference"))
+            quant[i] = QuantizationStage(True, 2.0 * math.pi / j.quantization.counts_per_rev,
+                                         j.quantization.velocity == "difference")
         if j.stuck:
-            stuck[i] = (1.0, j.stuck.start_s)
+            stuck[i] = StuckStage(True, float(j.stuck.start_s))
         if j.delay:
-            delay[i] = j.delay.samples
+            delay[i] = int(j.delay.samples)
         if j.dropout:
-            drop[i] = (1.0, j.dropout.probability)
-    return SensorConstants(config.is_pass_through(), int(config.seed), noise, quant, stuck,
-                           delay, drop, int(delay.max()) + 1)
+            drop[i] = DropoutStage(True, float(j.dropout.probability))
+    return SensorConstants(config.is_pass_through(), int(config.seed), tuple(noise),
+                           tuple(quant), tuple(stuck), tuple(delay), tuple(drop),
+                           max(delay) + 1)
 
 
 def new_memory(k: SensorConstants) -> SensorMemory:
@@ -327,16 +358,17 @@ def sensor_kernel(k: SensorConstants, mem: SensorMemory, t_ns: int, q: tuple, qd
     slot = n % k.depth
     out = np.empty(6)
     for j in range(3):
-        if k.stuck[j, 0] != 0.0 and t_s >= k.stuck[j, 1] and n > 0:
+        stuck, noise, quant, drop = k.stuck[j], k.noise[j], k.quantization[j], k.dropout[j]
+        if stuck.on and t_s >= stuck.start_s and n > 0:
             qs, qds = mem.last_reading[j], mem.last_reading[3 + j]
         else:
             qs, qds = q[j], qd[j]
-            if k.noise[j, 0] != 0.0:
-                qs = qs + k.noise[j, 1] * normal(k.seed, t_ns, j, _CH_Q)
-                qds = qds + k.noise[j, 2] * normal(k.seed, t_ns, j, _CH_QD)
-            if k.quantization[j, 0] != 0.0:
-                qs = k.quantization[j, 1] * math.floor(qs / k.quantization[j, 1])
-        if k.quantization[j, 0] != 0.0 and k.quantization[j, 2] != 0.0 and n > 0:
+            if noise.on:
+                qs = qs + noise.q_std * normal(k.seed, t_ns, j, _CH_Q)
+                qds = qds + noise.qd_std * normal(k.seed, t_ns, j, _CH_QD)
+            if quant.on:
+                qs = quant.quantum * math.floor(qs / quant.quantum)
+        if quant.on and quant.differenced and n > 0:
             qds = (qs - mem.last_reading[j]) / dt
         mem.last_reading[j], mem.last_reading[3 + j] = qs, qds
         if n == 0:                        # the delay line starts full of the first reading
@@ -345,8 +377,7 @@ def sensor_kernel(k: SensorConstants, mem: SensorMemory, t_ns: int, q: tuple, qd
         mem.line[slot, j], mem.line[slot, 3 + j] = qs, qds
         src = (n - k.delay[j]) % k.depth
         qo, qdo = mem.line[src, j], mem.line[src, 3 + j]
-        if (k.dropout[j, 0] != 0.0 and n > 0
-                and uniform(k.seed, t_ns, j, _CH_DROP) < k.dropout[j, 1]):
+        if drop.on and n > 0 and uniform(k.seed, t_ns, j, _CH_DROP) < drop.probability:
             qo, qdo = mem.last_output[j], mem.last_output[3 + j]
         mem.last_output[j], mem.last_output[3 + j] = qo, qdo
         out[j], out[3 + j] = qo, qdo

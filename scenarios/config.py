@@ -190,10 +190,13 @@ def _check_ranges(s: Scenario) -> None:
         problem = _law_problem(law)
         need(problem is None, f"gains.{law}", f"unknown controller: {problem}")
         need(isinstance(overrides, dict), f"gains.{law}", "expected a mapping of gain: value")
-        try:
-            make_gains(law, overrides, f"gains.{law}")
-        except ValueError as err:
-            raise ScenarioError(str(err)) from None
+        if law not in s.controllers:     # a law that runs gets its gains made once, resolved
+            try:
+                make_gains(law, overrides, f"gains.{law}")
+            except ValueError as err:
+                raise ScenarioError(str(err)) from None
+    for law in s.controllers:
+        _law_gains(law, s)
     for where, section, stages in (("faults", s.faults, STAGES),
                                    ("sensor_faults", s.sensor_faults, SENSOR_STAGES)):
         _joint_stages(where, section, stages)
@@ -488,22 +491,26 @@ def _resolved(s: Scenario, drawn: plant.PumaParams | None = None) -> Resolved:
         max_speed_rad_s=s.plant.max_speed_rad_s,
         initial=plant.PlantState(0.0, s.initial.position, s.initial.velocity),
         trajectory=s.trajectory, bound=s.bound, controllers=s.controllers,
-        gains={law: make_gains(law, _designed_from_bound(law, s)) for law in s.controllers},
+        gains={law: _law_gains(law, s) for law in s.controllers},
         faults=faults, sensors=sensor_config, inertia_draw=draw, seed=s.seed,
         output_dir=s.output_dir or f"runs/{s.name}", watchdog_timeout_s=s.watchdog_timeout_s,
         notes=s.notes)
 
 
-def _designed_from_bound(law: str, s: Scenario) -> dict[str, object]:
-    """Law ``law``'s gain overrides of ``s``, with each of :data:`BOUND_GAINS` that its gains
-    have and the scenario does not set taken from the scenario's bound."""
+def _law_gains(law: str, s: Scenario) -> object:
+    """Law ``law``'s gains dataclass in ``s``: its overrides, with each of :data:`BOUND_GAINS`
+    that its gains have and the scenario does not set taken from the scenario's bound;
+    ScenarioError naming ``gains.<law>.<key>``."""
     overrides = dict(s.gains.get(law, {}))
     cls = gains_class(law)
     names = {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
     for key in BOUND_GAINS:
         if key in names and key not in overrides:
             overrides[key] = getattr(s.bound, key)
-    return overrides
+    try:
+        return make_gains(law, overrides, f"gains.{law}")
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
 
 
 def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: float | None = None,
