@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 
 from fault_injector_node import sensors
 from fault_injector_node.faults import FAULT_STATE_NAMES, FaultInjector, config_from_parameters
-from puma_sim_node import cdr
+from puma_sim_node.formats import cdr
 from puma_sim_node import ros_common as rc
 
 

@@ -20,7 +20,8 @@ from visualization_msgs.msg import MarkerArray
 from ppc_controller_node.base import DIAGNOSTIC_NAMES, Diagnostics, diag_scalars
 from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, check_law, gain_overrides,
                                       make_gains, make_law, parameter_spec)
-from puma_sim_node import cdr, visualization
+from puma_sim_node import visualization
+from puma_sim_node.formats import cdr
 from puma_sim_node import ros_common as rc
 
 

@@ -89,7 +89,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ppc_controller_node.base import (NAN, KernelLaw, Vec3, diag_tuple, dot, floats3, jit,
+from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, dot, floats3, jit,
                                       limits_or_inf, require_positive, saturate, scale, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory
 

@@ -38,7 +38,8 @@ from numba.core import config
 
 _ROOT = Path(__file__).resolve().parents[1]
 #: The source files every compiled kernel may depend on (the digest covers all of them).
-CORE_SOURCES = ("puma_sim_node/*.py", "ppc_controller_node/*.py", "fault_injector_node/*.py",
+CORE_SOURCES = ("puma_sim_node/*.py", "puma_sim_node/formats/*.py", "ppc_controller_node/*.py",
+                "fault_injector_node/*.py",
                 "scenarios/backends/_loop.py")
 #: The file that marks a digest folder as created by this project (only such are pruned).
 MARKER = "puma-ppc-kernel-cache"

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 
-from puma_sim_node import cdr
+from puma_sim_node.formats import cdr
 from puma_sim_node.conventions import JOINT_NAMES
 from puma_sim_node.plant import PlantConfig, PlantState
 

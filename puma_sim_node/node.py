@@ -19,7 +19,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from puma_sim_node import cdr, plant
+from puma_sim_node import plant
+
+from puma_sim_node.formats import cdr
 from puma_sim_node import ros_common as rc
 from puma_sim_node import visualization
 from puma_sim_node.messages import parameters_json, sample_messages

@@ -33,7 +33,7 @@ from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.analysis import sections
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
-from scenarios.recording.mcap_io import read_tapes
+from puma_sim_node.formats.mcap_reader import read_tapes
 from scenarios.run import run_all
 from scenarios.score import score_recordings
 

@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"error: no such file: {', '.join(missing)}", file=sys.stderr)
         return 2
-    from scenarios.recording._mcap_recover import is_closed, recover
+    from puma_sim_node.formats.mcap_recover import is_closed, recover
     cut = [f for f in args.files if not is_closed(f)]
     if cut and not args.recover:
         print(f"error: not closed (its writer was killed?): {', '.join(map(str, cut))}; "

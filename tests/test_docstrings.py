@@ -9,8 +9,9 @@ import pytest
 from fault_injector_node import expressions, faults, sensors
 from ppc_controller_node import backstepping, base, laws, logblf, pid, ppc, smpid, tanblf
 from ppc_controller_node import trajectory
-from puma_sim_node import (cdr, compiling, conventions, messages, model, parameters, plant, schema,
+from puma_sim_node import (compiling, conventions, messages, model, parameters, plant, schema,
                            visualization)
+from puma_sim_node.formats import cdr
 
 #: every law and every core module (the ROS glue and the harness are documented elsewhere)
 MODULES = [model, plant, cdr, compiling, schema, conventions, messages, parameters, base, laws,

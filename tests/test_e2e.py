@@ -17,8 +17,9 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from puma_sim_node import ros_common as rc
-from scenarios.recording.mcap_io import (PER_SAMPLE_TOPICS, decode_joint_state, read_metadata,
-                                         read_tapes, topic_counts)
+from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
+from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes, topic_counts
+from puma_sim_node.formats.cdr import decode_joint_state
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [sys.executable, str(ROOT / "scenarios/run.py")]

@@ -17,9 +17,10 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from puma_sim_node import cdr
+from puma_sim_node.formats import cdr
 from puma_sim_node import conventions as rc
-from scenarios.recording.mcap_io import McapSink, read_tapes, run_topics
+from scenarios.recording.mcap_io import McapSink, run_topics
+from puma_sim_node.formats.mcap_reader import read_tapes
 
 rosbags_rosbag2 = pytest.importorskip("rosbags.rosbag2")
 rosbags_typesys = pytest.importorskip("rosbags.typesys")
@@ -58,7 +59,7 @@ def _in_process(path) -> None:
 
 def _recovered(path) -> None:
     """A file cut in the middle of its chunks (its writer killed), recovered in place."""
-    from scenarios.recording._mcap_recover import recover
+    from puma_sim_node.formats.mcap_recover import recover
     _one_by_one(path, appended=True)
     data = path.read_bytes()
     path.write_bytes(data[: int(len(data) * 0.7)])

@@ -73,7 +73,8 @@ def _wait_for_status(p, kind: type, timeout_s: float) -> bool:
 
 
 def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
-    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, topic_counts
+    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
+    from puma_sim_node.formats.mcap_reader import topic_counts
     probe = Probe()
     ex = SingleThreadedExecutor()
     ex.add_node(probe)
@@ -165,7 +166,7 @@ def test_a_composed_plant_sets_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from puma_sim_node import cdr
+    from puma_sim_node.formats import cdr
     from scenarios.backends import _sim_clocks
     plant_node, a, b = Node("clock_owner"), Node("sim_a"), Node("sim_b")
     for n in (a, b):
@@ -196,7 +197,7 @@ def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(
     one are always handed over; without a tap it is a plain rclpy publisher."""
     from rclpy.node import Node
 
-    from puma_sim_node import cdr
+    from puma_sim_node.formats import cdr
     from puma_sim_node import ros_common as rc
     writer, reader = Node("writer_node"), Node("reader_node")
     ex = SingleThreadedExecutor()
@@ -251,7 +252,8 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
 
     from scenarios.backends.orchestrator import run_one
     from scenarios.config import Scenario, resolve
-    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, topic_counts
+    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
+    from puma_sim_node.formats.mcap_reader import topic_counts
     r = resolve(Scenario(name="late", duration_s=4.0, control_rate_hz=1000.0,
                          controllers=("ppc",)), output_dir=str(tmp_path))
     progress: list[int] = []
@@ -338,7 +340,7 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
 
     from scenarios.analysis.scoring import score_file
     from scenarios.config import Scenario, resolve
-    from scenarios.recording.mcap_io import read_metadata
+    from puma_sim_node.formats.mcap_reader import read_metadata
     r = resolve(Scenario(name="live_gain", duration_s=3.0, control_rate_hz=1000.0,
                          controllers=("ppc",)), output_dir=str(tmp_path))
     run, progress, outcome = _run_in_thread(r, "composed", tmp_path, ros_env, rtf=0.5)
@@ -395,7 +397,7 @@ def test_a_foreign_publisher_on_a_graph_topic_stops_the_run_and_never_enters_its
     fails naming the foreign node, and no message of it is in the recording or its scores."""
     from scenarios.analysis.scoring import score_file
     from scenarios.config import Scenario, resolve
-    from scenarios.recording.mcap_io import read_tapes
+    from puma_sim_node.formats.mcap_reader import read_tapes
     r = resolve(Scenario(name="foreign", duration_s=4.0, control_rate_hz=1000.0,
                          controllers=("pid",)), output_dir=str(tmp_path))
     run, progress, outcome = _run_in_thread(r, backend, tmp_path, ros_env, rtf=0.5)

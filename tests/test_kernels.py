@@ -164,7 +164,8 @@ def test_a_gain_change_at_run_time_reaches_the_kernel_and_keeps_the_memory():
 def test_inprocess_recording_of_a_failing_bias_keeps_what_came_before(tmp_path):
     from scenarios.config import load_scenario, resolve
     from scenarios.backends.inprocess import record
-    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS, read_metadata, topic_counts
+    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
+    from puma_sim_node.formats.mcap_reader import read_metadata, topic_counts
     f = tmp_path / "bad.yaml"
     f.write_text("name: bad\nduration_s: 1.0\ncontrol_rate_hz: 1000\ncontrollers: [pid]\n"
                  "faults:\n  joint_1:\n    bias: {start_s: 0.0, expression: \"log(0.3 - t)\"}\n")

@@ -11,8 +11,8 @@ import pytest
 from websockets.sync.client import connect
 
 from puma_sim_node import conventions as rc
-from puma_sim_node.cdr import decode_joint_state
-from scenarios.recording.mcap_io import read_metadata
+from puma_sim_node.formats.cdr import decode_joint_state
+from puma_sim_node.formats.mcap_reader import read_metadata
 from test_e2e import RUN, joint_state_payloads
 
 SCENARIO = "name: watch\nduration_s: {duration}\ncontrol_rate_hz: {rate}\ncontrollers: [ppc]\n"

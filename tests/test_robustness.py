@@ -16,11 +16,12 @@ import pytest
 from mcap.reader import make_reader
 
 from puma_sim_node import compiling
-from puma_sim_node import cdr
+from puma_sim_node.formats import cdr
 from puma_sim_node import ros_common as rc
 from scenarios.backends._domain import FolderBusy, lock_folder
-from scenarios.recording._mcap_recover import is_closed, recover
-from scenarios.recording.mcap_io import McapSink, read_metadata, topic_counts
+from puma_sim_node.formats.mcap_recover import is_closed, recover
+from scenarios.recording.mcap_io import McapSink
+from puma_sim_node.formats.mcap_reader import read_metadata, topic_counts
 from test_e2e import _alive, _cmdline, _descendants
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -261,7 +261,8 @@ def test_a_sensor_fault_scenario_is_bit_identical_across_backends_and_reruns(pro
 
     from puma_sim_node import conventions as rc
     from ppc_controller_node.base import DIAGNOSTIC_NAMES
-    from scenarios.recording.mcap_io import per_sample_topics, read_tapes, topic_counts
+    from scenarios.recording.mcap_io import per_sample_topics
+    from puma_sim_node.formats.mcap_reader import read_tapes, topic_counts
     topics = [rc.TOPIC_JOINT_STATES, rc.TOPIC_MEASURED_STATES, rc.TOPIC_EFFORT_COMMAND,
               rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_CONTROLLER_DIAGNOSTICS]
     payloads = {}

@@ -26,7 +26,7 @@ import numpy as np
 
 from puma_sim_node import conventions as rc
 from scenarios.config import Bound, Resolved, ScenarioError
-from scenarios.recording.mcap_io import read_metadata, read_tapes
+from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
 
 TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
           rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_APPLIED_EFFORT]

@@ -126,7 +126,8 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     from fault_injector_node.faults import FAULT_STATE_NAMES
     from ppc_controller_node.base import DIAGNOSTIC_NAMES
     from ppc_controller_node.laws import make_law
-    from puma_sim_node import cdr, visualization
+    from puma_sim_node import visualization
+    from puma_sim_node.formats import cdr
     from puma_sim_node import conventions as rc
     from puma_sim_node.messages import parameters_message, sample_messages
     from scenarios.backends.orchestrator import versions

@@ -238,7 +238,7 @@ def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
                     t0: float) -> RunOutcome:
     """The outcome of a run that did not end by itself; a recording left unclosed (its writer
     was killed) is recovered in place, every complete chunk kept."""
-    from scenarios.recording._mcap_recover import is_closed, recover
+    from puma_sim_node.formats.mcap_recover import is_closed, recover
     recovered = False
     if mcap.is_file() and not is_closed(mcap):
         try:

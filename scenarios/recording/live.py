@@ -14,7 +14,8 @@ import foxglove
 from foxglove import Capability, Channel, Context, Schema
 
 from puma_sim_node import conventions as rc
-from scenarios.recording.mcap_io import PROJECT_TOPICS, message_definition
+from scenarios.recording.mcap_io import PROJECT_TOPICS
+from puma_sim_node.formats.msg_definitions import message_definition
 
 
 class _Latch:

@@ -29,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import ros_common as rc
 from puma_sim_node.process import adopt_parent
-from puma_sim_node.cdr import stamp_ns
+from puma_sim_node.formats.cdr import stamp_ns
 from puma_sim_node.visualization import marker_array_stamp_ns
 from scenarios.backends.status import Done, Progress, Ready, StatusWriter
 from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink, per_sample_topics, run_topics
