@@ -233,6 +233,10 @@ def nominal_inverse_dynamics(q: Vec3, qd: Vec3, qdd: Vec3) -> Vec3:
     return (a[0] + c[0] + g[0], a[1] + c[1] + g[1], a[2] + c[2] + g[2])
 
 
+#: :func:`sample_inputs` per sample from Python, without numba's dispatch
+_SAMPLE_INPUTS = Direct(sample_inputs)
+
+
 class SampledLaw:
     """What every law's shell does at its edge, built-in or plug-in: the samples in time order
     and what each gives the law (:func:`sample_inputs`), the inputs checked, the diagnostics
@@ -248,7 +252,7 @@ class SampledLaw:
         sample given to the law). What the controller node calls."""
         if t_ns < 0 or t_ns <= self._prev_ns:
             raise ValueError(f"time must increase from 0: {t_ns} ns after {self._prev_ns} ns")
-        t, dt, ref = sample_inputs(self.trajectory.w, t_ns, self._prev_ns)
+        t, dt, ref = _SAMPLE_INPUTS(float(self.trajectory.w), int(t_ns), self._prev_ns)
         u, d = self.update_raw(t, dt, q, qd, ref)
         self._prev_ns = t_ns
         return u, d, ref

@@ -65,6 +65,8 @@ class GraphPublisher:
         self._taps: list[Callable[[bytes], None]] = []
         self._always = topic in LOOP_TOPICS or qos == QOS_LATCHED
         self._backlog: deque | None = None
+        self._send = self.publisher.publish               # CDR bytes -> DDS
+        self._count = self.publisher.get_subscription_count
 
     def add_tap(self, write: Callable[[bytes], None], backlog: int = WRITER_BACKLOG) -> None:
         """Hand every message published from now on to ``write`` (CDR bytes) as well, keeping
@@ -72,6 +74,11 @@ class GraphPublisher:
         self._taps.append(write)
         if not self._always:
             self._backlog = deque(maxlen=backlog)
+
+    def bind(self, send: Callable[[bytes], None], count: Callable[[], int]) -> None:
+        """Publish CDR bytes with ``send`` and ask the subscriber count with ``count`` instead
+        of through the rclpy publisher (a host's speed path, same effect)."""
+        self._send, self._count = send, count
 
     def publish(self, msg: Any) -> None:
         """Publish ``msg`` (a message or its CDR bytes)."""
@@ -83,13 +90,13 @@ class GraphPublisher:
             tap(raw)
         backlog = self._backlog
         if backlog is None:
-            self.publisher.publish(raw)
-        elif self.publisher.get_subscription_count():
+            self._send(raw)
+        elif self._count():
             if backlog and self._late_reader_wants_history():
                 while backlog:
-                    self.publisher.publish(backlog.popleft())
+                    self._send(backlog.popleft())
             backlog.clear()
-            self.publisher.publish(raw)
+            self._send(raw)
         else:
             backlog.append(raw)
 

@@ -48,7 +48,7 @@ PAPER_NUMBER = {"normal": 1, "fault": 2, "backlash": 3, "initial_out_of_bound": 
 ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
 FIGURE_KINDS = ("tracking", "errors", "norm", "control", "pc")
 #: The cross-check runs scenario 2 with its fault onsets moved from 20 s and 30 s to these [s],
-#: so that a short run (the process graph does ~1500 samples/s) goes through both faults.
+#: so that a short run through the process graph goes through both faults.
 CROSS_CHECK_ONSETS = {"bias": 2.0, "effectiveness": 3.0}
 CROSS_CHECK_S = 4.0
 

@@ -129,7 +129,7 @@ def test_the_in_process_backend_and_the_scoring_run_without_rclpy(tmp_path):
 
 
 def test_rclpy_internals_are_used_in_one_module_only():
-    """Everything but scenarios/backends/_sim_clocks.py goes through rclpy's public API: no
+    """Everything but scenarios/backends/_rclpy_internals.py goes through rclpy's public API: no
     implementation module, no private attributes of rclpy objects, no handles, no reassigned
     publish methods (the patterns are put together so that this file does not match them)."""
     import re
@@ -137,7 +137,7 @@ def test_rclpy_internals_are_used_in_one_module_only():
                                   "publish" + "_raw", r"\.publish" + " = "]))
     hits = [f"{p.relative_to(ROOT)}:{i}" for p in ROOT.rglob("*.py") if ".venv" not in p.parts
             for i, line in enumerate(p.read_text().splitlines(), 1) if banned.search(line)]
-    assert hits and all(h.startswith("scenarios/backends/_sim_clocks.py:") for h in hits), hits
+    assert hits and all(h.startswith("scenarios/backends/_rclpy_internals.py:") for h in hits), hits
 
 
 def test_status_messages_round_trip_and_a_line_that_is_not_one_is_named():

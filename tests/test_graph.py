@@ -160,20 +160,20 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
 
 
 def test_a_composed_plant_sets_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
-    """scenarios.backends._sim_clocks (the one module on rclpy internals): the nodes' clocks
+    """scenarios.backends._rclpy_internals (the one module on rclpy internals): the nodes' clocks
     follow each /clock publication without /clock subscriptions of their own, use_sim_time
     stays true, and any other rclpy than the one it was written for is refused in one line."""
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from puma_sim_node.formats import cdr
-    from scenarios.backends import _sim_clocks
+    from scenarios.backends import _rclpy_internals
     plant_node, a, b = Node("clock_owner"), Node("sim_a"), Node("sim_b")
     for n in (a, b):
         rc.use_sim_time(n)
     assert a.count_subscribers(rc.TOPIC_CLOCK) >= 2        # their TimeSources subscribed
     pub = rc.GraphPublisher(plant_node, ClockMsg, rc.TOPIC_CLOCK, rc.QOS_LOCKSTEP)
-    _sim_clocks.drive_sim_clocks(pub, [a, b])
+    _rclpy_internals.drive_sim_clocks(pub, [a, b])
     for t_ns in (0, 200_000, 1_234_567_891):
         pub.publish(cdr.encode_clock(t_ns))
         assert a.get_clock().now().nanoseconds == b.get_clock().now().nanoseconds == t_ns
@@ -182,19 +182,22 @@ def test_a_composed_plant_sets_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
     assert a.get_parameter("use_sim_time").value is True
     plain = Node("wall_clock_node")
     with pytest.raises(RuntimeError, match="use_sim_time"):
-        _sim_clocks.drive_sim_clocks(pub, [plain])
-    _sim_clocks.check_rclpy(_sim_clocks.WRITTEN_FOR)
+        _rclpy_internals.drive_sim_clocks(pub, [plain])
+    _rclpy_internals.check_rclpy(_rclpy_internals.WRITTEN_FOR)
     with pytest.raises(RuntimeError, match=r"rclpy 7\.2\.0 is installed.*--backend processes"):
-        _sim_clocks.check_rclpy("7.2.0")
+        _rclpy_internals.check_rclpy("7.2.0")
     for n in (plant_node, a, b, plain):
         n.destroy_node()
 
 
-def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(rclpy_ctx):
+@pytest.mark.parametrize("direct", [False, True])
+def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(rclpy_ctx,
+                                                                               direct):
     """ros_common.GraphPublisher with a tap (the recorder of its process): the tap gets every
     message; an auxiliary topic goes to DDS only once subscribed, and its subscriber first gets
     the kept backlog in order, as from a transient-local history; a loop topic and a latched
-    one are always handed over; without a tap it is a plain rclpy publisher."""
+    one are always handed over; without a tap it is a plain rclpy publisher. The same with the
+    composed host's direct path (``_rclpy_internals.go_direct``)."""
     from rclpy.node import Node
 
     from puma_sim_node.formats import cdr
@@ -210,6 +213,9 @@ def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(
     keep = 20                                  # the backlog kept (WRITER_BACKLOG in a run)
     for p in (aux, loop):
         p.add_tap(lambda raw, t=p.topic: tapped[t].append(cdr.stamp_ns(raw)), keep)
+        if direct:
+            from scenarios.backends._rclpy_internals import go_direct
+            go_direct(p)
     got: dict[str, list[int]] = defaultdict(list)
 
     def sub(topic):

@@ -18,9 +18,9 @@ thread: the packing kernel, zstd and the file writes release the GIL, and the cl
 releases it too (``jit_nogil``), so the simulation of the next block runs meanwhile. At most
 :data:`PENDING_CHUNKS` tasks wait (what a killed process loses beyond what is on disk: up to
 that many chunks, or blocks); an error of the thread (a full disk) is raised by the next call.
-zstd level -1 with the zstd frame's own content checksum, and the chunks' ``uncompressed_crc``
-0 ("not computed", as the MCAP specification allows): on our recordings level -1 is 3x faster
-than level 3 for a file 2 % larger, and the frame checksum costs a tenth of crc32's.
+zstd level -1 (zstd's fastest) with the zstd frame's own content checksum, and the chunks'
+``uncompressed_crc`` 0 ("not computed", as the MCAP specification allows): every zstd decoder
+checks the frame checksum instead (figures of the choice: ``docs/benchmarks.md``).
 """
 from __future__ import annotations
 

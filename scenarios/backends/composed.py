@@ -9,7 +9,8 @@ the same graph); one EventsExecutor runs them all. The recorder taps what the ho
 publish (the bytes handed to DDS, no DDS round trip back into this process) and subscribes to
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
 subscribes). The plant sets the sim-time clocks of the nodes beside it as it publishes /clock
-(:mod:`scenarios.backends._sim_clocks`, the one module that uses rclpy internals). ``--host plant`` is the plant process of the ``processes`` backend. Reports its status like the
+(:mod:`scenarios.backends._rclpy_internals`, the one module that uses rclpy internals, which
+also gives the tapped publishers their direct path). ``--host plant`` is the plant process of the ``processes`` backend. Reports its status like the
 recorder (:mod:`scenarios.backends.status`), then :class:`Ended` naming the node whose ending
 ended the run (the plant when it completes or diverges, else the node that failed,
 at once), and exits with that node's exit code; SIGINT or SIGTERM end it between callbacks,
@@ -32,7 +33,7 @@ from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
 from puma_sim_node.process import adopt_parent
-from scenarios.backends._sim_clocks import drive_sim_clocks
+from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
 from scenarios.backends.status import Ended, StatusWriter
 from scenarios.recording.mcap_io import McapSink, run_topics
 from scenarios.recording.recorder import RecorderNode, measured_run
@@ -116,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
             nodes.append(recorder)
             for n in nodes[:-1]:
                 recorder.tap(n)
+                for pub in rc.graph_publishers(n):
+                    go_direct(pub)
         except ValueError as err:
             ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
@@ -142,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
             return code
         sim.blame = lambda k: late_node(recorder, k)
         recorder.tap(sim)
+        for pub in rc.graph_publishers(sim):
+            go_direct(pub)
         drive_sim_clocks(sim.clock_publisher, [n for n in nodes if n is not recorder])
         nodes.append(sim)
         ex.add_node(sim)

@@ -1,13 +1,20 @@
-"""The one place that uses rclpy beyond its public API: the sim-time clocks of the nodes of a
-composed process, set from the plant's /clock as it publishes it.
+"""The one place that uses rclpy beyond its public API: the two speed paths of a composed
+process (the plant's process of ``processes`` too), which rclpy does not offer publicly.
 
-rclpy offers no public way to run a node on simulation time without its time source's own
-/clock subscription, and through that subscription every sample costs a DDS delivery back into
-the process, a Clock message object and a Time object per node. :func:`drive_sim_clocks`
-removes those subscriptions and sets the clocks directly, with the C++ time point rclpy itself
-builds. It is written for the rclpy of :data:`WRITTEN_FOR` and refuses any other version
-(:func:`check_rclpy`), so a change of rclpy fails loudly at start-up, with what to do, and never
-silently (``tests/test_graph.py``); the ``processes`` backend does not use it.
+* :func:`drive_sim_clocks`: rclpy offers no public way to run a node on simulation time without
+  its time source's own /clock subscription, and through that subscription every sample costs
+  a DDS delivery back into the process, a Clock message object and a Time object per node. It
+  removes those subscriptions and sets the clocks directly, with the C++ time point rclpy
+  itself builds.
+* :func:`go_direct`: a tapped :class:`ros_common.GraphPublisher` publishes and asks its
+  subscriber count through the publisher's handle, without rclpy's hold on it per call (several
+  calls a sample; figures in ``docs/benchmarks.md``). Safe here because the host destroys its
+  nodes only after the executor that runs their callbacks has stopped.
+
+Written for the rclpy of :data:`WRITTEN_FOR`; any other version is refused (:func:`check_rclpy`),
+so a change of rclpy fails loudly at start-up, with what to do, and never silently
+(``tests/test_graph.py``). Nothing else in the tree uses rclpy beyond its public API
+(``tests/test_architecture.py``).
 """
 from __future__ import annotations
 
@@ -25,7 +32,7 @@ def check_rclpy(version: str | None = None) -> None:
     version = version or importlib.metadata.version("ros-jazzy-rclpy")
     if version != WRITTEN_FOR:
         raise RuntimeError(
-            f"rclpy {version} is installed; scenarios/backends/_sim_clocks.py uses internals of "
+            f"rclpy {version} is installed; scenarios/backends/_rclpy_internals.py uses internals of "
             f"rclpy {WRITTEN_FOR} (Node._time_source, Clock.handle, rcl_time_point_t): adapt it "
             "to this version, or run with --backend processes meanwhile")
 
@@ -54,3 +61,11 @@ def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list) -> None:
         for h in handles:
             h.set_ros_time_override(t)
     clock_publisher.add_tap(set_clocks)
+
+
+def go_direct(pub: rc.GraphPublisher) -> None:
+    """Let ``pub`` (tapped, in a host that destroys it only after its executor stopped) call
+    its publisher's handle directly (see the module docstring)."""
+    check_rclpy()
+    handle = pub.publisher.handle
+    pub.bind(handle.publish_raw, handle.get_subscription_count)
