@@ -196,7 +196,7 @@ def check_inputs(t_s: float, dt_s: float, q: Vec3, qd: Vec3) -> None:
     # x - x is 0.0 for a finite x and NaN for an infinite or NaN one
     if not ((t_s - t_s) + (dt_s - dt_s) + (q[0] - q[0]) + (q[1] - q[1]) + (q[2] - q[2])
             + (qd[0] - qd[0]) + (qd[1] - qd[1]) + (qd[2] - qd[2]) == 0.0) or dt_s < 0.0:
-        raise ValueError(f"non-finite input: t={t_s}, dt={dt_s}, q={q}, qd={qd}")
+        raise ValueError(f"non-finite input or negative dt: t={t_s}, dt={dt_s}, q={q}, qd={qd}")
 
 
 def require_positive(obj: object, *names: str) -> None:

@@ -26,7 +26,8 @@ from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' o
     JOINT_NAMES, LOOP_TOPICS, TOPIC_APPLIED_EFFORT, TOPIC_CLOCK, TOPIC_CONTROLLER_DIAGNOSTICS,
     TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
     TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS,
-    TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_WRITERS, GRAPH_NODES, ExitCode, period_ns, read_vec3)
+    TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_WRITERS, GRAPH_NODES, ExitCode,
+    period_ns, read_vec3)
 
 def _profile(spec: dict) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy[spec["history"].upper()], depth=spec["depth"],
@@ -101,7 +102,7 @@ class GraphPublisher:
             backlog.append(raw)
 
     def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count()
+        return self._count()
 
     def _late_reader_wants_history(self) -> bool:
         return any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL

@@ -190,13 +190,10 @@ def _check_ranges(s: Scenario) -> None:
         problem = _law_problem(law)
         need(problem is None, f"gains.{law}", f"unknown controller: {problem}")
         need(isinstance(overrides, dict), f"gains.{law}", "expected a mapping of gain: value")
-        if law not in s.controllers:     # a law that runs gets its gains made once, resolved
-            try:
-                make_gains(law, overrides, f"gains.{law}")
-            except ValueError as err:
-                raise ScenarioError(str(err)) from None
-    for law in s.controllers:
-        _law_gains(law, s)
+        try:
+            make_gains(law, overrides, f"gains.{law}")
+        except ValueError as err:
+            raise ScenarioError(str(err)) from None
     for where, section, stages in (("faults", s.faults, STAGES),
                                    ("sensor_faults", s.sensor_faults, SENSOR_STAGES)):
         _joint_stages(where, section, stages)

@@ -113,7 +113,8 @@ def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
     """The score table; on a console narrower than :data:`WIDE`, as two tables that each fit."""
     bounds = sorted({(r["bound"]["gamma1"], r["bound"]["settling_time_s"])
                      for r in rows if "bound" in r})
-    judged = ", ".join(f"‖e1‖ < {g:g} rad for t ≥ {ts:g} s" for g, ts in bounds) or "‖e1‖ < γ1 after Ts"
+    judged = (", ".join(f"‖e1‖ < {g:g} rad for t ≥ {ts:g} s" for g, ts in bounds)
+              or "‖e1‖ < γ1 after Ts")
     title = (f"{scenario_name}: per-joint RMS tracking error E_i [rad] (paper Table 2), "
              f"PPB {judged}")
     parts = [_COLUMNS] if console.width >= WIDE else [_COLUMNS[:6], _COLUMNS[6:]]

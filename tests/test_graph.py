@@ -213,9 +213,9 @@ def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(
     keep = 20                                  # the backlog kept (WRITER_BACKLOG in a run)
     for p in (aux, loop):
         p.add_tap(lambda raw, t=p.topic: tapped[t].append(cdr.stamp_ns(raw)), keep)
-        if direct:
-            from scenarios.backends._rclpy_internals import go_direct
-            go_direct(p)
+    if direct:
+        from scenarios.backends._rclpy_internals import go_direct
+        go_direct([aux, loop])
     got: dict[str, list[int]] = defaultdict(list)
 
     def sub(topic):

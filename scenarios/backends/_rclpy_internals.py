@@ -32,9 +32,10 @@ def check_rclpy(version: str | None = None) -> None:
     version = version or importlib.metadata.version("ros-jazzy-rclpy")
     if version != WRITTEN_FOR:
         raise RuntimeError(
-            f"rclpy {version} is installed; scenarios/backends/_rclpy_internals.py uses internals of "
-            f"rclpy {WRITTEN_FOR} (Node._time_source, Clock.handle, rcl_time_point_t): adapt it "
-            "to this version, or run with --backend processes meanwhile")
+            f"rclpy {version} is installed; scenarios/backends/_rclpy_internals.py uses "
+            f"internals of rclpy {WRITTEN_FOR} (Node._time_source, Clock.handle, "
+            "rcl_time_point_t): adapt it to this version, or run with --backend processes "
+            "meanwhile")
 
 
 def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list) -> None:
@@ -63,9 +64,11 @@ def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list) -> None:
     clock_publisher.add_tap(set_clocks)
 
 
-def go_direct(pub: rc.GraphPublisher) -> None:
-    """Let ``pub`` (tapped, in a host that destroys it only after its executor stopped) call
-    its publisher's handle directly (see the module docstring)."""
+def go_direct(publishers) -> None:
+    """Let each of ``publishers`` (:class:`ros_common.GraphPublisher`, in a host that destroys
+    them only after its executor stopped) call its rclpy publisher's handle directly (see the
+    module docstring)."""
     check_rclpy()
-    handle = pub.publisher.handle
-    pub.bind(handle.publish_raw, handle.get_subscription_count)
+    for pub in publishers:
+        handle = pub.publisher.handle
+        pub.bind(handle.publish_raw, handle.get_subscription_count)

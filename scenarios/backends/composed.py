@@ -10,8 +10,9 @@ publish (the bytes handed to DDS, no DDS round trip back into this process) and 
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
 subscribes). The plant sets the sim-time clocks of the nodes beside it as it publishes /clock
 (:mod:`scenarios.backends._rclpy_internals`, the one module that uses rclpy internals, which
-also gives the tapped publishers their direct path). ``--host plant`` is the plant process of the ``processes`` backend. Reports its status like the
-recorder (:mod:`scenarios.backends.status`), then :class:`Ended` naming the node whose ending
+also gives the tapped publishers their direct path). ``--host plant`` is the plant process of
+the ``processes`` backend. Reports its status like the recorder
+(:mod:`scenarios.backends.status`), then :class:`Ended` naming the node whose ending
 ended the run (the plant when it completes or diverges, else the node that failed,
 at once), and exits with that node's exit code; SIGINT or SIGTERM end it between callbacks,
 with the recording closed and marked incomplete (exit 130).
@@ -46,6 +47,13 @@ NODES = {
                                      rc.TOPIC_MEASURED_STATES}),
     "plant": (PumaSimNode, {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_ARM_MARKERS}),
 }
+
+
+def _hosted(recorder: RecorderNode, node) -> None:
+    """A node of this process: its publications recorded as it publishes them, through the
+    direct path of its publishers' handles."""
+    recorder.tap(node)
+    go_direct(rc.graph_publishers(node))
 
 
 def _spin_while(ex, cond, timeout_s: float, halt: rc.Halt) -> bool:
@@ -116,9 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                                     measured, status_out)
             nodes.append(recorder)
             for n in nodes[:-1]:
-                recorder.tap(n)
-                for pub in rc.graph_publishers(n):
-                    go_direct(pub)
+                _hosted(recorder, n)
         except ValueError as err:
             ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
@@ -144,9 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
             return code
         sim.blame = lambda k: late_node(recorder, k)
-        recorder.tap(sim)
-        for pub in rc.graph_publishers(sim):
-            go_direct(pub)
+        _hosted(recorder, sim)
         drive_sim_clocks(sim.clock_publisher, [n for n in nodes if n is not recorder])
         nodes.append(sim)
         ex.add_node(sim)
