@@ -1,12 +1,13 @@
 r"""Actuator faults between controller and plant: effectiveness loss, additive bias, backlash,
-and (beyond the paper) a reversed actuator polarity.
+and (beyond the paper) a reversed actuator polarity and the actuator's torque saturation.
 
-.. math:: u_a = \Gamma_1(t)\,P(t)\,B(u) + \Gamma_2(t, q, \dot q, u)       \qquad (2)
+.. math:: u_a = \Gamma_1(t)\,P(t)\,B(\mathrm{sat}(u)) + \Gamma_2(t, q, \dot q, u)    \qquad (2)
 
 ==========  ===================================================  ======  ======
 symbol      meaning                                              shape   unit
 ==========  ===================================================  ======  ======
 u           commanded torque (controller output)                 (3,)    N m
+sat(u)      u clipped to +-limit_Nm per joint, or u if off       (3,)    N m
 B(u)        Duhem backlash-hysteresis output (44), or u if off   (3,)    N m
 Gamma1      effectiveness diag gamma_i1(t - t_f), eq. (3)        (3,)    -
 Gamma2      additive bias gamma_i2(t, ...), 0 before its start   (3,)    N m
@@ -14,8 +15,9 @@ P           polarity diag p_i(t): 1, or -1 from a reversal on    (3,)    -
 u_a         torque applied to the plant                          (3,)    N m
 ==========  ===================================================  ======  ======
 
-Order (documented contract): the backlash acts on the commanded signal first (it is the
-actuator's input characteristic), the effectiveness loss scales what the actuator delivers, and
+Order (documented contract): the saturation (``Saturation``: the most torque the actuator
+can give, not in the paper) clips the commanded signal first, as a real arm's amplifier does;
+the backlash acts on what it passes (it is the actuator's input characteristic), the effectiveness loss scales what the actuator delivers, and
 the bias adds last. A reversal (``Reversal``: a wiring fault, not in the paper) flips the sign of
 what the actuator delivers from its start time on; eq. (3) cannot express it, since gamma_i1 is
 in (0, 1]. It is reported in Gamma1 (/fault_injector/state), which is then negative. Reversing
@@ -56,7 +58,7 @@ import numpy as np
 from fault_injector_node.expressions import VARIABLES, Expression, evaluate
 from puma_sim_node.compiling import Direct, floats3, jit_numpy_errors
 
-__all__ = ["EffectivenessLoss", "Bias", "Backlash", "Reversal", "JointFaults", "FaultConfig", "FaultInjector",
+__all__ = ["EffectivenessLoss", "Bias", "Backlash", "Reversal", "Saturation", "JointFaults", "FaultConfig", "FaultInjector",
            "FAULT_STATE_NAMES", "parameter_spec", "fault_parameters", "config_from_parameters",
            "effectiveness", "duhem_step", "FaultConstants", "kernel_constants", "fault_kernel"]
 
@@ -127,6 +129,22 @@ class Backlash:
 
 
 @dataclass(frozen=True)
+class Saturation:
+    """The actuator's torque limit: |sat(u)| <= limit_Nm [N m] (the arm's, not a fault of the
+    paper's; the PUMA 560's are ``ppc_controller_node.base.PUMA560_TORQUE_LIMITS_NM``)."""
+
+    limit_Nm: float = field(metadata={"doc": "largest |torque| the actuator gives [N m], > 0",
+                                      "idle": 1.0})
+    joint: int = 0
+
+    def __post_init__(self) -> None:
+        who = f"joint_{self.joint}.saturation"
+        _finite(who, limit_Nm=self.limit_Nm)
+        if not self.limit_Nm > 0.0:
+            raise ValueError(f"{who}.limit_Nm must be > 0, got {self.limit_Nm!r}")
+
+
+@dataclass(frozen=True)
 class JointFaults:
     """The faults of one joint; None = that stage is off."""
 
@@ -134,6 +152,7 @@ class JointFaults:
     bias: Bias | None = None
     backlash: Backlash | None = None
     reversal: Reversal | None = None
+    saturation: Saturation | None = None
 
 
 @dataclass(frozen=True)
@@ -151,10 +170,11 @@ class Reversal:
 #: the module docstring). Each field's metadata holds its description (``doc``) and the value
 #: a disabled stage's ROS parameter takes (``idle``); the injector's parameters derive from it.
 STAGES: dict[str, type] = {"effectiveness": EffectivenessLoss, "bias": Bias, "backlash": Backlash,
-                           "reversal": Reversal}
+                           "reversal": Reversal, "saturation": Saturation}
 STAGE_TITLES = {"effectiveness": "effectiveness loss, eq. (3)", "bias": "additive bias gamma_i2",
                 "backlash": "Duhem backlash-hysteresis, eq. (44)",
-                "reversal": "reversed actuator polarity (not in the paper)"}
+                "reversal": "reversed actuator polarity (not in the paper)",
+                "saturation": "actuator torque saturation (not in the paper)"}
 
 
 def stage_fields(stage: str) -> list:
@@ -294,7 +314,15 @@ class TimedStage(NamedTuple):
     start_s: float
 
 
+class SaturationStage(NamedTuple):
+    """One joint's torque saturation in kernel form."""
+
+    on: bool
+    limit: float
+
+
 _NO_BACKLASH = BacklashStage(False, 0.0, 0.0, 0.0)
+_NO_SATURATION = SaturationStage(False, math.inf)
 _NO_LOSS = EffectivenessStage(False, 0.0, 0.0, 1.0)
 _NOT_TIMED = TimedStage(False, 0.0)
 
@@ -308,6 +336,7 @@ class FaultConstants(NamedTuple):
     effectiveness: tuple        # 3 x EffectivenessStage
     bias: tuple                 # 3 x TimedStage
     reversal: tuple             # 3 x TimedStage
+    saturation: tuple           # 3 x SaturationStage
     bias_program: np.ndarray    # (3, L, 2) int64
     bias_length: np.ndarray     # (3,) int64
     bias_constants: np.ndarray  # (3, C)
@@ -317,6 +346,7 @@ def kernel_constants(config: FaultConfig) -> FaultConstants:
     """The compiled kernel's constants for ``config``."""
     backlash, eff = [_NO_BACKLASH] * 3, [_NO_LOSS] * 3
     bias, reversal = [_NOT_TIMED] * 3, [_NOT_TIMED] * 3
+    saturation = [_NO_SATURATION] * 3
     exprs = [Expression(j.bias.expression) if j.bias else None for j in config.joints]
     length = max([1] + [len(e.program) for e in exprs if e])
     width = max([1] + [len(e.constants) for e in exprs if e])
@@ -332,6 +362,8 @@ def kernel_constants(config: FaultConfig) -> FaultConstants:
                                         float(j.effectiveness.b), float(j.effectiveness.a))
         if j.reversal:
             reversal[i] = TimedStage(True, float(j.reversal.start_s))
+        if j.saturation:
+            saturation[i] = SaturationStage(True, float(j.saturation.limit_Nm))
         if j.bias:
             e = exprs[i]
             bias[i] = TimedStage(True, float(j.bias.start_s))
@@ -339,17 +371,21 @@ def kernel_constants(config: FaultConfig) -> FaultConstants:
             lengths[i] = len(e.program)
             consts[i, :len(e.constants)] = e.constants
     return FaultConstants(config.is_pass_through(), tuple(backlash), tuple(eff), tuple(bias),
-                          tuple(reversal), program, lengths, consts)
+                          tuple(reversal), tuple(saturation), program, lengths, consts)
 
 
 @jit_numpy_errors
 def _joint(k: FaultConstants, i: int, t_s: float, x: tuple, u_i: float, up: float, uap: float):
     """(u_a, gamma_1, gamma_2, u_prev, u_a_prev) of joint i; see the module docstring."""
     out, g1, g2 = u_i, 1.0, 0.0
+    sat = k.saturation[i]
+    if sat.on:
+        out = min(max(out, -sat.limit), sat.limit)
     b = k.backlash[i]
     if b.on:
-        out = _duhem(b.gamma_h, b.delta_h, b.beta_h, up, uap, u_i)
-        up, uap = u_i, out
+        u_in = out
+        out = _duhem(b.gamma_h, b.delta_h, b.beta_h, up, uap, u_in)
+        up, uap = u_in, out
     e = k.effectiveness[i]
     if e.on and t_s >= e.start_s:
         g1 = _effectiveness(e.start_s, e.b, e.a, t_s)
@@ -367,7 +403,7 @@ def _joint(k: FaultConstants, i: int, t_s: float, x: tuple, u_i: float, up: floa
 class BacklashMemory(NamedTuple):
     """What the backlash keeps from one sample to the next (the fault kernel's ``mem``)."""
 
-    u_prev: tuple[float, float, float]      # the commanded torque of the previous sample [N m]
+    u_prev: tuple[float, float, float]      # the backlash input of the previous sample [N m]
     u_a_prev: tuple[float, float, float]    # the backlash output of the previous sample [N m]
 
 

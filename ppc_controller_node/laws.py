@@ -11,23 +11,36 @@ import importlib.metadata
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM, ControlLaw, gains_from_dict
 from ppc_controller_node.logblf import BlfGains, LogBlf
 from ppc_controller_node.pid import Pid, PidGains
-from ppc_controller_node.ppc import Ppc, PpcGains
+from ppc_controller_node.ppc import (Ppc, PpcDeadZone, PpcDeadZoneGains, PpcGains, PpcLimited,
+                                     PpcLimitedGains, PpcNoFeedforward, PpcShaped)
 from ppc_controller_node.smpid import Smpid, SmpidGains
 from ppc_controller_node.tanblf import TanBlf
 from ppc_controller_node.trajectory import Trajectory, by_name
 from puma_sim_node.conventions import TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES
 
-#: name -> (law class, gains dataclass); the order is the paper's table order, PC last.
+#: name -> (law class, gains dataclass); the paper's five in its table's order, PC last, then
+#: the PC's variants, each a modification of the paper's law under its own name
+#: (:mod:`ppc_controller_node.ppc`).
 LAWS: dict[str, tuple[type, type]] = {
     "pid": (Pid, PidGains),
     "smpid": (Smpid, SmpidGains),
     "logblf": (LogBlf, BlfGains),
     "tanblf": (TanBlf, BlfGains),
     "ppc": (Ppc, PpcGains),
+    "ppc_deadzone": (PpcDeadZone, PpcDeadZoneGains),
+    "ppc_limited": (PpcLimited, PpcLimitedGains),
+    "ppc_shaped": (PpcShaped, PpcGains),
+    "ppc_no_feedforward": (PpcNoFeedforward, PpcGains),
 }
+#: The paper's five laws, in its Table 2's order (a scenario's default controllers).
+PAPER_LAWS = ("pid", "smpid", "logblf", "tanblf", "ppc")
+#: The paper's law and its named variants (the laws with the PC's diagnostics: xi, N, kappa_hat).
+PC_LAWS = ("ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped", "ppc_no_feedforward")
 
-#: Labels as in the paper's Table 2.
-LABELS = {"pid": "PID", "smpid": "SMPID", "logblf": "LogBLF", "tanblf": "TanBLF", "ppc": "PC"}
+#: Labels as in the paper's Table 2; a variant's label says what it adds to the paper's PC.
+LABELS = {"pid": "PID", "smpid": "SMPID", "logblf": "LogBLF", "tanblf": "TanBLF", "ppc": "PC",
+          "ppc_deadzone": "PC+deadzone", "ppc_limited": "PC+limit", "ppc_shaped": "PC+shaped",
+          "ppc_no_feedforward": "PC−feedforward"}
 #: The entry-point group of plug-in laws (name -> "module:Class").
 ENTRY_POINTS = "puma_ppc.laws"
 

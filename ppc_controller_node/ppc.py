@@ -44,7 +44,7 @@ saturated, Lambda1 is locally constant, so the tan term of Lambda3 is dropped (c
 the saturated Lambda1).
 
 Defaults are the paper's (k1 = 200, k2 = 300, gamma1 = 0.1 rad, sigma = 1, Ts = 5 s, nu = 2,
-n_bar = 2), but for the dead zone below. The paper names neither N nor xi(0) nor kappa_hat(0).
+n_bar = 2). The paper names neither N nor xi(0) nor kappa_hat(0).
 Default N(xi) = xi^2 sin(xi) with xi(0) = 3.5: N(3.5) = -4.30, inside a stabilising (negative)
 lobe (pi, 2 pi) that reaches -22 at xi ~ 4.8: this supplies the sign of the control gain.
 kappa_hat(0) = 0.1 (any positive value; it decays at rate sigma).
@@ -52,31 +52,38 @@ kappa_hat(0) = 0.1 (any positive value; it decays at rate sigma).
 Sampled Nussbaum gain. Between two samples the e2 loop is M e2_dot ~ N Lambda2 e2 with
 N Lambda2 held, which is stable only while G = |N(xi)| Lambda2 h / lambda_min(M) < 2; and
 xi_dot = Lambda2 |e2|^2 >= 0, so xi drifts while e2 is away from 0 (what that does to the
-sampled law: ``docs/findings.md`` and ``report/report.md``). Two variants, each off when 0:
+sampled law: ``docs/findings.md`` and ``report/report.md``).
 
-* ``xi_dead_zone`` = epsilon [rad/s] (default 0.05): xi is held while |e2| <= epsilon. Since
-  e1_dot = -Lambda1 e1 + e2 with Lambda1 >= k1 (from (11), (13)), holding xi costs at most
-  |e1| -> epsilon / k1 = 2.5e-4 rad = gamma1 / 400; xi moves again as soon as |e2| > epsilon.
-  0 is the paper's literal law.
-* ``sampled_gain_limit`` = L [kg m^2] (default 0, off): where |N| Lambda2 dt > L, both u = N
-  alpha2 and xi_dot = e2^T alpha2 are scaled by s = L / (|N| Lambda2 dt) < 1. Scaling both by
-  the same s keeps the Nussbaum argument of the paper's proof (the term (g N(xi) + 1) xi_dot
-  of dV/dt is unchanged in form), and bounds the sampled loop gain by G <= L / lambda_min(M);
-  it needs only a lower bound on lambda_min(M), not the sign of the gain.
+``Ppc`` (law ``ppc``) is eqs. (9)-(20) as printed: no dead zone, no gain limit, no reference
+shaping. Each modification is a law of its own name, sharing this kernel with the modification
+switched on (:class:`PpcConstants`), so that a table row never calls a modified law "PC":
 
-``feedforward = False`` (an experiment of the report, not a variant to use) gives the law x_d
-without its derivatives (xd_d = xdd_d = 0 in (10)-(17)), as a law that cannot differentiate the
-reference would see it.
+* ``ppc_deadzone`` (:class:`PpcDeadZone`): xi is held while |e2| <= ``xi_dead_zone`` =
+  epsilon [rad/s] (default 0.05). Why: xi_dot >= 0 makes xi drift out of its lobe (pi, 2 pi)
+  on long runs. Since e1_dot = -Lambda1 e1 + e2 with Lambda1 >= k1 (from (11), (13)), holding
+  xi costs at most |e1| -> epsilon / k1 = 2.5e-4 rad = gamma1 / 400. What it changes: where
+  |e2| stays below epsilon, N(xi) is a constant and the law a fixed-gain one.
+* ``ppc_limited`` (:class:`PpcLimited`): where |N| Lambda2 dt > ``sampled_gain_limit`` = L
+  [kg m^2] (default 0.3), both u = N alpha2 and xi_dot = e2^T alpha2 are scaled by
+  s = L / (|N| Lambda2 dt) < 1. Why: the Nussbaum search (unknown direction, reversal) raises
+  |N| Lambda2 until the sampled loop is unstable. Scaling both by the same s keeps the term
+  (g N(xi) + 1) xi_dot of the paper's dV/dt in form, and bounds G <= L / lambda_min(M); it
+  needs a lower bound on lambda_min(M), not the sign of the gain.
+* ``ppc_shaped`` (:class:`PpcShaped`): the reference shaping below. Why: from an initial error
+  far outside the bound (Set2) the literal law demands alpha1(0) = -Lambda1 e1(0).
+* ``ppc_no_feedforward`` (:class:`PpcNoFeedforward`, an experiment of the report, not a law to
+  use): x_d without its derivatives (xd_d = xdd_d = 0 in (10)-(17)), as a law that cannot
+  differentiate the reference would see it.
 
-Reference shaping (a documented variant, off by default; not in the paper). From an initial
-error far outside the bound (Set2) the literal law demands alpha1(0) = -Lambda1 e1(0) with
-Lambda1 >= k1 = 200 and diverges at any sampled rate. With ``shape_reference`` the law tracks
-x_s(t) = x_d(t) + beta(t) (q(0) - x_d(0)) instead, with the minimum-jerk blend beta of
-:func:`minimum_jerk_blend` (1 at t = 0, 0 from Ts on, zero first and second derivatives at both
-ends): x_s(0) = q(0) and xd_s(0) = xd_d(0), so e1 and e2 start at 0 (Phi itself has
-Phi_dot(0) = m/Ts != 0 and was tried first: the velocity jump alone still drives xi out of its
-lobe within a sample); x_s is C^2 with analytic derivatives; and x_s = x_d for t >= Ts, so the
-prescribed bound |e1| < gamma1 after Ts is on the true error. Eqs. (9)-(20) are unchanged.
+Reference shaping (``ppc_shaped``; not in the paper). From Set2 the literal law demands
+alpha1(0) = -Lambda1 e1(0) with Lambda1 >= k1 = 200 and diverges at any sampled rate. The
+shaped law tracks x_s(t) = x_d(t) + beta(t) (q(0) - x_d(0)) instead, with the minimum-jerk
+blend beta of :func:`minimum_jerk_blend` (1 at t = 0, 0 from Ts on, zero first and second
+derivatives at both ends): x_s(0) = q(0) and xd_s(0) = xd_d(0), so e1 and e2 start at 0 (Phi
+itself has Phi_dot(0) = m/Ts != 0 and was tried first: the velocity jump alone still drives xi
+out of its lobe within a sample); x_s is C^2 with analytic derivatives; and x_s = x_d for
+t >= Ts, so the prescribed bound |e1| < gamma1 after Ts is on the true error. Eqs. (9)-(20)
+are unchanged.
 
 References
 ----------
@@ -93,7 +100,8 @@ from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, dot, floats3,
                                       limits_or_inf, require_positive, saturate, scale, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory
 
-__all__ = ["PpcGains", "Ppc", "NUSSBAUM", "scaling_function", "minimum_jerk_blend",
+__all__ = ["PpcGains", "PpcDeadZoneGains", "PpcLimitedGains", "Ppc", "PpcDeadZone",
+           "PpcLimited", "PpcShaped", "PpcNoFeedforward", "NUSSBAUM", "scaling_function", "minimum_jerk_blend",
            "ppc_kernel", "PpcMemory", "VirtualControl"]
 
 
@@ -143,18 +151,10 @@ class PpcGains:
     nussbaum: str = "xi2_sin"    # key of NUSSBAUM (not given in the paper)
     barrier_rho_max: float = 0.99  # saturation of z1^T z1 / gamma1^2, in (0, 1)
     torque_limits: Vec3 | None = None  # |u_i| <= torque_limits_i [N m]; None = off (the paper)
-    shape_reference: bool = False  # variant (not the paper): see "Reference shaping" above
-    sampled_gain_limit: float = 0.0  # bound on |N| Lambda2 h [kg m^2]; 0: none (the paper)
-    xi_dead_zone: float = 0.05   # |e2| at or below which xi is held [rad/s]; 0: the paper
-    feedforward: bool = True     # x_d's derivatives in alpha1, alpha1_dot; off: experiment only
 
     def __post_init__(self) -> None:
         require_positive(self, "k1", "k2", "gamma1", "sigma", "settling_time_s", "n_bar",
                          "kappa_hat0", "torque_limits")
-        for name in ("sampled_gain_limit", "xi_dead_zone"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"PpcGains.{name} must be finite and >= 0 (0: off), got {v!r}")
         if not self.nu >= 2.0:
             raise ValueError(f"PpcGains.nu must be >= 2, got {self.nu!r}")
         if self.nussbaum not in NUSSBAUM:
@@ -165,6 +165,28 @@ class PpcGains:
                              f"{self.barrier_rho_max!r}")
         if not math.isfinite(self.xi0):
             raise ValueError(f"PpcGains.xi0 must be finite, got {self.xi0!r}")
+
+
+@dataclass(frozen=True)
+class PpcDeadZoneGains(PpcGains):
+    """The gains of ``ppc_deadzone``: the paper's, and the dead zone of xi."""
+
+    xi_dead_zone: float = 0.05   # |e2| at or below which xi is held [rad/s], > 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_positive(self, "xi_dead_zone")
+
+
+@dataclass(frozen=True)
+class PpcLimitedGains(PpcGains):
+    """The gains of ``ppc_limited``: the paper's, and the sampled gain limit."""
+
+    sampled_gain_limit: float = 0.3  # bound L on |N| Lambda2 h [kg m^2], > 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_positive(self, "sampled_gain_limit")
 
 
 @jit
@@ -221,7 +243,8 @@ def minimum_jerk_blend(t_s: float, settling_time_s: float) -> tuple[float, float
 
 class PpcConstants(NamedTuple):
     """Kernel constants: the gains (``order`` = n_bar + nu, ``nussbaum`` as its index in
-    :data:`NUSSBAUM`, torque limits inf = off)."""
+    :data:`NUSSBAUM`, torque limits inf = off), then the switches of the named variants (all
+    off, 0 / False / True, in the paper's law ``ppc``)."""
 
     k1: float
     k2: float
@@ -372,7 +395,7 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, dt_s: float, q: Vec3
     Lambda2 = 0.5 * kappa_hat * phi * phi + 0.5 * dot(a1d, a1d) + k.k2   # (15)
     alpha2 = scale(Lambda2, e2)
     N = nussbaum(k.nussbaum, xi)                                # (19)
-    s = 1.0              # sampled gain limit, off by default (see "Sampled Nussbaum gain")
+    s = 1.0              # the sampled gain limit of ppc_limited (0 in the paper's law)
     if k.sampled_gain_limit > 0.0 and mem.started:
         g_h = abs(N) * Lambda2 * dt_s
         if g_h > k.sampled_gain_limit:
@@ -382,7 +405,7 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, dt_s: float, q: Vec3
     xi_dot = dot(e2, alpha2)                                    # (20)
     if s != 1.0:
         xi_dot *= s
-    if k.xi_dead_zone > 0.0 and e2e2 <= k.xi_dead_zone * k.xi_dead_zone:
+    if k.xi_dead_zone > 0.0 and e2e2 <= k.xi_dead_zone * k.xi_dead_zone:   # ppc_deadzone
         xi_dot = 0.0
     kappa_in = 0.5 * e2e2 * phi * phi                           # (16), input part
     if violation:
@@ -401,7 +424,8 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, dt_s: float, q: Vec3
 
 
 class Ppc(KernelLaw):
-    """The proposed controller; see the module docstring for the equations and the sampled rule."""
+    """The proposed controller, eqs. (9)-(20) as printed (law ``ppc``); see the module
+    docstring for the equations and the sampled rule."""
 
     kernel = staticmethod(ppc_kernel)
     EXTRA = ("Lambda1", "Lambda2", "norm_e2", "xi_dot")
@@ -414,9 +438,8 @@ class Ppc(KernelLaw):
         return PpcConstants(float(g.k1), float(g.k2), float(g.gamma1), float(g.sigma),
                             float(g.settling_time_s), float(g.n_bar + g.nu),
                             NUSSBAUM_CODE[g.nussbaum], float(g.barrier_rho_max),
-                            limits_or_inf(g.torque_limits), bool(g.shape_reference),
-                            float(g.sampled_gain_limit), float(g.xi_dead_zone),
-                            bool(g.feedforward))
+                            limits_or_inf(g.torque_limits), shape_reference=False,
+                            sampled_gain_limit=0.0, xi_dead_zone=0.0, feedforward=True)
 
     def initial_memory(self) -> PpcMemory:
         g = self.gains
@@ -447,3 +470,45 @@ class Ppc(KernelLaw):
         alpha1 and its derivative (no state change)."""
         return VirtualControl(*virtual_control(self.constants, self._offset(), float(t_s),
                                                floats3(q), floats3(qd), self.trajectory(t_s)))
+
+
+class PpcDeadZone(Ppc):
+    """``ppc_deadzone``: the PC with xi held while |e2| <= ``xi_dead_zone`` (not the paper's
+    eq. (20); why, and what it costs: the module docstring)."""
+
+    def __init__(self, gains: PpcDeadZoneGains = PpcDeadZoneGains(),
+                 trajectory: Trajectory = SLOW) -> None:
+        super().__init__(gains, trajectory)
+
+    def kernel_constants(self) -> PpcConstants:
+        return super().kernel_constants()._replace(xi_dead_zone=float(self.gains.xi_dead_zone))
+
+
+class PpcLimited(Ppc):
+    """``ppc_limited``: the PC with u and xi_dot scaled so that |N| Lambda2 h <=
+    ``sampled_gain_limit`` (not in the paper; why: the module docstring)."""
+
+    def __init__(self, gains: PpcLimitedGains = PpcLimitedGains(),
+                 trajectory: Trajectory = SLOW) -> None:
+        super().__init__(gains, trajectory)
+
+    def kernel_constants(self) -> PpcConstants:
+        return super().kernel_constants()._replace(
+            sampled_gain_limit=float(self.gains.sampled_gain_limit))
+
+
+class PpcShaped(Ppc):
+    """``ppc_shaped``: the PC tracking the shaped reference x_d + beta(t) (q(0) - x_d(0)) (not
+    in the paper; the module docstring's "Reference shaping"). Where q(0) = x_d(0) it is the
+    paper's law, sample for sample."""
+
+    def kernel_constants(self) -> PpcConstants:
+        return super().kernel_constants()._replace(shape_reference=True)
+
+
+class PpcNoFeedforward(Ppc):
+    """``ppc_no_feedforward``: the PC given x_d without its derivatives (an experiment of the
+    report's "why our numbers differ", not a law to use)."""
+
+    def kernel_constants(self) -> PpcConstants:
+        return super().kernel_constants()._replace(feedforward=False)

@@ -39,7 +39,7 @@ import numpy as np
 from puma_sim_node.compiling import jit
 
 __all__ = [
-    "PumaParams", "NOMINAL", "TOLERANCE", "INERTIAL_FIELDS", "POTENTIAL_OFFSET_J",
+    "PumaParams", "NOMINAL", "TOLERANCE", "INERTIAL_FIELDS", "GRAVITY_FIELDS", "POTENTIAL_OFFSET_J",
     "mass_matrix", "mass_matrix_derivatives", "coriolis", "coriolis_matrix", "gravity",
     "potential", "kinetic_energy", "forward_dynamics",
 ]
@@ -101,6 +101,9 @@ TOLERANCE = PumaParams(
 #: The constants that enter M (the inertia uncertainty of scenario 5 perturbs these only).
 INERTIAL_FIELDS: tuple[str, ...] = tuple(
     name for name in PumaParams._fields if name.startswith("I"))
+#: The gravity constants (drawn too only where a scenario asks for it).
+GRAVITY_FIELDS: tuple[str, ...] = tuple(
+    name for name in PumaParams._fields if name.startswith("g"))
 
 
 def _potential_offset(p: PumaParams) -> float:

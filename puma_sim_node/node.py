@@ -46,7 +46,8 @@ class PumaSimNode(Node):
             uncertain = constants_from_json(p["uncertainty_constants"])
         elif p["uncertainty_enabled"]:
             rng = np.random.default_rng(int(p["uncertainty_seed"]))
-            uncertain = plant.draw_uncertain_params(rng, float(p["uncertainty_scale"]))
+            uncertain = plant.draw_uncertain_params(rng, float(p["uncertainty_scale"]),
+                                                    gravity=bool(p["uncertainty_gravity"]))
         self._config = plant.PlantConfig(
             friction=bool(p["friction"]), substeps=int(p["substeps"]), uncertain_params=uncertain,
             uncertainty_time_s=float(p["uncertainty_time_s"]) if uncertain else math.inf)

@@ -22,6 +22,7 @@ def parameter_spec() -> dict[str, tuple[object, str]]:
         "uncertainty_time_s": (10.0, "time from which the drawn constants are used [s]"),
         "uncertainty_scale": (1.0, "std of each draw = scale x published tolerance"),
         "uncertainty_seed": (0, "seed of the inertial draw"),
+        "uncertainty_gravity": (False, "draw the gravity constants too (not in the paper)"),
         "uncertainty_constants": ("", "the drawn constants as a JSON object (PumaParams fields); "
                                       "if set, used as they are and nothing is drawn"),
         "command_topic": (TOPIC_APPLIED_EFFORT, "topic of the applied effort the plant integrates"),

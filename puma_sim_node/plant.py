@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from puma_sim_node.compiling import Direct, floats3, jit
-from puma_sim_node.model import (INERTIAL_FIELDS, NOMINAL, TOLERANCE, PumaParams, accel_kernel,
+from puma_sim_node.model import (GRAVITY_FIELDS, INERTIAL_FIELDS, NOMINAL, TOLERANCE, PumaParams, accel_kernel,
                                  mass_kernel)
 
 __all__ = ["PlantState", "PlantConfig", "friction_disturbance", "draw_uncertain_params",
@@ -101,7 +101,8 @@ def min_mass_eigenvalue(params: PumaParams, grid: int = 24) -> float:
 
 
 def draw_uncertain_params(rng: np.random.Generator, scale: float,
-                          nominal: PumaParams = NOMINAL, max_tries: int = 1000) -> PumaParams:
+                          nominal: PumaParams = NOMINAL, max_tries: int = 1000,
+                          gravity: bool = False) -> PumaParams:
     """Draw inertial constants ~ N(nominal, (scale * published tolerance)^2) until M(q) is PD.
 
     Parameters
@@ -110,16 +111,19 @@ def draw_uncertain_params(rng: np.random.Generator, scale: float,
     scale : multiplier on the published tolerances, >= 0.
     nominal : the mean.
     max_tries : give up after this many non-positive-definite draws.
+    gravity : also draw the gravity constants g1..g5 (after the inertial ones, from the same
+        generator; beyond the paper's scenario 5, which perturbs the inertia matrix only).
 
     Returns
     -------
-    The drawn constants; gravity constants keep their nominal values.
+    The drawn constants; the gravity constants keep their nominal values unless ``gravity``.
     """
     if not (scale >= 0.0 and math.isfinite(scale)):
         raise ValueError(f"uncertainty scale must be finite and >= 0, got {scale!r}")
     for _ in range(max_tries):
+        names = INERTIAL_FIELDS + (GRAVITY_FIELDS if gravity else ())
         drawn = {name: float(rng.normal(getattr(nominal, name), scale * getattr(TOLERANCE, name)))
-                 for name in INERTIAL_FIELDS}
+                 for name in names}
         candidate = nominal._replace(**drawn)
         if min_mass_eigenvalue(candidate) > 0.0:
             return candidate

@@ -37,6 +37,7 @@ def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
         "uncertainty_time_s": float(cfg.uncertainty_time_s) if u else 0.0,
         "uncertainty_scale": float(u.scale) if u else 0.0,
         "uncertainty_seed": int(u.seed) if u else 0,
+        "uncertainty_gravity": bool(u.gravity) if u else False,
         # the draw made by config.resolve, so the plant never draws it again
         "uncertainty_constants": (json.dumps(cfg.uncertain_params.as_dict())
                                   if cfg.uncertain_params is not None else ""),

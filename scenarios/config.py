@@ -18,7 +18,7 @@ import yaml
 
 from fault_injector_node.faults import STAGES, FaultConfig, JointFaults
 from fault_injector_node.sensors import SENSOR_STAGES, JointSensor, SensorConfig
-from ppc_controller_node.laws import LAWS, check_law, gains_class, make_gains
+from ppc_controller_node.laws import PAPER_LAWS, check_law, gains_class, make_gains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
 from puma_sim_node.conventions import period_ns
@@ -122,6 +122,7 @@ class UncertaintySection:
     time_s: float = 10.0               # from when the drawn constants apply [s]
     scale: float = 1.0                 # std = scale x published tolerance
     seed: int | None = None            # None: the scenario's seed
+    gravity: bool = False              # draw the gravity constants too (not in the paper)
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,7 @@ class Scenario:
     initial: InitialSection = InitialSection()
     trajectory: str = "slow"
     bound: Bound = Bound()
-    controllers: tuple[str, ...] = tuple(LAWS)
+    controllers: tuple[str, ...] = PAPER_LAWS
     gains: dict[str, dict[str, object]] = field(default_factory=dict)
     faults: FaultSection = FaultSection()
     sensor_faults: SensorFaultSection = SensorFaultSection()
@@ -359,6 +360,7 @@ class InertialDraw:
 
     scale: float
     seed: int
+    gravity: bool = False
 
 
 @dataclass(frozen=True)
@@ -379,7 +381,7 @@ class Resolved:
     trajectory: str
     bound: Bound                       # every controller's yardstick
     controllers: tuple[str, ...]
-    gains: dict[str, object]           # law -> its gains dataclass (LAWS)
+    gains: dict[str, object]           # law -> its gains dataclass (laws.LAWS)
     faults: FaultConfig
     sensors: SensorConfig
     inertia_draw: InertialDraw | None
@@ -426,6 +428,7 @@ class Resolved:
             "sensor_faults": {"seed": self.sensors.seed, **joints(self.sensors, SENSOR_STAGES)},
             "inertia_uncertainty": None if u is None else {
                 "time_s": cfg.uncertainty_time_s, "scale": u.scale, "seed": u.seed,
+                "gravity": u.gravity,
                 "drawn_constants": cfg.uncertain_params.as_dict()},  # type: ignore[union-attr]
             "seed": self.seed, "output_dir": self.output_dir,
             "watchdog_timeout_s": self.watchdog_timeout_s, "notes": self.notes}
@@ -470,9 +473,10 @@ def _resolved(s: Scenario, drawn: plant.PumaParams | None = None) -> Resolved:
     u = s.inertia_uncertainty
     draw = None
     if u is not None:
-        draw = InertialDraw(u.scale, s.seed if u.seed is None else u.seed)
+        draw = InertialDraw(u.scale, s.seed if u.seed is None else u.seed, u.gravity)
         if drawn is None:
-            drawn = plant.draw_uncertain_params(np.random.default_rng(draw.seed), u.scale)
+            drawn = plant.draw_uncertain_params(np.random.default_rng(draw.seed), u.scale,
+                                                gravity=u.gravity)
     faults = FaultConfig(tuple(JointFaults(*row) for row in
                                _joint_stages("faults", s.faults, STAGES)))  # type: ignore[arg-type]
     sf = s.sensor_faults

@@ -10,8 +10,8 @@ scenario's ``summary.json`` and figures under OUT/, and OUT/report.md: our Table
 paper's values and a checklist of the paper's claims, each marked with the number that decides
 it. The report's sections beyond Table 2 quote the sweeps and experiments of
 ``scenarios/sweep.py`` and ``scenarios/analysis/experiments.py`` from OUT/sweeps (committed);
-``--sweeps`` runs them again first, at their full horizons (about four minutes more on two
-cores). The recordings (OUT/runs/) stay out of git; report.md, the summaries and figures are
+``--sweeps`` runs them again first, at their full horizons (with the studies of
+``scenarios/analysis/studies.py``, about half an hour more on two cores). The recordings (OUT/runs/) stay out of git; report.md, the summaries and figures are
 committed and regenerated with this command.
 """
 from __future__ import annotations
@@ -38,14 +38,16 @@ from scenarios.run import run_all
 from scenarios.score import score_recordings
 
 SCENARIOS = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty",
-             "fault_severe", "fast_normal", "fast_fault", "initial_out_of_bound_shaped",
+             "fault_severe", "fast_normal", "fast_fault", "inertia_uncertainty_fast",
              "unknown_direction", "polarity_reversal"]
 #: the scenarios the paper's claims are checked on (the two beyond it have their own section)
 CLAIMED = SCENARIOS[:9]
 PAPER_NUMBER = {"normal": 1, "fault": 2, "backlash": 3, "initial_out_of_bound": 4,
                 "inertia_uncertainty": 5}
-#: the table's controllers: the paper's five, then computed torque (a shipped plug-in law)
-ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
+#: the table's controllers: the paper's five, the PC's named variants below the paper's PC,
+#: then computed torque (a shipped plug-in law)
+ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped",
+         "ctc"]
 FIGURE_KINDS = ("tracking", "errors", "norm", "control", "pc")
 #: The cross-check runs scenario 2 with its fault onsets moved from 20 s and 30 s to these [s],
 #: so that a short run through the process graph goes through both faults.
@@ -80,8 +82,26 @@ def _e(x) -> str:
     return f"{x:.3g}"
 
 
+def torque_ratio(r: dict) -> float | None:
+    """max_i |u_i| / (the PUMA 560 limit of joint i) of a run (None: no samples)."""
+    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+    u = r["max_abs_effort_Nm"]
+    return None if u[0] is None else max(a / b for a, b in zip(u, PUMA560_TORQUE_LIMITS_NM))
+
+
+def ppb_cell(r: dict) -> str:
+    """"yes" / "no", and in the same cell, when the run needed more torque than the PUMA 560
+    has, how much more."""
+    x = torque_ratio(r)
+    over = x is not None and x > 1.0
+    if r["ppb_satisfied"]:
+        return f"yes, with {_e(x)}× the torque limit" if over else "yes"
+    return "no"
+
+
 def table2(summaries: dict[str, dict]) -> list[str]:
-    """Markdown: our E_i beside the paper's, scenario by scenario."""
+    """Markdown: our E_i beside the paper's, scenario by scenario: the paper's five laws (the
+    PC is the paper's law as printed), then the PC's named variants and computed torque."""
     out = ["| scenario | controller | E1 ours | E1 paper | E2 ours | E2 paper | E3 ours | "
            "E3 paper | PPB after Ts | diverged at [s] |", "|" + "---|" * 10]
     for name in SCENARIOS:
@@ -97,29 +117,49 @@ def table2(summaries: dict[str, dict]) -> list[str]:
             if r["diverged_at_s"] is not None:     # E is then an RMS over what ran
                 div += f" (E over {r['samples']} samples)"
             out.append(f"| {row} | {label(c)} | " + " | ".join(cells)
-                       + f" | {'yes' if r['ppb_satisfied'] else 'no'} | {div} |")
+                       + f" | {ppb_cell(r)} | {div} |")
     return out
 
 
-def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]]) -> list[str]:
-    """The paper's claims, each marked holds / does not hold here with its deciding number."""
+#: the PC's named variants, below the paper's law in every table
+VARIANTS = ["ppc_deadzone", "ppc_limited", "ppc_shaped"]
+
+
+def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]],
+           limited: dict | None = None) -> list[str]:
+    """The paper's claims, judged on the paper's law (``ppc``), each marked holds / does not
+    hold here with its deciding number; then what each named variant changes. ``limited``:
+    the torque-limited runs (scenario -> law -> result), where they were run."""
     runs = {s: {r["controller"]: r for r in summaries[s]["runs"]} for s in CLAIMED}
 
     def mark(ok: bool) -> str:
         return "**holds**" if ok else "**does not hold here**"
 
-    pc_fail = [s for s in CLAIMED if not runs[s]["ppc"]["ppb_satisfied"]]
+    def failing(law: str) -> list[str]:
+        return [s for s in CLAIMED if not runs[s][law]["ppb_satisfied"]]
+
+    pc_fail = failing("ppc")
     pc_worst = {s: runs[s]["ppc"]["max_error_norm_after_settling_rad"] for s in CLAIMED}
     f2 = runs["fault"]
     unstable = [c for c in ("pid", "smpid") if f2[c]["diverged_at_s"] is not None]
     sev = runs["fault_severe"]
-    keep = [c for c in ORDER if sev[c]["ppb_satisfied"]]
+    paper_five = ORDER[:5]
+    keep = [c for c in paper_five if sev[c]["ppb_satisfied"]]
     s4 = runs["initial_out_of_bound"]["ppc"]
-    v4 = runs["initial_out_of_bound_shaped"]["ppc"]
-    kmax = max(adaptive[s][0] for s in CLAIMED if runs[s]["ppc"]["diverged_at_s"] is None)
-    umax = max(max(runs[s]["ppc"]["max_abs_effort_Nm"]) for s in CLAIMED
-               if runs[s]["ppc"]["diverged_at_s"] is None)
+    v4 = runs["initial_out_of_bound"]["ppc_shaped"]
+    v4l = (limited or {}).get("initial_out_of_bound", {}).get("ppc_shaped")
+    alive = [s for s in CLAIMED if runs[s]["ppc"]["diverged_at_s"] is None]
+    lam1, xi_dot = set2_start()
+    kmax = max(adaptive[s][0] for s in alive)
+    umax = max(max(runs[s]["ppc"]["max_abs_effort_Nm"]) for s in alive)
+    shaped_limited = ("" if v4l is None else
+                      f" With the actuators saturating at the PUMA 560 limits it "
+                      f"{'keeps' if v4l['ppb_satisfied'] else 'loses'} the bound (max ‖e1‖ "
+                      f"after Ts {_e(v4l['max_error_norm_after_settling_rad'])} rad, diverged: "
+                      f"{_e(v4l['diverged_at_s'])}).")
     lines = [
+        "Judged on the paper's law (`ppc`, eqs. (9)–(20) as printed):",
+        "",
         f"1. *The PC keeps ‖e1‖ < γ1 = 0.1 rad after Ts in every scenario* — {mark(not pc_fail)}."
         f" Max ‖e1‖ after Ts per scenario [rad]: "
         + ", ".join(f"{s} {_e(pc_worst[s])}" for s in CLAIMED)
@@ -131,26 +171,53 @@ def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]])
         f"{_e(f2['smpid']['max_error_norm_after_settling_rad'])} rad (with the benchmark gains "
         f"documented in `ppc_controller_node/`; no scaling of them from 1/16 to 32 makes "
         f"either diverge: see \"The benchmarks beside the PC\").",
-        f"3. *Only the PC keeps the bound with b2 = 0.8* — {mark(keep == ['ppc'])}. Controllers "
-        f"that keep it here: {', '.join(label(c) for c in keep) or 'none'}; max ‖e1‖ after Ts: "
-        + ", ".join(f"{label(c)} {_e(sev[c]['max_error_norm_after_settling_rad'])}" for c in ORDER)
-        + ".",
+        f"3. *Only the PC keeps the bound with b2 = 0.8* — {mark(keep == ['ppc'])}. Of the "
+        f"paper's five, these keep it here: {', '.join(label(c) for c in keep) or 'none'}; "
+        "max ‖e1‖ after Ts: "
+        + ", ".join(f"{label(c)} {_e(sev[c]['max_error_norm_after_settling_rad'])}"
+                    for c in paper_five) + ".",
         f"4. *Ts = 5 s is met from Set2 without control overshoot* — "
-        f"{mark(s4['ppb_satisfied'])}. The literal PC from Set2: diverged at "
-        f"{_e(s4['diverged_at_s'])} s, max |u| {_e(max(s4['max_abs_effort_Nm']))} N·m before that "
-        f"(α1(0) = −200.8·e1(0), ξ̇(0) ≈ 1.4·10⁷ s⁻¹). The documented reference-shaping variant "
-        f"(`initial_out_of_bound_shaped`, torque limits on): "
-        f"{mark(v4['ppb_satisfied'] and v4['first_entry_s'] is not None)} — max ‖e1‖ after Ts "
-        f"{_e(v4['max_error_norm_after_settling_rad'])} rad, max |u| "
-        f"{_e(max(v4['max_abs_effort_Nm']))} N·m over the whole run (the gravity load alone is "
-        f"≈ 37 N·m), diverged: {_e(v4['diverged_at_s'])}. In every other scenario "
-        f"q(0) = x_d(0), where the variant is the literal law (β·0 = 0), so claims 1 and 5 hold "
-        f"for it with the literal numbers, all within the PUMA 560 torque limits.",
+        f"{mark(s4['ppb_satisfied'])}. The paper's PC from Set2: diverged at "
+        f"{_e(s4['diverged_at_s'])} s, max |u| {_e(max(s4['max_abs_effort_Nm']))} N·m before "
+        f"that (α1(0) = −{_e(lam1)}·e1(0), ξ̇(0) = {_e(xi_dot)} s⁻¹ from the first sample).",
         f"5. *κ̂ and u stay bounded* — {mark(math.isfinite(kmax) and umax < 1e4)} in the runs "
         f"that did not diverge: max κ̂ {_e(kmax)}, max |u| {_e(umax)} N·m (PUMA 560 limits "
         f"97.6 / 186.4 / 89.4 N·m).",
+        "",
+        "What each named variant changes (each a law of its own, `ppc_controller_node/ppc.py`):",
+        "",
     ]
+    what = {"ppc_deadzone": "ξ held while |e2| ≤ 0.05 rad/s",
+            "ppc_limited": "u and ξ̇ scaled so that |N|Λ2h ≤ 0.3 kg·m²",
+            "ppc_shaped": "the reference blended from q(0) to x_d over Ts"}
+    for v in VARIANTS:
+        fail = failing(v)
+        worst = max((runs[s][v]["max_error_norm_after_settling_rad"] or 0.0) for s in CLAIMED
+                    if s not in fail) if len(fail) < len(CLAIMED) else None
+        e_ratio = [a / b for a, b in zip(runs["normal"][v]["rms_rad"],
+                                         runs["normal"]["ppc"]["rms_rad"])]
+        lines.append(
+            f"- {label(v)} ({what[v]}): claim 1 {mark(not fail)}"
+            + (f" (fails in {', '.join(fail)})" if fail else "")
+            + f"; worst max ‖e1‖ after Ts where kept {_e(worst)} rad; its E in scenario 1 is "
+            + ", ".join(_e(x) for x in e_ratio) + "× the paper's law's."
+            + (f" From Set2 (claim 4): {mark(v4['ppb_satisfied'])}, max ‖e1‖ after Ts "
+               f"{_e(v4['max_error_norm_after_settling_rad'])} rad, max |u| "
+               f"{_e(max(v4['max_abs_effort_Nm']))} N·m, first inside the bound at "
+               f"{_e(v4['first_entry_s'])} s." + shaped_limited
+               + " Where q(0) = x_d(0) it is the paper's law sample for sample."
+               if v == "ppc_shaped" else ""))
     return lines
+
+
+def set2_start() -> tuple[float, float]:
+    """(Lambda1(0), xi_dot(0)) of the paper's PC at Set2's first sample (scenario 4)."""
+    from ppc_controller_node.laws import make_law
+    r = resolve(load_scenario(SCENARIO_DIR / "initial_out_of_bound.yaml"), controllers=["ppc"],
+                output_dir="/tmp/unused")
+    law = make_law("ppc", r.gains["ppc"], r.trajectory)
+    law.update(0.0, r.initial.q, r.initial.qd)
+    return law.virtual_control(0.0, r.initial.q, r.initial.qd).Lambda1, law.memory.xi_dot
 
 
 def adaptive_extremes(mcap: Path) -> tuple[float, float]:
@@ -304,15 +371,28 @@ def cross_check_scenario():
 
 
 def run_sweeps(out: Path, workers: int, console: Console) -> None:
-    """Every sweep and experiment the report reads, at their default horizons, into ``out``."""
-    from scenarios import sweep
+    """Every sweep, study and experiment the report reads, at their default horizons, into
+    ``out``; the same-budget tuning (``scenarios/tune.py``) into ``out``/../tuning before the
+    runs with its gains."""
+    from scenarios import sweep, tune
     from scenarios.analysis import experiments
-    for kind in ("severity", "montecarlo", "search", "horizon", "sensors", "sensor_montecarlo"):
+    kinds = ["severity", "montecarlo", "search", "horizon", "sensors", "sensor_montecarlo",
+             *[k for k in sweep.STUDIES if not k.startswith("tuned")]]
+    for kind in kinds:
         console.print(f"sweep {kind} ...", highlight=False)
         if sweep.main([kind, "--out", str(out), "--workers", str(workers)]) != 0:
             raise SystemExit(f"paper.py: sweep {kind} failed")
     console.print("experiments ...", highlight=False)
     experiments.main(["--out", str(out), "--workers", str(workers)])
+    tuning = out.parent / "tuning"
+    console.print("tuning ...", highlight=False)
+    if tune.main(["--out", str(tuning), "--workers", str(workers)]) != 0:
+        raise SystemExit("paper.py: tuning failed")
+    for kind in ("tuned", "tuned_envelope"):
+        console.print(f"sweep {kind} ...", highlight=False)
+        if sweep.main([kind, "--out", str(out), "--workers", str(workers),
+                       "--tuning", str(tuning / "tuned.json")]) != 0:
+            raise SystemExit(f"paper.py: sweep {kind} failed")
 
 
 def _completed(outcomes: list) -> list:
@@ -369,10 +449,14 @@ def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
         "run at 5 kHz; every number below is read from `summaries/<scenario>.json`, which "
         "`scenarios/score.py` wrote from the recordings). Paper values are quoted from its "
         "Table 2 as printed (its scenario 5 rows repeat scenario 1 digit for digit). "
-        "Scenarios beyond the paper's table: `fault_severe` (b2 = 0.8), the appendix's fast "
-        "trajectory (`fast_normal`, `fast_fault`), and `initial_out_of_bound_shaped`: Set2 with "
-        "the PC's documented reference-shaping variant (not the paper's law; the benchmarks "
-        "unchanged), reported beside the literal law of scenario 4.",
+        "**PC is the paper's law as printed** (eqs. (9)–(20), `ppc`); below it each named "
+        "variant, a law of its own (`ppc_controller_node/ppc.py` says what each changes and "
+        "why): PC+deadzone (ξ held while |e2| ≤ 0.05 rad/s), PC+limit (the sampled gain "
+        "limit), PC+shaped (the reference blended from q(0) to x_d over Ts; where q(0) = "
+        "x_d(0) it is the paper's law sample for sample). Scenarios beyond the paper's table: "
+        "`fault_severe` (b2 = 0.8), the appendix's fast trajectory (`fast_normal`, "
+        "`fast_fault`), `inertia_uncertainty_fast` (scenario 5 where the draw can show "
+        "something, see below), and the unknown control direction.",
         "",
         f"Cross-check: scenario `fault`{moved} with the PC over {cross['duration_s']:g} s "
         f"through the process graph (4 OS processes, DDS) gives /joint_states "
@@ -383,12 +467,15 @@ def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
         "",
         *table2(summaries),
         "",
-        "## The paper's claims",
-        "",
-        *claims(summaries, adaptive),
-        "",
     ]
     sweeps = out / "sweeps"
+    limited_table, limited = sections.torque_limited(summaries, sweeps)
+    lines += ["## The paper's claims", "", *claims(summaries, adaptive, limited), "",
+              *limited_table]
+    lines += sections.continuous_limit(sweeps)
+    lines += sections.envelope(sweeps)
+    lines += sections.inertia_sensitivity(summaries, sweeps)
+    lines += sections.tuned(summaries, sweeps, out / "tuning")
     lines += sections.benchmarks(summaries, sweeps)
     lines += sections.why_differ(sweeps)
     lines += sections.unknown_direction(summaries, sweeps)

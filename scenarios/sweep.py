@@ -7,20 +7,25 @@ the long horizon.
     python scenarios/sweep.py horizon     [--duration 600] [--dask ADDR]
     python scenarios/sweep.py sensors     [--duration 60] [--dask ADDR]
     python scenarios/sweep.py sensor_montecarlo [--seeds 30] [--duration 60] [--dask ADDR]
+    python scenarios/sweep.py limit | offset_rate | envelope | torque | inertia
+    python scenarios/sweep.py tuned | tuned_envelope [--tuning report/tuning/tuned.json]
 
 ``severity`` runs scenario 2 with joint 2's effectiveness loss b2 swept, for each controller, and
 reports the largest b2 each survives with the bound kept. ``montecarlo`` runs scenario 5 over
 many inertia-uncertainty seeds and reports the distribution of E and of bound satisfaction.
 ``search`` runs the PC with the control direction unknown to it (``unknown_direction``, and
 ``polarity_reversal``: every actuator reversed at 30 s) over control rate x Nussbaum function x
-xi(0), with the literal law and with the sampled gain limit, and reports where it keeps the bound.
-``horizon`` runs the PC without the xi dead zone (the paper's law in the paper's scenarios) and
-with the default, in every scenario for ``--duration`` (10 min), and reports when and how the
-first fails. ``sensors`` runs scenario 1 with each sensor condition of :data:`SENSOR_CONDITIONS`
+xi(0), the paper's law and ``ppc_limited``, and reports where each keeps the bound.
+``horizon`` runs the paper's PC and ``ppc_deadzone`` (and ``ppc_limited`` where the direction
+is searched) in every scenario for ``--duration`` (10 min), and reports when and how each
+fails. ``sensors`` runs scenario 1 with each sensor condition of :data:`SENSOR_CONDITIONS`
 (encoder quantization at the PUMA 560's resolution, with the velocity measured or differenced,
 noise, delay, dropouts) on all three joints, for each controller, and reports the bound, E and
 the torque's variation rate (chattering); ``sensor_montecarlo`` repeats one noisy condition over
-many seeds of the sensor noise. Each
+many seeds of the sensor noise. ``limit`` ... ``tuned_envelope`` are the studies of where each
+law really holds (:mod:`scenarios.analysis.studies`: the continuous-time limit, initial offset
+x rate, the fault-tolerance envelope, Table 2 under the torque limits, the inertial draw's
+effect, and Table 2 and the envelope with the gains of ``scenarios/tune.py``). Each
 task is one closed-loop run on the in-process cores (no recording); the same task function runs
 on a local process pool (default) or, with ``--dask ADDRESS``, on a Dask distributed cluster.
 Results (JSON) and a plot go to ``--out`` (default ``report/sweeps``).
@@ -36,32 +41,58 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 
-CONTROLLERS = ["pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
+CONTROLLERS = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited",
+               "ppc_shaped", "ctc"]
+#: the kinds of :mod:`scenarios.analysis.studies` (where each law really holds)
+STUDIES = ["limit", "offset_rate", "envelope", "torque", "inertia", "tuned", "tuned_envelope"]
 
 
-def run_task(task: dict) -> dict:
-    """One closed-loop run described by ``task`` (scenario, controller, duration, overrides)."""
+def with_torque_limits(s, limits=None):
+    """Scenario ``s`` with every actuator saturating at ``limits`` [N m] (default the PUMA
+    560's, :data:`ppc_controller_node.base.PUMA560_TORQUE_LIMITS_NM`): a ``saturation`` stage
+    on each joint (``fault_injector_node/faults.py``), the arm's limit for every law alike."""
     import dataclasses
 
-    import numpy as np
+    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+    from scenarios.config import JointFaultSection, _stage_section
+    from fault_injector_node.faults import STAGES
+    limits = limits or PUMA560_TORQUE_LIMITS_NM
+    section = _stage_section(STAGES, "saturation")
+    joints = {f"joint_{j}": dataclasses.replace(
+        getattr(s.faults, f"joint_{j}"), saturation=section(limit_Nm=float(limits[j - 1])))
+        for j in (1, 2, 3)}
+    assert all(isinstance(v, JointFaultSection) for v in joints.values())
+    return dataclasses.replace(s, faults=dataclasses.replace(s.faults, **joints))
 
-    from ppc_controller_node.laws import make_law
-    from scenarios.config import SCENARIO_DIR, load_scenario, resolve
-    from scenarios.backends.inprocess import simulate
-    from scenarios.analysis.scoring import score_arrays
+
+def task_scenario(task: dict):
+    """The scenario of ``task`` (see :func:`run_task`), its overrides applied."""
+    import dataclasses
+
+    from puma_sim_node import schema
+    from scenarios.config import (SCENARIO_DIR, FaultSection, SensorFaultSection,
+                                  load_scenario)
 
     s = load_scenario(SCENARIO_DIR / f"{task['scenario']}.yaml")
+    if "trajectory" in task:
+        s = dataclasses.replace(s, trajectory=task["trajectory"])
+    if "inertia_scale" in task:              # the inertial draw's scale (x published tolerance)
+        s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
+            s.inertia_uncertainty, scale=float(task["inertia_scale"])))
     if "seed" in task:                       # Monte Carlo: another draw of the inertial constants
         s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
             s.inertia_uncertainty, seed=int(task["seed"])))
     if "rate_hz" in task:
         s = dataclasses.replace(s, control_rate_hz=float(task["rate_hz"]))
+    if "initial_offset" in task:             # q(0) moved off the scenario's [rad]
+        s = dataclasses.replace(s, initial=dataclasses.replace(s.initial, position=tuple(
+            float(a + b) for a, b in zip(s.initial.position, task["initial_offset"]))))
     if "gains" in task:                      # overrides of the task's controller's gains
         c = task["controller"]
         s = dataclasses.replace(s, gains={**s.gains, c: {**s.gains.get(c, {}), **task["gains"]}})
+    if "faults" in task:                     # a scenario file's faults section, replacing the file's
+        s = dataclasses.replace(s, faults=schema.from_dict(FaultSection, task["faults"], "faults"))
     if "sensors" in task:                    # sensor faults: a scenario file's sensor_faults
-        from puma_sim_node import schema
-        from scenarios.config import SensorFaultSection
         sensors = {**task["sensors"], **({"seed": task["sensor_seed"]} if "sensor_seed" in task
                                          else {})}
         s = dataclasses.replace(s, sensor_faults=schema.from_dict(
@@ -70,13 +101,32 @@ def run_task(task: dict) -> dict:
         j2 = s.faults.joint_2
         s = dataclasses.replace(s, faults=dataclasses.replace(s.faults, joint_2=dataclasses.replace(
             j2, effectiveness=dataclasses.replace(j2.effectiveness, b=float(task["b2"])))))
+    if task.get("torque_limited"):           # every actuator saturates at the PUMA 560 limits
+        s = with_torque_limits(s)
+    return s
+
+
+def run_task(task: dict) -> dict:
+    """One closed-loop run described by ``task``: ``scenario`` and ``controller``,
+    ``duration_s``, and optional overrides (:func:`task_scenario`): ``trajectory``,
+    ``inertia_scale``, ``seed``, ``rate_hz``, ``initial_offset``, ``gains``, ``faults``,
+    ``sensors`` (+ ``sensor_seed``), ``b2``, ``torque_limited``; ``keep_every`` scores the run
+    on every k-th sample only (a fast rate's run on a slower rate's grid)."""
+    import numpy as np
+
+    from ppc_controller_node.laws import PC_LAWS, make_law
+    from scenarios.config import resolve
+    from scenarios.backends.inprocess import simulate
+    from scenarios.analysis.scoring import score_arrays
+
+    s = task_scenario(task)
     # refuses b2 outside [0, 1) like a scenario file
     r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
                 allow_large=True)
     c = task["controller"]
     res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q, r.initial.qd,
                    r.control_rate_hz, r.duration_s, r.faults, r.max_speed_rad_s,
-                   sensors=r.sensors)
+                   sensors=r.sensors, keep_every=int(task.get("keep_every", 1)))
     ts, gamma1 = r.bound.settling_time_s, r.bound.gamma1      # the scenario's yardstick
     x_d = res.q - res.e1
     n = len(res.t)
@@ -90,7 +140,7 @@ def run_task(task: dict) -> dict:
         u = np.vstack([u, u[-1:]])
     metrics = score_arrays(t, q, qd, x_d, u, ts, gamma1, r.max_speed_rad_s)
     extra = {}
-    if c == "ppc" and n:
+    if c in PC_LAWS and n:
         xi = res.scalar("xi")
         extra |= {"xi_end": float(xi[-1]), "xi_max": float(np.max(xi)),
                  "nussbaum_sign_changes": int(res.scalar("nussbaum_sign_changes")[-1])}
@@ -120,24 +170,25 @@ def montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> l
              "duration_s": duration_s} for c in controllers for k in range(seeds)]
 
 
-#: the two variants of the PC the search compares (gain overrides)
-SEARCH_VARIANTS = {"literal": {"sampled_gain_limit": 0.0}, "limited": {"sampled_gain_limit": 0.3}}
+#: the two laws the search compares: variant name -> (law, gain overrides)
+SEARCH_VARIANTS = {"literal": ("ppc", {}), "limited": ("ppc_limited", {"sampled_gain_limit": 0.3})}
 SEARCH_SCENARIOS = {"unknown_direction": 20.0, "polarity_reversal": 60.0}
 NUSSBAUMS = ["xi2_sin", "xi2_cos", "exp_cos"]
 
 
 def search_tasks(rates: list[float], xi0s: list[float]) -> list[dict]:
-    return [{"scenario": scen, "controller": "ppc", "duration_s": dur, "rate_hz": rate,
+    return [{"scenario": scen, "controller": law, "duration_s": dur, "rate_hz": rate,
              "variant": v, "gains": {**gains, "nussbaum": nus, "xi0": xi0}}
-            for scen, dur in SEARCH_SCENARIOS.items() for v, gains in SEARCH_VARIANTS.items()
+            for scen, dur in SEARCH_SCENARIOS.items() for v, (law, gains) in SEARCH_VARIANTS.items()
             for nus in NUSSBAUMS for rate in rates for xi0 in xi0s]
 
 
-#: the scenarios of the long-horizon runs, and the PC's two variants there
+#: the scenarios of the long-horizon runs, and the laws run there: the paper's PC and
+#: ppc_deadzone everywhere, ppc_limited where the direction is searched (the scenario's gains)
 HORIZON_SCENARIOS = ["normal", "fault", "backlash", "inertia_uncertainty", "fault_severe",
-                     "fast_normal", "fast_fault", "initial_out_of_bound_shaped",
-                     "unknown_direction", "polarity_reversal"]
-HORIZON_VARIANTS = {"no_dead_zone": {"xi_dead_zone": 0.0}, "default": {}}
+                     "fast_normal", "fast_fault", "unknown_direction", "polarity_reversal"]
+HORIZON_LAWS = ("ppc", "ppc_deadzone")
+HORIZON_SEARCHING = ("unknown_direction", "polarity_reversal")
 
 
 #: Counts per joint revolution of the PUMA 560's incremental encoders, an assumption (the
@@ -182,23 +233,16 @@ SENSOR_MONTECARLO = ("PUMA 560 encoders (velocity measured) and noise σ_q 1e-5 
                          "noise": {"q_std": 1e-5, "qd_std": 1e-3}}))
 
 
-#: the PC's variant beside its default in the sensor sweep: the sampled gain limit
-SENSOR_PC_VARIANT = ("limited", {"sampled_gain_limit": 0.3})
-
-
 def sensor_tasks(controllers: list[str], duration_s: float) -> list[dict]:
-    """Every condition x controller, and the PC again with :data:`SENSOR_PC_VARIANT`."""
-    variants = [(c, None) for c in controllers]
-    if "ppc" in controllers:
-        variants.insert(controllers.index("ppc") + 1, ("ppc", SENSOR_PC_VARIANT))
+    """Every condition x controller."""
     return [{"scenario": "normal", "controller": c, "duration_s": duration_s, "condition": name,
-             "sensors": section, **({"variant": v[0], "gains": v[1]} if v else {})}
-            for name, (_, section) in SENSOR_CONDITIONS.items() for c, v in variants]
+             "sensors": section}
+            for name, (_, section) in SENSOR_CONDITIONS.items() for c in controllers]
 
 
 def column(r: dict) -> str:
-    """A sweep result's column: its controller, and its variant if it has one."""
-    return f"{r['controller']}:{r['variant']}" if "variant" in r else r["controller"]
+    """A sweep result's column: its controller."""
+    return r["controller"]
 
 
 def sensor_montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> list[dict]:
@@ -208,8 +252,9 @@ def sensor_montecarlo_tasks(seeds: int, controllers: list[str], duration_s: floa
 
 
 def horizon_tasks(duration_s: float) -> list[dict]:
-    return [{"scenario": scen, "controller": "ppc", "duration_s": duration_s, "variant": v,
-             "gains": gains} for scen in HORIZON_SCENARIOS for v, gains in HORIZON_VARIANTS.items()]
+    return [{"scenario": scen, "controller": c, "duration_s": duration_s, "variant": c}
+            for scen in HORIZON_SCENARIOS
+            for c in HORIZON_LAWS + (("ppc_limited",) if scen in HORIZON_SEARCHING else ())]
 
 
 def summarize_search(results: list[dict]) -> dict[str, dict[str, int]]:
@@ -243,21 +288,31 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
     import numpy as np
 
     from ppc_controller_node.laws import label as law_label
+    from scenarios.analysis import studies
     if kind == "search":
         return _plot_search(results, out)
+    if kind == "limit":
+        return studies.plot_limit(results, out)
+    if kind == "offset_rate":
+        return studies.plot_offset_rate(results, out)
+    if kind in ("envelope", "tuned_envelope"):
+        return studies.plot_envelope(results, out, prefix=kind)[0].parent / f"{kind}_*.png"
+    if kind in ("torque", "inertia", "tuned"):
+        return out / f"{kind}.json"                 # tables in the report, no figure
     if kind == "sensors":
         return _plot_sensors(results, out)
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ctrls = list(dict.fromkeys(r["controller"] for r in results))
     if kind == "horizon":
         scen = list(dict.fromkeys(r["scenario"] for r in results))
-        for i, v in enumerate(HORIZON_VARIANTS):
-            rs = {r["scenario"]: r for r in results if r["variant"] == v}
-            y = [rs[sc]["diverged_at_s"] or rs[sc]["duration_s"] for sc in scen]
-            ax.barh(np.arange(len(scen)) + 0.4 * i, y, height=0.4,
-                    label=f"PC {v}" + (" (xi_dead_zone 0: the paper's law but for the two "
-                                       "gain-limited scenarios)" if v == "no_dead_zone" else ""))
-        ax.set_yticks(np.arange(len(scen)) + 0.2, scen, fontsize=8)
+        laws = list(dict.fromkeys(r["controller"] for r in results))
+        width = 0.8 / len(laws)
+        for i, c in enumerate(laws):
+            rs = {r["scenario"]: r for r in results if r["controller"] == c}
+            idx = [k for k, sc in enumerate(scen) if sc in rs]
+            y = [rs[scen[k]]["diverged_at_s"] or rs[scen[k]]["duration_s"] for k in idx]
+            ax.barh(np.array(idx) + width * i, y, height=width, label=law_label(c))
+        ax.set_yticks(np.arange(len(scen)) + 0.4 - width / 2, scen, fontsize=8)
         ax.set_xlabel("time survived [s] (full bar: the whole horizon)")
         ax.legend(fontsize=8)
     elif kind == "severity":
@@ -366,7 +421,7 @@ def _plot_search(results: list[dict], out: Path) -> Path:
             if i == len(rows) - 1:
                 ax.set_xlabel("xi(0)")
     axes[0][0].legend(fontsize=7)
-    limit = SEARCH_VARIANTS["limited"]["sampled_gain_limit"]
+    limit = SEARCH_VARIANTS["limited"][1]["sampled_gain_limit"]
     fig.suptitle(f"PC with the control direction unknown: literal law vs sampled gain limit "
                  f"L = {limit} ({len(results)} runs)", fontsize=10)
     return _save(fig, out / "search.png")
@@ -381,7 +436,7 @@ def _kept_fraction(results: list[dict], controllers: list[str]) -> dict[str, flo
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("kind", choices=["severity", "montecarlo", "search", "horizon", "sensors",
-                                     "sensor_montecarlo"])
+                                     "sensor_montecarlo", *STUDIES])
     ap.add_argument("--controllers",
                     help=f"default: {','.join(CONTROLLERS)}")
     ap.add_argument("--b2", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95")
@@ -389,20 +444,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", default="1000,2000,5000,10000,20000", help="search: rates [Hz]")
     ap.add_argument("--xi0", default="0,1,2,3,3.5,4,5,6", help="search: xi(0) values")
     ap.add_argument("--duration", type=float,
-                    help="horizon [s] (default 60; horizon: 600; search: per scenario)")
+                    help="horizon [s] (default 60; horizon: 600; search: per scenario; "
+                         "offset_rate: 10)")
+    ap.add_argument("--scenarios", help="limit, torque, tuned: comma-separated scenarios")
+    ap.add_argument("--tuning", type=Path, default=Path("report/tuning/tuned.json"),
+                    help="tuned, tuned_envelope: the gains scenarios/tune.py wrote")
     ap.add_argument("--dask", metavar="ADDRESS", help="scheduler address of a Dask cluster")
     ap.add_argument("--workers", type=int, help="local pool size (default: cores)")
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
     ap.add_argument("--replot", action="store_true", help="redraw the plot from OUT/KIND.json")
     args = ap.parse_args(argv)
     from puma_sim_node import compiling
+    from scenarios.analysis import studies
     compiling.prepare_cache()
     if args.replot:
         doc = json.loads((args.out / f"{args.kind}.json").read_text())
         print(f"plot: {_plot(args.kind, doc['results'], args.out)}")
         return 0
-    ctrls = [c for c in (args.controllers or ",".join(CONTROLLERS)).split(",") if c]
-    if args.kind == "severity":
+    default = studies.LAWS if args.kind in STUDIES else CONTROLLERS
+    ctrls = [c for c in (args.controllers or ",".join(default)).split(",") if c]
+    scens = args.scenarios.split(",") if args.scenarios else None
+    if args.kind == "limit":
+        tasks = studies.limit_tasks(args.duration or 60.0, scenarios=scens,
+                                    laws=[c for c in ctrls if c in studies.LIMIT_LAWS])
+    elif args.kind == "offset_rate":
+        tasks = studies.offset_rate_tasks(args.duration or 10.0,
+                                          args.controllers and ctrls or None)
+    elif args.kind == "envelope":
+        tasks = studies.envelope_tasks(args.duration or 60.0, ctrls)
+    elif args.kind == "torque":
+        from scenarios.paper import SCENARIOS
+        tasks = studies.torque_tasks(args.duration or 60.0, scens or SCENARIOS, ctrls)
+    elif args.kind == "inertia":
+        tasks = studies.inertia_tasks(args.duration or 60.0, ctrls)
+    elif args.kind in ("tuned", "tuned_envelope"):
+        tuned = json.loads(args.tuning.read_text())["gains"]
+        if args.kind == "tuned":
+            from scenarios.paper import SCENARIOS
+            tasks = studies.tuned_tasks(args.duration or 60.0, scens or SCENARIOS, tuned, ctrls)
+        else:
+            tasks = studies.envelope_tasks(args.duration or 60.0, ctrls, tuned)
+    elif args.kind == "severity":
         tasks = severity_tasks([float(b) for b in args.b2.split(",")], ctrls, args.duration or 60.0)
     elif args.kind == "montecarlo":
         tasks = montecarlo_tasks(args.seeds or 50, ctrls, args.duration or 60.0)
@@ -434,11 +516,23 @@ def main(argv: list[str] | None = None) -> int:
     elif args.kind == "sensor_montecarlo":
         doc["condition"] = SENSOR_MONTECARLO[0]
         doc["bound_kept_fraction"] = _kept_fraction(results, ctrls)
+    elif args.kind == "limit":
+        doc["cells"] = studies.summarize_limit(results)
+    elif args.kind in ("envelope", "tuned_envelope"):
+        doc["levels"] = studies.LEVELS
+        doc["onsets"] = studies.ONSETS
+        doc["layouts"] = studies.LAYOUTS
+        doc["outcomes"] = studies.summarize_envelope(results)
+    elif args.kind == "inertia":
+        doc["relative_change"] = studies.summarize_inertia(results)
+        doc["scales"] = studies.INERTIA_SCALES
+    elif args.kind in STUDIES:
+        pass
     else:
         doc["bound_kept_fraction"] = _kept_fraction(results, ctrls)
     (args.out / f"{args.kind}.json").write_text(json.dumps(doc, indent=2))
     plot = _plot(args.kind, results, args.out)
-    summary = {k: v for k, v in doc.items() if k not in ("results",)}
+    summary = {k: v for k, v in doc.items() if k not in ("results", "cells")}
     print(json.dumps(summary))
     print(f"results: {args.out / (args.kind + '.json')}, plot: {plot}")
     return 0

@@ -68,16 +68,17 @@ def pc(g, trajectory, t: float, q: np.ndarray, qd: np.ndarray, xi: float,
 
 
 def variants(g, r: dict[str, object], dt: float) -> tuple[np.ndarray, float]:
-    """(u, xi_dot) of the two documented variants on top of (14) and (20) (``ppc.py``,
-    "Sampled Nussbaum gain"), for the symbols ``r`` of :func:`pc` and the sample step dt:
-    both scaled by s = L / (|N| Lambda2 dt) where that is < 1 (L = sampled_gain_limit > 0),
-    and xi_dot = 0 while |e2| <= xi_dead_zone (> 0)."""
+    """(u, xi_dot) of the named variants ``ppc_limited`` and ``ppc_deadzone`` on top of (14)
+    and (20) (``ppc.py``), for the gains ``g`` (the paper's law's have neither field), the
+    symbols ``r`` of :func:`pc` and the sample step dt: both scaled by s = L / (|N| Lambda2 dt)
+    where that is < 1 (L = sampled_gain_limit), and xi_dot = 0 while |e2| <= xi_dead_zone."""
     s = 1.0
-    if g.sampled_gain_limit > 0.0:
+    limit, dead_zone = getattr(g, "sampled_gain_limit", 0.0), getattr(g, "xi_dead_zone", 0.0)
+    if limit > 0.0:
         G = abs(r["N"]) * r["Lambda2"] * dt
-        if G > g.sampled_gain_limit:
-            s = g.sampled_gain_limit / G
+        if G > limit:
+            s = limit / G
     xi_dot = s * r["xi_dot"]
-    if g.xi_dead_zone > 0.0 and np.linalg.norm(r["e2"]) <= g.xi_dead_zone:
+    if dead_zone > 0.0 and np.linalg.norm(r["e2"]) <= dead_zone:
         xi_dot = 0.0
     return s * r["N"] * r["alpha2"], xi_dot

@@ -170,16 +170,15 @@ def test_pc_small_initial_offset_finding():
 
 def test_pc_sampled_stability_finding_at_1khz_and_500hz():
     """G = |N| Lambda2 h / lambda_min(M) < 2 (lambda_min = 1.14, Lambda2 ~ k2 = 300): at 1 kHz
-    G(xi(0) = 3.5) = 1.13, so the literal law diverges only once xi drifts past |N| ~ 7.6 while
-    the default, which holds xi in its dead zone, tracks; at 500 Hz G = 2.26 from the start and
+    G(xi(0) = 3.5) = 1.13, so the paper's law diverges only once xi drifts past |N| ~ 7.6 while
+    ppc_deadzone, which holds xi in its dead zone, tracks; at 500 Hz G = 2.26 from the start and
     both diverge within a few hundredths of a second."""
-    literal = simulate(Ppc(PpcGains(xi_dead_zone=0.0)), plant.PlantConfig(), ZERO, ZERO,
-                       1000.0, 5.0)
+    literal = simulate(Ppc(PpcGains()), plant.PlantConfig(), ZERO, ZERO, 1000.0, 5.0)
     assert literal.diverged_at_s is not None and literal.diverged_at_s > 0.5
-    default = simulate(Ppc(PpcGains()), plant.PlantConfig(), ZERO, ZERO, 1000.0, 20.0)
-    assert default.diverged_at_s is None and np.linalg.norm(default.e1, axis=1).max() < 1e-3
-    for gains in (PpcGains(), PpcGains(xi_dead_zone=0.0)):
-        res = simulate(Ppc(gains), plant.PlantConfig(), ZERO, ZERO, 500.0, 1.0)
+    held = simulate(make_law("ppc_deadzone"), plant.PlantConfig(), ZERO, ZERO, 1000.0, 20.0)
+    assert held.diverged_at_s is None and np.linalg.norm(held.e1, axis=1).max() < 1e-3
+    for law in (make_law("ppc"), make_law("ppc_deadzone")):
+        res = simulate(law, plant.PlantConfig(), ZERO, ZERO, 500.0, 1.0)
         assert res.diverged_at_s is not None and res.diverged_at_s < 0.1
 
 
@@ -231,7 +230,9 @@ def test_bad_gains_are_refused_by_name():
         make_gains("ppc", {"k9": 1.0})
     with pytest.raises(ValueError, match="nussbaum"):
         make_gains("ppc", {"nussbaum": "xi_cubed"})
-    with pytest.raises(ValueError, match=r"controller .lqr.: not one of \[.pid., .smpid., .logblf., .tanblf., .ppc., .ctc.\]"):
+    with pytest.raises(ValueError, match=r"controller .lqr.: not one of \[.pid., .smpid., .logblf., .tanblf., .ppc., "
+                                         r".ppc_deadzone., .ppc_limited., .ppc_shaped., "
+                                         r".ppc_no_feedforward., .ctc.\]"):
         make_gains("lqr")
 
 
@@ -257,7 +258,35 @@ def test_cores_do_not_import_rclpy_and_the_pc_never_reads_the_model():
         assert not re.search(r"^\s*(import|from)\s+rclpy", p.read_text(), re.M), p
     ppc_src = (root / "ppc_controller_node/ppc.py").read_text()
     assert "puma_sim_node" not in ppc_src and "mass_matrix" not in ppc_src
-    assert set(LAWS) == {"pid", "smpid", "logblf", "tanblf", "ppc"}
+    assert set(LAWS) == {"pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone",
+                         "ppc_limited", "ppc_shaped", "ppc_no_feedforward"}
+
+
+def test_ppc_is_the_paper_law_and_every_variant_differs_only_by_its_own_switch():
+    """The name ``ppc`` has the paper's gains only (no dead zone, no gain limit, no shaping can
+    be set on it), its kernel constants have every variant's switch off, and each named variant
+    switches on exactly its own modification."""
+    from dataclasses import fields
+    paper = {"k1", "k2", "gamma1", "sigma", "settling_time_s", "nu", "n_bar", "kappa_hat0",
+             "xi0", "nussbaum", "barrier_rho_max", "torque_limits"}
+    assert {f.name for f in fields(PpcGains)} == paper
+    off = dict(shape_reference=False, sampled_gain_limit=0.0, xi_dead_zone=0.0, feedforward=True)
+    base = make_law("ppc").constants
+    assert {k: getattr(base, k) for k in off} == off
+    for name, switch in (("ppc_deadzone", dict(xi_dead_zone=0.05)),
+                         ("ppc_limited", dict(sampled_gain_limit=0.3)),
+                         ("ppc_shaped", dict(shape_reference=True)),
+                         ("ppc_no_feedforward", dict(feedforward=False))):
+        assert make_law(name).constants == base._replace(**switch), name
+    for key in ("xi_dead_zone", "sampled_gain_limit", "shape_reference", "feedforward"):
+        with pytest.raises(ValueError, match=f"{key}: unknown key"):
+            make_gains("ppc", {key: 1.0})
+
+
+def test_the_shaped_pc_is_the_papers_law_sample_for_sample_where_q0_is_on_the_reference():
+    a = simulate(make_law("ppc"), plant.PlantConfig(), ZERO, ZERO, 5000.0, 0.5)
+    b = simulate(make_law("ppc_shaped"), plant.PlantConfig(), ZERO, ZERO, 5000.0, 0.5)
+    assert a.q.tobytes() == b.q.tobytes() and a.u.tobytes() == b.u.tobytes()
 
 
 def test_minimum_jerk_blend_ends_and_derivatives():
@@ -273,21 +302,21 @@ def test_minimum_jerk_blend_ends_and_derivatives():
 
 
 def test_shaped_reference_starts_at_q0_and_is_x_d_after_ts():
-    law = Ppc(PpcGains(shape_reference=True))
+    law = make_law("ppc_shaped")
     law.update(0.0, SET2, ZERO)
     x0, v0, _ = law.reference(0.0)
     assert x0 == pytest.approx(SET2, abs=1e-15) and v0 == pytest.approx(ZERO, abs=1e-15)
     for t in (TS, 7.0):
         assert law.reference(t) == trajectory.SLOW(t)
     literal = Ppc(PpcGains())
-    literal.update(0.0, (0.0, 0.0, 0.0), ZERO)
-    assert literal.reference(1.0) == trajectory.SLOW(1.0)      # off by default: the paper's law
+    literal.update(0.0, SET2, ZERO)
+    assert literal.reference(1.0) == trajectory.SLOW(1.0)      # the paper's law: x_d itself
 
 
 def test_reference_shaping_variant_keeps_the_bound_from_set2_within_torque_limits():
     """The documented variant: from Set2 the PC settles within Ts, below the PUMA torque limits."""
     limits = (97.6, 186.4, 89.4)
-    res = simulate(Ppc(PpcGains(shape_reference=True, torque_limits=limits)), plant.PlantConfig(),
+    res = simulate(make_law("ppc_shaped", {"torque_limits": limits}), plant.PlantConfig(),
                    SET2, ZERO, 5000.0, 6.0)
     assert res.diverged_at_s is None
     norm_e1 = np.linalg.norm(res.e1, axis=1)

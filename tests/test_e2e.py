@@ -194,8 +194,9 @@ def test_the_unknown_direction_pc_through_a_reversal_is_the_same_on_the_graph_an
     parameters, the controller's new gains) gives the in-process loop's /joint_states bit for
     bit, and the PC recovers (no divergence, the reversal shows as Gamma1 = -1)."""
     f = tmp_path / "rev.yaml"
-    f.write_text("name: rev\nduration_s: 0.6\ncontrol_rate_hz: 5000\ncontrollers: [ppc]\n"
-                 "gains: {ppc: {xi0: 0.0, nussbaum: xi2_cos, sampled_gain_limit: 0.3}}\n"
+    f.write_text("name: rev\nduration_s: 0.6\ncontrol_rate_hz: 5000\ncontrollers: [ppc_limited]\n"
+                 "gains: {ppc_limited: {xi0: 0.0, nussbaum: xi2_cos, sampled_gain_limit: 0.3}}"
+                 "\n"
                  "faults:\n" + "".join(f"  joint_{j}: {{reversal: {{start_s: 0.3}}}}\n"
                                          for j in (1, 2, 3)))
     payloads = {}
@@ -203,8 +204,8 @@ def test_the_unknown_direction_pc_through_a_reversal_is_the_same_on_the_graph_an
         p = run_cli(procs, [str(f), "--backend", backend, "--out", str(tmp_path / backend),
                             "--no-plots"])
         assert p.returncode == 0, p.stdout + p.stderr
-        payloads[backend] = joint_state_payloads(tmp_path / backend / "ppc.mcap")
-        state = read_tapes(tmp_path / backend / "ppc.mcap",
+        payloads[backend] = joint_state_payloads(tmp_path / backend / "ppc_limited.mcap")
+        state = read_tapes(tmp_path / backend / "ppc_limited.mcap",
                            [rc.TOPIC_FAULT_STATE])[rc.TOPIC_FAULT_STATE]
         g1 = state.position[:, :3] if state.position.size else None
         assert g1 is not None and np.all(g1[state.t_ns < 300_000_000] == 1.0)

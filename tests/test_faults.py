@@ -10,8 +10,8 @@ import pytest
 
 from fault_injector_node.expressions import Expression, ExpressionError
 from fault_injector_node.faults import (Backlash, Bias, EffectivenessLoss, FaultConfig,
-                                        FaultInjector, JointFaults, Reversal, duhem_step,
-                                        effectiveness)
+                                        FaultInjector, JointFaults, Reversal, Saturation,
+                                        duhem_step, effectiveness)
 
 
 def bits(xs) -> list[bytes]:
@@ -64,6 +64,35 @@ def test_a_reversal_flips_what_the_actuator_delivers_from_its_start_on():
         assert g1 == (p, p * g_eff, p) and g2 == (0.0, 0.0, 3.0)
     with pytest.raises(ValueError, match=r"joint_2\.reversal\.start_s"):
         Reversal(math.nan, 2)
+
+
+def test_the_saturation_clips_the_command_before_the_other_stages_and_only_beyond_its_limit():
+    """sat(u) = clip(u, -L, L) per joint: a command within the limit passes bit for bit, one
+    beyond it is L with its sign; the effectiveness loss then scales the clipped command, the
+    backlash sees the clipped one, and the bias (not the actuator's) is added unclipped."""
+    lim = (97.6, 186.4, 89.4)
+    sat = FaultConfig((JointFaults(saturation=Saturation(lim[0], 1)),
+                       JointFaults(effectiveness=EffectivenessLoss(0.0, 0.5, 1e9, 2),
+                                   saturation=Saturation(lim[1], 2)),
+                       JointFaults(bias=Bias(0.0, "200", 3), saturation=Saturation(lim[2], 3))))
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        u = tuple(float(x) for x in rng.normal(size=3) * 150)
+        out, _, _ = FaultInjector(sat).apply(1.0, (0, 0, 0), (0, 0, 0), u)
+        c = [min(max(x, -m), m) for x, m in zip(u, lim)]
+        assert bits(out) == bits((c[0], 0.5 * c[1], c[2] + 200.0))
+        assert abs(u[0]) > lim[0] or bits((out[0],)) == bits((u[0],))
+    both = FaultConfig((JointFaults(backlash=Backlash(2.0, 1.2, 0.3, 1),
+                                    saturation=Saturation(10.0, 1)),) + (JointFaults(),) * 2)
+    clipped = FaultConfig((JointFaults(backlash=Backlash(2.0, 1.2, 0.3, 1)),)
+                          + (JointFaults(),) * 2)
+    a, b = FaultInjector(both), FaultInjector(clipped)
+    for x in (5.0, 50.0, -80.0, 3.0):          # the backlash of sat(u) = the backlash of clip(u)
+        assert a.apply(0.0, (0, 0, 0), (0, 0, 0), (x, 0.0, 0.0))[0][0] == \
+            b.apply(0.0, (0, 0, 0), (0, 0, 0), (min(max(x, -10.0), 10.0), 0.0, 0.0))[0][0]
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ValueError, match=r"joint_2\.saturation\.limit_Nm"):
+            Saturation(bad, 2)
 
 
 @pytest.mark.parametrize("kw, field", [(dict(b=1.0), "b"), (dict(b=-0.1), "b"), (dict(a=0.0), "a"),

@@ -260,13 +260,14 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
     from scenarios.config import Scenario, resolve
     from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
     from puma_sim_node.formats.mcap_reader import topic_counts
+    # ppc_deadzone: the paper's PC at 1 kHz loses its sampled loop after ~2 s (docs/findings.md)
     r = resolve(Scenario(name="late", duration_s=4.0, control_rate_hz=1000.0,
-                         controllers=("ppc",)), output_dir=str(tmp_path))
+                         controllers=("ppc_deadzone",)), output_dir=str(tmp_path))
     progress: list[int] = []
     outcome: list = []
     def run_it() -> None:
         try:
-            outcome.append(run_one(r, "ppc", tmp_path, ros_env, "composed",
+            outcome.append(run_one(r, "ppc_deadzone", tmp_path, ros_env, "composed",
                                    lambda t, k, n: progress.append(k), rtf=0.5))
         except Exception as err:          # RunFailed: its message says why
             outcome.append(err)
@@ -310,7 +311,7 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
         assert got, t
         assert got == list(range(got[0], last + 1, 1_000_000)), (t, got[:3], got[-3:])
         assert got[0] > 0, t                                   # nothing from before it joined
-    counts = topic_counts(tmp_path / "ppc.mcap")
+    counts = topic_counts(tmp_path / "ppc_deadzone.mcap")
     assert all(counts[t] == r.samples for t in PER_SAMPLE_TOPICS), counts
 
 
@@ -339,7 +340,7 @@ def _spin_until(ex, cond, timeout_s: float) -> None:
 
 def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refused(
         rclpy_ctx, ros_env, tmp_path):
-    """``ros2 param set /ppc_controller ppc.k2 400`` mid-run (composed): accepted, recorded
+    """``ros2 param set /ppc_controller ppc_deadzone.k2 400`` mid-run (composed): accepted, recorded
     on /parameter_events and in the recording's metadata with its simulation time, and in the
     summary row; use_sim_time (every node) and the plant's rate are refused with a reason."""
     from mcap.reader import make_reader
@@ -348,7 +349,7 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
     from scenarios.config import Scenario, resolve
     from puma_sim_node.formats.mcap_reader import read_metadata
     r = resolve(Scenario(name="live_gain", duration_s=3.0, control_rate_hz=1000.0,
-                         controllers=("ppc",)), output_dir=str(tmp_path))
+                         controllers=("ppc_deadzone",)), output_dir=str(tmp_path))
     run, progress, outcome = _run_in_thread(r, "composed", tmp_path, ros_env, rtf=0.5)
     probe = Node("param_probe")
     ex = SingleThreadedExecutor()
@@ -359,7 +360,7 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
         assert run.is_alive(), outcome
         k_set = progress[-1]
         ok = call(ex, probe, SetParameters, "/ppc_controller/set_parameters",
-                  SetParameters.Request(parameters=[Parameter("ppc.k2", value=400.0)
+                  SetParameters.Request(parameters=[Parameter("ppc_deadzone.k2", value=400.0)
                                                     .to_parameter_msg()]))
         assert ok.results[0].successful, ok
         for node in ("ppc_controller", "fault_injector", "puma_sim"):
@@ -373,7 +374,7 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
                                                      .to_parameter_msg()]))
         assert not bad.results[0].successful and "control_rate_hz" in bad.results[0].reason
         got = call(ex, probe, GetParameters, "/ppc_controller/get_parameters",
-                   GetParameters.Request(names=["use_sim_time", "ppc.k2"]))
+                   GetParameters.Request(names=["use_sim_time", "ppc_deadzone.k2"]))
         assert got.values[0].bool_value is True and got.values[1].double_value == 400.0
         _spin_until(ex, lambda: False, 0.6)       # progress is reported every 0.2 s of wall time
         k_after = progress[-1]
@@ -383,12 +384,13 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
         ex.remove_node(probe)
         probe.destroy_node()
     assert outcome and getattr(outcome[0], "status", None) == "completed", outcome
-    mcap = tmp_path / "ppc.mcap"
+    mcap = tmp_path / "ppc_deadzone.mcap"
     changes = read_metadata(mcap)["parameter_changes"]["changes"]
     assert [(c["node"], c["name"], c["value"]) for c in changes] == [
-        ("/ppc_controller", "ppc.k2", 400.0)]                     # the refusals changed nothing
+        ("/ppc_controller", "ppc_deadzone.k2", 400.0)]            # the refusals changed nothing
     # stamped in simulation time, between the samples seen before and after the call
-    assert (k_set - 1) * 1e-3 <= changes[0]["time_s"] <= (k_after + 1) * 1e-3, (changes, k_set)
+    h = r.period_ns * 1e-9
+    assert (k_set - 1) * h <= changes[0]["time_s"] <= (k_after + 1) * h, (changes, k_set)
     with open(mcap, "rb") as f:
         events = [m for _, c, m in make_reader(f).iter_messages(topics=[rc.TOPIC_PARAMETER_EVENTS])]
     assert any(m.log_time == round(changes[0]["time_s"] * 1e9) for m in events)

@@ -115,14 +115,12 @@ print(json.dumps(out))
 
 
 def _law(name: str):
-    """A law by name; ``ppc_shaped`` is the PC with its reference-shaping variant."""
-    if name == "ppc_shaped":
-        return make_law("ppc", {"shape_reference": True})
+    """A law by name, with its default gains."""
     return make_law(name)
 
 
 def test_compiled_kernels_give_the_bits_of_plain_python():
-    laws = [*LAWS, "ppc_shaped"]            # from 1-2 cm off the reference (the shaped PC's job)
+    laws = list(LAWS)                # from 1-2 cm off the reference (ppc_shaped's job among them)
     code = _PURE.format(tests=str(ROOT / "tests"), laws=laws, fields=FIELDS)
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     res = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,

@@ -1,9 +1,9 @@
-"""The PC over a long horizon: what ends the literal law, and that the default does not end.
+"""The PC over a long horizon: what ends the paper's law, and that ppc_deadzone does not end.
 
 The sampled e2 loop is stable only while G = |N(xi)| Lambda2 h / lambda_min(M) < 2, and xi
-drifts up as long as e2 is not 0 (xi_dot = Lambda2 |e2|^2). The literal law (no xi dead zone)
-therefore fails either when G crosses 2 or when xi leaves its lobe at 2 pi; the default holds
-xi while |e2| <= xi_dead_zone and keeps the bound (``ppc_controller_node/ppc.py``).
+drifts up as long as e2 is not 0 (xi_dot = Lambda2 |e2|^2). The paper's law (``ppc``)
+therefore fails either when G crosses 2 or when xi leaves its lobe at 2 pi; ``ppc_deadzone``
+holds xi while |e2| <= xi_dead_zone and keeps the bound (``ppc_controller_node/ppc.py``).
 """
 from __future__ import annotations
 
@@ -17,13 +17,11 @@ from puma_sim_node.model import mass_matrix
 from scenarios.backends.inprocess import simulate
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 
-LITERAL = {"xi_dead_zone": 0.0}
 
-
-def _run(scenario: str, rate_hz: float, duration_s: float, gains: dict):
-    r = resolve(load_scenario(SCENARIO_DIR / f"{scenario}.yaml"), controllers=["ppc"],
+def _run(scenario: str, rate_hz: float, duration_s: float, name: str):
+    r = resolve(load_scenario(SCENARIO_DIR / f"{scenario}.yaml"), controllers=[name],
                 output_dir="/tmp/unused", allow_large=True)
-    law = make_law("ppc", {**r.gains["ppc"].__dict__, **gains}, r.trajectory)
+    law = make_law(name, r.gains[name], r.trajectory)
     res = simulate(law, r.plant, r.initial.q, r.initial.qd, rate_hz, duration_s, r.faults,
                    r.max_speed_rad_s)
     return law, res
@@ -34,8 +32,8 @@ def _lambda_min(law, t: np.ndarray) -> float:
                for s in t[:: max(1, len(t) // 200)])
 
 
-def test_at_2_khz_the_literal_law_diverges_where_the_sampled_loop_gain_crosses_2():
-    law, res = _run("normal", 2000.0, 40.0, LITERAL)
+def test_at_2_khz_the_papers_law_diverges_where_the_sampled_loop_gain_crosses_2():
+    law, res = _run("normal", 2000.0, 40.0, "ppc")
     assert res.diverged_at_s is not None and 20.0 < res.diverged_at_s < 40.0
     h, k2 = 1.0 / 2000.0, law.gains.k2
     lam = _lambda_min(law, res.t)
@@ -49,8 +47,8 @@ def test_at_2_khz_the_literal_law_diverges_where_the_sampled_loop_gain_crosses_2
     assert res.scalar("nussbaum_sign_changes")[before][-1] == 0
 
 
-def test_at_5_khz_the_literal_law_leaves_its_lobe_and_diverges_in_scenario_2():
-    _, res = _run("fault", 5000.0, 300.0, LITERAL)
+def test_at_5_khz_the_papers_law_leaves_its_lobe_and_diverges_in_scenario_2():
+    _, res = _run("fault", 5000.0, 300.0, "ppc")
     assert res.diverged_at_s is not None and 60.0 < res.diverged_at_s < 300.0
     xi = res.scalar("xi")
     left = int(np.argmax(xi > 2.0 * math.pi))
@@ -60,8 +58,9 @@ def test_at_5_khz_the_literal_law_leaves_its_lobe_and_diverges_in_scenario_2():
 
 @pytest.mark.parametrize("scenario, rate_hz", [("normal", 2000.0), ("fault", 5000.0),
                                                ("fault_severe", 5000.0)])
-def test_the_default_keeps_the_bound_for_ten_minutes_with_xi_in_its_first_lobe(scenario, rate_hz):
-    law, res = _run(scenario, rate_hz, 600.0, {})
+def test_the_dead_zone_keeps_the_bound_for_ten_minutes_with_xi_in_its_first_lobe(scenario,
+                                                                                  rate_hz):
+    law, res = _run(scenario, rate_hz, 600.0, "ppc_deadzone")
     assert res.diverged_at_s is None and len(res.t) == round(600.0 * rate_hz)
     after = res.t >= law.gains.settling_time_s
     assert res.scalar("norm_e1")[after].max() < 0.01 * law.gains.gamma1

@@ -59,19 +59,21 @@ def test_the_kernel_computes_what_the_equations_say(overrides):
         u, mem2, _ = ppc_kernel(k, mem, t, 0.0, tuple(q), tuple(qd), ref_t)
         _close(u, r["u"], "u (14)")
         xi_dot, kappa_in = mem2.xi_dot, mem2.kappa_in
-        _close(xi_dot, ref.variants(g, r, 0.0)[1], "xi_dot (20), held in the dead zone")
+        _close(xi_dot, r["xi_dot"], "xi_dot (20)")
         _close(kappa_in, r["kappa_in"], "kappa_hat input (16)")
         assert mem2.xi == xi and mem2.kappa_hat == kappa_hat
 
 
-@pytest.mark.parametrize("overrides", [{"sampled_gain_limit": 0.6},
-                                       {"sampled_gain_limit": 0.05, "xi_dead_zone": 0.3},
-                                       {"xi_dead_zone": 0.0, "nussbaum": "xi2_cos"}])
+@pytest.mark.parametrize("name, overrides", [("ppc_limited", {"sampled_gain_limit": 0.6}),
+                                             ("ppc_limited", {"sampled_gain_limit": 0.05}),
+                                             ("ppc_deadzone", {"xi_dead_zone": 0.3}),
+                                             ("ppc", {"nussbaum": "xi2_cos"})])
 def test_the_sampled_variants_scale_u_and_xi_dot_together_and_hold_xi_in_the_dead_zone(
-        overrides):
-    """With a step dt the kernel scales u and xi_dot by the same s <= 1 (the reference's
-    variants), so G = |N| Lambda2 dt s never exceeds the limit; in the dead zone xi_dot = 0."""
-    law = make_law("ppc", overrides)
+        name, overrides):
+    """With a step dt ppc_limited scales u and xi_dot by the same s <= 1 (the reference's
+    variants), so G = |N| Lambda2 dt s never exceeds the limit; ppc_deadzone has xi_dot = 0 in
+    its dead zone; the paper's law does neither."""
+    law = make_law(name, overrides)
     g, k = law.gains, law.constants
     rng = np.random.default_rng(11)
     scaled = held = 0
@@ -90,13 +92,14 @@ def test_the_sampled_variants_scale_u_and_xi_dot_together_and_hold_xi_in_the_dea
         u_ref, xi_dot_ref = ref.variants(g, r, dt)
         _close(u, u_ref, "u, scaled")
         _close(mem2.xi_dot, xi_dot_ref, "xi_dot, scaled or held")
-        if g.sampled_gain_limit > 0.0:
+        limit = getattr(g, "sampled_gain_limit", 0.0)
+        if limit > 0.0:
             G = np.linalg.norm(u) / max(np.linalg.norm(r["alpha2"]), 1e-300) * r["Lambda2"] * dt
-            assert G <= g.sampled_gain_limit * (1 + 1e-9)
-            scaled += abs(r["N"]) * r["Lambda2"] * dt > g.sampled_gain_limit
+            assert G <= limit * (1 + 1e-9)
+            scaled += abs(r["N"]) * r["Lambda2"] * dt > limit
         held += mem2.xi_dot == 0.0
-    assert scaled > 5 or g.sampled_gain_limit == 0.0      # the cases were exercised
-    assert held > 5 or g.xi_dead_zone == 0.0
+    assert (scaled > 5) == (name == "ppc_limited")      # the cases were exercised, and only there
+    assert (held > 5) == (name == "ppc_deadzone")
 
 
 @pytest.mark.parametrize("overrides", GAINS)

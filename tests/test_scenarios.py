@@ -12,6 +12,7 @@ from fault_injector_node.faults import EffectivenessLoss
 from puma_sim_node.model import NOMINAL
 from scenarios.config import SCENARIO_DIR, Resolved, ScenarioError, load_scenario, resolve
 from ppc_controller_node.laws import make_gains
+from ppc_controller_node.laws import PC_LAWS
 from scenarios import build
 
 SHIPPED = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
@@ -31,7 +32,9 @@ def test_shipped_scenarios_load_and_resolve_reproducibly(name):
     assert json.loads(json.dumps(doc)) == doc                   # plain JSON data
     assert Resolved.from_record(json.loads(json.dumps(doc))) == a   # and read back exactly
     assert a.control_rate_hz == 5000.0 and a.duration_s == 60.0
-    assert set(a.gains) == set(a.controllers) == {"pid", "smpid", "logblf", "tanblf", "ppc"}
+    # the paper's five in every file; beside them, only named variants of the PC
+    assert set(a.gains) == set(a.controllers) >= {"pid", "smpid", "logblf", "tanblf", "ppc"}
+    assert set(a.controllers) - {"pid", "smpid", "logblf", "tanblf"} <= set(PC_LAWS)
     assert a.gains["ppc"] == make_gains("ppc", s.gains.get("ppc", {}))   # the file's, filled in
     assert a.gains["ppc"].k1 == 200.0
     params = build.node_parameters(a, "ppc")

@@ -67,3 +67,63 @@ def test_a_search_task_runs_at_its_rate_with_its_gains():
     assert literal["nussbaum_sign_changes"] >= 1
     assert limited["samples_run"] == 5000 and limited["diverged_at_s"] is None
     assert 0.5 * math.pi < limited["xi_end"] < 1.5 * math.pi       # N < 0: the right sign
+
+
+def test_richardson_extrapolation_recovers_a_first_and_a_second_order_limit():
+    from scenarios.analysis.studies import extrapolate
+    rates = [5e3, 1e4, 2e4, 4e4, 8e4]
+    for p, c in ((1.0, 3.0), (2.0, -40.0)):
+        values = [1.5e-4 + c * (1.0 / r) ** p for r in rates]
+        lim, order = extrapolate(rates, values)
+        assert lim == pytest.approx(1.5e-4, rel=1e-9) and order == pytest.approx(p, rel=1e-9)
+    assert extrapolate(rates, [1.0, None, 1.0, 1.0, 1.0]) == (1.0, None)   # finest three only
+    assert extrapolate(rates, [1.0, 1.0, 1.0, None, 1.0]) == (None, None)  # a diverged run
+    assert extrapolate(rates, [1.0, 1.0, 1.0, 2.0, 1.0]) == (1.0, None)    # no geometric decay
+
+
+def test_a_fast_run_kept_on_a_slow_grid_is_the_full_run_subsampled_bit_for_bit():
+    """keep_every runs every sample and keeps every k-th, in blocks: the kept samples are the
+    full run's, whatever the block boundaries."""
+    from ppc_controller_node.laws import make_law
+    from puma_sim_node import plant
+    from scenarios.backends import inprocess
+    zero = (0.0, 0.0, 0.0)
+    full = inprocess.simulate(make_law("ppc"), plant.PlantConfig(), zero, zero, 20000.0, 0.6)
+    old = inprocess._BLOCK
+    inprocess._BLOCK = 1000                           # several blocks in 12 000 samples
+    try:
+        kept = inprocess.simulate(make_law("ppc"), plant.PlantConfig(), zero, zero, 20000.0,
+                                  0.6, keep_every=4)
+    finally:
+        inprocess._BLOCK = old
+    assert len(kept.t) == 3000 and kept.t.tobytes() == full.t[::4].tobytes()
+    for f in ("q", "qd", "u", "u_a", "diag"):
+        assert getattr(kept, f).tobytes() == getattr(full, f)[::4].tobytes(), f
+    with pytest.raises(ValueError, match="keep_every"):
+        inprocess.simulate(make_law("ppc"), plant.PlantConfig(), zero, zero, 5000.0, 0.1,
+                           keep_every=0)
+
+
+def test_every_envelope_cell_is_a_valid_scenario_fault_section_and_the_limits_bind():
+    """Each cell's faults load as a scenario file's ``faults`` would, the harsher levels are
+    harsher (larger bias, deeper loss, more joints), and the torque-limited run never
+    applies more than the PUMA 560 limits (faults aside: no bias at zero effort)."""
+    from puma_sim_node import schema
+    from scenarios.analysis.studies import LAYOUTS, LEVELS, ONSETS, envelope_faults
+    from scenarios.config import FaultSection
+    for lv in LEVELS:
+        for on in ONSETS:
+            for la in LAYOUTS:
+                schema.from_dict(FaultSection, envelope_faults(lv, on, la), "faults")
+    paper = envelope_faults("paper", "20/30 s", "paper (bias j1, loss j2)")
+    assert paper == {"joint_1": {"bias": {"start_s": 20.0, "expression":
+                                          "1*(30*sin(q1*q2) + 19*cos(qd1*q2))"}},
+                     "joint_2": {"effectiveness": {"start_s": 30.0, "b": 0.15, "a": 10.0}}}
+    worst = envelope_faults("4x", "2/3 s", "both on all")
+    assert all("bias" in worst[j] and worst[j]["effectiveness"]["b"] == 0.8 for j in worst)
+    res = run_tasks([{"scenario": "initial_out_of_bound", "controller": c, "duration_s": 0.2,
+                      "torque_limited": lim} for c in ("pid", "ppc_shaped") for lim in (False, True)],
+                    workers=2)
+    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+    assert max(a / b for a, b in zip(res[0]["max_abs_effort_Nm"], PUMA560_TORQUE_LIMITS_NM)) > 1
+    assert res[0]["rms_rad"] != res[1]["rms_rad"]          # the limit changed the PID's run

@@ -3,9 +3,11 @@
     python -m scenarios.analysis.experiments [--out report/sweeps]
 
 ``differ``: hypotheses for the paper's PC row of Table 2 in scenario 1 (E_i equal across the
-joints within 5 %, 12-500x ours), each tried on the in-process cores: the PC without the x_d
-feed-forward, with a one-sample measurement delay, at 1 kHz, and q scored against x_d
-misaligned by tau. ``instability``: the PID and SMPID gains, scaled by c, at which scenario 2's
+joints within 5 %; how far ours is from it is in the results), each tried on the in-process
+cores: the PC without the x_d feed-forward (``ppc_no_feedforward``), with a one-sample
+measurement delay, at 1 kHz, and q scored against x_d misaligned by tau; and, to tell the two
+that reproduce the pattern apart, both again with k1 doubled (no feed-forward predicts E ~ 1/k1,
+a misalignment predicts E independent of the gains). ``instability``: the PID and SMPID gains, scaled by c, at which scenario 2's
 faults make them diverge (the paper reports both unstable there). Results: OUT/experiments.json.
 """
 from __future__ import annotations
@@ -64,28 +66,34 @@ def differ(duration_s: float = 60.0) -> dict:
     from ppc_controller_node.laws import make_law
     from scenarios.backends.inprocess import simulate
 
-    def run(gains: dict, rate_hz: float | None = None):
-        r = _resolved("normal", "ppc", duration_s, rate_hz)
-        law = make_law("ppc", {**r.gains["ppc"].__dict__, **gains}, r.trajectory)
+    def run(name: str = "ppc", gains: dict | None = None, rate_hz: float | None = None):
+        r = _resolved("normal", name, duration_s, rate_hz)
+        law = make_law(name, {**r.gains[name].__dict__, **(gains or {})}, r.trajectory)
         return r, law, simulate(law, r.plant, r.initial.q, r.initial.qd, r.control_rate_hz,
                                 r.duration_s, r.faults, r.max_speed_rad_s)
 
     out: dict[str, dict] = {}
-    r, law, base = run({})
-    out["ours (5 kHz)"] = {"E": _rms(base.e1)}
-    out["literal law (no xi dead zone)"] = {"E": _rms(run({"xi_dead_zone": 0.0})[2].e1)}
-    out["without the x_d feed-forward"] = {"E": _rms(run({"feedforward": False})[2].e1)}
+    r, law, base = run()
+    out["ours: the paper's law, 5 kHz"] = {"E": _rms(base.e1)}
+    out["ppc_deadzone (xi held while |e2| <= 0.05 rad/s)"] = {
+        "E": _rms(run("ppc_deadzone")[2].e1)}
+    out["without the x_d feed-forward"] = {"E": _rms(run("ppc_no_feedforward")[2].e1)}
+    out["without the x_d feed-forward, k1 doubled"] = {
+        "E": _rms(run("ppc_no_feedforward", {"k1": 400.0})[2].e1)}
     t0 = time.monotonic()
     law.reset()
     out["one-sample measurement delay"] = {"E": _rms(_delayed(law, r, 1))}
     out["one-sample measurement delay"]["wall_s"] = round(time.monotonic() - t0, 1)
-    slow = run({}, 1000.0)[2]
+    slow = run(rate_hz=1000.0)[2]
     out["at 1 kHz"] = {"E": _rms(slow.e1), "diverged_at_s": slow.diverged_at_s}
     xd = np.array([law.trajectory(t)[1] for t in base.t])
     rms_xd = np.sqrt(np.mean(xd ** 2, axis=0))
     tau = float(np.mean(np.array(PAPER_PC_NORMAL) / rms_xd))
     x_d_late = np.array([law.trajectory(t - tau)[0] for t in base.t])
     out[f"q scored against x_d(t - {tau * 1e3:.1f} ms)"] = {"E": _rms(base.q - x_d_late)}
+    stiff = run(gains={"k1": 400.0})[2]
+    out[f"q scored against x_d(t - {tau * 1e3:.1f} ms), k1 doubled"] = {
+        "E": _rms(stiff.q - x_d_late)}
     out["prediction RMS(xd_d,i) / k1 (no feed-forward)"] = {"E": (rms_xd / 200.0).tolist()}
     for v in out.values():
         e = np.array(v["E"], dtype=float)

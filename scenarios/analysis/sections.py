@@ -9,7 +9,11 @@ from pathlib import Path
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from ppc_controller_node.laws import label
 
-ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
+#: the report's controllers: the paper's five, the PC's named variants, computed torque
+ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped",
+         "ctc"]
+#: the benchmarks (every law that is not the PC or one of its variants)
+BENCHMARKS = ["pid", "smpid", "logblf", "tanblf", "ctc"]
 
 
 def e(x) -> str:
@@ -40,11 +44,14 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
                                              "that flips the sign of g(q) = M(q)⁻¹)")):
         if name not in summaries:
             continue
-        pc = _runs(summaries, name)["ppc"]
-        others = [c for c in ORDER if c != "ppc" and not _runs(summaries, name)[c]["ppb_satisfied"]]
+        runs = _runs(summaries, name)
+        pc, lit = runs["ppc_limited"], runs["ppc"]
+        others = [c for c in BENCHMARKS if not runs[c]["ppb_satisfied"]]
         lines.append(
-            f"- `{name}` ({what}); the PC with N = ξ² cos ξ and the sampled gain limit "
-            f"L = 0.3 kg·m² (`ppc.py`, \"Sampled Nussbaum gain\"): bound after Ts "
+            f"- `{name}` ({what}); the paper's PC with N = ξ² cos ξ: "
+            f"{'diverged at ' + e(lit['diverged_at_s']) + ' s' if lit['diverged_at_s'] is not None else 'bound ' + ('kept' if lit['ppb_satisfied'] else 'lost')}. "
+            f"PC+limit (`ppc_limited`, the sampled gain limit "
+            f"L = 0.3 kg·m², `ppc.py`): bound after Ts "
             f"{'**kept**' if pc['ppb_satisfied'] else '**lost**'}, max ‖e1‖ after Ts "
             f"{e(pc['max_error_norm_after_settling_rad'])} rad, max |u| "
             f"{e(max(pc['max_abs_effort_Nm']))} N·m (PUMA 560 limits 97.6 / 186.4 / 89.4 N·m: "
@@ -94,46 +101,46 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
 
 
 def long_horizon(summaries: dict, sweeps: Path, adaptive: dict) -> list[str]:
-    """600 s runs: the literal law's drift of ξ and the default's dead zone."""
+    """600 s runs: the paper's law's drift of xi, and ppc_deadzone's and ppc_limited's."""
     doc = _load(sweeps / "horizon.json")
     if not doc:
         return []
     h = doc["results"][0]["duration_s"]
+    res = doc["results"]
     lines = [f"## The long horizon ({h:g} s)", "",
              f"`python scenarios/sweep.py horizon` ({doc['tasks']} runs of {h:g} s at 5 kHz, "
-             f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers). `no_dead_zone` "
-             "is the paper's law (ξ_dead_zone = 0) but in the two gain-limited scenarios; "
-             "`default` holds ξ while |e2| ≤ 0.05 rad/s.", "",
-             "| scenario | PC | diverged at [s] | max ‖e1‖ after Ts [rad] | ξ at the end | "
+             f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers): the paper's PC "
+             "and PC+deadzone (ξ held while |e2| ≤ 0.05 rad/s) in every scenario, and PC+limit "
+             "where the control direction is searched.", "",
+             "| scenario | controller | diverged at [s] | max ‖e1‖ after Ts [rad] | ξ at the end | "
              "max ξ | sign changes of N |", "|---|---|---|---|---|---|---|"]
-    for r in doc["results"]:
-        lines.append(f"| {r['scenario']} | {r['variant']} | {e(r['diverged_at_s'])} | "
+    for r in res:
+        lines.append(f"| {r['scenario']} | {label(r['controller'])} | {e(r['diverged_at_s'])} | "
                      f"{e(r['max_error_norm_after_settling_rad'])} | {e(r.get('xi_end'))} | "
                      f"{e(r.get('xi_max'))} | {r.get('nussbaum_sign_changes', '—')} |")
-    failed = [r for r in doc["results"] if r["variant"] == "no_dead_zone" and not r["ppb_satisfied"]]
-    kept = [r for r in doc["results"] if r["variant"] == "default" and r["ppb_satisfied"]]
+    failed = [r for r in res if r["controller"] == "ppc" and not r["ppb_satisfied"]]
+    kept = [r for r in res if r["controller"] == "ppc_deadzone" and r["ppb_satisfied"]]
+    f2 = next((r for r in res if r["controller"] == "ppc" and r["scenario"] == "fault"), None)
     searching = ("unknown_direction", "polarity_reversal")
     kmax = max((adaptive[s][0] for s in adaptive if s not in searching and s in summaries
                 and _ok(_runs(summaries, s)["ppc"]) and math.isfinite(adaptive[s][0])),
                default=None)
-    ksearch = max((adaptive[s][0] for s in searching if s in adaptive
-                   and math.isfinite(adaptive[s][0])), default=None)
     lines += [
         "",
-        f"Without the dead zone ξ never stops: ξ̇ = Λ2 |e2|² > 0 while friction, gravity and the "
-        f"moving reference keep e2 ≠ 0, so |N| grows along its lobe. The paper's law loses the "
-        f"bound or diverges within {h:g} s in {len(failed)} of "
-        f"{sum(r['variant'] == 'no_dead_zone' for r in doc['results'])} scenarios, either "
-        "when G crosses 2 (at 2 kHz in scenario 1 after 31.6 s, G = 2.03 there; "
-        "`tests/test_long_horizon.py`) or when ξ passes 2π, N changes sign and the next search "
-        "throws the arm (5 kHz: scenario 2 after ≈ 188 s). With the default the bound is kept "
-        f"in {len(kept)} of {sum(r['variant'] == 'default' for r in doc['results'])}; holding ξ "
+        f"The paper's law never holds ξ: ξ̇ = Λ2 |e2|² > 0 while friction, gravity and the "
+        f"moving reference keep e2 ≠ 0, so |N| grows along its lobe. It loses the bound or "
+        f"diverges within {h:g} s in {len(failed)} of "
+        f"{sum(r['controller'] == 'ppc' for r in res)} scenarios, either "
+        "when G crosses 2 (at 2 kHz in scenario 1, `tests/test_long_horizon.py`) or when ξ "
+        "passes 2π, N changes sign and the next search throws the arm (5 kHz: scenario 2 "
+        f"diverged at {e(f2 and f2['diverged_at_s'])} s, max ξ {e(f2 and f2.get('xi_max'))}). "
+        "PC+deadzone keeps the bound in "
+        f"{len(kept)} of {sum(r['controller'] == 'ppc_deadzone' for r in res)}; holding ξ "
         "costs at most ε/k1 = 2.5·10⁻⁴ rad of ‖e1‖ (ė1 = −Λ1 e1 + e2, Λ1 ≥ k1), and ξ moves "
         "again as soon as |e2| > ε.",
         "",
-        f"**κ̂.** κ̂ never rises above its initial 0.1 in a run where the sign is "
-        f"supplied and the arm is kept (max {e(kmax)}; in the two searches the e2 excursion drives it to "
-        f"{e(ksearch)}, after which it decays again): its "
+        f"**κ̂.** In the paper's PC κ̂ never rises above its initial 0.1 in a run where the "
+        f"sign is supplied and the arm is kept (max {e(kmax)}): its "
         "input 0.5 |e2|² φ² is 10⁻⁶–10⁻⁴ while the leakage σ κ̂ starts at 0.1, so it decays "
         "like e^{−σt} to where input and leakage balance, 10⁻⁶–10⁻⁴ (`_pc.png`). Its term "
         "0.5 κ̂ φ² in Λ2 is ≤ 0.2 against k2 = 300: no shipped run "
@@ -144,48 +151,81 @@ def long_horizon(summaries: dict, sweeps: Path, adaptive: dict) -> list[str]:
 
 
 def why_differ(sweeps: Path) -> list[str]:
-    """Hypotheses for the paper's PC row in scenario 1, each tested."""
+    """Hypotheses for the paper's PC row in scenario 1, each with the prediction that tells it
+    from the others, the experiment that tests it, and whether it held."""
     doc = _load(sweeps / "experiments.json")
     if not doc:
         return []
     d = doc["differ"]
     paper = d["paper"]
+    x = d["experiments"]
+    ours = x["ours: the paper's law, 5 kHz"]
     lines = ["## Why our numbers differ from the paper's", "",
              "The paper's PC row in scenario 1 is E = "
-             f"{', '.join(e(x) for x in paper['E'])} rad: the three joints agree within "
-             f"{(paper['spread'] - 1) * 100:.0f} %. Ours is "
-             f"{1 / max(d['experiments']['ours (5 kHz)']['to_paper']):.0f}–"
-             f"{1 / min(d['experiments']['ours (5 kHz)']['to_paper']):.0f}× smaller with joint "
-             "2 ≫ joint 3 ≫ joint 1. The reference velocity has the same RMS on every joint here "
-             f"(RMS(ẋ_d,i) = {e(d['rms_xd_d'][0])} rad/s: x_d,1 = x_d,3 as printed, x_d,2 of the "
-             "same amplitude and frequency), so an error ∝ ẋ_d gives equal E_i. Experiments "
-             "(`python -m scenarios.analysis.experiments`, scenario 1, "
+             f"{', '.join(e(v) for v in paper['E'])} rad: the three joints agree within "
+             f"{(paper['spread'] - 1) * 100:.0f} %. Ours (the paper's law) is "
+             f"{1 / max(ours['to_paper']):.0f}–{1 / min(ours['to_paper']):.0f}× smaller, "
+             f"max/min over the joints {e(ours['spread'])}. The reference velocity has the same "
+             f"RMS on every joint (RMS(ẋ_d,i) = {e(d['rms_xd_d'][0])} rad/s: x_d,1 = x_d,3 as "
+             "printed, x_d,2 of the same amplitude and frequency), so an error ∝ ẋ_d gives "
+             "equal E_i. Experiments (`python -m scenarios.analysis.experiments`, scenario 1, "
              f"{d['duration_s']:g} s):", "",
              "| experiment | E1 | E2 | E3 | max/min over joints | E / paper |",
              "|---|---|---|---|---|---|",
-             f"| the paper | {' | '.join(e(x) for x in paper['E'])} | {paper['spread']:.2f} | 1 |"]
-    for name, v in d["experiments"].items():
-        lines.append(f"| {name} | {' | '.join(e(x) for x in v['E'])} | "
-                     f"{e(v['spread'])} | {', '.join(e(x) for x in v['to_paper'])} |")
-    ff = d["experiments"]["without the x_d feed-forward"]
+             f"| the paper | {' | '.join(e(v) for v in paper['E'])} | {paper['spread']:.2f} | 1 |"]
+    for name, v in x.items():
+        lines.append(f"| {name} | {' | '.join(e(y) for y in v['E'])} | "
+                     f"{e(v['spread'])} | {', '.join(e(y) for y in v['to_paper'])} |")
+    tau = d["tau_s"] * 1e3
+    ff, ff2 = x["without the x_d feed-forward"], x["without the x_d feed-forward, k1 doubled"]
+    mis = x[f"q scored against x_d(t - {tau:.1f} ms)"]
+    mis2 = x[f"q scored against x_d(t - {tau:.1f} ms), k1 doubled"]
+    slow, delay = x["at 1 kHz"], x["one-sample measurement delay"]
+    k1_ff = max(ff2["E"]) / max(ff["E"])
+    k1_mis = max(mis2["E"]) / max(mis["E"])
+
+    def equal(v: dict) -> bool:
+        return v["spread"] is not None and v["spread"] < 1.5
+
+    def held(ok: bool) -> str:
+        return "**held**" if ok else "**did not hold**"
+
+    lim = _load(sweeps / "limit.json")
+    rate_dep = None
+    if lim:
+        pc = [c for c in lim["cells"] if c["scenario"] == "normal" and c["controller"] == "ppc"]
+        rate_dep = max(abs(c["E"][0] / c["limit"] - 1.0) for c in pc if c["limit"])
     lines += [
         "",
-        f"- **Without the ẋ_d feed-forward** the pattern becomes the paper's (max/min "
-        f"{ff['spread']:.2f}) and the size comes within a factor "
-        f"{1 / max(ff['to_paper']):.1f}–{1 / min(ff['to_paper']):.1f} of it (E_i ≈ RMS(ẋ_d,i) "
-        "/ k1): **reproduces the pattern**, not the exact value.",
-        f"- **q against x_d delayed by τ = {d['tau_s'] * 1e3:.1f} ms** (τ fitted as "
-        "E_paper / RMS(ẋ_d)) gives the paper's row within its own spread: a time "
-        "misalignment of ~9 ms between q and x_d in the paper's evaluation would explain it. "
-        "**Reproduces pattern and size**, by construction of τ; we cannot tell which of the "
-        "two the paper had.",
-        "- **A one-sample measurement delay** and **1 kHz instead of 5 kHz** leave the "
-        "joint-2-dominated pattern: **do not reproduce it**. At 1 kHz the default PC gives the "
-        "5 kHz numbers to three digits (ξ is held, and the error is set by the continuous-time "
-        "loop); the literal law diverges at 1 kHz after 2.1 s.",
-        "- Our own E grows 2–3× with the dead zone (ξ held at 3.5 instead of drifting to "
-        "larger |N|): the literal law's smaller numbers are bought with its failure over "
-        "longer horizons (above).", ""]
+        "Each hypothesis with the prediction only it makes, the test, and the outcome:",
+        "",
+        f"- **H1, the paper's runs lacked the ẋ_d feed-forward.** Predicts equal E_i ≈ "
+        "RMS(ẋ_d,i)/k1 and E ∝ 1/k1 (the error is the reference's velocity over the loop's "
+        f"bandwidth). Test: `ppc_no_feedforward`, then with k1 doubled. Equal E_i: "
+        f"{held(equal(ff))} (max/min {e(ff['spread'])}, within "
+        f"{1 / max(ff['to_paper']):.1f}–{1 / min(ff['to_paper']):.1f}× of the paper's size); "
+        f"E ∝ 1/k1: {held(abs(k1_ff - 0.5) < 0.1)} (k1 doubled: E × {e(k1_ff)}).",
+        f"- **H2, q and x_d misaligned by τ in the paper's evaluation.** Predicts equal E_i = "
+        f"τ·RMS(ẋ_d,i) independent of the law's gains. Test: our q against x_d(t − τ) with "
+        f"τ = {tau:.1f} ms fitted to the paper's row (so its size matches by construction), "
+        f"then with k1 doubled. Equal E_i: {held(equal(mis))} (max/min {e(mis['spread'])}); "
+        f"independent of k1: {held(abs(k1_mis - 1.0) < 0.1)} (k1 doubled: E × {e(k1_mis)}).",
+        "- **H3, the paper's results are a coarse discretisation's.** Predicts E that moves "
+        "with the rate. Test: 1 kHz against 5 kHz, and the convergence study. "
+        + (f"At 1 kHz the paper's law diverged at {e(slow.get('diverged_at_s'))} s. "
+           if slow.get("diverged_at_s") is not None else
+           f"At 1 kHz E = {', '.join(e(v) for v in slow['E'])}. ")
+        + (f"From 5 kHz to the continuous-time limit our E moves by at most "
+           f"{rate_dep * 100:.2g} %: " if rate_dep is not None else "")
+        + f"{held(False if rate_dep is None else rate_dep > 0.5)} as an explanation of a "
+        f"{1 / max(ours['to_paper']):.0f}–{1 / min(ours['to_paper']):.0f}× gap.",
+        "- **H4, a measurement delay.** Predicts our joint pattern (joint 2 ≫ joint 3 ≫ "
+        f"joint 1) scaled up. Test: a one-sample delay. Max/min {e(delay['spread'])}: "
+        f"{held(equal(delay))} as an explanation of the paper's equal E_i.",
+        "",
+        "H1 and H2 both give the paper's pattern; they differ in the dependence on k1, which "
+        "the paper (one gain set) does not let us test against its own numbers: a rerun of "
+        "the paper's code at k1 = 400 would decide it.", ""]
     return lines
 
 
@@ -308,7 +348,7 @@ def _from_zero(results: list[dict], scenario: str) -> dict[str, list[float]]:
 
 def sensors(sweeps: Path) -> list[str]:
     """The sensor-fault robustness table and the noise-seed Monte Carlo (beyond the paper)."""
-    from scenarios.sweep import SENSOR_PC_VARIANT, column
+    from scenarios.sweep import column
     doc = _load(sweeps / "sensors.json")
     if doc is None:
         return []
@@ -317,8 +357,7 @@ def sensors(sweeps: Path) -> list[str]:
     conds = list(doc["conditions"])
     cols = list(dict.fromkeys(column(r) for r in res))
     h = res[0]["duration_s"]
-    name = {c: label(c.split(":")[0]) + (f" (L = {SENSOR_PC_VARIANT[1]['sampled_gain_limit']})"
-                                         if ":" in c else "") for c in cols}
+    name = {c: label(c) for c in cols}
     header = ["| condition | " + " | ".join(name[c] for c in cols) + " |",
               "|---|" + "---|" * len(cols)]
 
@@ -345,8 +384,7 @@ def sensors(sweeps: Path) -> list[str]:
              "through the gear ratios of Corke's model, 62 611 / 107 815 / 53 706 counts per "
              "joint revolution (one count ≈ 1.0e-4 / 5.8e-5 / 1.2e-4 rad, of the order of the "
              "PC's steady error). A PUMA 560 has no tachometers: its velocity is the encoder's "
-             "difference (`encoder_diff`); `encoder` measures q̇ exactly, as a reference. The "
-             "PC is also run with its sampled gain limit (`ppc.sampled_gain_limit`).", "",
+             "difference (`encoder_diff`); `encoder` measures q̇ exactly, as a reference.", "",
              "**Bound after Ts**: max ‖e1‖ after Ts [rad], kept (< γ1) or lost, or the time "
              "the run diverged:", "", *header]
     for k in conds:
@@ -399,3 +437,300 @@ def sensors(sweeps: Path) -> list[str]:
                          f"{e(es[0] if es else None)} | {e(es[-1] if es else None)} |")
         lines += ["", "![sensor monte carlo](sweeps/sensor_montecarlo.png)", ""]
     return lines
+
+
+# ------------------------------------------------------------- where each law really holds
+def torque_limited(summaries: dict, sweeps: Path) -> tuple[list[str], dict]:
+    """Table 2 again with every actuator saturating at the PUMA 560 limits, beside the
+    unlimited runs; and the limited runs as scenario -> law -> result (for the claims)."""
+    doc = _load(sweeps / "torque.json")
+    if doc is None:
+        return [], {}
+    lim = {}
+    for r in doc["results"]:
+        lim.setdefault(r["scenario"], {})[r["controller"]] = r
+    laws = list(dict.fromkeys(r["controller"] for r in doc["results"]))
+    h = doc["results"][0]["duration_s"]
+    lines = ["## Table 2 under the PUMA 560 torque limits", "",
+             f"`python scenarios/sweep.py torque` ({doc['tasks']} runs of {h:g} s, "
+             f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers): the same runs "
+             "with every actuator saturating at 97.6 / 186.4 / 89.4 N·m (a `saturation` stage on "
+             "each joint, `fault_injector_node/faults.py`: the command is clipped before the "
+             "faults act, for every law alike). Beside them, the unlimited run's E and how much "
+             "torque it used (max_i |u_i| / limit_i; > 1: more than the arm has).", "",
+             "| scenario | controller | E1, E2, E3 unlimited | torque used | PPB unlimited | "
+             "E1, E2, E3 at the limits | PPB at the limits | diverged at [s] at the limits |",
+             "|---|---|---|---|---|---|---|---|"]
+    changed = []
+    for s, by in lim.items():
+        free = _runs(summaries, s) if s in summaries else {}
+        for c in laws:
+            r, f = by[c], free.get(c)
+            x = None if f is None or f["max_abs_effort_Nm"][0] is None else max(
+                a / b for a, b in zip(f["max_abs_effort_Nm"], PUMA560_TORQUE_LIMITS_NM))
+            if f is not None and bool(f["ppb_satisfied"]) != bool(r["ppb_satisfied"]):
+                changed.append(f"{label(c)} in {s} ({'kept' if f['ppb_satisfied'] else 'lost'}"
+                               f" → {'kept' if r['ppb_satisfied'] else 'lost'})")
+            lines.append(
+                f"| {s} | {label(c)} | "
+                + (", ".join(e(v) for v in f["rms_rad"]) if f else "—") + " | "
+                + ("—" if x is None else f"**{e(x)}**" if x > 1 else e(x)) + " | "
+                + ("—" if f is None else "yes" if f["ppb_satisfied"] else "no") + " | "
+                + ", ".join(e(v) for v in r["rms_rad"]) + " | "
+                + ("yes" if r["ppb_satisfied"] else "no") + f" | {e(r['diverged_at_s'])} |")
+    lines += ["", "Where the limits change the verdict: " + ("; ".join(changed) or "nowhere")
+              + ".", ""]
+    return lines, lim
+
+
+def continuous_limit(sweeps: Path) -> list[str]:
+    """The convergence study and the offset x rate map: which failures are the law's and which
+    the 5 kHz discretisation's."""
+    doc = _load(sweeps / "limit.json")
+    if doc is None:
+        return []
+    cells = doc["cells"]
+    rates = cells[0]["rates_hz"]
+    h = doc["results"][0]["duration_s"]
+    lines = ["## The continuous-time limit", "",
+             f"`python scenarios/sweep.py limit` ({doc['tasks']} runs of {h:g} s, "
+             f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers): every Table 2 "
+             "cell with the control and the integration (RK4) rate at "
+             + ", ".join(f"{x / 1000:g}" for x in rates) + " kHz, each run scored on the 5 kHz "
+             "grid. The limit is extrapolated from the three finest rates (E(h) = E∞ + c·h^p, "
+             "Richardson; where the differences do not shrink geometrically the finest value "
+             "is given, p —); 'within 1 %' is the lowest rate whose E is within 1 % of it. "
+             "Outcome per rate: k kept, l lost, d diverged.", "",
+             "| scenario | controller | joint | E at 5 kHz | E∞ | order p | within 1 % at "
+             "[kHz] | outcome per rate |", "|---|---|---|---|---|---|---|---|"]
+    for c in cells:
+        lines.append(f"| {c['scenario']} | {label(c['controller'])} | {c['joint']} | "
+                     f"{e(c['E'][0])} | {e(c['limit'])} | {e(c['order'])} | "
+                     f"{e(c['within_1pc_hz'] / 1000 if c['within_1pc_hz'] else None)} | "
+                     + " ".join(o[0] for o in c["outcome"]) + " |")
+    by_run = {(c["scenario"], c["controller"]): c["outcome"] for c in cells}
+    law_fail = [k for k, o in by_run.items() if all(x != "kept" for x in o)]
+    disc_fail = [k for k, o in by_run.items() if o[0] != "kept" and any(x == "kept" for x in o)]
+    converged = [c for c in cells if c["within_1pc_hz"] == rates[0]]
+    finite = [c for c in cells if c["limit"] is not None]
+    worst = max(finite, key=lambda c: abs(c["E"][0] / c["limit"] - 1.0), default=None)
+    lines += [
+        "",
+        f"Of the {len(finite)} cells with a limit, {len(converged)} are within 1 % of it "
+        "already at 5 kHz" + (f"; the farthest is {label(worst['controller'])} in "
+                              f"{worst['scenario']} joint {worst['joint']}, "
+                              f"{abs(worst['E'][0] / worst['limit'] - 1.0) * 100:.2g} % off"
+                              if worst else "") + ". The numbers of Table 2 are the continuous-"
+        "time law's where the run survives at 5 kHz.",
+        "",
+        "**Failures of the law** (the bound not kept at any rate up to "
+        f"{rates[-1] / 1000:g} kHz): " + (", ".join(f"{label(c)} in {s}" for s, c in law_fail)
+                                          or "none") + ". **Failures of the 5 kHz "
+        "discretisation** (not kept at 5 kHz, kept at a faster rate): "
+        + (", ".join(f"{label(c)} in {s} (kept at "
+                     + ", ".join(f"{r / 1000:g}" for r, o in zip(rates, by_run[(s, c)])
+                                 if o == "kept") + " kHz)" for s, c in disc_fail) or "none")
+        + ".", "", "![limit](sweeps/limit.png)", ""]
+    m = _load(sweeps / "offset_rate.json")
+    if m:
+        res = m["results"]
+        offs = sorted({r["initial_offset"][1] for r in res})
+        rts = sorted({r["rate_hz"] for r in res})
+        by = {(r["initial_offset"][1], r["rate_hz"]): r for r in res}
+        lines += [f"**Initial offset × rate, the paper's PC** (`python scenarios/sweep.py "
+                  f"offset_rate`: scenario 1 from q2(0) = x_d,2(0) + offset, {m['tasks']} runs "
+                  f"of {res[0]['duration_s']:g} s; kept / lost / diverged at [s]):", "",
+                  "| offset on q2 [rad] | " + " | ".join(f"{x / 1000:g} kHz" for x in rts)
+                  + " |", "|---|" + "---|" * len(rts)]
+        for o in offs:
+            cells_ = []
+            for rt in rts:
+                r = by[(o, rt)]
+                cells_.append(f"diverged {e(r['diverged_at_s'])}" if r["diverged_at_s"]
+                              is not None else "kept" if r["ppb_satisfied"] else "lost")
+            lines.append(f"| {o:g} | " + " | ".join(cells_) + " |")
+        edge = {rt: max((o for o in offs if by[(o, rt)]["ppb_satisfied"]), default=None)
+                for rt in rts}
+        lines += ["", "Largest offset kept, per rate: " + ", ".join(
+            f"{rt / 1000:g} kHz {e(v)} rad" for rt, v in edge.items()) + ". Where the largest "
+            "offset kept grows with the rate, the failure from an initial offset is the "
+            "sampled loop's (G = |N|Λ2h/λ_min(M) with Λ2 ≈ ½|α̇1|² ∝ Λ1²|ė1|² grows with the "
+            "offset); where it stops growing, it is the law's.", "",
+            "![offset x rate](sweeps/offset_rate.png)", ""]
+    return lines
+
+
+def envelope(sweeps: Path) -> list[str]:
+    """The fault-tolerance envelope of every law, unlimited and at the torque limits."""
+    from scenarios.analysis.studies import LAYOUTS, LEVELS, ONSETS, outcome_of
+    doc = _load(sweeps / "envelope.json")
+    if doc is None:
+        return []
+    res = doc["results"]
+    laws = list(dict.fromkeys(r["controller"] for r in res))
+    h = res[0]["duration_s"]
+    lines = ["## Where each law holds: the fault-tolerance envelope", "",
+             f"`python scenarios/sweep.py envelope` ({doc['tasks']} runs of {h:g} s, "
+             f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers): scenario 2's "
+             f"fault types over {len(LEVELS)} severities × {len(ONSETS)} onsets × "
+             f"{len(LAYOUTS)} sets of joints = {len(LEVELS) * len(ONSETS) * len(LAYOUTS)} "
+             "cells per law, unlimited and at the PUMA 560 torque limits. Severity (m, b, c): "
+             "the bias m·(30 sin(q1q2) + 19 cos(q̇1q2)) + c·q_j, the effectiveness loss b (a = "
+             "10 s⁻¹): " + "; ".join(f"{k}: m = {v[0]:g}, b = {v[1]:g}, c = {v[2]:g} N·m/rad"
+                                     for k, v in LEVELS.items())
+             + ". Onsets (bias / loss): " + ", ".join(ONSETS) + ". Joints: "
+             + ", ".join(LAYOUTS) + ". Each cell's faults are in `sweeps/envelope.json` in the "
+             "scenario file's layout (`faults:`), so any cell runs again through `run.py`.", "",
+             "| controller | kept | lost | diverged | kept at the limits | lost at the limits "
+             "| diverged at the limits |", "|---|---|---|---|---|---|---|"]
+    count = doc["outcomes"]
+    for c in laws:
+        a, b = count[c], count[c + " limited"]
+        lines.append(f"| {label(c)} | {a['kept']} | {a['lost']} | {a['diverged']} | "
+                     f"{b['kept']} | {b['lost']} | {b['diverged']} |")
+    key = {(r["controller"], r["level"], r["onset"], r["layout"], r["torque_limited"]): r
+           for r in res}
+    pc_lost = [r for r in res if r["controller"] == "ppc" and not r["torque_limited"]
+               and outcome_of(r) != "kept"]
+    past = [r for r in pc_lost if (r.get("xi_max") or 0.0) > 2.0 * math.pi]
+    bench_hold = sorted({(r["level"], r["onset"], r["layout"]) for r in pc_lost
+                         if any(key[(b, r["level"], r["onset"], r["layout"], False)]
+                                ["ppb_satisfied"] for b in ("logblf", "tanblf", "smpid", "pid"))})
+    lines += [
+        "",
+        f"**Where the paper's PC fails, and why.** It loses or diverges in {len(pc_lost)} of "
+        f"{len(LEVELS) * len(ONSETS) * len(LAYOUTS)} unlimited cells; in {len(past)} of them ξ "
+        "went past 2π (max ξ in the results), where N(ξ) = ξ² sin ξ changes sign: ξ̇ = Λ2|e2|² "
+        "≥ 0 drives ξ up while the fault keeps e2 away from 0, through the end of its "
+        "stabilising lobe (π, 2π) into the next, destabilising one. "
+        + (f"In {len(bench_hold)} of these cells a benchmark keeps the bound: "
+           + "; ".join(f"{lv}, {on}, {la}" for lv, on, la in bench_hold) + "."
+           if bench_hold else "No benchmark keeps the bound where it fails."),
+        "", *[f"![envelope {c}](sweeps/envelope_{c}.png)" for c in laws], ""]
+    return lines
+
+
+def inertia_sensitivity(summaries: dict, sweeps: Path) -> list[str]:
+    """Every law's sensitivity to scenario 5's inertial draw, on the paper's setting and on
+    the fast trajectory with gravity drawn too."""
+    doc = _load(sweeps / "inertia.json")
+    if doc is None:
+        return []
+    scales = doc["scales"]
+    lines = ["## What scenario 5 can show", "",
+             f"`python scenarios/sweep.py inertia` ({doc['tasks']} runs, "
+             f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers): every law with "
+             "the inertial draw's standard deviation at " + ", ".join(f"{k:g}" for k in scales)
+             + "× the published tolerances (seed 1, from 10 s), as max_i |E_i / E_i(scale 0) "
+             "− 1| (— diverged):", "",
+             "| setting | controller | " + " | ".join(f"× {k:g}" for k in scales) + " |",
+             "|---|---|" + "---|" * len(scales)]
+    for setting, by in doc["relative_change"].items():
+        for c, v in by.items():
+            lines.append(f"| {setting} | {label(c)} | " + " | ".join(e(x) for x in v) + " |")
+    slow = doc["relative_change"].get("slow, inertia (the paper's)", {})
+    top = max((x for v in slow.values() for x in v if x is not None), default=None)
+    inertial, gravity = _slow_trajectory_loads()
+    lines += ["", f"On the paper's setting no law's E moves by more than {e(top)} (relative) "
+              f"even at {max(scales):g}× the tolerances: along the slow trajectory the "
+              f"inertial torque M(q)ẍ_d is at most {e(inertial)} N·m against {e(gravity)} N·m "
+              "of gravity, and the draw leaves gravity nominal. The paper's scenario 5 "
+              "therefore cannot tell the laws apart (its printed rows repeat scenario 1's "
+              "digit for digit). `inertia_uncertainty_fast` (the appendix's trajectory, 3× the "
+              "tolerances, the gravity constants drawn too) "
+              "is the scenario 5 that can: its Table 2 rows are above.", ""]
+    return lines
+
+
+def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
+    """The same-budget optuna studies, and Table 2 and the envelope with their gains."""
+    doc = _load(tuning / "tuned.json")
+    if doc is None:
+        return []
+    studies = {law: _load(tuning / f"{law}.json") for law in doc["gains"]}
+    any_ = next(iter(studies.values()))
+    lines = ["## A fair comparison: every law tuned with the same budget", "",
+             f"`python scenarios/tune.py` (optuna {any_['optuna']}, {any_['sampler']} seeded "
+             f"{doc['seed']}, {doc['trials']} trials per law run one after the other, the first "
+             "the hand-picked gains): per law, a log-uniform multiplier in "
+             f"[{any_['search_space'][next(iter(any_['search_space']))][0]:g}, "
+             f"{any_['search_space'][next(iter(any_['search_space']))][1]:g}] on each tuned "
+             f"gain; objective Σ_i E_i over {any_['scenario']} ({any_['duration_s']:g} s, "
+             "in-process); constraint max_i |u_i| / limit_i ≤ 1 at the PUMA 560 limits (a "
+             "diverged trial is infeasible). Budget, every trial and the best gains: "
+             "`report/tuning/<law>.json`.", "",
+             "| controller | tuned gains (multiplier) | Σ E hand-picked | Σ E tuned | "
+             "torque used, tuned | wall [s] |", "|---|---|---|---|---|---|"]
+    for law, st in studies.items():
+        b = st["best"]
+        mult = ", ".join(f"{k} ×{v:.3g}" for k, v in (b or {}).get("multipliers", {}).items())
+        lines.append(f"| {label(law)} | {mult or '— (no feasible trial)'} | "
+                     f"{e(st['hand_picked']['objective'])} | {e((b or {}).get('objective'))} | "
+                     f"{e((b or {}).get('torque_ratio'))} | {st['wall_s']} |")
+    t = _load(sweeps / "tuned.json")
+    if t:
+        free = {(r["scenario"], r["controller"]): r for r in t["results"]
+                if not r["torque_limited"]}
+        lim = {(r["scenario"], r["controller"]): r for r in t["results"] if r["torque_limited"]}
+        hp_lim = {(r["scenario"], r["controller"]): r
+                  for r in (_load(sweeps / "torque.json") or {}).get("results", [])}
+        lines += ["", f"**Table 2 with the tuned gains** (`python scenarios/sweep.py tuned`, "
+                  f"{t['tasks']} runs): E and the bound with the hand-picked gains (from the "
+                  "summaries) beside the tuned, unlimited and at the torque limits.", "",
+                  "| scenario | controller | E hand-picked | E tuned | PPB hand-picked | "
+                  "PPB tuned | PPB tuned at the limits | PPB hand-picked at the limits |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for (s, c), r in free.items():
+            hp = _runs(summaries, s).get(c) if s in summaries else None
+            rl, hl = lim.get((s, c)), hp_lim.get((s, c))
+
+            def yes(x):
+                return "—" if x is None else "yes" if x["ppb_satisfied"] else "no"
+            lines.append(f"| {s} | {label(c)} | "
+                         + (", ".join(e(v) for v in hp["rms_rad"]) if hp else "—") + " | "
+                         + ", ".join(e(v) for v in r["rms_rad"]) + f" | {yes(hp)} | {yes(r)} | "
+                         f"{yes(rl)} | {yes(hl)} |")
+        ranks: dict[str, list[str]] = {}
+        for s in dict.fromkeys(k[0] for k in free):
+            for tag, rows in (("hand-picked", {c: _runs(summaries, s)[c] for c in studies
+                                              if s in summaries and c in _runs(summaries, s)}),
+                              ("tuned", {c: free[(s, c)] for c in studies if (s, c) in free})):
+                ok = {c: sum(r["rms_rad"]) for c, r in rows.items()
+                      if r["diverged_at_s"] is None and r["ppb_satisfied"]}
+                best = min(ok, key=ok.get) if ok else None
+                ranks.setdefault(tag, []).append(f"{s} {label(best) if best else 'none'}")
+        lines += ["", "Lowest Σ E per scenario, of the runs that keep the bound: with the "
+                  "hand-picked gains " + ", ".join(ranks.get("hand-picked", [])) + "; with the "
+                  "tuned gains " + ", ".join(ranks.get("tuned", [])) + ".", ""]
+    env = _load(sweeps / "tuned_envelope.json")
+    hp_env = _load(sweeps / "envelope.json")
+    if env and hp_env:
+        lines += [f"**The envelope with the tuned gains** (`python scenarios/sweep.py "
+                  f"tuned_envelope`, {env['tasks']} runs): kept / lost / diverged cells, "
+                  "hand-picked → tuned.", "",
+                  "| controller | unlimited | at the torque limits |", "|---|---|---|"]
+        for c in dict.fromkeys(r["controller"] for r in env["results"]):
+            cells = []
+            for tag in ("", " limited"):
+                a, b = hp_env["outcomes"][c + tag], env["outcomes"][c + tag]
+                cells.append(f"{a['kept']}/{a['lost']}/{a['diverged']} → "
+                             f"{b['kept']}/{b['lost']}/{b['diverged']}")
+            lines.append(f"| {label(c)} | {cells[0]} | {cells[1]} |")
+        lines += ["", *[f"![tuned envelope {c}](sweeps/tuned_envelope_{c}.png)"
+                        for c in dict.fromkeys(r["controller"] for r in env["results"])], ""]
+    return lines
+
+
+def _slow_trajectory_loads(duration_s: float = 60.0) -> tuple[float, float]:
+    """(max ||M(x_d) xdd_d||, max ||G(x_d)||) [N m] along the slow trajectory, nominal model."""
+    import numpy as np
+
+    from ppc_controller_node.trajectory import by_name
+    from puma_sim_node.model import gravity, mass_matrix
+    traj = by_name("slow")
+    inertial = grav = 0.0
+    for t in np.linspace(0.0, duration_s, 601):
+        x, _, a = traj(float(t))
+        inertial = max(inertial, float(np.linalg.norm(mass_matrix(np.array(x)) @ np.array(a))))
+        grav = max(grav, float(np.linalg.norm(gravity(np.array(x)))))
+    return inertial, grav

@@ -17,7 +17,7 @@ from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
 from fault_injector_node.sensors import SensorConfig, SensorPath
 from ppc_controller_node.base import SCALAR_COLUMNS, ControlLaw, Diagnostics, KernelLaw
 from puma_sim_node import plant
-from scenarios.backends._loop import DIVERGED, FAULT_FAILED, run_loop
+from scenarios.backends._loop import COMPLETED, DIVERGED, FAULT_FAILED, run_loop
 from scenarios.config import Resolved
 
 Vec3 = tuple[float, float, float]
@@ -48,9 +48,11 @@ class LoopResult:
 def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Vec3,
              rate_hz: float, duration_s: float, faults: FaultConfig = FaultConfig(),
              max_speed_rad_s: float = 1000.0, on_sample: SampleHook | None = None,
-             sensors: SensorConfig = SensorConfig()) -> LoopResult:
+             sensors: SensorConfig = SensorConfig(), keep_every: int = 1) -> LoopResult:
     """Run the lock-step loop for round(duration_s * rate_hz) samples (see the module docstring);
-    the law reads the state through the sensor path of ``sensors``.
+    the law reads the state through the sensor path of ``sensors``. The result holds samples
+    0, ``keep_every``, 2 ``keep_every``, ... (every sample runs; a fast rate's run is kept on
+    a slower rate's grid, in bounded memory).
 
     ``on_sample(k, t_ns, state, u, diag, u_a, (gamma1, gamma2))`` is called for every sample;
     with it (or a plug-in law) the samples are stepped through the nodes' own stage calls
@@ -66,8 +68,11 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
     injector = FaultInjector(faults)
     path = SensorPath(sensors)
     law.reset()
+    if not (isinstance(keep_every, int) and keep_every >= 1):
+        raise ValueError(f"keep_every must be a whole number >= 1, got {keep_every!r}")
     if on_sample is None and isinstance(law, KernelLaw):
-        return _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed_rad_s)
+        return _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed_rad_s,
+                         keep_every)
     s = plant.PlantState(0.0, q0, qd0)
     rows: list[tuple] = []
     diverged = None
@@ -79,7 +84,8 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
         u_a, g1, g2 = injector.apply(t_ns * 1e-9, s.q, s.qd, u)
         if on_sample is not None:
             on_sample(k, t_ns, s, u, d, u_a, (g1, g2))
-        rows.append((t_ns * 1e-9, *s.q, *s.qd, *u, *u_a, *qm, *qdm, *d.e1, *d.scalars()))
+        if k % keep_every == 0:
+            rows.append((t_ns * 1e-9, *s.q, *s.qd, *u, *u_a, *qm, *qdm, *d.e1, *d.scalars()))
         s = plant.step(s, u_a, h, plant_config)
         if not all(math.isfinite(x) for x in s.q + s.qd) or max(map(abs, s.qd)) > max_speed_rad_s:
             diverged = (k + 1) * h
@@ -90,17 +96,35 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
                       diverged_at_s=diverged, final_state=s)
 
 
-def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed) -> LoopResult:
-    """:func:`simulate` by the compiled closed loop (:mod:`scenarios.backends._loop`)."""
-    b = run_loop(law, injector, plant_config, q0, qd0, 0.0, 0, n, h_ns, max_speed, path)
+#: Samples per block of the compiled loop when a run keeps every k-th sample only.
+_BLOCK = 100_000
+
+
+def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
+              keep_every: int = 1) -> LoopResult:
+    """:func:`simulate` by the compiled closed loop (:mod:`scenarios.backends._loop`), in one
+    block, or in blocks of about :data:`_BLOCK` samples when only every ``keep_every``-th is
+    kept."""
+    block = n if keep_every == 1 else max(keep_every, _BLOCK // keep_every * keep_every)
+    parts: list[dict] = []
+    q, qd, t_plant, done = q0, qd0, 0.0, 0
+    while True:
+        b = run_loop(law, injector, plant_config, q, qd, t_plant, done, min(block, n - done),
+                     h_ns, max_speed, path)
+        # blocks start on multiples of keep_every, so [::keep_every] is the global grid
+        parts.append({k: v[::keep_every] for k, v in b.arrays.items()})
+        done += b.done
+        q, qd, t_plant = b.q, b.qd, b.t_plant
+        if b.status != COMPLETED or done >= n:
+            break
     if b.status == FAULT_FAILED:
-        raise ValueError(bias_failure(injector.config, b.failed_joint, b.done * h_ns * 1e-9, b.q,
+        raise ValueError(bias_failure(injector.config, b.failed_joint, done * h_ns * 1e-9, b.q,
                                       b.qd, b.u_last))
-    a = b.arrays
-    t = np.arange(b.done) * h_ns * 1e-9
+    a = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    t = np.arange(0, done, keep_every)[:len(a["q"])] * h_ns * 1e-9
     return LoopResult(t=t, q=a["q"], qd=a["qd"], u=a["u"], u_a=a["u_a"], e1=a["diag"][:, 0:3],
                       diag=a["diag"][:, list(SCALAR_COLUMNS)], measured=a["measured"],
-                      diverged_at_s=b.done * (h_ns * 1e-9) if b.status == DIVERGED else None,
+                      diverged_at_s=done * (h_ns * 1e-9) if b.status == DIVERGED else None,
                       final_state=plant.PlantState(b.t_plant, b.q, b.qd))
 
 

@@ -1,0 +1,138 @@
+"""Tune every law's gains with the same budget (beyond the paper, which gives no benchmark
+gains): one seeded optuna study per law on scenario 1, in-process.
+
+    python scenarios/tune.py [--trials 40] [--seed 0] [--laws pid,ppc,...] [--out report/tuning]
+                             [--workers 2]
+
+Each study searches a multiplier m in [1/10, 10] (log-uniform) on each of the law's
+:data:`TUNED` gains (a per-joint gain is scaled on all joints alike), starting from the
+hand-picked gains (m = 1, the first trial), with optuna's TPE sampler seeded by ``--seed``
+and the trials run one after the other, so a study is reproducible. Objective: the sum of the
+three E_i over scenario 1 (60 s at 5 kHz); constraint: max_i |u_i| / limit_i <= 1 with the
+PUMA 560 torque limits (a diverged run is infeasible). The gains the study does not tune (the
+bound's Ts and gamma1, the barrier kb, a variant's own switch, xi(0), N) keep their values.
+
+Writes OUT/<law>.json (budget, search space, every trial, the best feasible gains) and
+OUT/tuned.json (law -> best gains as a scenario file's ``gains`` entry), which
+``python scenarios/sweep.py tuned`` and ``envelope --tuned`` run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+#: law -> the gains a study tunes (each by one multiplier)
+TUNED: dict[str, tuple[str, ...]] = {
+    "pid": ("kp", "ki", "kd"),
+    "smpid": ("lambda1", "lambda2", "kd", "k_switch"),
+    "logblf": ("k1", "k2"),
+    "tanblf": ("k1", "k2"),
+    "ppc": ("k1", "k2", "sigma"),
+    "ppc_deadzone": ("k1", "k2", "sigma"),
+    "ppc_limited": ("k1", "k2", "sigma"),
+    "ppc_shaped": ("k1", "k2", "sigma"),
+    "ctc": ("kp", "kd"),
+}
+#: the scenario and horizon every study is scored on
+SCENARIO, DURATION_S = "normal", 60.0
+#: the multiplier's range
+LOW, HIGH = 0.1, 10.0
+
+
+def scaled(law: str, multipliers: dict[str, float]) -> dict[str, object]:
+    """Law ``law``'s gains overrides: each tuned gain's default times its multiplier."""
+    from ppc_controller_node.laws import gain_defaults
+    d = gain_defaults(law)
+    out: dict[str, object] = {}
+    for name, m in multipliers.items():
+        v = d[name]
+        out[name] = [float(m * x) for x in v] if isinstance(v, tuple) else float(m * v)
+    return out
+
+
+def evaluate(law: str, multipliers: dict[str, float]) -> dict:
+    """One trial: scenario 1 with the scaled gains; (objective, constraint, the run's metrics)."""
+    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+    from scenarios.sweep import run_task
+    r = run_task({"scenario": SCENARIO, "controller": law, "duration_s": DURATION_S,
+                  "gains": scaled(law, multipliers)})
+    u = r["max_abs_effort_Nm"]
+    diverged = r["diverged_at_s"] is not None or u[0] is None
+    torque = None if diverged else max(a / b for a, b in zip(u, PUMA560_TORQUE_LIMITS_NM))
+    return {"objective": None if diverged else float(sum(r["rms_rad"])),
+            "torque_ratio": torque, "ppb_satisfied": bool(r["ppb_satisfied"]),
+            "diverged_at_s": r["diverged_at_s"]}
+
+
+def study(law: str, trials: int, seed: int) -> dict:
+    """The seeded study of ``law``: every trial, and the best feasible one."""
+    import optuna
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    names = TUNED[law]
+    results: dict[int, dict] = {}
+
+    def objective(trial):
+        m = {n: trial.suggest_float(n, LOW, HIGH, log=True) for n in names}
+        res = evaluate(law, m)
+        results[trial.number] = {"multipliers": m, **res}
+        # infeasible: diverged, or more torque than the arm has
+        violation = 1e3 if res["objective"] is None else res["torque_ratio"] - 1.0
+        trial.set_constraint("torque", violation)
+        return res["objective"] if res["objective"] is not None else 1e3
+
+    sampler = optuna.samplers.TPESampler(seed=seed)
+    s = optuna.create_study(direction="minimize", sampler=sampler)
+    s.enqueue_trial({n: 1.0 for n in names})          # the hand-picked gains first
+    t0 = time.monotonic()
+    s.optimize(objective, n_trials=trials, n_jobs=1)
+    feasible = [k for k, v in results.items() if v["objective"] is not None
+                and v["torque_ratio"] <= 1.0]
+    best = min(feasible, key=lambda k: results[k]["objective"]) if feasible else None
+    return {"law": law, "scenario": SCENARIO, "duration_s": DURATION_S, "trials": trials,
+            "seed": seed, "sampler": "TPESampler", "optuna": optuna.__version__,
+            "search_space": {n: [LOW, HIGH, "log-uniform multiplier"] for n in names},
+            "wall_s": round(time.monotonic() - t0, 1),
+            "hand_picked": results[0], "best_trial": best,
+            "best": None if best is None else results[best],
+            "best_gains": None if best is None else scaled(law, results[best]["multipliers"]),
+            "history": [results[k] for k in sorted(results)]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--laws", default=",".join(TUNED))
+    ap.add_argument("--out", type=Path, default=Path("report/tuning"))
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    laws = [x for x in args.laws.split(",") if x]
+    bad = [x for x in laws if x not in TUNED]
+    if bad or args.trials < 1:
+        print(f"error: --laws: not tunable: {bad} (choose from {', '.join(TUNED)})" if bad
+              else f"error: --trials must be >= 1, got {args.trials}", file=sys.stderr)
+        return 2
+    from puma_sim_node import compiling
+    compiling.prepare_cache()
+    args.out.mkdir(parents=True, exist_ok=True)
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        docs = list(pool.map(study, laws, [args.trials] * len(laws), [args.seed] * len(laws)))
+    tuned = {}
+    for doc in docs:
+        (args.out / f"{doc['law']}.json").write_text(json.dumps(doc, indent=2))
+        tuned[doc["law"]] = doc["best_gains"]
+        hp, b = doc["hand_picked"], doc["best"]
+        print(f"{doc['law']:13s} hand-picked sum E {hp['objective']!s:>24s}  best "
+              f"{(b or {}).get('objective')!s:>24s}  ({doc['wall_s']} s)")
+    (args.out / "tuned.json").write_text(json.dumps(
+        {"trials": args.trials, "seed": args.seed, "gains": tuned}, indent=2))
+    print(f"results: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
