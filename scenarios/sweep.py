@@ -441,7 +441,9 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"default: {','.join(CONTROLLERS)}")
     ap.add_argument("--b2", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95")
     ap.add_argument("--seeds", type=int, help="Monte Carlo seeds (default 50; sensor_montecarlo: 30)")
-    ap.add_argument("--rates", default="1000,2000,5000,10000,20000", help="search: rates [Hz]")
+    ap.add_argument("--rates", help="search: rates [Hz] (default 1000,2000,5000,10000,20000); "
+                                    "limit: each a multiple of the first, on whose grid it is "
+                                    "scored (default 5000,10000,20000,40000,80000)")
     ap.add_argument("--xi0", default="0,1,2,3,3.5,4,5,6", help="search: xi(0) values")
     ap.add_argument("--duration", type=float,
                     help="horizon [s] (default 60; horizon: 600; search: per scenario; "
@@ -465,8 +467,17 @@ def main(argv: list[str] | None = None) -> int:
     ctrls = [c for c in (args.controllers or ",".join(default)).split(",") if c]
     scens = args.scenarios.split(",") if args.scenarios else None
     if args.kind == "limit":
-        tasks = studies.limit_tasks(args.duration or 60.0, scenarios=scens,
-                                    laws=[c for c in ctrls if c in studies.LIMIT_LAWS])
+        try:
+            try:
+                rates = [float(x) for x in args.rates.split(",")] if args.rates else None
+            except ValueError:
+                raise ValueError(f"--rates: expected comma-separated numbers [Hz], got "
+                                 f"{args.rates!r}") from None
+            tasks = studies.limit_tasks(args.duration or 60.0, rates, scens,
+                                        [c for c in ctrls if c in studies.LIMIT_LAWS])
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
     elif args.kind == "offset_rate":
         tasks = studies.offset_rate_tasks(args.duration or 10.0,
                                           args.controllers and ctrls or None)
@@ -493,7 +504,8 @@ def main(argv: list[str] | None = None) -> int:
     elif args.kind == "sensor_montecarlo":
         tasks = sensor_montecarlo_tasks(args.seeds or 30, ctrls, args.duration or 60.0)
     elif args.kind == "search":
-        tasks = search_tasks([float(x) for x in args.rates.split(",")],
+        tasks = search_tasks([float(x) for x in (args.rates or "1000,2000,5000,10000,20000")
+                              .split(",")],
                              [float(x) for x in args.xi0.split(",")])
     else:
         tasks = horizon_tasks(args.duration or 600.0)

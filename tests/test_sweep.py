@@ -127,3 +127,10 @@ def test_every_envelope_cell_is_a_valid_scenario_fault_section_and_the_limits_bi
     from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
     assert max(a / b for a, b in zip(res[0]["max_abs_effort_Nm"], PUMA560_TORQUE_LIMITS_NM)) > 1
     assert res[0]["rms_rad"] != res[1]["rms_rad"]          # the limit changed the PID's run
+
+
+def test_the_limit_study_refuses_rates_it_cannot_score_on_one_grid(capsys):
+    from scenarios import sweep
+    for bad in ("5000,7500", "5000,abc", "5000,-10000"):
+        assert sweep.main(["limit", "--rates", bad, "--out", "/tmp/unused"]) == 2
+        assert "error: --rates: " in capsys.readouterr().err

@@ -31,6 +31,10 @@ LIMIT_LAWS = LAWS[:-1]
 def limit_tasks(duration_s: float, rates: list[float] | None = None,
                 scenarios: list[str] | None = None, laws: list[str] | None = None) -> list[dict]:
     rates = rates or LIMIT_RATES
+    bad = [r for r in rates if not (r > 0 and (r / rates[0]).is_integer())]
+    if bad:
+        raise ValueError(f"--rates: each rate must be a whole multiple of the first "
+                         f"({rates[0]:g} Hz), got {bad}")
     return [{"scenario": s, "controller": c, "duration_s": duration_s, "rate_hz": r,
              "keep_every": int(round(r / rates[0]))}
             for s in scenarios or PAPER_SCENARIOS for c in laws or LIMIT_LAWS for r in rates]
