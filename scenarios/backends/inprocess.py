@@ -120,7 +120,8 @@ def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
     if b.status == FAULT_FAILED:
         raise ValueError(bias_failure(injector.config, b.failed_joint, done * h_ns * 1e-9, b.q,
                                       b.qd, b.u_last))
-    a = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    a = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts])
+                                          for k in parts[0]}
     t = np.arange(0, done, keep_every)[:len(a["q"])] * h_ns * 1e-9
     return LoopResult(t=t, q=a["q"], qd=a["qd"], u=a["u"], u_a=a["u_a"], e1=a["diag"][:, 0:3],
                       diag=a["diag"][:, list(SCALAR_COLUMNS)], measured=a["measured"],
