@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         adaptive = {n: adaptive_extremes(args.out / "runs" / n / "ppc.mcap") for n in SCENARIOS}
         write_report(args.out, summaries, adaptive, args)
         return 0
-    console = Console(width=None if sys.stdout.isatty() else 150)
+    console = Console(width=None if sys.stdout.isatty() else 160)
     try:
         lock = lock_folder(args.out)
     except (FolderBusy, OSError) as err:

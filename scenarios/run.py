@@ -231,7 +231,7 @@ def refuse(err: Exception) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    console = Console(width=None if sys.stdout.isatty() else 150)
+    console = Console(width=None if sys.stdout.isatty() else 160)
     try:
         path = find_scenario(args.scenario)
         s = load_scenario(path)

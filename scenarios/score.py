@@ -27,9 +27,9 @@ from scenarios.analysis.scoring import load_run, score_run
 #: columns of the score table: (header, cell of a scored run); the first five after the
 #: controller are the comparison, the rest describe the run
 _COLUMNS = [
-    ("E1", lambda r: _fmt(r["rms_rad"][0])), ("E2", lambda r: _fmt(r["rms_rad"][1])),
-    ("E3", lambda r: _fmt(r["rms_rad"][2])),
-    ("max‖e1‖ t≥Ts", lambda r: _fmt(r["max_error_norm_after_settling_rad"], "n/a")),
+    ("E1 [rad]", lambda r: _fmt(r["rms_rad"][0])), ("E2 [rad]", lambda r: _fmt(r["rms_rad"][1])),
+    ("E3 [rad]", lambda r: _fmt(r["rms_rad"][2])),
+    ("max‖e1‖ t≥Ts [rad]", lambda r: _fmt(r["max_error_norm_after_settling_rad"], "n/a")),
     ("PPB", lambda r: _fmt(r["ppb_satisfied"], "n/a")),
     ("status", lambda r: r["status"]),
     ("entry [s]", lambda r: _fmt(r["first_entry_s"])),
@@ -39,7 +39,7 @@ _COLUMNS = [
     ("samples", lambda r: str(r["samples"])), ("wall [s]", lambda r: _fmt(r["wall_s"])),
 ]
 #: below this console width the table is printed as two (comparison, then run facts)
-WIDE = 132
+WIDE = 156
 
 
 def _fmt(x: object, none: str = "-") -> str:
@@ -59,7 +59,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     ``runs`` are recording paths, or the orchestrator's RunOutcomes (their status, message and
     wall time go into the summary; a run without a readable recording is listed unscored).
     """
-    console = console or Console(width=None if sys.stdout.isatty() else 150)
+    console = console or Console(width=None if sys.stdout.isatty() else 160)
     loaded, rows = {}, []
     scenario_name = None
 
@@ -122,7 +122,7 @@ def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
         table = Table(title=escape(title if i == 0 else f"{scenario_name}: the runs"))
         table.add_column("controller", justify="right")
         for header, _ in cols:
-            table.add_column(header, justify="right")
+            table.add_column(escape(header), justify="right")   # "[s]" is not rich markup
         for r in rows:
             label = law_label(r["controller"])
             if "rms_rad" not in r:      # not scored: its status only

@@ -303,7 +303,7 @@ def test_the_score_table_fits_80_columns_and_keeps_every_digit():
            "first_entry_s": 0.0176, "max_abs_effort_Nm": [39_800.0, 1.5, None],
            "diverged_at_s": None, "samples": 300000, "wall_s": 46.7, "status": "completed"}
     failed = {"controller": "ppc", "status": "failed", "samples": 0}
-    for width, tables in ((80, 2), (150, 1)):
+    for width, tables in ((80, 2), (160, 1)):
         buf = io.StringIO()
         print_table(Console(file=buf, width=width), "fault", [row, failed])
         text = buf.getvalue()
@@ -312,6 +312,12 @@ def test_the_score_table_fits_80_columns_and_keeps_every_digit():
         for cell in ("1.23e-05", "0.000456", "7.89e-07", "0.000891", "yes", "0.0176",
                      "3.98e+04", "300000", "46.7", "completed", "failed"):
             assert cell in text, (width, cell)
+        # every column says its unit ("[s]" would be swallowed as rich markup unescaped;
+        # at 80 columns a long header may wrap onto two lines)
+        for header in ("E1 [rad]", "E3 [rad]", "max‖e1‖ t≥Ts [rad]", "entry [s]",
+                       "diverged [s]", "wall [s]", "max|u| [N m]"):
+            assert header in text or (width < 100 and header.split()[-1] in text), (width, header)
+        assert text.count("[s]") >= 3, width
 
 
 def test_score_py_writes_beside_a_run_and_replaces_nothing_unless_asked(tmp_path):

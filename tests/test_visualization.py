@@ -144,3 +144,9 @@ def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
     assert seen == 12
     leaves = re.findall(r'"((?:3D|Plot)![\w]+)"', json.dumps(layout["layout"]))
     assert sorted(leaves) == sorted(panels)
+    # Foxglove reads a panel's own title from foxglovePanelTitle; the error (~1e-4 rad) has an
+    # axis of its own, not one shared with Phi (0..1) and gamma1 (0.1)
+    plots = {k: v for k, v in panels.items() if k.startswith("Plot!")}
+    assert all("foxglovePanelTitle" in v and "title" not in v for v in plots.values())
+    assert [p["label"] for p in panels["Plot!e1"]["paths"]] == ["‖e1‖"]
+    assert [p["label"] for p in panels["Plot!phi"]["paths"]] == ["Φ (1 from Ts on)", "γ1"]

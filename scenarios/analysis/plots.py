@@ -59,8 +59,10 @@ def _marks(ax, scenario: dict, ts: float, label: bool = False) -> None:
             ax.annotate(what, (t, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
                         rotation=90, va="top", ha="right", color="purple")
     if label:
-        ax.annotate("Ts", (ts, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
-                    va="top", ha="right", color="gray")
+        ax.annotate(f"Ts = {ts:g} s", (ts, 0.97), xycoords=("data", "axes fraction"),
+                    xytext=(3, 0), textcoords="offset points", fontsize=9, va="top", ha="left",
+                    color="dimgray", annotation_clip=False,
+                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})
 
 
 def _title(name: str, kind: str, text: str) -> str:
@@ -109,9 +111,15 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
         ax.set_ylabel(f"{ylabel} {i + 1}")
         ax.grid(alpha=0.3, which="both" if log else "major")
     axes[0].set_title(_title(name, kind, text), fontsize=10)
-    axes[0].legend(loc="lower right" if log else "upper right", ncol=3, fontsize=7)
     axes[-1].set_xlabel("t [s]")
-    return _save(fig, path)
+    # one legend for the three panels, below them, where it covers no curve
+    handles, labels = axes[0].get_legend_handles_labels()
+    rows = math.ceil(len(labels) / 5)
+    fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.035 * rows + 0.01, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
@@ -158,6 +166,10 @@ def _pc_figure(name: str, run: Run, path: Path) -> Path:
     if ok.size:     # the lobes' ends: where N changes sign for xi^2 sin xi
         for k in range(math.floor(ok.min() / math.pi), math.ceil(ok.max() / math.pi) + 1):
             axes[1].axhline(k * math.pi, color="gray", lw=0.5, ls="--")
+            axes[1].annotate(f"{k}π" if k not in (0, 1) else ("0" if k == 0 else "π"),
+                             (1.0, k * math.pi), xycoords=("axes fraction", "data"),
+                             xytext=(3, 0), textcoords="offset points", fontsize=8,
+                             va="center", ha="left", color="gray", annotation_clip=False)
     axes[3].set_yscale("log")
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(_title(name, "pc", "the PC's scaling function, Nussbaum argument and "
