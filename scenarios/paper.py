@@ -32,6 +32,7 @@ from ppc_controller_node.laws import label
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.analysis import sections
+from scenarios.analysis.scoring import torque_ratio
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from puma_sim_node.formats.mcap_reader import read_tapes
 from scenarios.run import run_all
@@ -80,13 +81,6 @@ def _e(x) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "—"
     return f"{x:.3g}"
-
-
-def torque_ratio(r: dict) -> float | None:
-    """max_i |u_i| / (the PUMA 560 limit of joint i) of a run (None: no samples)."""
-    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
-    u = r["max_abs_effort_Nm"]
-    return None if u[0] is None else max(a / b for a, b in zip(u, PUMA560_TORQUE_LIMITS_NM))
 
 
 def ppb_cell(r: dict) -> str:

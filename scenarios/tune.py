@@ -56,13 +56,12 @@ def scaled(law: str, multipliers: dict[str, float]) -> dict[str, object]:
 
 def evaluate(law: str, multipliers: dict[str, float]) -> dict:
     """One trial: scenario 1 with the scaled gains; (objective, constraint, the run's metrics)."""
-    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+    from scenarios.analysis.scoring import torque_ratio
     from scenarios.sweep import run_task
     r = run_task({"scenario": SCENARIO, "controller": law, "duration_s": DURATION_S,
                   "gains": scaled(law, multipliers)})
-    u = r["max_abs_effort_Nm"]
-    diverged = r["diverged_at_s"] is not None or u[0] is None
-    torque = None if diverged else max(a / b for a, b in zip(u, PUMA560_TORQUE_LIMITS_NM))
+    torque = None if r["diverged_at_s"] is not None else torque_ratio(r)
+    diverged = torque is None
     return {"objective": None if diverged else float(sum(r["rms_rad"])),
             "torque_ratio": torque, "ppb_satisfied": bool(r["ppb_satisfied"]),
             "diverged_at_s": r["diverged_at_s"]}

@@ -124,6 +124,15 @@ def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, 
     }
 
 
+def torque_ratio(row: dict) -> float | None:
+    """max_i |u_i| / limit_i of a scored run (its ``max_abs_effort_Nm``) against the PUMA 560
+    torque limits (:data:`ppc_controller_node.base.PUMA560_TORQUE_LIMITS_NM`); > 1: the run
+    needed more torque than the arm has; None: the run has no samples."""
+    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+    u = row["max_abs_effort_Nm"]
+    return None if u[0] is None else max(a / b for a, b in zip(u, PUMA560_TORQUE_LIMITS_NM))
+
+
 def score_run(run: Run, path: str | Path, wall_s: float | None = None) -> dict:
     """Scores of a loaded recording (see the module docstring) plus controller, the bound it
     was judged against, wall time, path."""

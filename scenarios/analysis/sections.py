@@ -6,8 +6,8 @@ import json
 import math
 from pathlib import Path
 
-from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from ppc_controller_node.laws import label
+from scenarios.analysis.scoring import torque_ratio
 
 #: the report's controllers: the paper's five, the PC's named variants, computed torque
 ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped",
@@ -55,7 +55,7 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
             f"{'**kept**' if pc['ppb_satisfied'] else '**lost**'}, max ‖e1‖ after Ts "
             f"{e(pc['max_error_norm_after_settling_rad'])} rad, max |u| "
             f"{e(max(pc['max_abs_effort_Nm']))} N·m (PUMA 560 limits 97.6 / 186.4 / 89.4 N·m: "
-            f"{'within' if all(u <= lim for u, lim in zip(pc['max_abs_effort_Nm'], PUMA560_TORQUE_LIMITS_NM)) else 'above'}"
+            f"{'within' if (torque_ratio(pc) or 0.0) <= 1.0 else 'above'}"
             f"). Benchmarks that lose the bound: "
             f"{', '.join(label(c) for c in others) or 'none'}.")
     lines.append("")
@@ -291,11 +291,8 @@ def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
                                f"(t = {e(r['diverged_at_s'])} s)" for r in sev_div)
                      if sev_div else "no b2 up to 0.95 either")
                   + " (the severity sweep, below).", ""]
-    lim = PUMA560_TORQUE_LIMITS_NM
-
     def torque(r: dict) -> str:
-        u = r["max_abs_effort_Nm"]
-        x = max(a / b for a, b in zip(u, lim)) if u[0] is not None else None
+        x = torque_ratio(r)
         return "—" if x is None else (f"**{e(x)}**" if x > 1 else e(x))
 
     lines += _controller_table(
@@ -371,8 +368,7 @@ def sensors(sweeps: Path) -> list[str]:
         return None if r["diverged_at_s"] is not None else sum(r["total_variation_Nm"]) / h
 
     def torque(r: dict) -> float | None:
-        return None if r["diverged_at_s"] is not None else max(
-            u / lim for u, lim in zip(r["max_abs_effort_Nm"], PUMA560_TORQUE_LIMITS_NM))
+        return None if r["diverged_at_s"] is not None else torque_ratio(r)
 
     lines = ["## Sensor faults (beyond the paper)", "",
              f"Scenario 1 with each measurement fault on all three joints "
@@ -466,8 +462,7 @@ def torque_limited(summaries: dict, sweeps: Path) -> tuple[list[str], dict]:
         free = _runs(summaries, s) if s in summaries else {}
         for c in laws:
             r, f = by[c], free.get(c)
-            x = None if f is None or f["max_abs_effort_Nm"][0] is None else max(
-                a / b for a, b in zip(f["max_abs_effort_Nm"], PUMA560_TORQUE_LIMITS_NM))
+            x = None if f is None else torque_ratio(f)
             if f is not None and bool(f["ppb_satisfied"]) != bool(r["ppb_satisfied"]):
                 changed.append(f"{label(c)} in {s} ({'kept' if f['ppb_satisfied'] else 'lost'}"
                                f" → {'kept' if r['ppb_satisfied'] else 'lost'})")
