@@ -28,7 +28,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from ppc_controller_node.laws import label
+from ppc_controller_node.laws import PC_LAWS, label
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.analysis import sections
@@ -47,8 +47,7 @@ PAPER_NUMBER = {"normal": 1, "fault": 2, "backlash": 3, "initial_out_of_bound": 
                 "inertia_uncertainty": 5}
 #: the table's controllers: the paper's five, the PC's named variants below the paper's PC,
 #: then computed torque (a shipped plug-in law)
-ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped",
-         "ctc"]
+ORDER = sections.ORDER
 FIGURE_KINDS = ("tracking", "errors", "norm", "control", "pc")
 #: The cross-check runs scenario 2 with its fault onsets moved from 20 s and 30 s to these [s],
 #: so that a short run through the process graph goes through both faults.
@@ -116,7 +115,7 @@ def table2(summaries: dict[str, dict]) -> list[str]:
 
 
 #: the PC's named variants, below the paper's law in every table
-VARIANTS = ["ppc_deadzone", "ppc_limited", "ppc_shaped"]
+VARIANTS = [c for c in ORDER if c in PC_LAWS and c != "ppc"]
 
 
 def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]],

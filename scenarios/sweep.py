@@ -40,9 +40,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from scenarios.analysis import studies
 
-CONTROLLERS = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited",
-               "ppc_shaped", "ctc"]
+#: the sweeps' default controllers: the report's laws
+CONTROLLERS = studies.LAWS
 #: the kinds of :mod:`scenarios.analysis.studies` (where each law really holds)
 STUDIES = ["limit", "offset_rate", "envelope", "torque", "inertia", "tuned", "tuned_envelope"]
 
@@ -54,14 +55,13 @@ def with_torque_limits(s, limits=None):
     import dataclasses
 
     from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
-    from scenarios.config import JointFaultSection, _stage_section
+    from scenarios.config import _stage_section
     from fault_injector_node.faults import STAGES
     limits = limits or PUMA560_TORQUE_LIMITS_NM
     section = _stage_section(STAGES, "saturation")
     joints = {f"joint_{j}": dataclasses.replace(
         getattr(s.faults, f"joint_{j}"), saturation=section(limit_Nm=float(limits[j - 1])))
         for j in (1, 2, 3)}
-    assert all(isinstance(v, JointFaultSection) for v in joints.values())
     return dataclasses.replace(s, faults=dataclasses.replace(s.faults, **joints))
 
 
@@ -173,6 +173,8 @@ def montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> l
 #: the two laws the search compares: variant name -> (law, gain overrides)
 SEARCH_VARIANTS = {"literal": ("ppc", {}), "limited": ("ppc_limited", {"sampled_gain_limit": 0.3})}
 SEARCH_SCENARIOS = {"unknown_direction": 20.0, "polarity_reversal": 60.0}
+#: the search's default rates [Hz]
+SEARCH_RATES = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0)
 NUSSBAUMS = ["xi2_sin", "xi2_cos", "exp_cos"]
 
 
@@ -288,7 +290,6 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
     import numpy as np
 
     from ppc_controller_node.laws import label as law_label
-    from scenarios.analysis import studies
     if kind == "search":
         return _plot_search(results, out)
     if kind == "limit":
@@ -441,9 +442,10 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"default: {','.join(CONTROLLERS)}")
     ap.add_argument("--b2", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95")
     ap.add_argument("--seeds", type=int, help="Monte Carlo seeds (default 50; sensor_montecarlo: 30)")
-    ap.add_argument("--rates", help="search: rates [Hz] (default 1000,2000,5000,10000,20000); "
-                                    "limit: each a multiple of the first, on whose grid it is "
-                                    "scored (default 5000,10000,20000,40000,80000)")
+    ap.add_argument("--rates", help="search: rates [Hz] (default "
+                    f"{','.join(f'{x:g}' for x in SEARCH_RATES)}); limit: each a multiple of the "
+                    "first, on whose grid it is scored (default "
+                    f"{','.join(f'{x:g}' for x in studies.LIMIT_RATES)})")
     ap.add_argument("--xi0", default="0,1,2,3,3.5,4,5,6", help="search: xi(0) values")
     ap.add_argument("--duration", type=float,
                     help="horizon [s] (default 60; horizon: 600; search: per scenario; "
@@ -457,14 +459,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replot", action="store_true", help="redraw the plot from OUT/KIND.json")
     args = ap.parse_args(argv)
     from puma_sim_node import compiling
-    from scenarios.analysis import studies
     compiling.prepare_cache()
     if args.replot:
         doc = json.loads((args.out / f"{args.kind}.json").read_text())
         print(f"plot: {_plot(args.kind, doc['results'], args.out)}")
         return 0
-    default = studies.LAWS if args.kind in STUDIES else CONTROLLERS
-    ctrls = [c for c in (args.controllers or ",".join(default)).split(",") if c]
+    ctrls = [c for c in (args.controllers or ",".join(CONTROLLERS)).split(",") if c]
     scens = args.scenarios.split(",") if args.scenarios else None
     if args.kind == "limit":
         try:
@@ -504,8 +504,8 @@ def main(argv: list[str] | None = None) -> int:
     elif args.kind == "sensor_montecarlo":
         tasks = sensor_montecarlo_tasks(args.seeds or 30, ctrls, args.duration or 60.0)
     elif args.kind == "search":
-        tasks = search_tasks([float(x) for x in (args.rates or "1000,2000,5000,10000,20000")
-                              .split(",")],
+        tasks = search_tasks([float(x) for x in args.rates.split(",")] if args.rates
+                             else list(SEARCH_RATES),
                              [float(x) for x in args.xi0.split(",")])
     else:
         tasks = horizon_tasks(args.duration or 600.0)

@@ -8,10 +8,10 @@ from pathlib import Path
 
 from ppc_controller_node.laws import label
 from scenarios.analysis.scoring import torque_ratio
+from scenarios.analysis.studies import LAWS
 
 #: the report's controllers: the paper's five, the PC's named variants, computed torque
-ORDER = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped",
-         "ctc"]
+ORDER = LAWS
 #: the benchmarks (every law that is not the PC or one of its variants)
 BENCHMARKS = ["pid", "smpid", "logblf", "tanblf", "ctc"]
 

@@ -17,7 +17,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-#: the laws of the studies: the paper's five, the PC's variants, computed torque
+#: the laws of the studies, the sweeps and the report's tables: the paper's five, the PC's
+#: named variants (ppc_no_feedforward is an experiment, not a row), computed torque
 LAWS = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped",
         "ctc"]
 #: the paper's scenarios (its Table 2)
