@@ -17,8 +17,8 @@ u_a         torque applied to the plant                          (3,)    N m
 
 Order (documented contract): the saturation (``Saturation``: the most torque the actuator
 can give, not in the paper) clips the commanded signal first, as a real arm's amplifier does;
-the backlash acts on what it passes (it is the actuator's input characteristic), the effectiveness loss scales what the actuator delivers, and
-the bias adds last. A reversal (``Reversal``: a wiring fault, not in the paper) flips the sign of
+the backlash acts on what it passes (it is the actuator's input characteristic), the
+effectiveness loss scales what the actuator delivers, and the bias adds last. A reversal (``Reversal``: a wiring fault, not in the paper) flips the sign of
 what the actuator delivers from its start time on; eq. (3) cannot express it, since gamma_i1 is
 in (0, 1]. It is reported in Gamma1 (/fault_injector/state), which is then negative. Reversing
 every joint at once flips the sign of the control gain g(q) = M(q)^-1, the case the PC's
@@ -58,7 +58,8 @@ import numpy as np
 from fault_injector_node.expressions import VARIABLES, Expression, evaluate
 from puma_sim_node.compiling import Direct, floats3, jit_numpy_errors
 
-__all__ = ["EffectivenessLoss", "Bias", "Backlash", "Reversal", "Saturation", "JointFaults", "FaultConfig", "FaultInjector",
+__all__ = ["EffectivenessLoss", "Bias", "Backlash", "Reversal", "Saturation", "JointFaults",
+           "FaultConfig", "FaultInjector",
            "FAULT_STATE_NAMES", "parameter_spec", "fault_parameters", "config_from_parameters",
            "effectiveness", "duhem_step", "FaultConstants", "kernel_constants", "fault_kernel"]
 

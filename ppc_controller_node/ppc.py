@@ -101,8 +101,8 @@ from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, dot, floats3,
 from ppc_controller_node.trajectory import SLOW, Trajectory
 
 __all__ = ["PpcGains", "PpcDeadZoneGains", "PpcLimitedGains", "Ppc", "PpcDeadZone",
-           "PpcLimited", "PpcShaped", "PpcNoFeedforward", "NUSSBAUM", "scaling_function", "minimum_jerk_blend",
-           "ppc_kernel", "PpcMemory", "VirtualControl"]
+           "PpcLimited", "PpcShaped", "PpcNoFeedforward", "NUSSBAUM", "scaling_function",
+           "minimum_jerk_blend", "ppc_kernel", "PpcMemory", "VirtualControl"]
 
 
 @jit

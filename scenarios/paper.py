@@ -11,8 +11,10 @@ paper's values and a checklist of the paper's claims, each marked with the numbe
 it. The report's sections beyond Table 2 quote the sweeps and experiments of
 ``scenarios/sweep.py`` and ``scenarios/analysis/experiments.py`` from OUT/sweeps (committed);
 ``--sweeps`` runs them again first, at their full horizons (with the studies of
-``scenarios/analysis/studies.py``, about half an hour more on two cores). The recordings (OUT/runs/) stay out of git; report.md, the summaries and figures are
-committed and regenerated with this command.
+``scenarios/analysis/studies.py`` and the tuning of ``scenarios/tune.py``, about half an
+hour more on two cores). The recordings (OUT/runs/) stay out of git; report.md, the
+summaries, the figures, the sweeps' and the tuning's results are committed and regenerated
+with this command.
 """
 from __future__ import annotations
 

@@ -90,7 +90,7 @@ def task_scenario(task: dict):
     if "gains" in task:                      # overrides of the task's controller's gains
         c = task["controller"]
         s = dataclasses.replace(s, gains={**s.gains, c: {**s.gains.get(c, {}), **task["gains"]}})
-    if "faults" in task:                     # a scenario file's faults section, replacing the file's
+    if "faults" in task:                     # a scenario file's faults section, replacing its
         s = dataclasses.replace(s, faults=schema.from_dict(FaultSection, task["faults"], "faults"))
     if "sensors" in task:                    # sensor faults: a scenario file's sensor_faults
         sensors = {**task["sensors"], **({"seed": task["sensor_seed"]} if "sensor_seed" in task
@@ -284,9 +284,7 @@ def summarize_severity(results: list[dict]) -> dict[str, float | None]:
 
 
 def _plot(kind: str, results: list[dict], out: Path) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from scenarios.analysis.plots import plt, save
     import numpy as np
 
     from ppc_controller_node.laws import label as law_label
@@ -343,15 +341,13 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
         ax.set_title(f"{kind} sweep ({len(results)} runs, {results[0]['duration_s']:g} s each)")
     if kind != "severity":
         ax.set_title(f"{kind} sweep ({len(results)} runs, {results[0]['duration_s']:g} s each)")
-    return _save(fig, out / f"{kind}.png")
+    return save(fig, out / f"{kind}.png")
 
 
 def _plot_sensors(results: list[dict], out: Path) -> Path:
     """Per condition and controller: max ‖e1‖ after Ts (x: diverged) and the torque's
     variation rate, both on log scales."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from scenarios.analysis.plots import plt, save
     import numpy as np
 
     from ppc_controller_node.laws import label as law_label
@@ -384,23 +380,12 @@ def _plot_sensors(results: list[dict], out: Path) -> Path:
         ax.grid(alpha=0.3, axis="y")
     fig.suptitle(f"Sensor faults in scenario 1 ({len(results)} runs, "
                  f"{results[0]['duration_s']:g} s each)", fontsize=10)
-    return _save(fig, out / "sensors.png")
-
-
-def _save(fig, path: Path) -> Path:
-    """Lay out, write and close ``fig`` at ``path``."""
-    import matplotlib.pyplot as plt
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / "sensors.png")
 
 
 def _plot_search(results: list[dict], out: Path) -> Path:
     """One panel per scenario x variant x N: control rate against xi(0), a mark per run."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from scenarios.analysis.plots import plt, save
 
     rows = [(sc, v) for sc in SEARCH_SCENARIOS for v in SEARCH_VARIANTS]
     fig, axes = plt.subplots(len(rows), len(NUSSBAUMS), figsize=(11, 2.3 * len(rows)),
@@ -425,7 +410,7 @@ def _plot_search(results: list[dict], out: Path) -> Path:
     limit = SEARCH_VARIANTS["limited"][1]["sampled_gain_limit"]
     fig.suptitle(f"PC with the control direction unknown: literal law vs sampled gain limit "
                  f"L = {limit} ({len(results)} runs)", fontsize=10)
-    return _save(fig, out / "search.png")
+    return save(fig, out / "search.png")
 
 
 def _kept_fraction(results: list[dict], controllers: list[str]) -> dict[str, float]:

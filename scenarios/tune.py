@@ -1,7 +1,7 @@
 """Tune every law's gains with the same budget (beyond the paper, which gives no benchmark
 gains): one seeded optuna study per law on scenario 1, in-process.
 
-    python scenarios/tune.py [--trials 40] [--seed 0] [--laws pid,ppc,...] [--out report/tuning]
+    python scenarios/tune.py [--trials 60] [--seed 0] [--laws pid,ppc,...] [--out report/tuning]
                              [--workers 2]
 
 Each study searches a multiplier m in [1/10, 10] (log-uniform) on each of the law's
@@ -67,6 +67,12 @@ def evaluate(law: str, multipliers: dict[str, float]) -> dict:
             "diverged_at_s": r["diverged_at_s"]}
 
 
+def violation(res: dict) -> float:
+    """The trial's constraint, feasible at <= 0: max_i |u_i| / limit_i - 1, or 1e3 for a run
+    that diverged."""
+    return 1e3 if res["objective"] is None else res["torque_ratio"] - 1.0
+
+
 def study(law: str, trials: int, seed: int) -> dict:
     """The seeded study of ``law``: every trial, and the best feasible one."""
     import optuna
@@ -78,9 +84,7 @@ def study(law: str, trials: int, seed: int) -> dict:
         m = {n: trial.suggest_float(n, LOW, HIGH, log=True) for n in names}
         res = evaluate(law, m)
         results[trial.number] = {"multipliers": m, **res}
-        # infeasible: diverged, or more torque than the arm has
-        violation = 1e3 if res["objective"] is None else res["torque_ratio"] - 1.0
-        trial.set_constraint("torque", violation)
+        trial.set_constraint("torque", violation(res))
         return res["objective"] if res["objective"] is not None else 1e3
 
     sampler = optuna.samplers.TPESampler(seed=seed)
@@ -88,8 +92,7 @@ def study(law: str, trials: int, seed: int) -> dict:
     s.enqueue_trial({n: 1.0 for n in names})          # the hand-picked gains first
     t0 = time.monotonic()
     s.optimize(objective, n_trials=trials, n_jobs=1)
-    feasible = [k for k, v in results.items() if v["objective"] is not None
-                and v["torque_ratio"] <= 1.0]
+    feasible = [k for k, v in results.items() if violation(v) <= 0.0]
     best = min(feasible, key=lambda k: results[k]["objective"]) if feasible else None
     return {"law": law, "scenario": SCENARIO, "duration_s": DURATION_S, "trials": trials,
             "seed": seed, "sampler": "TPESampler", "optuna": optuna.__version__,
@@ -103,7 +106,7 @@ def study(law: str, trials: int, seed: int) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--trials", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--laws", default=",".join(TUNED))
     ap.add_argument("--out", type=Path, default=Path("report/tuning"))

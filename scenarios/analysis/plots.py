@@ -75,8 +75,11 @@ def _bound(run: Run) -> tuple[float, float]:
     return run.bound.settling_time_s, run.bound.gamma1
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
+def save(fig, path: Path, rect: tuple[float, float, float, float] | None = None) -> Path:
+    """Lay out ``fig`` (within ``rect`` of the figure, to leave room for a figure legend),
+    write it to ``path`` and close it; the figures of the scenarios, the sweeps and the
+    studies all go through here."""
+    fig.tight_layout(rect=rect)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -116,10 +119,7 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
     handles, labels = axes[0].get_legend_handles_labels()
     rows = math.ceil(len(labels) / 5)
     fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.035 * rows + 0.01, 1, 1))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path, rect=(0, 0.035 * rows + 0.01, 1, 1))
 
 
 def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
@@ -146,7 +146,7 @@ def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, ncol=3, loc="lower right")
     ax.set_title(f"{name}: ‖e1‖ against the prescribed bound (‖z1‖ = Φ‖e1‖ < γ1)", fontsize=10)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _pc_figure(name: str, run: Run, path: Path) -> Path:
@@ -174,7 +174,7 @@ def _pc_figure(name: str, run: Run, path: Path) -> Path:
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(_title(name, "pc", "the PC's scaling function, Nussbaum argument and "
                                          "gain, adaptive estimate"), fontsize=10)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def scenario_figures(name: str, runs: dict[str, Run], out: Path) -> list[Path]:

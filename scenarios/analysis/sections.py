@@ -47,9 +47,10 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
         runs = _runs(summaries, name)
         pc, lit = runs["ppc_limited"], runs["ppc"]
         others = [c for c in BENCHMARKS if not runs[c]["ppb_satisfied"]]
+        literal = (f"diverged at {e(lit['diverged_at_s'])} s" if lit["diverged_at_s"] is not None
+                   else "bound " + ("kept" if lit["ppb_satisfied"] else "lost"))
         lines.append(
-            f"- `{name}` ({what}); the paper's PC with N = ξ² cos ξ: "
-            f"{'diverged at ' + e(lit['diverged_at_s']) + ' s' if lit['diverged_at_s'] is not None else 'bound ' + ('kept' if lit['ppb_satisfied'] else 'lost')}. "
+            f"- `{name}` ({what}); the paper's PC with N = ξ² cos ξ: {literal}. "
             f"PC+limit (`ppc_limited`, the sampled gain limit "
             f"L = 0.3 kg·m², `ppc.py`): bound after Ts "
             f"{'**kept**' if pc['ppb_satisfied'] else '**lost**'}, max ‖e1‖ after Ts "
@@ -644,12 +645,12 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
         return []
     studies = {law: _load(tuning / f"{law}.json") for law in doc["gains"]}
     any_ = next(iter(studies.values()))
+    low, high = next(iter(any_["search_space"].values()))[:2]
     lines = ["## A fair comparison: every law tuned with the same budget", "",
              f"`python scenarios/tune.py` (optuna {any_['optuna']}, {any_['sampler']} seeded "
              f"{doc['seed']}, {doc['trials']} trials per law run one after the other, the first "
              "the hand-picked gains): per law, a log-uniform multiplier in "
-             f"[{any_['search_space'][next(iter(any_['search_space']))][0]:g}, "
-             f"{any_['search_space'][next(iter(any_['search_space']))][1]:g}] on each tuned "
+             f"[{low:g}, {high:g}] on each tuned "
              f"gain; objective Σ_i E_i over {any_['scenario']} ({any_['duration_s']:g} s, "
              "in-process); constraint max_i |u_i| / limit_i ≤ 1 at the PUMA 560 limits (a "
              "diverged trial is infeasible). Budget, every trial and the best gains: "

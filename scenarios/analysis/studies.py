@@ -191,27 +191,13 @@ def summarize_inertia(results: list[dict]) -> dict[str, dict[str, list]]:
 
 
 # ------------------------------------------------------------------------------------ figures
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _pyplot().close(fig)
-    return path
-
-
 OUTCOME_COLOR = {"kept": "tab:green", "lost": "tab:orange", "diverged": "tab:red"}
 
 
 def plot_limit(results: list[dict], out: Path) -> Path:
     """E_i against the rate, one panel per scenario, a line per law and joint."""
     from ppc_controller_node.laws import label
-    plt = _pyplot()
+    from scenarios.analysis.plots import plt, save
     scen = list(dict.fromkeys(r["scenario"] for r in results))
     fig, axes = plt.subplots(1, len(scen), figsize=(3.2 * len(scen), 4), sharey=True,
                              squeeze=False)
@@ -230,15 +216,12 @@ def plot_limit(results: list[dict], out: Path) -> Path:
         ax.grid(alpha=0.3, which="both")
     axes[0][0].set_ylabel("max_i E_i [rad] (gaps: diverged)")
     fig.legend(loc="lower center", ncol=8, fontsize=8)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
-    fig.savefig(out / "limit.png", dpi=110)
-    plt.close(fig)
-    return out / "limit.png"
+    return save(fig, out / "limit.png", rect=(0, 0.08, 1, 1))
 
 
 def plot_offset_rate(results: list[dict], out: Path) -> Path:
     """The paper's PC: initial offset on q2 against the rate, one mark per run."""
-    plt = _pyplot()
+    from scenarios.analysis.plots import plt, save
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in results:
         o = outcome_of(r)
@@ -254,14 +237,14 @@ def plot_offset_rate(results: list[dict], out: Path) -> Path:
     ax.set_title(f"PC (paper's law), scenario 1 from q2(0) = x_d,2(0) + offset, "
                  f"{results[0]['duration_s']:g} s", fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    return _save(fig, out / "offset_rate.png")
+    return save(fig, out / "offset_rate.png")
 
 
 def plot_envelope(results: list[dict], out: Path, prefix: str = "envelope") -> list[Path]:
     """Per law: a severity x onset grid per joint layout, unlimited (top) and at the PUMA 560
     torque limits (bottom); colour the outcome, text the max ||e1|| after Ts."""
     from ppc_controller_node.laws import label
-    plt = _pyplot()
+    from scenarios.analysis.plots import plt, save
     paths = []
     for c in dict.fromkeys(r["controller"] for r in results):
         fig, axes = plt.subplots(2, len(LAYOUTS), figsize=(3.6 * len(LAYOUTS), 5.6),
@@ -279,8 +262,7 @@ def plot_envelope(results: list[dict], out: Path, prefix: str = "envelope") -> l
                                                    color=OUTCOME_COLOR[o], alpha=0.6))
                         v = r["max_error_norm_after_settling_rad"]
                         ax.text(x, y, "div." if o == "diverged" or v is None else f"{v:.1e}",
-                                ha="center",
-                                va="center", fontsize=7)
+                                ha="center", va="center", fontsize=7)
                 ax.set_xlim(-0.5, len(LEVELS) - 0.5)
                 ax.set_ylim(-0.5, len(ONSETS) - 0.5)
                 ax.set_xticks(range(len(LEVELS)), list(LEVELS), fontsize=7)
@@ -294,5 +276,5 @@ def plot_envelope(results: list[dict], out: Path, prefix: str = "envelope") -> l
                      + f": fault-tolerance envelope ({results[0]['duration_s']:g} s; "
                      "green kept, orange lost, red diverged; max ‖e1‖ after Ts [rad])",
                      fontsize=9)
-        paths.append(_save(fig, out / f"{prefix}_{c}.png"))
+        paths.append(save(fig, out / f"{prefix}_{c}.png"))
     return paths
