@@ -55,6 +55,12 @@ class BlfConstants(NamedTuple):
     barrier: int
 
 
+class BlfExtra(NamedTuple):
+    """The law's own diagnostics: ‖e2‖ [rad/s]."""
+
+    norm_e2: float
+
+
 class BlfMemory(NamedTuple):
     """What the barrier laws keep from one sample to the next (the kernel's ``mem``)."""
 
@@ -93,7 +99,7 @@ def blf_kernel(k: BlfConstants, mem: BlfMemory, t_s: float, dt_s: float, q: Vec3
     u, sat = saturate(nominal_inverse_dynamics(q, qd, a), k.limits)
     n1 = math.sqrt(dot(e1, e1))
     d = diag_tuple(e1, norm_e1=n1, saturated=sat, norm_z1=n1, gamma1=k.kb, violation=violation,
-                   violations=violations, x1=math.sqrt(dot(e2, e2)))
+                   violations=violations, extra=BlfExtra(norm_e2=math.sqrt(dot(e2, e2))))
     return u, BlfMemory(violations), d
 
 
@@ -101,7 +107,7 @@ class BarrierBackstepping(KernelLaw):
     """Base of LogBlf / TanBlf; subclasses set ``BARRIER`` (LOG or TAN)."""
 
     kernel = staticmethod(blf_kernel)
-    EXTRA = ("norm_e2",)
+    EXTRA = BlfExtra._fields
     BARRIER = LOG
 
     def __init__(self, gains: BlfGains = BlfGains(), trajectory: Trajectory = SLOW) -> None:

@@ -24,9 +24,12 @@ import operator
 from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
+from numba.extending import overload
+
 from ppc_controller_node.trajectory import trajectory_at
 from puma_sim_node.compiling import Direct, floats3, jit
-from puma_sim_node.model import NOMINAL, coriolis_kernel, gravity_kernel, mass_kernel, sym_mul
+from puma_sim_node.model import (NOMINAL, PUMA560_TORQUE_LIMITS_NM, coriolis_kernel,  # noqa: F401
+                                 gravity_kernel, mass_kernel, sym_mul)
 from puma_sim_node import schema
 
 Vec3 = tuple[float, float, float]
@@ -61,10 +64,6 @@ class KernelDiag(NamedTuple):
 #: Layout of a kernel's diagnostics (the fields of :class:`KernelDiag`).
 DIAG_FIELDS = KernelDiag._fields
 
-# PUMA 560 maximum joint torques, joints 1-3 [N m]: Armstrong, Khatib & Burdick, ICRA 1986,
-# Table 7 "Maximum Torque" (97.6, 186.4, 89.4, 24.2, 20.1, 21.3 N m for joints 1-6), as quoted in
-# secondary sources (the primary table was not legible here). Used only when saturation is on.
-PUMA560_TORQUE_LIMITS_NM: Vec3 = (97.6, 186.4, 89.4)
 
 
 @dataclass
@@ -175,19 +174,38 @@ def limits_or_inf(limits: Vec3 | None) -> Vec3:
     return INF3 if limits is None else floats3(limits)
 
 
+def pad_extra(extra: tuple) -> tuple[float, float, float, float]:
+    """A law's own diagnostics ``extra`` (a NamedTuple of at most four floats, named by the
+    law's ``EXTRA``) as the four extra slots of :class:`KernelDiag`, NaN after its values."""
+    if len(extra) > 4:
+        raise ValueError(f"at most 4 extra diagnostics, got {len(extra)}")
+    return tuple(extra) + (NAN,) * (4 - len(extra))
+
+
+@overload(pad_extra, jit_options={"cache": True})
+def _pad_extra_compiled(extra):
+    """:func:`pad_extra` in compiled code (one implementation per length of ``extra``)."""
+    return {0: lambda extra: (NAN, NAN, NAN, NAN),
+            1: lambda extra: (extra[0], NAN, NAN, NAN),
+            2: lambda extra: (extra[0], extra[1], NAN, NAN),
+            3: lambda extra: (extra[0], extra[1], extra[2], NAN),
+            4: lambda extra: (extra[0], extra[1], extra[2], extra[3])}.get(len(extra))
+
+
 @jit
 def diag_tuple(e1: Vec3, norm_e1: float, saturated: bool, norm_z1: float = NAN,
                Phi: float = NAN, kappa_hat: float = NAN, xi: float = NAN, N_xi: float = NAN,
                gamma1: float = NAN, violation: bool = False, violations: float = 0.0,
-               sign_changes: float = 0.0, x1: float = NAN, x2: float = NAN, x3: float = NAN,
-               x4: float = NAN) -> KernelDiag:
+               sign_changes: float = 0.0, extra: tuple = ()) -> KernelDiag:
     """A kernel's :class:`KernelDiag` from the values of its fields, given by name: e1 (3),
     norm_e1 and saturated always; norm_z1, Phi, kappa_hat, xi, N_xi, gamma1, violation,
-    violations, sign_changes and the law's extra values x1, x2, x3, x4 where the law has them
-    (NaN, false or 0 otherwise)."""
+    violations, sign_changes where the law has them (NaN, false or 0 otherwise), and the law's
+    own values as ``extra``, a NamedTuple whose fields are the law's ``EXTRA``
+    (:func:`pad_extra`)."""
+    x = pad_extra(extra)
     return KernelDiag(e1[0], e1[1], e1[2], norm_e1, norm_z1, Phi, kappa_hat, xi, N_xi, gamma1,
                       1.0 if violation else 0.0, violations, sign_changes,
-                      1.0 if saturated else 0.0, x1, x2, x3, x4)
+                      1.0 if saturated else 0.0, x[0], x[1], x[2], x[3])
 
 
 def check_inputs(t_s: float, dt_s: float, q: Vec3, qd: Vec3) -> None:
@@ -283,8 +301,9 @@ class SampledLaw:
 class KernelLaw(SampledLaw):
     """Shell of every law around its compiled kernel (see the module docstring).
 
-    Subclasses set ``kernel``, ``EXTRA`` (names of the diagnostics' extra values) and implement
-    :meth:`kernel_constants` and :meth:`initial_memory`.
+    Subclasses set ``kernel``, ``EXTRA`` (the fields of the NamedTuple the kernel passes to
+    :func:`diag_tuple` as ``extra``) and implement :meth:`kernel_constants` and
+    :meth:`initial_memory`.
     """
 
     kernel = None

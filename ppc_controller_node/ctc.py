@@ -61,12 +61,18 @@ def computed_torque(kp: Vec3, kd: Vec3, q: Vec3, qd: Vec3, ref) -> tuple[Vec3, V
 _computed_torque_py = getattr(computed_torque, "py_func", computed_torque)
 
 
+class CtcExtra(NamedTuple):
+    """The law's own diagnostics: ‖ė‖ [rad/s]."""
+
+    norm_e_dot: float
+
+
 class ComputedTorque(PluginLaw):
     """:func:`computed_torque` as a plain-Python plug-in law."""
 
     label = "CTC"
     Gains = CtcGains
-    EXTRA = ("norm_e_dot",)
+    EXTRA = CtcExtra._fields
 
     def update(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
                ref) -> tuple[Vec3, dict[str, float]]:
@@ -90,7 +96,7 @@ def ctc_kernel(k: CtcConstants, mem: tuple, t_s: float, dt_s: float, q: Vec3, qd
     (q, qd), reference ``ref``); mem is empty (the law keeps nothing between samples)."""
     u, e1, norm_ed = computed_torque(k.kp, k.kd, q, qd, ref)
     d = diag_tuple(e1, norm_e1=math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]),
-                   saturated=False, x1=norm_ed)
+                   saturated=False, extra=CtcExtra(norm_e_dot=norm_ed))
     return u, mem, d
 
 
@@ -99,7 +105,7 @@ class ComputedTorqueKernel(KernelLaw):
 
     label = "CTC"
     Gains = CtcGains
-    EXTRA = ("norm_e_dot",)
+    EXTRA = CtcExtra._fields
     kernel = staticmethod(ctc_kernel)
 
     def __init__(self, gains: CtcGains = CtcGains(), trajectory: Trajectory = SLOW) -> None:

@@ -119,7 +119,8 @@ class PluginShell(SampledLaw):
 
     def update_raw(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3,
                    ref: Ref) -> tuple[Vec3, tuple]:
-        """u and the diagnostics tuple (e1 = q - x_d, ‖e1‖, the law's EXTRA as x1..x4)."""
+        """u and the diagnostics tuple (e1 = q - x_d, ‖e1‖, the values of the law's EXTRA, NaN
+        where its dict has none)."""
         check_inputs(t_s, dt_s, q, qd)
         u, extra = self.law.update(float(t_s), float(dt_s), tuple(q), tuple(qd), ref)
         try:
@@ -132,7 +133,7 @@ class PluginShell(SampledLaw):
             raise ValueError(f"{self.name}.update returned {u!r}, not 3 finite torques") from None
         x_d = ref[0]
         e1 = (q[0] - x_d[0], q[1] - x_d[1], q[2] - x_d[2])
-        x = [float((extra or {}).get(n, math.nan)) for n in self.EXTRA] + [math.nan] * 4
+        x = tuple(float((extra or {}).get(n, math.nan)) for n in self.EXTRA)
         d = _diag_tuple(e1, norm_e1=math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]),
-                       saturated=False, x1=x[0], x2=x[1], x3=x[2], x4=x[3])
+                       saturated=False, extra=x)
         return u, d

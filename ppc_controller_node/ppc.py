@@ -261,6 +261,16 @@ class PpcConstants(NamedTuple):
     feedforward: bool
 
 
+class PpcExtra(NamedTuple):
+    """The law's own diagnostics (the module's table): Lambda1 (13), Lambda2 (15), ‖e2‖
+    [rad/s] and xi_dot (20)."""
+
+    Lambda1: float
+    Lambda2: float
+    norm_e2: float
+    xi_dot: float
+
+
 class PpcMemory(NamedTuple):
     """What the PC keeps from one sample to the next (the kernel's ``mem``)."""
 
@@ -419,7 +429,9 @@ def ppc_kernel(k: PpcConstants, mem: PpcMemory, t_s: float, dt_s: float, q: Vec3
     d = diag_tuple(e1, norm_e1=math.sqrt(dot(e1, e1)), saturated=saturated,
                    norm_z1=math.sqrt(dot(z1, z1)), Phi=Phi, kappa_hat=kappa_hat, xi=xi, N_xi=N,
                    gamma1=k.gamma1, violation=violation, violations=violations,
-                   sign_changes=changes, x1=Lambda1, x2=Lambda2, x3=math.sqrt(e2e2), x4=xi_dot)
+                   sign_changes=changes,
+                   extra=PpcExtra(Lambda1=Lambda1, Lambda2=Lambda2,
+                                  norm_e2=math.sqrt(e2e2), xi_dot=xi_dot))
     return u, mem, d
 
 
@@ -428,7 +440,7 @@ class Ppc(KernelLaw):
     docstring for the equations and the sampled rule."""
 
     kernel = staticmethod(ppc_kernel)
-    EXTRA = ("Lambda1", "Lambda2", "norm_e2", "xi_dot")
+    EXTRA = PpcExtra._fields
 
     def __init__(self, gains: PpcGains = PpcGains(), trajectory: Trajectory = SLOW) -> None:
         super().__init__(gains, trajectory)

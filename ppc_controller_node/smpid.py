@@ -52,6 +52,12 @@ class SmpidGains:
                          "torque_limits")
 
 
+class SmpidExtra(NamedTuple):
+    """The law's own diagnostics: ‖s‖ of the sliding variable."""
+
+    norm_s: float
+
+
 class SmpidConstants(NamedTuple):
     """Kernel constants: the gains and torque limits (inf = off)."""
 
@@ -90,7 +96,8 @@ def smpid_kernel(k: SmpidConstants, mem: IntegralMemory, t_s: float, dt_s: float
          tau0[2] - k.kd[2] * s[2] - k.k_switch[2] * _sat(s[2] / b))
     u, sat = saturate(u, k.limits)
     mem = IntegralMemory(ie, e)
-    d = diag_tuple(e, norm_e1=math.sqrt(dot(e, e)), saturated=sat, x1=math.sqrt(dot(s, s)))
+    d = diag_tuple(e, norm_e1=math.sqrt(dot(e, e)), saturated=sat,
+                   extra=SmpidExtra(norm_s=math.sqrt(dot(s, s))))
     return u, mem, d
 
 
@@ -98,7 +105,7 @@ class Smpid(KernelLaw):
     """SMPID on the nominal model; ``update`` returns u [N m] (3,)."""
 
     kernel = staticmethod(smpid_kernel)
-    EXTRA = ("norm_s",)
+    EXTRA = SmpidExtra._fields
 
     def __init__(self, gains: SmpidGains = SmpidGains(), trajectory: Trajectory = SLOW) -> None:
         super().__init__(gains, trajectory)

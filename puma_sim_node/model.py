@@ -90,6 +90,12 @@ class PumaParams(NamedTuple):
 
 NOMINAL = PumaParams()
 
+#: PUMA 560 maximum joint torques, joints 1-3 [N m]: Armstrong, Khatib & Burdick, ICRA 1986,
+#: Table 7 "Maximum Torque" (97.6, 186.4, 89.4, 24.2, 20.1, 21.3 N m for joints 1-6), as quoted
+#: in secondary sources (the primary table was not legible here). The URDF's effort limits, and
+#: the laws' and the injector's saturation where it is on.
+PUMA560_TORQUE_LIMITS_NM = (97.6, 186.4, 89.4)
+
 # Published tolerances (same source). I21 is published without one: 0 means "not perturbed".
 TOLERANCE = PumaParams(
     I1=0.05, I2=0.07, I3=0.05, I4=0.02, I5=0.031, I6=0.016, I7=0.029, I8=0.014, I9=0.012,

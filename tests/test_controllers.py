@@ -324,3 +324,31 @@ def test_reference_shaping_variant_keeps_the_bound_from_set2_within_torque_limit
     assert np.all(np.abs(res.u) < np.array(limits))            # the limits were never needed
     assert res.scalar("barrier_violations")[-1] == 0
     assert res.scalar("nussbaum_sign_changes")[-1] == 0
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_every_law_names_each_of_its_own_diagnostics_and_leaves_the_rest_unset(name):
+    """A law's own diagnostics arrive under the names of its EXTRA, each with a finite value
+    (a kernel that passed fewer values than it names would leave one NaN), and no others."""
+    law = make_law(name)
+    q = tuple(x + 0.01 for x in trajectory.trajectory_at(trajectory.SLOW.w, 0.0)[0])
+    law.update(0.0, q, (0.0, 0.0, 0.0))
+    _, d = law.update(0.001, q, (0.1, 0.0, 0.0))
+    assert tuple(d.extra) == tuple(law.EXTRA)
+    assert all(math.isfinite(v) for v in d.extra.values()), d.extra
+
+
+def test_pad_extra_is_the_same_compiled_and_as_python_and_refuses_a_fifth_value():
+    from ppc_controller_node.base import pad_extra
+    from puma_sim_node.compiling import jit
+
+    @jit
+    def compiled(a, b):
+        return pad_extra((a, b)), pad_extra(())
+
+    py = getattr(pad_extra, "py_func", pad_extra)
+    got = compiled(1.5, -2.0)
+    assert got[0][:2] == (1.5, -2.0) and all(math.isnan(x) for x in got[0][2:] + got[1])
+    assert py((1.5, -2.0))[:2] == (1.5, -2.0) and len(py(())) == 4
+    with pytest.raises(ValueError, match="at most 4"):
+        py((1.0,) * 5)

@@ -178,6 +178,9 @@ class K(NamedTuple):
     kp: float
     kd: float
 
+class Extra(NamedTuple):
+    samples: float
+
 @jit
 def pd_kernel(k, mem, t_s, dt_s, q, qd, ref):
     x, xd, _ = ref
@@ -186,12 +189,12 @@ def pd_kernel(k, mem, t_s, dt_s, q, qd, ref):
          k.kp * e[2] + k.kd * (xd[2] - qd[2]))
     e1 = (-e[0], -e[1], -e[2])
     return u, mem + 1.0, diag_tuple(e1, norm_e1=(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) ** 0.5,
-                                   saturated=False, x1=mem)
+                                   saturated=False, extra=Extra(samples=mem))
 
 class FastPd(KernelLaw):
     label = "FastPD"
     Gains = PdGains
-    EXTRA = ("samples",)
+    EXTRA = Extra._fields
     kernel = staticmethod(pd_kernel)
 
     def kernel_constants(self):

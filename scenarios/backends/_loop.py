@@ -16,6 +16,7 @@ cached: numba keys those on the function object of one process).
 from __future__ import annotations
 
 import math
+import types
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -144,34 +145,27 @@ def _closed_loop(law, a: LoopArgs):
     return done, status, failed, q, qd, t_plant, u, mem, fmem
 
 
+def _as_python(loop):
+    """``loop`` (an inlined loop of this module) as plain Python: its own code, with the
+    per-sample stages it inlines (:func:`closed_loop_sample`, ``_store``, ``_healthy``) run
+    from their Python sources; the plant's ``advance`` stays the compiled function, called."""
+    py = getattr(loop, "py_func", loop)
+    stages = {f.__name__: getattr(f, "py_func", f) for f in (closed_loop_sample, _store, _healthy)}
+    return types.FunctionType(py.__code__, {**py.__globals__, **stages}, py.__name__,
+                              py.__defaults__, py.__closure__)
+
+
+_closed_loop_in_python = _as_python(_closed_loop)
+
+
 def _python_loop(law, a: LoopArgs):
-    """:func:`_closed_loop` in Python for a plug-in law (``PluginShell``): the same sample
-    (:func:`closed_loop_sample`'s source) with the law's ``update_raw`` as the controller node
-    calls it, so the samples are those of the node graph."""
+    """:func:`_closed_loop` in Python for a plug-in law (``PluginShell``), the same code with
+    the law's ``update_raw`` as the controller node calls it, so the samples are those of the
+    node graph (``a.k`` and ``a.mem`` are unused: the shell keeps the law's memory)."""
     def step(k, mem, t, dt, qm, qdm, ref):
         u, d = law.update_raw(t, dt, qm, qdm, ref)
         return u, mem, d
-    sample = closed_loop_sample.py_func
-    store = _store.py_func
-    fmem, q, qd, t_plant, h = a.fmem, a.q, a.qd, a.t_plant, a.h_ns * 1e-9
-    u = (0.0, 0.0, 0.0)
-    done, status, failed = a.n, COMPLETED, 0
-    for i in range(a.n):
-        t_ns = (a.i0 + i) * a.h_ns
-        prev_ns = t_ns - a.h_ns if a.i0 + i > 0 else -1
-        t, ref, qm, qdm, u, _, d, ua, g1, g2, fmem, failed = sample(
-            step, None, None, a.fk, fmem, a.sk, a.smem, a.w, t_ns, prev_ns, q, qd)
-        if failed != 0:
-            done, status = i, FAULT_FAILED
-            break
-        store(a, i, q, qd, u, ua, g1, g2, ref, qm, qdm, d)
-        q, qd = advance(a.p_unc if t_plant >= a.t_unc else a.p_nom, a.friction, a.substeps,
-                        q, qd, ua, h)
-        t_plant += h
-        if not _healthy.py_func(q, qd, a.max_speed):
-            done, status = i + 1, DIVERGED
-            break
-    return done, status, failed, q, qd, t_plant, u, fmem
+    return _closed_loop_in_python(step, a)
 
 
 def _loop_of(kernel):
@@ -261,7 +255,7 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
         out_qd=arrays["qd"], out_u=arrays["u"], out_ua=arrays["u_a"], out_g=arrays["g"],
         out_ref=arrays["ref"], out_diag=arrays["diag"], out_m=arrays["measured"])
     if type(law).__name__ == "PluginShell":   # a plug-in law: the same loop, stepped in Python
-        done, status, failed, q, qd, t_plant, u, faults.memory = _python_loop(law, a)
+        done, status, failed, q, qd, t_plant, u, _, faults.memory = _python_loop(law, a)
     else:
         done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
             _loop_of(type(law).kernel)(a)
