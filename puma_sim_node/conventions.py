@@ -23,6 +23,12 @@ TOPIC_ROBOT_DESCRIPTION = "/robot_description"            # URDF, latched
 TOPIC_ARM_MARKERS = "/puma_sim/markers"                    # the arm, 50 Hz of sim time
 TOPIC_REFERENCE_MARKERS = "/ppc_controller/reference_markers"   # x_d as a ghost arm
 TOPIC_PARAMETER_EVENTS = "/parameter_events"    # rclpy's: every accepted parameter change
+TOPIC_ROSOUT = "/rosout"                         # rclpy's: every node's log lines
+#: The links' transforms as robot_state_publisher would publish them, computed by the recording
+#: from /joint_states and the URDF: in recordings and the live view, not on DDS (the wheels
+#: have no tf2_msgs type support; msgs_conventions.md, "Derived topics").
+TOPIC_TF = "/tf"
+TOPIC_TF_STATIC = "/tf_static"
 #: The nodes of a run's graph (their fully qualified names).
 GRAPH_NODES = ("/puma_sim", "/ppc_controller", "/fault_injector", "/recorder")
 #: The one node that writes each topic of the graph (fully qualified). A publisher of one of
@@ -53,6 +59,9 @@ QOS = {
                  "durability": "transient_local"},
     "latched": {"history": "keep_last", "depth": 1, "reliability": "reliable",
                 "durability": "transient_local"},
+    # rcl's rosout profile, which every node's /rosout writer offers (its 10 s lifespan aside)
+    "rosout": {"history": "keep_last", "depth": 1000, "reliability": "reliable",
+               "durability": "transient_local"},
     # rclpy's qos_profile_parameter_events, which every node's /parameter_events writer offers
     "events": {"history": "keep_last", "depth": 1000, "reliability": "reliable",
                "durability": "volatile"},

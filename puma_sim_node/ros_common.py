@@ -26,8 +26,8 @@ from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' o
     JOINT_NAMES, LOOP_TOPICS, TOPIC_APPLIED_EFFORT, TOPIC_CLOCK, TOPIC_CONTROLLER_DIAGNOSTICS,
     TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
     TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS,
-    TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_WRITERS, GRAPH_NODES, ExitCode,
-    period_ns, read_vec3)
+    TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_ROSOUT, TOPIC_TF, TOPIC_TF_STATIC,
+    TOPIC_WRITERS, GRAPH_NODES, ExitCode, period_ns, read_vec3)
 
 def _profile(spec: dict) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy[spec["history"].upper()], depth=spec["depth"],
@@ -39,6 +39,7 @@ def _profile(spec: dict) -> QoSProfile:
 QOS_LOCKSTEP = _profile(QOS["lockstep"])
 QOS_LATCHED = _profile(QOS["latched"])
 QOS_EVENTS = _profile(QOS["events"])
+QOS_ROSOUT = _profile(QOS["rosout"])
 
 
 #: Messages a writer of the graph keeps for a subscriber that matches late: Fast DDS's history

@@ -11,7 +11,9 @@ pedestal height changes nothing in M, C or G).
 Markers (frame ``world``, stamped with simulation time): the arm as a line strip base ->
 shoulder -> shoulder offset -> elbow -> forearm -> wrist centre plus spheres at the joints
 (namespace ``arm``), and the reference pose x_d as a translucent ghost (namespace
-``reference``). No tf2 is needed to view them (the wheels have no tf2_msgs).
+``reference``). /tf and /tf_static as robot_state_publisher would publish them for the URDF
+(:func:`tf_block`, :func:`tf_static`), encoded here as well: the wheels have no tf2_msgs type
+support, so these are written into recordings and the live view only.
 """
 from __future__ import annotations
 
@@ -61,35 +63,84 @@ def forward_kinematics(q: Sequence[float]) -> np.ndarray:
     return np.array(_fk(float(q[0]), float(q[1]), float(q[2]))).reshape(6, 3)
 
 
+#: The pedestal (base_link) as a solid cylinder: mass [kg], radius [m] (visual and inertial
+#: only: it is fixed to the world and enters no term of the dynamics).
+PEDESTAL_MASS, PEDESTAL_RADIUS = 30.0, 0.1
+#: The URDF's joints: name -> (type, parent link, child link, origin xyz [m], origin rpy [rad]);
+#: the revolute ones turn about their z axis. The one table behind the URDF and /tf.
+JOINTS = {
+    "world_base": ("fixed", "world", "base_link", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    "joint_1": ("revolute", "base_link", "link1", (0.0, 0.0, PEDESTAL_M), (0.0, 0.0, 0.0)),
+    "joint_2": ("revolute", "link1", "link2", (0.0, D2, 0.0), (-math.pi / 2, 0.0, 0.0)),
+    "joint_3": ("revolute", "link2", "link3", (A2, 0.0, D3), (0.0, 0.0, 0.0)),
+    "wrist_centre": ("fixed", "link3", "wrist", (A3, -D4, 0.0), (math.pi / 2, 0.0, 0.0)),
+}
+#: Joint limits [deg] of the PUMA 560 in these frames (joints 1 to 3): Unimation's ranges
+#: -160..160, -225..45 and -45..225 degrees. The paper's trajectory leaves joint 3's
+#: (x_d,3 = cos wt - 1 spans -2..0 rad); the simulated plant, as the paper's model, has no
+#: stops, so the limits are the URDF's statement of the real arm, not enforced.
+JOINT_LIMITS = ((-160.0, 160.0), (-225.0, 45.0), (-45.0, 225.0))
+
+
+def inertial_xml(i) -> str:
+    """The URDF ``<inertial>`` element of ``i``, an :class:`puma_sim_node.inertials.Inertial`,
+    to full double precision."""
+    xx, xy, xz, yy, yz, zz = (repr(float(v)) for v in i.inertia)
+    x, y, z = (repr(float(v)) for v in i.com)
+    return (f'<inertial><origin xyz="{x} {y} {z}" rpy="0 0 0"/><mass value="{i.mass!r}"/>'
+            f'<inertia ixx="{xx}" ixy="{xy}" ixz="{xz}" iyy="{yy}" iyz="{yz}" izz="{zz}"/>'
+            f'</inertial>')
+
+
+@functools.cache
 def urdf() -> str:
     """A URDF of the 3-DOF arm in the same frames (joint origins from the modified DH
-    transforms), for RViz / robot_state_publisher users; simple cylinders as visuals."""
+    transforms), with the links' inertials of the simulated robot
+    (:func:`puma_sim_node.inertials.link_inertials`, nominal constants; the rotor inertias are
+    armature, which a URDF cannot hold), the PUMA 560's joint limits (:data:`JOINT_LIMITS`)
+    and torque limits, and simple cylinders as visuals. Numbers are written to full double
+    precision."""
+    from puma_sim_node.inertials import Inertial, link_inertials
+    from puma_sim_node.model import PUMA560_TORQUE_LIMITS_NM as tau_max
+    inertials = link_inertials()
+    h = PEDESTAL_M
+    ip = PEDESTAL_MASS * (3 * PEDESTAL_RADIUS ** 2 + h * h) / 12
+    inertials["base_link"] = Inertial(PEDESTAL_MASS, (0.0, 0.0, h / 2),
+                                      (ip, 0.0, 0.0, ip, 0.0, PEDESTAL_MASS * PEDESTAL_RADIUS ** 2 / 2))
+    lim = [(math.radians(lo), math.radians(hi)) for lo, hi in JOINT_LIMITS]
+
     def cyl(length: float, xyz: str, rpy: str, color: str) -> str:
         return (f'<visual><origin xyz="{xyz}" rpy="{rpy}"/><geometry><cylinder radius="0.04" '
                 f'length="{abs(length):.4f}"/></geometry><material name="{color}"/></visual>')
-    h = PEDESTAL_M
+
+    def joint(name: str) -> str:
+        kind, parent, child, xyz, rpy = JOINTS[name]
+        head = (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
+                f'<child link="{child}"/>\n    <origin xyz="{" ".join(map(repr, xyz))}" '
+                f'rpy="{" ".join(map(repr, rpy))}"/>')
+        if kind == "fixed":
+            return head + "</joint>"
+        n = int(name[-1])
+        return (head + f'<axis xyz="0 0 1"/><limit lower="{lim[n - 1][0]!r}" '
+                f'upper="{lim[n - 1][1]!r}" effort="{tau_max[n - 1]!r}" velocity="5"/></joint>')
     return f"""<?xml version="1.0"?>
 <robot name="puma560_3dof">
   <material name="grey"><color rgba="0.6 0.6 0.6 1"/></material>
   <material name="orange"><color rgba="1.0 0.55 0.1 1"/></material>
   <link name="world"/>
-  <link name="base_link">{cyl(h, f"0 0 {h / 2:.4f}", "0 0 0", "grey")}</link>
-  <joint name="world_base" type="fixed"><parent link="world"/><child link="base_link"/></joint>
-  <link name="link1"/>
-  <joint name="joint_1" type="revolute"><parent link="base_link"/><child link="link1"/>
-    <origin xyz="0 0 {h:.4f}" rpy="0 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-2.79" upper="2.79" effort="97.6" velocity="5"/></joint>
-  <link name="link2">{cyl(A2, f"{A2 / 2:.4f} 0 0", "0 1.5708 0", "orange")}</link>
-  <joint name="joint_2" type="revolute"><parent link="link1"/><child link="link2"/>
-    <origin xyz="0 {D2:.4f} 0" rpy="-1.5708 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-3.93" upper="0.79" effort="186.4" velocity="5"/></joint>
-  <link name="link3">{cyl(D4, f"{A3:.4f} {-D4 / 2:.4f} 0", "1.5708 0 0", "orange")}</link>
-  <joint name="joint_3" type="revolute"><parent link="link2"/><child link="link3"/>
-    <origin xyz="{A2:.4f} 0 {D3:.4f}" rpy="0 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-0.79" upper="3.93" effort="89.4" velocity="5"/></joint>
-  <link name="wrist"/>
-  <joint name="wrist_centre" type="fixed"><parent link="link3"/><child link="wrist"/>
-    <origin xyz="{A3:.4f} {-D4:.4f} 0" rpy="1.5708 0 0"/></joint>
+  <link name="base_link">{cyl(h, f"0 0 {h / 2:.4f}", "0 0 0", "grey")}
+    {inertial_xml(inertials["base_link"])}</link>
+  {joint("world_base")}
+  <link name="link1">{inertial_xml(inertials["link1"])}</link>
+  {joint("joint_1")}
+  <link name="link2">{cyl(A2, f"{A2 / 2:.4f} 0 0", "0 1.5708 0", "orange")}
+    {inertial_xml(inertials["link2"])}</link>
+  {joint("joint_2")}
+  <link name="link3">{cyl(D4, f"{A3:.4f} {-D4 / 2:.4f} 0", "1.5708 0 0", "orange")}
+    {inertial_xml(inertials["link3"])}</link>
+  {joint("joint_3")}
+  <link name="wrist">{inertial_xml(inertials["wrist"])}</link>
+  {joint("wrist_centre")}
 </robot>
 """
 
@@ -239,3 +290,69 @@ def marker_samples(t_ns: np.ndarray) -> np.ndarray:
     t = np.asarray(t_ns, dtype=np.int64)
     slot = t // MARKER_PERIOD_NS
     return np.flatnonzero(np.concatenate([[True], slot[1:] != slot[:-1]]))
+
+
+# ----------------------------------------------------------------------------- /tf
+
+#: The joints whose transforms go on /tf (the revolute ones, in joint order) and on
+#: /tf_static (the fixed ones), as robot_state_publisher splits them.
+TF_JOINTS = ("joint_1", "joint_2", "joint_3")
+TF_STATIC_JOINTS = ("world_base", "wrist_centre")
+
+
+def quaternion_of_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the URDF rotation Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+@functools.cache
+def _tf_layout(joints: tuple[str, ...]) -> tuple[bytes, tuple[int, ...], tuple[int, ...]]:
+    """A tf2_msgs/TFMessage of ``joints``' transforms (parent -> child, at angle 0, stamp 0)
+    encoded once, with the offsets of each transform's stamp and rotation: every message is
+    this template with those fields set (frame names, hence the layout, never change)."""
+    w = _Cdr()
+    w.seq_header(len(joints))
+    stamps, rotations = [], []
+    for name in joints:
+        _, parent, child, xyz, rpy = JOINTS[name]
+        stamps.append(w.put("iI", 0, 0))                              # header.stamp
+        w.string(parent)                                              # header.frame_id
+        w.string(child)                                               # child_frame_id
+        w.put("ddd", *xyz)                                            # translation
+        rotations.append(w.put("dddd", *quaternion_of_rpy(*rpy)))     # rotation
+    return bytes(w.buf), tuple(stamps), tuple(rotations)
+
+
+def tf_block(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """CDR of the /tf messages of many samples: (M, size) uint8, row k the TFMessage of the
+    revolute joints' transforms (:data:`TF_JOINTS`, parent link -> child link, as
+    robot_state_publisher publishes them) at joint angles q[k] (M, 3) [rad], each stamped
+    t_ns[k] [ns]. A joint's rotation is its origin's rotation times Rz(q_i)."""
+    template, stamps, rotations = _tf_layout(TF_JOINTS)
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    q = np.asarray(q, dtype=float).reshape(len(t_ns), 3)
+    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(t_ns), 1))
+    sec = (t_ns // 1_000_000_000).astype("<i4").view(np.uint8).reshape(-1, 4)
+    nsec = (t_ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(-1, 4)
+    for i, (name, st, rot) in enumerate(zip(TF_JOINTS, stamps, rotations)):
+        rows[:, st:st + 4], rows[:, st + 4:st + 8] = sec, nsec
+        x, y, z, w = quaternion_of_rpy(*JOINTS[name][4])
+        s, c = np.sin(q[:, i] / 2), np.cos(q[:, i] / 2)       # (x, y, z, w) * (0, 0, s, c)
+        quat = np.stack([x * c + y * s, y * c - x * s, z * c + w * s, w * c - z * s], axis=1)
+        rows[:, rot:rot + 32] = np.ascontiguousarray(quat, dtype="<f8").view(np.uint8)
+    return rows
+
+
+def tf_message(t_ns: int, q: Sequence[float]) -> bytes:
+    """CDR of one /tf message (:func:`tf_block`) at joint angles ``q`` [rad], stamp ``t_ns``."""
+    return bytes(tf_block(np.array([t_ns]), np.array([q], dtype=float))[0])
+
+
+def tf_static() -> bytes:
+    """CDR of the /tf_static message: the fixed joints' transforms (:data:`TF_STATIC_JOINTS`),
+    stamped 0."""
+    return _tf_layout(TF_STATIC_JOINTS)[0]

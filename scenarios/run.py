@@ -217,10 +217,14 @@ def _in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[R
 
 
 def _port_free(port: int) -> None:
-    """OSError if nothing can listen on 127.0.0.1:``port`` (in use, or not allowed)."""
+    """OSError if nothing can listen on 127.0.0.1:``port`` (in use, or not allowed). A port
+    whose last connections are still closing (TIME_WAIT, a live run just before) is free, as
+    it is for the live server, which listens with SO_REUSEADDR (``socket.create_server``)."""
     import socket
     with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         s.bind(("127.0.0.1", port))
+        s.listen()
 
 
 def refuse(err: Exception) -> int:

@@ -164,6 +164,14 @@ def test_same_joint_states_bit_for_bit_across_reruns_and_backends(procs, tmp_pat
             clocks.append([m.data for _, _, m in make_reader(f).iter_messages(
                 topics=[rc.TOPIC_CLOCK])])
     assert len(clocks[0]) == 800 and clocks[0] == clocks[1]
+    # what the recording derives (/tf, /tf_static) and the markers: the same on every backend
+    for topic, n in ((rc.TOPIC_TF, 20), (rc.TOPIC_TF_STATIC, 1), (rc.TOPIC_ARM_MARKERS, 20)):
+        got = []
+        for o in ("a", "c", "d"):
+            with open(tmp_path / o / "ppc.mcap", "rb") as f:
+                got.append([(m.log_time, m.data) for _, _, m in make_reader(f).iter_messages(
+                    topics=[topic])])
+        assert len(got[0]) == n and got[0] == got[1] == got[2], topic
 
 
 def _descendants(pid: int) -> list[int]:

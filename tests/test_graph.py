@@ -436,3 +436,32 @@ def test_a_foreign_publisher_on_a_graph_topic_stops_the_run_and_never_enters_its
     assert np.all(np.diff(efforts.t_ns) > 0)                  # only the graph's own, in order
     s = score_file(tmp_path / "pid.mcap")
     assert max(s["max_abs_effort_Nm"]) < 50.0, s["max_abs_effort_Nm"]
+
+
+def test_the_recorder_records_every_nodes_log_lines_at_the_simulation_time_it_has_reached(
+        rclpy_ctx, tmp_path):
+    """/rosout (rclpy's, stamped by the wall clock) is recorded as sent, logged at the
+    simulation time of the last /joint_states recorded: 0 before the first sample."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.node import Node
+
+    from scenarios.recording.mcap_io import McapSink, recorded_topics
+    from scenarios.recording.recorder import RecorderNode
+    sink = McapSink(tmp_path / "r.mcap", recorded_topics(False))
+    recorder = RecorderNode(sink, samples=10)
+    talker = Node("talker")
+    ex = rc.make_executor()
+    ex.add_node(recorder)
+    talker.get_logger().warning("a line of the talker")
+    deadline = time.monotonic() + 20
+    while sink.counts[rc.TOPIC_ROSOUT] == 0 and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.1)
+    recorder.close()
+    for n in (recorder, talker):
+        n.destroy_node()
+    with open(tmp_path / "r.mcap", "rb") as f:
+        lines = [(m.log_time, msg.name, msg.msg) for _, _, m, msg in make_reader(
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=[rc.TOPIC_ROSOUT])]
+    assert (0, "talker", "a line of the talker") in lines

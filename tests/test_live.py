@@ -3,10 +3,14 @@ Foxglove WebSocket client (a real client of the protocol, over a real socket).""
 from __future__ import annotations
 
 import json
+import math
+import shutil
 import socket
 import struct
 import time
+from pathlib import Path
 
+import numpy as np
 import pytest
 from websockets.sync.client import connect
 
@@ -110,3 +114,88 @@ def test_a_live_port_in_use_is_refused_in_one_line_before_anything_starts(procs,
         out, err = p.communicate(timeout=120)
     assert p.returncode == 2 and f"--live {port}: cannot serve" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+JS = Path(__file__).resolve().parent / "js"
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "processes"])
+def test_foxgloves_own_protocol_client_decodes_joint_states_and_tf_from_a_live_run(
+        procs, tmp_path, backend):
+    """@foxglove/ws-protocol (Lichtblick's and the open-source Studio's client) with its own
+    subprotocol: server info with ROS_DISTRO, every channel of the run advertised (/rosout and
+    /parameter_events included), /joint_states and /tf decoded by Foxglove's ros2msg reader
+    from the advertised schemas, equal to the recording, each latched message exactly once."""
+    if shutil.which("node") is None:
+        pytest.skip("no node on PATH (CI installs Node.js and runs npm ci in tests/js)")
+    assert (JS / "node_modules" / "@foxglove" / "ws-protocol").is_dir(), \
+        "run: npm ci --prefix tests/js (bash .ci/setup does)"
+    port = _free_port()
+    f = _scenario(tmp_path, 3.0)
+    run = procs.start(RUN + [str(f), "--backend", backend, "--out", str(tmp_path / "out"),
+                             "--no-plots", "--rtf", "1", "--live", str(port)])
+    deadline = time.monotonic() + 120
+    while True:                                        # the server is up once it accepts
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            break
+        except OSError:
+            assert run.poll() is None and time.monotonic() < deadline, "no live server"
+            time.sleep(0.1)
+    client = procs.start(["node", str(JS / "live_client.mjs"), f"ws://127.0.0.1:{port}", "200"])
+    out, err = client.communicate(timeout=180)
+    assert client.returncode == 0, out + err
+    got = json.loads(out)
+    assert got["protocol"] == "foxglove.websocket.v1"
+    assert got["serverInfo"]["metadata"]["ROS_DISTRO"] == "jazzy"
+    assert {rc.TOPIC_ROSOUT, rc.TOPIC_PARAMETER_EVENTS, rc.TOPIC_TF, rc.TOPIC_TF_STATIC,
+            rc.TOPIC_JOINT_STATES, rc.TOPIC_ARM_MARKERS} <= set(got["channels"])
+    assert got["latched"] == {rc.TOPIC_TF_STATIC: 1, rc.TOPIC_ROBOT_DESCRIPTION: 1,
+                              rc.TOPIC_INERTIAL_PARAMETERS: 1}
+    run_out, run_err = run.communicate(timeout=120)
+    assert run.returncode == 0, run_out + run_err
+    recorded = {t: struct.unpack_from("<3d", bits) for t, _, bits in
+                joint_state_payloads(tmp_path / "out" / "ppc.mcap")}     # t -> q
+    assert len(got["jointStates"]) >= 200
+    for t_log, t_stamp, q in got["jointStates"]:
+        assert t_log == t_stamp and tuple(q) == recorded[t_stamp]
+    moving = [(t, tfs) for topic, t, tfs in got["tf"] if topic == rc.TOPIC_TF]
+    assert len(moving) >= 3
+    for t, tfs in moving:
+        assert [(p, c) for _, p, c, _, _ in tfs] == [("base_link", "link1"), ("link1", "link2"),
+                                                    ("link2", "link3")]
+        assert all(stamp == t for stamp, *_ in tfs)
+        q1 = recorded[t][0]                      # joint 1 turns about the vertical
+        np.testing.assert_allclose(tfs[0][4], [0.0, 0.0, math.sin(q1 / 2), math.cos(q1 / 2)],
+                                   atol=1e-15)
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+def test_a_viewer_that_stops_reading_never_holds_the_run_back(procs, tmp_path, backend):
+    """A client subscribed to every channel that then reads nothing: the run ends as it
+    would without it and says in its log that it dropped that viewer's messages."""
+    port = _free_port()
+    f = _scenario(tmp_path, 20.0)
+    run = procs.start(RUN + [str(f), "--backend", backend, "--out", str(tmp_path / "out"),
+                             "--no-plots", "--live", str(port)])
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            ws = connect(f"ws://127.0.0.1:{port}", open_timeout=2, max_queue=1,
+                         subprotocols=["foxglove.websocket.v1"])
+            break
+        except OSError:
+            assert run.poll() is None and time.monotonic() < deadline, "no live server"
+            time.sleep(0.05)
+    with ws:
+        ws.recv(timeout=30)                                           # serverInfo
+        channels = json.loads(ws.recv(timeout=30))["channels"]        # advertise
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": c["id"], "channelId": c["id"]} for c in channels]}))
+        t0 = time.monotonic()
+        out, err = run.communicate(timeout=300)                       # and never read again
+        ended_in = time.monotonic() - t0
+    assert run.returncode == 0, out + err
+    logs = "".join(p.read_text() for p in (tmp_path / "out" / "logs" / "ppc").glob("*.log"))
+    assert "reads slower than the run: dropping" in logs          # the recording process's
+    assert ended_in < 150, ended_in

@@ -96,16 +96,21 @@ def test_a_recording_carries_the_description_and_markers_that_match_the_joint_st
     r = resolve(load_scenario(find_scenario("fault")), controllers=["ppc"], duration_s=3.0,
                 output_dir=str(tmp_path))
     record(r, "ppc", tmp_path / "ppc.mcap", block_samples=4096)
-    q, arm, ghost, urdf = {}, {}, {}, []
+    q, arm, ghost, urdf, tf, tf_static = {}, {}, {}, [], {}, []
     with open(tmp_path / "ppc.mcap", "rb") as f:
         for _, ch, m, msg in make_reader(f, decoder_factories=[DecoderFactory()]) \
                 .iter_decoded_messages(topics=[rc.TOPIC_JOINT_STATES, rc.TOPIC_ARM_MARKERS,
                                                rc.TOPIC_REFERENCE_MARKERS,
-                                               rc.TOPIC_ROBOT_DESCRIPTION]):
+                                               rc.TOPIC_ROBOT_DESCRIPTION, rc.TOPIC_TF,
+                                               rc.TOPIC_TF_STATIC]):
             if ch.topic == rc.TOPIC_JOINT_STATES:
                 q[m.log_time] = tuple(msg.position)
             elif ch.topic == rc.TOPIC_ROBOT_DESCRIPTION:
                 urdf.append(msg.data)
+            elif ch.topic == rc.TOPIC_TF:
+                tf[m.log_time] = msg
+            elif ch.topic == rc.TOPIC_TF_STATIC:
+                tf_static.append(msg)
             else:
                 (arm if ch.topic == rc.TOPIC_ARM_MARKERS else ghost)[m.log_time] = msg
     assert urdf == [viz.urdf()]
@@ -114,6 +119,63 @@ def test_a_recording_carries_the_description_and_markers_that_match_the_joint_st
     for t, msg in arm.items():
         pts = np.array([(p.x, p.y, p.z) for p in msg.markers[0].points])
         np.testing.assert_array_equal(pts, viz.forward_kinematics(q[t])[1:])
+    # /tf: every revolute joint at each marker stamp, chained from world through /tf_static
+    assert sorted(tf) == sorted(arm) and len(tf_static) == 1
+    for t, msg in tf.items():
+        assert [(x.header.frame_id, x.child_frame_id) for x in msg.transforms] == [
+            ("base_link", "link1"), ("link1", "link2"), ("link2", "link3")]
+        assert all(x.header.stamp.sec * 10**9 + x.header.stamp.nanosec == t
+                   for x in msg.transforms)
+        poses = chain(tf_static[0].transforms + msg.transforms)
+        fk = viz.forward_kinematics(q[t])
+        for frame, point in (("link1", 1), ("link2", 2), ("link3", 3), ("wrist", 5)):
+            np.testing.assert_allclose(poses[frame][:3, 3], fk[point], atol=1e-12)
+
+
+def _matrix(tr) -> np.ndarray:
+    x, y, z, w = (tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w)
+    m = np.eye(4)
+    m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    m[:3, 3] = (tr.translation.x, tr.translation.y, tr.translation.z)
+    return m
+
+
+def chain(transforms) -> dict[str, np.ndarray]:
+    """Each frame's pose in ``world`` from decoded TransformStamped messages (a tf tree)."""
+    parent = {x.child_frame_id: (x.header.frame_id, _matrix(x.transform)) for x in transforms}
+    poses = {"world": np.eye(4)}
+
+    def pose(frame: str) -> np.ndarray:
+        if frame not in poses:
+            up, m = parent[frame]
+            poses[frame] = pose(up) @ m
+        return poses[frame]
+    for frame in parent:
+        pose(frame)
+    return poses
+
+
+@pytest.mark.parametrize("q", RANDOM_Q[:5])
+def test_tf_is_what_pinocchio_places_each_link_of_the_urdf_at(q):
+    """The transforms of one /tf message, chained, put every link where Pinocchio's forward
+    kinematics of the URDF does (robot_state_publisher's semantics: parent -> child per joint)."""
+    pin = pytest.importorskip("pinocchio")
+    from mcap.records import Schema
+    from puma_sim_node.formats.msg_definitions import message_definition
+    name = "tf2_msgs/msg/TFMessage"
+    decode = DecoderFactory().decoder_for("cdr", Schema(
+        id=1, name=name, encoding="ros2msg", data=message_definition(name).encode()))
+    poses = chain(decode(viz.tf_static()).transforms
+                  + decode(viz.tf_message(123_456_789, q)).transforms)
+    m = pin.buildModelFromXML(viz.urdf())
+    d = m.createData()
+    pin.framesForwardKinematics(m, d, np.asarray(q, dtype=float))
+    for frame in ("base_link", "link1", "link2", "link3", "wrist"):
+        placement = d.oMf[m.getFrameId(frame)]
+        np.testing.assert_allclose(poses[frame][:3, :3], placement.rotation, atol=1e-12)
+        np.testing.assert_allclose(poses[frame][:3, 3], placement.translation, atol=1e-12)
 
 
 def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
@@ -129,6 +191,10 @@ def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
                          / "foxglove_layout.json").read_text())
     panels = layout["configById"]
     assert set(panels["3D!arm"]["topics"]) == {rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS}
+    # the robot model: the URDF of the recorded /robot_description, posed by the recorded /tf
+    (urdf,) = [v for v in panels["3D!arm"]["layers"].values() if v["layerId"] == "foxglove.Urdf"]
+    assert (urdf["sourceType"], urdf["topic"]) == ("topic", rc.TOPIC_ROBOT_DESCRIPTION)
+    assert urdf.get("controlMode", "tf") == "tf" and panels["3D!arm"]["followTf"] == "world"
     names = {"‖e1‖": "norm_e1", "γ1": "gamma1", "Φ (1 from Ts on)": "Phi", "κ̂": "kappa_hat",
              "ξ": "xi", "N(ξ)": "N_xi"}
     seen = 0

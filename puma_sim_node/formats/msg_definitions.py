@@ -1,5 +1,9 @@
 """The ``ros2msg`` definition text of a message type as rosbag2 writes it into an MCAP schema:
-its installed ``.msg`` file, then each dependency once, depth first."""
+its installed ``.msg`` file, then each dependency once, depth first.
+
+A type whose package the wheels lack (``tf2_msgs/msg/TFMessage``) has its ``.msg`` file, as
+its package ships it, under ``share/`` beside this module (:data:`OWN_SHARE`), searched last.
+"""
 from __future__ import annotations
 
 import os
@@ -9,19 +13,24 @@ from pathlib import Path
 
 SEPARATOR = "=" * 80
 
+#: The definitions the project ships itself, laid out as an install prefix's ``share/``.
+OWN_SHARE = Path(__file__).resolve().parent / "share"
+
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
                "int32", "uint32", "int64", "uint64", "string", "wstring"}
 
 
 def _msg_file(full_type: str) -> Path:
-    """The installed .msg file: under $AMENT_PREFIX_PATH, or the environment's share/ (wheels)."""
+    """The installed .msg file: under $AMENT_PREFIX_PATH, the environment's share/ (wheels),
+    or the project's own (:data:`OWN_SHARE`)."""
     pkg, _, name = full_type.split("/")
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    for prefix in prefixes + [sys.prefix]:
-        candidate = Path(prefix) / "share" / pkg / "msg" / f"{name}.msg"
+    shares = [Path(prefix) / "share" for prefix in prefixes + [sys.prefix]] + [OWN_SHARE]
+    for share in shares:
+        candidate = share / pkg / "msg" / f"{name}.msg"
         if candidate.is_file():
             return candidate
-    raise FileNotFoundError(f"no definition of {full_type} under {prefixes + [sys.prefix]}")
+    raise FileNotFoundError(f"no definition of {full_type} under {[str(s) for s in shares]}")
 
 
 def _dependencies(pkg: str, text: str) -> list[str]:

@@ -36,7 +36,7 @@ from puma_sim_node.node import PumaSimNode
 from puma_sim_node.process import adopt_parent
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
 from scenarios.backends.status import Ended, StatusWriter
-from scenarios.recording.mcap_io import McapSink, run_topics
+from scenarios.recording.mcap_io import McapSink, recorded_topics, run_topics
 from scenarios.recording.recorder import RecorderNode, measured_run
 
 #: hostable node -> (class, the recorded topics it publishes, tapped when it is hosted here)
@@ -105,13 +105,13 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, halt.signal)
     meta = json.loads(open(args.metadata).read())
     measured = measured_run(meta)
-    sink = McapSink(args.output, run_topics(measured),
+    sink = McapSink(args.output, recorded_topics(measured),
                     library="puma-ppc composed backend (rclpy, publisher taps)")
     for name, doc in meta.items():
         sink.metadata(name, doc)
     if args.live is not None:
         from scenarios.recording.live import LiveServer
-        sink.live = LiveServer(args.live)
+        sink.live = LiveServer(args.live, recorded_topics(measured))
     rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     code, status = 130, "interrupted"

@@ -156,7 +156,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     from puma_sim_node import conventions as rc
     from puma_sim_node.messages import parameters_message, sample_messages
     from scenarios.backends.orchestrator import versions
-    from scenarios.recording.mcap_io import McapSink, run_topics
+    from scenarios.recording.mcap_io import McapSink, recorded_topics
 
     t0 = time.monotonic()
     law = make_law(controller, r.gains[controller], r.trajectory)
@@ -164,12 +164,13 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     injector = FaultInjector(r.faults)
     path = SensorPath(r.sensors)
     measured = not r.sensors.is_pass_through()
-    sink = McapSink(mcap, run_topics(measured), library="puma-ppc in-process backend")
+    sink = McapSink(mcap, recorded_topics(measured), library="puma-ppc in-process backend")
     sink.live = live
     sink.metadata("scenario", r.only(controller).record())
     sink.metadata("versions", versions())
     sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(cfg), 0)
     sink.write(rc.TOPIC_ROBOT_DESCRIPTION, cdr.encode_string(visualization.urdf()), 0)
+    sink.write(rc.TOPIC_TF_STATIC, visualization.tf_static(), 0)
     topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, *[rc.TOPIC_MEASURED_STATES] * measured,
               rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
               rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE]
@@ -207,10 +208,10 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
             # as the plant and the controller publish them: every 20 ms of simulation time
             marked = visualization.marker_samples(np.concatenate([[t_prev], t_ns]))[1:] - 1
             if len(marked):
-                sink.write_block([rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS], [
+                sink.write_block([rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS, rc.TOPIC_TF], [
                     visualization.arm_markers_block(t_ns[marked], a["q"][marked]),
-                    visualization.reference_markers_block(t_ns[marked], a["ref"][marked, 0:3])],
-                    t_ns[marked])
+                    visualization.reference_markers_block(t_ns[marked], a["ref"][marked, 0:3]),
+                    visualization.tf_block(t_ns[marked], a["q"][marked])], t_ns[marked])
             if b.done:
                 t_prev = int(t_ns[-1])
                 last_effort = a["u_a"][-1:]
@@ -288,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
     live = None
     if args.live is not None:
         from scenarios.recording.live import LiveServer
-        live = LiveServer(args.live)
+        from scenarios.recording.mcap_io import recorded_topics
+        live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
     try:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
                            live=live, rtf=args.rtf)

@@ -1,74 +1,229 @@
-"""The running graph served to the Foxglove app over the Foxglove WebSocket protocol, with
-Foxglove's own SDK (``foxglove-sdk``): the same channels, schemas (``ros2msg``) and CDR
+"""The running graph served to Foxglove clients over the Foxglove WebSocket protocol
+(https://github.com/foxglove/ws-protocol, v1): the same channels, schemas (``ros2msg``) and CDR
 payloads as the recording, stamped in simulation time.
 
 ``run.py --live [PORT]`` opens one server in the process that records (the plant's process, the
 composed host, or the in-process loop) and mirrors every message the recording gets; the
-server's time is the simulation time of /joint_states. Connect the Foxglove app to
-``ws://127.0.0.1:PORT`` (*Open connection → Foxglove WebSocket*); ``--rtf 1`` paces the run to
-real time for watching.
+server's time is the simulation time of /joint_states. Connect the Foxglove app or Lichtblick
+to ``ws://127.0.0.1:PORT`` (*Open connection → Foxglove WebSocket*); ``--rtf 1`` paces the run
+to real time for watching.
+
+The server speaks both subprotocols a client may offer, ``foxglove.websocket.v1`` (Lichtblick,
+the open-source Studio, ``@foxglove/ws-protocol``) and ``foxglove.sdk.v1`` (the Foxglove app):
+the operations used here are the same in both. It says ``ROS_DISTRO`` in its server info (the
+app reads ``ros2msg`` schemas by it), advertises one channel per topic of the recording, and
+gives a client that subscribes to a latched topic its message once, with the stamp it was
+recorded at. A client never holds the run back: what it has not read yet waits in a buffer of
+:data:`SEND_BUFFER_BYTES`, and what would overflow it is dropped, with a warning to the client
+and one line on stderr, the run's log (foxglove_bridge's ``send_buffer_limit``, there 10 MB).
 """
 from __future__ import annotations
 
-import foxglove
-from foxglove import Capability, Channel, Context, Schema
+import json
+import os
+import struct
+import sys
+import threading
+from collections import deque
+
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.server import ServerConnection, serve
 
 from puma_sim_node import conventions as rc
-from scenarios.recording.mcap_io import PROJECT_TOPICS
 from puma_sim_node.formats.msg_definitions import message_definition
+from scenarios.recording.mcap_io import PROJECT_TOPICS
+
+#: The subprotocols the server accepts, in its order of preference.
+SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
+#: Bytes a client may have unread before messages to it are dropped.
+SEND_BUFFER_BYTES = 16 * 1024 * 1024
+_MESSAGE_DATA, _TIME = 0x01, 0x02
+_HEADER = struct.Struct("<BIQ")
+_TIME_FRAME = struct.Struct("<BQ")
 
 
-class _Latch:
-    """Server listener: a client that subscribes to a latched topic (the robot description,
-    the inertial parameters) gets its message again, as a transient-local subscriber would."""
+class _Client:
+    """One connection: its subscriptions and the frames it has not been sent yet."""
 
-    def __init__(self, live: "LiveServer") -> None:
-        self._live = live
+    def __init__(self, conn: ServerConnection, name: str) -> None:
+        self.conn = conn
+        self.name = name
+        self.subscriptions: dict[int, int] = {}     # channel id -> subscription id
+        self._queue: deque[bytes | str] = deque()
+        self._bytes = 0
+        self._wake = threading.Condition()
+        self.dropped = 0
+        self.closed = False
 
-    def on_subscribe(self, client, channel) -> None:
-        self._live.resend(channel.topic)
+    def offer(self, frame: bytes | str) -> bool:
+        """Queue ``frame``; False (and nothing queued) if the buffer is full."""
+        with self._wake:
+            if self.closed:
+                return True
+            if self._bytes + len(frame) > SEND_BUFFER_BYTES:
+                self.dropped += 1
+                return False
+            self._queue.append(frame)
+            self._bytes += len(frame)
+            self._wake.notify()
+        return True
+
+    def send_loop(self) -> None:
+        """Send the queued frames in order until the connection ends."""
+        while True:
+            with self._wake:
+                while not self._queue and not self.closed:
+                    self._wake.wait()
+                if self.closed:
+                    return
+                frame = self._queue.popleft()
+                self._bytes -= len(frame)
+            try:
+                self.conn.send(frame)
+            except (ConnectionClosed, OSError):
+                self.close()
+                return
+
+    def close(self) -> None:
+        with self._wake:
+            self.closed = True
+            self._queue.clear()
+            self._bytes = 0
+            self._wake.notify()
 
 
 class LiveServer:
-    """A Foxglove WebSocket server with one channel per recorded topic; :meth:`write` logs a
-    message to it (a no-op for a topic nobody subscribed to, inside the SDK)."""
+    """A Foxglove WebSocket server with one channel per topic of ``topics`` (topic ->
+    (type, kind), as :data:`PROJECT_TOPICS`); :meth:`write` sends a message of a topic to the
+    clients subscribed to it."""
 
     def __init__(self, port: int, topics: dict[str, tuple[str, str]] = PROJECT_TOPICS,
                  host: str = "127.0.0.1") -> None:
-        self._context = Context()
-        schemas = {t: Schema(name=t, encoding="ros2msg", data=message_definition(t).encode())
-                   for t in {full for full, _ in topics.values()}}
-        self._channels = {topic: Channel(topic, schema=schemas[full], message_encoding="cdr",
-                                         context=self._context)
-                          for topic, (full, _) in topics.items()}
-        self._latched_topics = {t for t, (_, kind) in topics.items() if kind == "latched"}
-        self._latched: dict[str, tuple[bytes, int]] = {}
-        self.server = foxglove.start_server(name="puma-ppc", host=host, port=port,
-                                            capabilities=[Capability.Time],
-                                            server_listener=_Latch(self),
-                                            context=self._context)
+        self._lock = threading.Lock()
+        self._clients: list[_Client] = []
+        self._channels: dict[str, int] = {}
+        advertised = []
+        for cid, (topic, (full, kind)) in enumerate(topics.items(), start=1):
+            self._channels[topic] = cid
+            advertised.append({"id": cid, "topic": topic, "encoding": "cdr",
+                               "schemaName": full, "schemaEncoding": "ros2msg",
+                               "schema": message_definition(full)})
+        self._advertise = json.dumps({"op": "advertise", "channels": advertised})
+        self._latched_ids = {self._channels[t] for t, (_, kind) in topics.items()
+                             if kind == "latched"}
+        self._latched: dict[int, tuple[bytes, int]] = {}
+        self._info = json.dumps({
+            "op": "serverInfo", "name": "puma-ppc", "capabilities": ["time"],
+            "supportedEncodings": ["cdr"],
+            "metadata": {"ROS_DISTRO": os.environ.get("ROS_DISTRO", "jazzy")},
+            "sessionId": f"{os.getpid()}"})
+        self._server = serve(self._serve, host, port, subprotocols=list(SUBPROTOCOLS),
+                             compression=None, max_size=2 ** 20)
+        self._thread = threading.Thread(target=self._server.serve_forever, daemon=True,
+                                        name="live-server")
+        self._thread.start()
 
     @property
     def port(self) -> int:
-        return self.server.port
+        return self._server.socket.getsockname()[1]
+
+    # -- the run's side --------------------------------------------------------------------
 
     def write(self, topic: str, cdr: bytes, t_ns: int) -> None:
-        """Log one message of ``topic`` (CDR) at simulation time ``t_ns`` [ns]."""
-        channel = self._channels.get(topic)
-        if channel is None:
+        """Send one message of ``topic`` (CDR) at simulation time ``t_ns`` [ns] to every
+        client subscribed to it (and keep it for later subscribers if the topic is latched);
+        a message of /joint_states also sets the clients' time."""
+        cid = self._channels.get(topic)
+        if cid is None:
             return
-        channel.log(cdr, log_time=int(t_ns))
-        if topic in self._latched_topics:
-            self._latched[topic] = (cdr, int(t_ns))
+        with self._lock:
+            clients = list(self._clients)
+            if cid in self._latched_ids:        # kept and sent under the lock: once each
+                self._latched[cid] = (cdr, int(t_ns))
+                self._send(clients, cid, cdr, t_ns)
+        if cid not in self._latched_ids:
+            self._send(clients, cid, cdr, t_ns)
         if topic == rc.TOPIC_JOINT_STATES:
-            self.server.broadcast_time(int(t_ns))
+            frame = _TIME_FRAME.pack(_TIME, int(t_ns))
+            for client in clients:
+                self._offer(client, frame)
 
-    def resend(self, topic: str) -> None:
-        """Log the last message of latched ``topic`` again (for a client that just subscribed)."""
-        if topic in self._latched:
-            cdr, t_ns = self._latched[topic]
-            self._channels[topic].log(cdr, log_time=t_ns)
+    def _send(self, clients: list[_Client], cid: int, cdr: bytes, t_ns: int) -> None:
+        for client in clients:
+            sub = client.subscriptions.get(cid)
+            if sub is not None:
+                self._offer(client, _HEADER.pack(_MESSAGE_DATA, sub, int(t_ns)) + cdr)
+
+    def _offer(self, client: _Client, frame: bytes | str) -> None:
+        if not client.offer(frame) and client.dropped == 1:
+            print(f"live: {client.name} reads slower than the run: dropping what does not fit "
+                  f"its {SEND_BUFFER_BYTES >> 20} MiB send buffer", file=sys.stderr, flush=True)
+            client.offer(json.dumps({"op": "status", "level": 1, "message": (
+                "this client reads slower than the run: messages are being dropped")}))
 
     def close(self) -> None:
-        """Stop the server (connected clients are disconnected)."""
-        self.server.stop()
+        """Stop the server; connected clients are disconnected, none is waited for."""
+        self._server.shutdown()
+        with self._lock:
+            clients, self._clients = list(self._clients), []
+        for client in clients:
+            client.close()
+            try:
+                client.conn.socket.close()
+            except OSError:
+                pass
+        self._thread.join(timeout=5)
+
+    # -- a client's side -------------------------------------------------------------------
+
+    def _serve(self, conn: ServerConnection) -> None:
+        client = _Client(conn, f"client {conn.remote_address[0]}:{conn.remote_address[1]}")
+        client.offer(self._info)
+        client.offer(self._advertise)
+        with self._lock:
+            self._clients.append(client)
+        sender = threading.Thread(target=client.send_loop, daemon=True, name="live-send")
+        sender.start()
+        try:
+            for text in conn:
+                if isinstance(text, str):
+                    self._on_request(client, text)
+        except ConnectionClosed:
+            pass
+        finally:
+            with self._lock:
+                if client in self._clients:
+                    self._clients.remove(client)
+            client.close()
+            sender.join(timeout=5)
+
+    def _on_request(self, client: _Client, text: str) -> None:
+        try:
+            doc = json.loads(text)
+            op = doc["op"]
+        except (ValueError, KeyError, TypeError):
+            client.offer(json.dumps({"op": "status", "level": 2,
+                                     "message": f"not a request of the protocol: {text[:80]!r}"}))
+            return
+        if op == "subscribe":
+            for s in doc.get("subscriptions", []):
+                self._subscribe(client, int(s["id"]), int(s["channelId"]))
+        elif op == "unsubscribe":
+            gone = set(doc.get("subscriptionIds", []))
+            with self._lock:
+                client.subscriptions = {c: s for c, s in client.subscriptions.items()
+                                        if s not in gone}
+
+    def _subscribe(self, client: _Client, sub: int, cid: int) -> None:
+        """Subscribe; a latched channel's message is sent now, once, under the lock that
+        :meth:`write` keeps it by, so the client gets it either here or from the write."""
+        if cid not in self._channels.values():
+            client.offer(json.dumps({"op": "status", "level": 1,
+                                     "message": f"no channel {cid}"}))
+            return
+        with self._lock:
+            client.subscriptions = {**client.subscriptions, cid: sub}
+            kept = self._latched.get(cid)
+            if kept is not None:
+                cdr, t_ns = kept
+                client.offer(_HEADER.pack(_MESSAGE_DATA, sub, t_ns) + cdr)

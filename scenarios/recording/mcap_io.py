@@ -15,7 +15,8 @@ from typing import IO
 import numpy as np
 
 from puma_sim_node import conventions as rc
-from puma_sim_node.formats.cdr import row_stamps, stamp_ns, template_rows
+from puma_sim_node import visualization
+from puma_sim_node.formats.cdr import decode_joint_state, row_stamps, stamp_ns, template_rows
 from puma_sim_node.formats.mcap_writer import McapWriter
 from puma_sim_node.formats.msg_definitions import message_definition
 
@@ -38,16 +39,31 @@ PROJECT_TOPICS: dict[str, tuple[str, str]] = {
     rc.TOPIC_ARM_MARKERS: ("visualization_msgs/msg/MarkerArray", "decimated"),
     rc.TOPIC_REFERENCE_MARKERS: ("visualization_msgs/msg/MarkerArray", "decimated"),
     rc.TOPIC_PARAMETER_EVENTS: ("rcl_interfaces/msg/ParameterEvent", "events"),
+    rc.TOPIC_ROSOUT: ("rcl_interfaces/msg/Log", "rosout"),
+}
+#: The topics a recording computes itself from the graph's (no node publishes them on DDS):
+#: the links' transforms, from /joint_states at the markers' samples, and the fixed ones.
+DERIVED_TOPICS: dict[str, tuple[str, str]] = {
+    rc.TOPIC_TF: ("tf2_msgs/msg/TFMessage", "decimated"),
+    rc.TOPIC_TF_STATIC: ("tf2_msgs/msg/TFMessage", "latched"),
 }
 #: QoS of each kind of topic: "decimated" topics (a message every 20 ms of simulation time,
 #: not every sample) and the "measured" one (per sample, in a run with sensor faults only)
 #: travel like the lock-step ones.
 KIND_QOS = {"lockstep": "lockstep", "decimated": "lockstep", "measured": "lockstep",
-            "latched": "latched", "events": "events"}
+            "latched": "latched", "events": "events", "rosout": "rosout"}
+
+
 def run_topics(measured: bool) -> dict[str, tuple[str, str]]:
     """The topics of a run: every project topic, /measured_joint_states only in a run with
     sensor faults (``measured``)."""
     return {t: v for t, v in PROJECT_TOPICS.items() if measured or v[1] != "measured"}
+
+
+def recorded_topics(measured: bool) -> dict[str, tuple[str, str]]:
+    """The topics of a run's recording: the graph's (:func:`run_topics`) and the derived ones
+    (:data:`DERIVED_TOPICS`)."""
+    return {**run_topics(measured), **DERIVED_TOPICS}
 
 
 def per_sample_topics(measured: bool) -> list[str]:
@@ -208,6 +224,30 @@ class McapSink:
                 self._writer.finish()
             if self._file is not None:
                 self._file.close()
+
+
+class TfWriter:
+    """/tf and /tf_static into a sink as robot_state_publisher would publish them, from the
+    /joint_states messages as they are recorded (:meth:`__call__`, in the order of their
+    samples): /tf_static once at construction, then on each sample that carries markers
+    (:func:`puma_sim_node.visualization.marker_due`) the revolute joints' transforms at its
+    stamp. A sink without a /tf channel gets nothing."""
+
+    def __init__(self, sink: McapSink) -> None:
+        self._sink = sink
+        self._previous_ns: int | None = None
+        self.active = rc.TOPIC_TF in sink.channels
+        if self.active:
+            sink.write(rc.TOPIC_TF_STATIC, visualization.tf_static(), 0)
+
+    def __call__(self, joint_state: bytes) -> None:
+        if not self.active:
+            return
+        t_ns = stamp_ns(joint_state)
+        if visualization.marker_due(t_ns, self._previous_ns):
+            q = decode_joint_state(joint_state)[2]
+            self._sink.write(rc.TOPIC_TF, visualization.tf_message(t_ns, q), t_ns)
+        self._previous_ns = t_ns
 
 
 # ----------------------------------------------------------------------------- reading

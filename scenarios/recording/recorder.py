@@ -21,7 +21,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
-from rcl_interfaces.msg import ParameterEvent
+from rcl_interfaces.msg import Log, ParameterEvent
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -32,12 +32,13 @@ from puma_sim_node.process import adopt_parent
 from puma_sim_node.formats.cdr import stamp_ns
 from puma_sim_node.visualization import marker_array_stamp_ns
 from scenarios.backends.status import Done, Progress, Ready, StatusWriter
-from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink, per_sample_topics, run_topics
+from scenarios.recording.mcap_io import (PROJECT_TOPICS, McapSink, TfWriter, per_sample_topics,
+                                         recorded_topics, run_topics)
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
           "std_msgs/msg/String": String, "visualization_msgs/msg/MarkerArray": MarkerArray,
-          "rcl_interfaces/msg/ParameterEvent": ParameterEvent}
-_PROFILES = {"latched": rc.QOS_LATCHED, "events": rc.QOS_EVENTS}
+          "rcl_interfaces/msg/ParameterEvent": ParameterEvent, "rcl_interfaces/msg/Log": Log}
+_PROFILES = {"latched": rc.QOS_LATCHED, "events": rc.QOS_EVENTS, "rosout": rc.QOS_ROSOUT}
 _PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAMETERS,
                  rc.TOPIC_ROBOT_DESCRIPTION, rc.TOPIC_ARM_MARKERS}
 
@@ -60,6 +61,7 @@ class RecorderNode(Node):
         if subscribe is None:
             subscribe = set(run_topics(measured))
         self._last_state = None
+        self._tf = TfWriter(sink)
         self.parameter_changes: list[dict] = []
         #: ends the run (PROTOCOL) when a publisher foreign to the graph is found
         self.ending = rc.Ending()
@@ -76,6 +78,8 @@ class RecorderNode(Node):
             write = self._progress_of(topic, self._writer_for(topic))
             if topic == rc.TOPIC_PARAMETER_EVENTS:
                 write = self._changes_of(write)
+            elif topic == rc.TOPIC_ROSOUT:
+                write = self._at_sim_time(topic)
             else:
                 write = self._only_from_the_graph(topic, write)
             self._subs[topic] = self.create_subscription(
@@ -98,13 +102,15 @@ class RecorderNode(Node):
 
     def _progress_of(self, topic: str, write):
         """``write``, which also keeps the last /joint_states message for the progress reports
-        (for that topic; any other topic's ``write`` as it is)."""
+        and derives /tf from it (:class:`TfWriter`) (for that topic; any other topic's
+        ``write`` as it is)."""
         if topic != rc.TOPIC_JOINT_STATES:
             return write
 
         def write_state(cdr: bytes) -> None:
             self._last_state = cdr
             write(cdr)
+            self._tf(cdr)
         return write_state
 
     def _only_from_the_graph(self, topic: str, write):
@@ -133,6 +139,15 @@ class RecorderNode(Node):
             write(cdr)
             self.parameter_changes += parameter_changes(cdr)
         return write_event
+
+    def _at_sim_time(self, topic: str):
+        """The writer of a topic that every node writes stamped by the wall clock (/rosout):
+        each message as it is, logged at the simulation time of the last /joint_states
+        recorded (0 before the first)."""
+        def write(cdr: bytes) -> None:
+            t_ns = 0 if self._last_state is None else stamp_ns(self._last_state)
+            self._sink.write(topic, cdr, t_ns)
+        return write
 
     def _writer_for(self, topic: str):
         latched = PROJECT_TOPICS[topic][1] == "latched"
@@ -237,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     adopt_parent()
     meta = json.loads(open(args.metadata).read()) if args.metadata else {}
     measured = measured_run(meta)
-    sink = McapSink(args.output, run_topics(measured),
+    sink = McapSink(args.output, recorded_topics(measured),
                     library="puma-ppc recorder (rclpy raw subscriptions)")
     for name, doc in meta.items():
         sink.metadata(name, doc)
