@@ -124,7 +124,16 @@ def _emit(node: ast.AST, text: str, code: list[tuple[int, int]], consts: list[fl
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ExpressionError(f"only numbers are allowed as literals, got {v!r} "
                                   f"{_where(text, node)}")
-        consts.append(float(v))
+        try:
+            value = float(v)
+        except OverflowError:
+            value = math.inf
+        if not math.isfinite(value):
+            raise ExpressionError(f"the literal {text[node.col_offset:node.end_col_offset][:24]}"
+                                  f"{'…' if node.end_col_offset - node.col_offset > 24 else ''} "
+                                  f"is beyond the range of a double (about 1.8e308) "
+                                  f"{_where(text, node)}")
+        consts.append(value)
         code.append((CONST, len(consts) - 1))
     elif isinstance(node, ast.Name):
         name = node.id

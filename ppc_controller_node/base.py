@@ -27,7 +27,7 @@ from typing import NamedTuple, Protocol
 from numba.extending import overload
 
 from ppc_controller_node.trajectory import trajectory_at
-from puma_sim_node.compiling import Direct, floats3, jit
+from puma_sim_node.compiling import Direct, floats3, jit, jit_shared
 from puma_sim_node.model import (NOMINAL, PUMA560_TORQUE_LIMITS_NM, coriolis_kernel,  # noqa: F401
                                  gravity_kernel, mass_kernel, sym_mul)
 from puma_sim_node import schema
@@ -182,7 +182,7 @@ def pad_extra(extra: tuple) -> tuple[float, float, float, float]:
     return tuple(extra) + (NAN,) * (4 - len(extra))
 
 
-@overload(pad_extra, jit_options={"cache": True})
+@overload(pad_extra)
 def _pad_extra_compiled(extra):
     """:func:`pad_extra` in compiled code (one implementation per length of ``extra``)."""
     return {0: lambda extra: (NAN, NAN, NAN, NAN),
@@ -192,7 +192,7 @@ def _pad_extra_compiled(extra):
             4: lambda extra: (extra[0], extra[1], extra[2], extra[3])}.get(len(extra))
 
 
-@jit
+@jit_shared
 def diag_tuple(e1: Vec3, norm_e1: float, saturated: bool, norm_z1: float = NAN,
                Phi: float = NAN, kappa_hat: float = NAN, xi: float = NAN, N_xi: float = NAN,
                gamma1: float = NAN, violation: bool = False, violations: float = 0.0,

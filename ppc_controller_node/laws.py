@@ -69,6 +69,9 @@ def plugin_class(name: str) -> type:
             issubclass(obj, KernelLaw) and obj.kernel is not None))):
         raise ValueError(f"controller {name!r}: {target} is not a PluginLaw subclass, nor a "
                          "KernelLaw with a kernel (ppc_controller_node.plugin)")
+    if issubclass(obj, PluginLaw) and obj.update is PluginLaw.update:
+        raise ValueError(f"controller {name!r}: {target} has no update method of its own "
+                         "(ppc_controller_node.plugin: update(t_s, dt_s, q, qd, ref))")
     return obj
 
 

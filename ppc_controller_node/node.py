@@ -18,6 +18,7 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from ppc_controller_node.base import DIAGNOSTIC_NAMES, Diagnostics, diag_scalars
+from ppc_controller_node.plugin import LawError
 from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, check_law, gain_overrides,
                                       make_gains, make_law, parameter_spec)
 from puma_sim_node import visualization
@@ -85,6 +86,11 @@ class ControllerNode(Node):
         stamped in simulation time, is what the recording keeps of it)."""
         self._law.gains = self._gains_with(params)
 
+    @property
+    def law(self):
+        """The law this node runs (a built-in law, or a plug-in's :class:`PluginShell`)."""
+        return self._law
+
     def _on_state(self, raw: bytes) -> None:
         try:
             t_ns, q, qd = cdr.decode_state(raw, "joint_states")
@@ -92,9 +98,19 @@ class ControllerNode(Node):
             return   # a diverged last sample: the plant is ending the run
         try:
             u, diag, ref = self._law.step(t_ns, q, qd)
+        except LawError as err:      # a plug-in law's own failure: its traceback to the log
+            print(err.details, file=sys.stderr, flush=True)
+            self.ending.end(self, rc.ExitCode.LAW_ERROR, str(err))
+            return
         except ValueError as err:    # the node fails at once, naming the sample
-            self.ending.end(self, rc.ExitCode.PROTOCOL,
-                            f"sample t={t_ns} ns not answered: {err}")
+            topic = self._p["state_topic"]
+            foreign = rc.foreign_publishers(self, [topic])
+            self.ending.end(self, rc.ExitCode.PROTOCOL, (
+                f"sample t={t_ns} ns on {topic} not answered: {err}" + (
+                    f"; publishers outside the run's graph: {'; '.join(foreign)}" if foreign
+                    else "; a message that is not the plant's next sample comes from a "
+                         "publisher outside the run's graph (msgs_conventions.md, foreign "
+                         "publishers)" if "time must increase" in str(err) else "")))
             return
         cmd, ref_msg, diag_msg = controller_messages(t_ns, u, diag, ref)
         self._cmd_pub.publish(cmd)

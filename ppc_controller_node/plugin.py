@@ -46,16 +46,32 @@ controller node, and stepped as plain Python in the in-process backend, with the
 calls into the compiled sensor path, faults, trajectory and plant (figures:
 ``docs/benchmarks.md``). Tracking error, ‖e1‖ and the scores are computed for it as for the
 built-in laws.
+
+Failures are the law's, and named so (:class:`PluginShell`). The law gets copies of its inputs
+(tuples of floats, which it cannot change); whatever its ``update`` raises, a ``sys.exit``,
+or an output outside the contract (not 3 finite torques, extras not a dict of floats) ends the
+run as ``law_error`` (ExitCode.LAW_ERROR) with one line naming the law, the sample time and
+what happened, and the law's own traceback in the controller's log; a call that has not
+returned within :attr:`PluginShell.hang_after_s` (5 s, at most half the scenario's
+``watchdog_timeout_s`` in-process) is a hang, reported the same way with the law's stack. A
+law without gains (``Gains = None``) and a law that prints run as any other: status goes on a
+channel of its own (:mod:`scenarios.backends.status`).
 """
 from __future__ import annotations
 
+import faulthandler
 import math
+import os
+import sys
+import threading
+import time
+import traceback
 from typing import Any
 
 from ppc_controller_node.base import (Ref, SampledLaw, Vec3, check_inputs, diag_tuple,
                                       sample_inputs)
 
-__all__ = ["PluginLaw", "PluginShell"]
+__all__ = ["LawError", "PluginLaw", "PluginShell"]
 
 #: diag_tuple as plain Python: a compiled function called with keywords from Python takes
 #: numba's slow dispatch path; the values are the same
@@ -87,10 +103,29 @@ class PluginLaw:
         raise NotImplementedError
 
 
+class LawError(Exception):
+    """A plug-in law failed on a sample: it raised, called ``sys.exit``, or returned what
+    the contract does not allow. ``str()`` is one line naming the law, the sample and what
+    happened; ``details`` the law's own traceback (empty for a bad output)."""
+
+    def __init__(self, message: str, details: str = "") -> None:
+        super().__init__(message)
+        self.details = details
+
+
+def _law_frames(tb) -> str:
+    """The traceback from the law's own frames on (the shell's frame dropped)."""
+    return "".join(traceback.format_tb(tb.tb_next if tb is not None else None))
+
+
 class PluginShell(SampledLaw):
     """A :class:`PluginLaw` seen as the built-in laws are (``update``, ``update_raw`` with the
     kernels' diagnostics layout, ``gains``, ``warm_up``): the controller node, the in-process
     loop and the tests call it as any law. Checks the inputs, the time order and the output."""
+
+    #: Wall-clock seconds a call of ``update`` may take before the law is called hung (the
+    #: host may lower it below its plant's watchdog).
+    hang_after_s: float = 5.0
 
     def __init__(self, law: PluginLaw, name: str) -> None:
         if len(law.EXTRA) > 4:
@@ -99,6 +134,12 @@ class PluginShell(SampledLaw):
         self.name = name
         self.EXTRA = tuple(law.EXTRA)
         self.trajectory = law.trajectory
+        #: called, in order, with the one-line message when the law hangs, before the process
+        #: exits with ExitCode.LAW_ERROR (the hosts close their recording and send their status)
+        self.on_hang: list = []
+        self._calling_since: float | None = None
+        self._calling_t = 0.0
+        self._watchdog: threading.Thread | None = None
 
     @property
     def gains(self) -> Any:
@@ -122,18 +163,80 @@ class PluginShell(SampledLaw):
         """u and the diagnostics tuple (e1 = q - x_d, ‖e1‖, the values of the law's EXTRA, NaN
         where its dict has none)."""
         check_inputs(t_s, dt_s, q, qd)
-        u, extra = self.law.update(float(t_s), float(dt_s), tuple(q), tuple(qd), ref)
+        out = self._call(float(t_s), float(dt_s), (float(q[0]), float(q[1]), float(q[2])),
+                         (float(qd[0]), float(qd[1]), float(qd[2])),
+                         tuple((float(v[0]), float(v[1]), float(v[2])) for v in ref))
+        u, x = self._checked(out, t_s)
+        x_d = ref[0]
+        e1 = (q[0] - x_d[0], q[1] - x_d[1], q[2] - x_d[2])
+        d = _diag_tuple(e1, norm_e1=math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]),
+                       saturated=False, extra=x)
+        return u, d
+
+    def _call(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3, ref: Ref):
+        """The law's ``update`` on copies of the inputs (tuples of floats, which it cannot
+        change), watched for a hang; whatever it raises, or a ``sys.exit``, as a LawError."""
+        if self._watchdog is None:
+            self._watchdog = threading.Thread(target=self._watch, daemon=True,
+                                              name=f"law-watchdog {self.name}")
+            self._watchdog.start()
+        self._calling_t = t_s
+        self._calling_since = time.monotonic()
+        try:
+            return self.law.update(t_s, dt_s, q, qd, ref)
+        except Exception as err:
+            raise LawError(f"law {self.name} raised {type(err).__name__} at t = {t_s:.6g} s"
+                           + (f": {err}" if str(err) else ""),
+                           _law_frames(err.__traceback__)) from None
+        except SystemExit as err:
+            raise LawError(f"law {self.name} called sys.exit({err.code!r}) at t = {t_s:.6g} s",
+                           _law_frames(err.__traceback__)) from None
+        finally:
+            self._calling_since = None
+
+    def _checked(self, out: object, t_s: float) -> tuple[Vec3, tuple]:
+        """(u, the EXTRA values) of what ``update`` returned, or a LawError naming what is
+        not (3 finite torques, a dict of floats or None)."""
+        def bad(what: str) -> LawError:
+            return LawError(f"law {self.name}.update returned {out!r:.120} at t = {t_s:.6g} s: "
+                            f"{what}")
+        try:
+            u, extra = out
+        except (TypeError, ValueError):
+            raise bad("not (u, extras)") from None
         try:
             if len(u) != 3:
                 raise ValueError
             u = (float(u[0]), float(u[1]), float(u[2]))
-            if not all(math.isfinite(x) for x in u):
-                raise ValueError
         except (TypeError, ValueError, IndexError):
-            raise ValueError(f"{self.name}.update returned {u!r}, not 3 finite torques") from None
-        x_d = ref[0]
-        e1 = (q[0] - x_d[0], q[1] - x_d[1], q[2] - x_d[2])
-        x = tuple(float((extra or {}).get(n, math.nan)) for n in self.EXTRA)
-        d = _diag_tuple(e1, norm_e1=math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]),
-                       saturated=False, extra=x)
-        return u, d
+            raise bad("u is not 3 torques") from None
+        if not all(math.isfinite(v) for v in u):
+            raise bad("u is not finite")
+        if extra is not None and not isinstance(extra, dict):
+            raise bad("its extras are not a dict")
+        try:
+            x = tuple(float((extra or {}).get(n, math.nan)) for n in self.EXTRA)
+        except (TypeError, ValueError):
+            raise bad(f"an extra of {self.EXTRA} is not a float") from None
+        return u, x
+
+    def _watch(self) -> None:
+        """The watchdog thread: a call of ``update`` that has not returned within
+        :attr:`hang_after_s` ends the process with ExitCode.LAW_ERROR, after printing the
+        law's stack and one line naming it on stderr and running :attr:`on_hang`."""
+        from puma_sim_node.conventions import ExitCode
+        while True:
+            time.sleep(min(0.25, self.hang_after_s / 4))
+            since = self._calling_since
+            if since is None or time.monotonic() - since < self.hang_after_s:
+                continue
+            message = (f"law {self.name} hung: update has not returned for "
+                       f"{self.hang_after_s:g} s at t = {self._calling_t:.6g} s")
+            faulthandler.dump_traceback(file=sys.stderr, all_threads=True)   # where it hangs
+            print(message, file=sys.stderr, flush=True)
+            for callback in self.on_hang:
+                try:
+                    callback(message)
+                except Exception as err:      # still exit: the law holds the process
+                    print(f"while ending after the hang: {err}", file=sys.stderr, flush=True)
+            os._exit(int(ExitCode.LAW_ERROR))

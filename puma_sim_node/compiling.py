@@ -92,6 +92,50 @@ def prepare_cache(folder: Path | None = None, now: float | None = None) -> list[
     return removed
 
 
+#: Free space [bytes] the kernel cache's disk must have for a first compilation.
+CACHE_FREE_BYTES = 100 * 2 ** 20
+
+
+def cache_problem(folder: Path | None = None) -> str | None:
+    """What makes the kernel cache folder (default: the one in use) unusable, in one line
+    with what to do, or None: it cannot be made or written, or its disk is (nearly) full."""
+    folder = Path(config.CACHE_DIR) if folder is None else folder
+    where = ("NUMBA_CACHE_DIR" if os.environ.get("NUMBA_CACHE_DIR") else "the kernel cache")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        return (f"{where} {folder}: cannot be made ({err.strerror or err}): point "
+                f"NUMBA_CACHE_DIR at a writable folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"{where} {folder}: not writable: point NUMBA_CACHE_DIR at a writable folder"
+    free = shutil.disk_usage(folder).free
+    if free < CACHE_FREE_BYTES:
+        return (f"{where} {folder}: its disk has {free / 2 ** 20:.0f} MiB free, "
+                f"{CACHE_FREE_BYTES / 2 ** 20:.0f} MiB are needed: free some space or point "
+                f"NUMBA_CACHE_DIR at another disk")
+    return None
+
+
+def is_cache_damage(err: BaseException) -> bool:
+    """Whether ``err`` was raised while numba read a file of the kernel cache (an entry cut
+    short by a full disk or a crash): then the entry is to be compiled again."""
+    tb = err.__traceback__
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename.endswith(os.path.join("numba", "core", "caching.py")):
+            return True
+        tb = tb.tb_next
+    return False
+
+
+def clear_cache(folder: Path | None = None) -> None:
+    """Remove every compiled kernel of the cache folder in use (its files, not the folder):
+    the next load compiles them again."""
+    folder = Path(config.CACHE_DIR) if folder is None else folder
+    for p in folder.rglob("*"):
+        if p.is_file() and p.suffix in (".nbi", ".nbc"):
+            p.unlink(missing_ok=True)
+
+
 def has_compiled_code() -> bool:
     """Whether the cache folder in use holds any compiled kernel yet (a first run has none)."""
     folder = Path(config.CACHE_DIR)
@@ -122,6 +166,16 @@ jit_numpy_errors = _registered(njit(cache=True, error_model="numpy"),
 jit_nogil = _registered(njit(cache=True, nogil=True),
                         "with Python's error model, releasing the GIL while it runs (a "
                         "closed loop: a recording thread compresses meanwhile)")
+
+
+def jit_shared(f):
+    """Compile ``f`` as :data:`jit` does but without an on-disk cache of its own: for a
+    function that users' kernels call with types of their own modules (a law's diagnostics).
+    A cache of ``f`` would name those types in its index, which a process without the user's
+    module cannot load; compiled into each caller (whose own cache holds it), it needs none."""
+    d = njit(cache=False)(f)
+    _KERNELS.append(d)
+    return d
 
 
 def floats3(v) -> tuple[float, float, float]:

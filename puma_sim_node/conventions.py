@@ -76,6 +76,7 @@ class ExitCode(enum.IntEnum):
     WATCHDOG = 3
     DIVERGED = 4
     PROTOCOL = 5
+    LAW_ERROR = 6        # a plug-in law raised, exited, hung or returned what it must not
 
 
 def period_ns(rate_hz: float) -> int:

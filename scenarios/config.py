@@ -169,9 +169,12 @@ def _check_ranges(s: Scenario) -> None:
     need(s.watchdog_timeout_s <= MAX_WATCHDOG_S, "watchdog_timeout_s",
          f"must be <= {MAX_WATCHDOG_S:g} s, got {s.watchdog_timeout_s:g}")
     try:
-        period_ns(s.control_rate_hz)
+        h_ns = period_ns(s.control_rate_hz)
     except ValueError as err:
         raise ScenarioError(f"control_rate_hz: {err}") from None
+    need(round(s.duration_s * 1e9 / h_ns) >= 1, "duration_s",
+         f"{s.duration_s:g} s at {s.control_rate_hz:g} Hz is no whole sample; a run needs at "
+         f"least one sample period ({h_ns * 1e-9:g} s)")
     need(s.plant.substeps >= 1, "plant.substeps", f"must be >= 1, got {s.plant.substeps}")
     need(s.plant.max_speed_rad_s > 0, "plant.max_speed_rad_s", "must be > 0")
     for key, value in s.bound.as_dict().items():
@@ -423,7 +426,8 @@ class Resolved:
             "initial": {"position": self.initial.q, "velocity": self.initial.qd},
             "trajectory": self.trajectory, "bound": self.bound.as_dict(),
             "controllers": self.controllers,
-            "gains": {law: dataclasses.asdict(g) for law, g in self.gains.items()},
+            "gains": {law: dataclasses.asdict(g) if g is not None else {}     # a gainless law
+                      for law, g in self.gains.items()},
             "faults": joints(self.faults, STAGES),
             "sensor_faults": {"seed": self.sensors.seed, **joints(self.sensors, SENSOR_STAGES)},
             "inertia_uncertainty": None if u is None else {

@@ -15,6 +15,18 @@ import signal
 import sys
 import time
 import typing
+
+
+def _quiet_interrupt(kind, value, tb) -> None:
+    """Ctrl-C before the run's own handling is in place (imports, the first compilation):
+    one line and exit 130, no traceback."""
+    if issubclass(kind, KeyboardInterrupt):
+        print("interrupted: nothing was run", file=sys.stderr)
+        sys.exit(130)
+    sys.__excepthook__(kind, value, tb)
+
+
+sys.excepthook = _quiet_interrupt
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
@@ -25,23 +37,22 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from ppc_controller_node.laws import LAWS, check_law, label
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
-from scenarios.config import Resolved, ScenarioError, find_scenario, load_scenario, resolve
+from scenarios.config import (BYTES_PER_SAMPLE, Resolved, ScenarioError, find_scenario,
+                              load_scenario, resolve)
 from scenarios.backends.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one
 from scenarios.score import score_recordings
 
 
 def _controllers(text: str) -> list[str]:
     names = [c.strip() for c in text.split(",") if c.strip()]
-    bad = []
+    if not names:
+        raise argparse.ArgumentTypeError(f"no controller named; choose from {','.join(LAWS)}, "
+                                         "or name a plug-in law as module:Class")
     for c in names:
         try:
             check_law(c)
-        except ValueError:
-            bad.append(c)
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown controller(s) {bad}; choose from "
-                                         f"{','.join(LAWS)}, or name a plug-in law as "
-                                         "module:Class")
+        except ValueError as err:         # why, as the law's own module says it
+            raise argparse.ArgumentTypeError(str(err)) from None
     return names
 
 
@@ -70,6 +81,40 @@ def _rtf(text: str) -> float:
     if not (math.isfinite(x) and 0.0 < x <= 1e6):
         raise argparse.ArgumentTypeError(f"must be > 0 and <= 1e6, got {text}")
     return x
+
+
+class PipeSafe:
+    """stdout that outlives its reader: once a write fails because the pipe was closed
+    (``run.py … | head``), what follows is dropped and the run goes on to its summary."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+        self.closed_by_reader = False
+
+    def write(self, text: str) -> int:
+        if not self.closed_by_reader:
+            try:
+                return self._stream.write(text)
+            except (BrokenPipeError, ValueError):
+                self._drop()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.closed_by_reader:
+            try:
+                self._stream.flush()
+            except (BrokenPipeError, ValueError):
+                self._drop()
+
+    def _drop(self) -> None:
+        self.closed_by_reader = True
+        try:                                    # the interpreter's last flush must not fail
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+        except OSError:
+            pass
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -109,12 +154,21 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def warm_up(r: Resolved, backend: str, console: Console) -> None:
-    """Load, or the first time compile, every kernel the runs need, before any run starts."""
+    """Load, or the first time compile, every kernel the runs need, before any run starts; a
+    damaged entry of the kernel cache is compiled again, with a note."""
     from scenarios.backends._warm import warm_up as load_kernels
     if not compiling.has_compiled_code():
         console.print("compiling the kernels (first run after installation or a change of a "
                       "core file; cached for the runs after it) ...", highlight=False)
-    w = load_kernels(r, r.controllers, loops=backend == "inprocess")
+    try:
+        w = load_kernels(r, r.controllers, loops=backend == "inprocess")
+    except Exception as err:
+        if not compiling.is_cache_damage(err):
+            raise
+        console.print(f"the kernel cache has a damaged entry ({type(err).__name__}: {err}): "
+                      f"compiling the kernels again ...", highlight=False)
+        compiling.clear_cache()
+        w = load_kernels(r, r.controllers, loops=backend == "inprocess")
     if w.compiled:
         console.print(f"compiled {w.compiled} kernels in {w.seconds:.1f} s (cache: {w.cache})",
                       highlight=False)
@@ -162,6 +216,13 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                 bar.stop_task(tasks[c])
                 if err.outcome.status == "failed":
                     CANCEL.set()          # a failed job stops the others too
+                return
+            except Exception as err:      # the orchestrator's own failure: said, never lost
+                outcomes[c] = RunOutcome(c, out / f"{c}.mcap", "failed",
+                                         time.monotonic() - t0,
+                                         f"not run: {type(err).__name__}: {err}")
+                bar.stop_task(tasks[c])
+                CANCEL.set()
                 return
             finally:
                 free.append(lease)
@@ -216,6 +277,22 @@ def _in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[R
             for c in r.controllers]
 
 
+def _disk_problem(r: Resolved) -> str | None:
+    """The output folder's disk without room for the recordings (about
+    :data:`BYTES_PER_SAMPLE` a sample, each controller), in one line, or None."""
+    import shutil
+    need = r.samples * BYTES_PER_SAMPLE * len(r.controllers) + 50 * 2 ** 20
+    where = Path(r.output_dir).resolve()
+    while not where.exists():                 # the folder is made later: its disk's
+        where = where.parent
+    free = shutil.disk_usage(where).free
+    if free < need:
+        return (f"{r.output_dir}: its disk has {free / 2 ** 20:.0f} MiB free and the "
+                f"recordings need about {need / 2 ** 20:.0f} MiB: free some space or "
+                f"--out elsewhere")
+    return None
+
+
 def _port_free(port: int) -> None:
     """OSError if nothing can listen on 127.0.0.1:``port`` (in use, or not allowed). A port
     whose last connections are still closing (TIME_WAIT, a live run just before) is free, as
@@ -235,7 +312,9 @@ def refuse(err: Exception) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    console = Console(width=None if sys.stdout.isatty() else 160)
+    if not isinstance(sys.stdout, PipeSafe):
+        sys.stdout = PipeSafe(sys.stdout)
+    console = Console(file=sys.stdout, width=None if sys.stdout.isatty() else 160)
     try:
         path = find_scenario(args.scenario)
         s = load_scenario(path)
@@ -246,6 +325,11 @@ def main(argv: list[str] | None = None) -> int:
                     output_dir=args.out, seed=args.seed, allow_large=args.allow_large)
     except ScenarioError as err:
         return refuse(f"{path}: {err}")
+    if args.rtf and r.period_ns * 1e-9 / args.rtf > r.watchdog_timeout_s / 2:
+        return refuse(f"--rtf {args.rtf:g}: one sample of {r.period_ns * 1e-9:g} s would take "
+                      f"{r.period_ns * 1e-9 / args.rtf:.3g} s of wall time, beyond half the "
+                      f"watchdog's {r.watchdog_timeout_s:g} s; the slowest pace this scenario "
+                      f"allows is --rtf {2 * r.period_ns * 1e-9 / r.watchdog_timeout_s:.3g}")
     out = Path(r.output_dir)
     if args.live is not None:
         try:
@@ -253,12 +337,19 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as err:
             return refuse(f"--live {args.live}: cannot serve on 127.0.0.1:{args.live}: "
                           f"{err.strerror or err}")
+    problem = compiling.cache_problem() or _disk_problem(r)
+    if problem:                                   # before anything is made
+        return refuse(problem)
     try:
         lock = lock_folder(out)
     except (FolderBusy, OSError) as err:
         return refuse(err)
     compiling.prepare_cache()
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
+                                           or os.environ.get("ROS_HOME")):
+        os.environ["ROS_LOG_DIR"] = str(out / "logs" / "ros")   # rcl's logs need a home
+    for sig in (signal.SIGTERM, signal.SIGHUP):    # a closed terminal stops as SIGTERM does
+        signal.signal(sig, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     jobs = 1 if args.live is not None else max(1, min(args.jobs, len(r.controllers)))
     leases = [lease_domain() for _ in range(jobs)]
     code = 0
@@ -299,8 +390,8 @@ def main(argv: list[str] | None = None) -> int:
                               f"{escape(o.message or 'a node process was stopped by a signal')}",
                               highlight=False)
             code = 1
-        signal.signal(signal.SIGINT, signal.SIG_IGN)     # the summary is written whatever comes
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):   # the summary is written
+            signal.signal(sig, signal.SIG_IGN)                          # whatever comes
         score_recordings(outcomes, out, plots=not args.no_plots and code == 0, console=console)
         for o in outcomes:
             if o.mcap.is_file():

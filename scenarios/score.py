@@ -64,14 +64,19 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     scenario_name = None
 
     def load(item):
+        p = Path(getattr(item, "mcap", item))
         try:
-            return load_run(Path(getattr(item, "mcap", item))), None
+            run = load_run(p)
+            return (run, score_run(run, p)), None
         except (OSError, ValueError, KeyError, struct.error, McapError) as err:
             return None, err
+        except Exception as err:        # any other file: not one this command can score
+            return None, ValueError(f"{p}: not a recording scenarios/run.py made "
+                                    f"({type(err).__name__}: {err})")
     # two at a time: reading a recording back is mostly zstd and numpy, which release the GIL
     with ThreadPoolExecutor(2) as pool:
         results = list(pool.map(load, runs))
-    for item, (run, err) in zip(runs, results):
+    for item, (scored, err) in zip(runs, results):
         p = Path(getattr(item, "mcap", item))
         name = getattr(item, "controller", None)
         if err is not None:
@@ -79,10 +84,13 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
                          "message": f"{getattr(item, 'message', '')} (no scores: {err})".strip(),
                          "samples": 0, "mcap": str(p)})
             continue
+        run, row = scored
         name = name or run.scenario.get("controller", p.stem)
         scenario_name = scenario_name or run.scenario.get("name", p.parent.name)
         wall = getattr(item, "wall_s", None)
-        row = score_run(run, p, round(wall, 2) if wall else (wall_s or {}).get(name))
+        given = round(wall, 2) if wall else (wall_s or {}).get(name)
+        if given is not None:           # else the recording's own
+            row["wall_s"] = given
         row["status"] = getattr(item, "status", None) or run.recording.get("status") or (
             "completed" if run.recording.get("complete") else "incomplete")
         row["message"] = getattr(item, "message", "")
@@ -149,6 +157,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no such file: {', '.join(missing)}", file=sys.stderr)
         return 2
     from puma_sim_node.formats.mcap_recover import is_closed, recover
+    from puma_sim_node.formats.mcap_writer import MAGIC
+    foreign = []
+    for f in args.files:
+        with open(f, "rb") as fh:
+            if fh.read(len(MAGIC)) != MAGIC:
+                foreign.append(str(f))
+    if foreign:
+        print(f"error: not an MCAP file (it does not begin with the MCAP magic): "
+              f"{', '.join(foreign)}", file=sys.stderr)
+        return 2
     cut = [f for f in args.files if not is_closed(f)]
     if cut and not args.recover:
         print(f"error: not closed (its writer was killed?): {', '.join(map(str, cut))}; "

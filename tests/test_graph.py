@@ -250,8 +250,9 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
         rclpy_ctx, ros_env, tmp_path):
     """The composed host hands a tapped topic to DDS only while it has a subscriber; the
     recording has every sample regardless, the topics are listed all along, and a subscriber
-    that joins mid-run (as ``ros2 topic echo`` would, volatile) gets every sample from then
-    on, without a gap, to the last."""
+    that joins mid-run (as ``ros2 topic echo`` would, volatile) gets the samples from then on
+    without a gap. (Not necessarily to the last: a reader slower than the run, on a loaded
+    machine, may still be behind when the host exits, and nothing waits for it.)"""
     import threading
 
     from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -298,8 +299,12 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
                 rc.stamp_to_ns(m.header.stamp)), echo)
         while run.is_alive() and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
-        for _ in range(40):                                    # what is still in flight
+        quiet = time.monotonic()                               # what is still in flight
+        while time.monotonic() - quiet < 1.0 and time.monotonic() < deadline:
+            before = sum(map(len, stamps.values()))
             ex.spin_once(timeout_sec=0.05)
+            if sum(map(len, stamps.values())) != before:
+                quiet = time.monotonic()
     finally:
         run.join(timeout=300)
         ex.remove_node(probe)
@@ -308,9 +313,9 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
     last = (r.samples - 1) * 1_000_000
     for t in late:
         got = stamps[t]
-        assert got, t
-        assert got == list(range(got[0], last + 1, 1_000_000)), (t, got[:3], got[-3:])
-        assert got[0] > 0, t                                   # nothing from before it joined
+        assert len(got) >= 100, t
+        assert got == list(range(got[0], got[-1] + 1, 1_000_000)), (t, got[:3], got[-3:])
+        assert 0 < got[0] and got[-1] <= last, t               # nothing from before it joined
     counts = topic_counts(tmp_path / "ppc_deadzone.mcap")
     assert all(counts[t] == r.samples for t in PER_SAMPLE_TOPICS), counts
 

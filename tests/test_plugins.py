@@ -104,20 +104,6 @@ def test_the_compiled_computed_torque_gives_the_bits_of_the_plain_python_one():
             assert getattr(fast, f).tobytes() == getattr(plain, f).tobytes(), (scen, f)
 
 
-class _Bad(PluginLaw):
-    def update(self, t_s, dt_s, q, qd, ref):
-        return self.gains, {}
-
-
-@pytest.mark.parametrize("out, problem", [((1.0, 2.0), "not 3 finite torques"),
-                                          ((1.0, math.nan, 0.0), "not 3 finite torques"),
-                                          ("abc", "not 3 finite torques")])
-def test_a_law_that_returns_no_torque_is_named(out, problem):
-    shell = PluginShell(_Bad(out, make_law("ctc").trajectory), "bad:Bad")
-    with pytest.raises(ValueError, match=rf"bad:Bad\.update returned .*{problem}"):
-        shell.update(0.0, (0.0,) * 3, (0.0,) * 3)
-
-
 def test_the_shell_keeps_time_in_order_and_refuses_too_many_diagnostics():
     law = make_law("ctc")
     law.update(0.1, (0.0,) * 3, (0.0,) * 3)
@@ -221,3 +207,30 @@ def test_a_users_own_kernel_is_compiled_in_process_with_the_samples_of_the_stepp
     assert len(compiled.t) == len(stepped.t) == 5000
     for a, b in ((compiled.q, stepped.q), (compiled.qd, stepped.qd), (compiled.u, stepped.u)):
         assert a.tobytes() == b.tobytes()
+
+
+def test_a_users_kernel_leaves_nothing_in_the_shared_cache_that_needs_its_module(tmp_path):
+    """A user's kernel compiles the shared functions (the diagnostics) with its own types:
+    a later process without the user's module, on the same kernel cache, still loads and runs
+    every built-in law (a cache index naming the user's types could not be loaded there)."""
+    import os
+    import subprocess
+    import sys
+    (tmp_path / "laws").mkdir()
+    (tmp_path / "laws" / "fastlaws.py").write_text(USER_KERNEL_LAW)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    run = ("from puma_sim_node import plant\n"
+           "from ppc_controller_node.laws import make_law\n"
+           "from scenarios.backends.inprocess import simulate\n"
+           "for name in {names}:\n"
+           "    r = simulate(make_law(name), plant.PlantConfig(), (0.0,) * 3, (0.0,) * 3, 1000.0,"
+           " 0.05)\n"
+           "    print(name, len(r.t))\n")
+    user = subprocess.run([sys.executable, "-c", run.format(names=["fastlaws:FastPd"])],
+                          env={**env, "PYTHONPATH": f"{tmp_path / 'laws'}:{env.get('PYTHONPATH', '')}"},
+                          capture_output=True, text=True, timeout=600)
+    assert user.returncode == 0, user.stderr
+    later = subprocess.run([sys.executable, "-c", run.format(names=["pid", "ppc", "ctc"])],
+                           env=env, capture_output=True, text=True, timeout=600)
+    assert later.returncode == 0, later.stderr
+    assert later.stdout.split() == ["pid", "50", "ppc", "50", "ctc", "50"]

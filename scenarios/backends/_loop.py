@@ -31,10 +31,11 @@ from ppc_controller_node.pid import pid_kernel
 from ppc_controller_node.ppc import ppc_kernel
 from ppc_controller_node.smpid import smpid_kernel
 from ppc_controller_node.base import sample_inputs
+from ppc_controller_node.plugin import LawError, PluginShell
 from puma_sim_node.compiling import floats3, jit_nogil
 from puma_sim_node.plant import advance
 
-COMPLETED, DIVERGED, FAULT_FAILED = 0, 1, 2
+COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED = 0, 1, 2, 3
 
 
 class LoopArgs(NamedTuple):
@@ -161,11 +162,21 @@ _closed_loop_in_python = _as_python(_closed_loop)
 def _python_loop(law, a: LoopArgs):
     """:func:`_closed_loop` in Python for a plug-in law (``PluginShell``), the same code with
     the law's ``update_raw`` as the controller node calls it, so the samples are those of the
-    node graph (``a.k`` and ``a.mem`` are unused: the shell keeps the law's memory)."""
+    node graph (``a.k`` and ``a.mem`` are unused: the shell keeps the law's memory). Returns
+    the loop's outcome and the law's LawError, or None: after a LawError the outcome is
+    LAW_FAILED with the samples before the failed one done (their rows are stored), the plant
+    state that of the block's start."""
+    calls = [0]
+
     def step(k, mem, t, dt, qm, qdm, ref):
+        calls[0] += 1
         u, d = law.update_raw(t, dt, qm, qdm, ref)
         return u, mem, d
-    return _closed_loop_in_python(step, a)
+    try:
+        return (*_closed_loop_in_python(step, a), None)
+    except LawError as err:
+        return calls[0] - 1, LAW_FAILED, 0, a.q, a.qd, a.t_plant, (0.0, 0.0, 0.0), None, \
+            a.fmem, err
 
 
 def _loop_of(kernel):
@@ -226,6 +237,7 @@ class Block:
     t_plant: float
     u_last: tuple
     arrays: dict[str, np.ndarray]
+    law_error: Exception | None = None     # status LAW_FAILED: the plug-in law's LawError
 
 
 def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: int, h_ns: int,
@@ -254,12 +266,14 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
         w=float(law.trajectory.w), max_speed=float(max_speed), out_q=arrays["q"],
         out_qd=arrays["qd"], out_u=arrays["u"], out_ua=arrays["u_a"], out_g=arrays["g"],
         out_ref=arrays["ref"], out_diag=arrays["diag"], out_m=arrays["measured"])
-    if type(law).__name__ == "PluginShell":   # a plug-in law: the same loop, stepped in Python
-        done, status, failed, q, qd, t_plant, u, _, faults.memory = _python_loop(law, a)
+    law_error = None
+    if isinstance(law, PluginShell):          # a plug-in law: the same loop, stepped in Python
+        done, status, failed, q, qd, t_plant, u, _, faults.memory, law_error = \
+            _python_loop(law, a)
     else:
         done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
             _loop_of(type(law).kernel)(a)
     if done:
         law.continue_after((first + done - 1) * h_ns)
     return Block(done, status, failed, q, qd, t_plant, u,
-                 {k: v[:done] for k, v in arrays.items()})
+                 {k: v[:done] for k, v in arrays.items()}, law_error)

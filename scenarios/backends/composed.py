@@ -30,6 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
+from ppc_controller_node.plugin import PluginShell
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
@@ -125,6 +126,12 @@ def main(argv: list[str] | None = None) -> int:
             nodes.append(recorder)
             for n in nodes[:-1]:
                 _hosted(recorder, n)
+            law = getattr(next((n for n in nodes if n.get_name() == "ppc_controller"), None),
+                          "law", None)
+            if isinstance(law, PluginShell):   # a hung law ends the process: the file first
+                law.on_hang += [lambda message: recorder.close("failed"),
+                                lambda message: ended(status_out, "ppc_controller",
+                                                      rc.ExitCode.LAW_ERROR, message)]
         except ValueError as err:
             ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"

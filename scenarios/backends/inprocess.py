@@ -17,7 +17,7 @@ from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
 from fault_injector_node.sensors import SensorConfig, SensorPath
 from ppc_controller_node.base import SCALAR_COLUMNS, ControlLaw, Diagnostics, KernelLaw
 from puma_sim_node import plant
-from scenarios.backends._loop import COMPLETED, DIVERGED, FAULT_FAILED, run_loop
+from scenarios.backends._loop import COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, run_loop
 from scenarios.config import Resolved
 
 Vec3 = tuple[float, float, float]
@@ -120,6 +120,8 @@ def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
     if b.status == FAULT_FAILED:
         raise ValueError(bias_failure(injector.config, b.failed_joint, done * h_ns * 1e-9, b.q,
                                       b.qd, b.u_last))
+    if b.status == LAW_FAILED:
+        raise b.law_error
     a = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts])
                                           for k in parts[0]}
     t = np.arange(0, done, keep_every)[:len(a["q"])] * h_ns * 1e-9
@@ -130,7 +132,8 @@ def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
 
 
 def record(r: Resolved, controller: str, mcap: Path, progress=None,
-           block_samples: int = 20_000, stop=None, live=None, rtf: float = 0.0) -> tuple[str, float]:
+           block_samples: int = 20_000, stop=None, live=None, rtf: float = 0.0,
+           on_hang=None) -> tuple[str, float]:
     """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
     node graph: the compiled closed loop (:mod:`scenarios.backends._loop`) in blocks of
     ``block_samples``, each block's messages encoded at once (:func:`cdr.encode_joint_states`,
@@ -143,14 +146,18 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     Returns ("completed" | "diverged" | "interrupted", wall seconds); "interrupted" when the
     event ``stop`` is set (checked between blocks) or an exception ends the run. A failed bias
     expression raises ValueError after the samples before it are recorded and the file is
-    closed. The file's ``recording`` metadata says whether it is complete and counts what is
-    in it.
+    closed; a plug-in law's failure raises its LawError after the file is closed as
+    ``failed``. A plug-in law that hangs ends the process (:class:`PluginShell`): the file is
+    closed as ``failed`` first, then ``on_hang`` (if given) is called with the message. The
+    file's ``recording`` metadata says whether it is complete and counts what is in it.
     """
+    import threading
     import time
 
     from fault_injector_node.faults import FAULT_STATE_NAMES
     from ppc_controller_node.base import DIAGNOSTIC_NAMES
     from ppc_controller_node.laws import make_law
+    from ppc_controller_node.plugin import LawError, PluginShell
     from puma_sim_node import visualization
     from puma_sim_node.formats import cdr
     from puma_sim_node import conventions as rc
@@ -166,6 +173,21 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     measured = not r.sensors.is_pass_through()
     sink = McapSink(mcap, recorded_topics(measured), library="puma-ppc in-process backend")
     sink.live = live
+    closing = threading.Lock()
+
+    def close(status: str) -> float:
+        """Close the recording as ended with ``status`` (once); the wall seconds so far."""
+        wall = time.monotonic() - t0
+        with closing:
+            if not sink.closed:
+                sink.metadata("parameter_changes", {"changes": []})   # no ROS parameters here
+                sink.metadata("recording", {"complete": status == "completed", "status": status,
+                                            "counts": sink.recorded_counts(),
+                                            "wall_s": round(wall, 3)})
+                sink.finish()
+        return wall
+    if isinstance(law, PluginShell):       # a hung law ends the process: the file first
+        law.on_hang[:0] = [lambda message: close("failed")] + ([on_hang] if on_hang else [])
     sink.metadata("scenario", r.only(controller).record())
     sink.metadata("versions", versions())
     sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(cfg), 0)
@@ -180,7 +202,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     q, qd = r.initial.q, r.initial.qd
     t_plant, last_effort = 0.0, np.zeros((1, 3))
     t_prev = -visualization.MARKER_PERIOD_NS     # so that sample 0 carries markers
-    status, error = "interrupted", None
+    status, error, law_error = "interrupted", None, None
     try:
         for first in range(0, n, block_samples):
             if stop is not None and stop.is_set():
@@ -223,6 +245,9 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                 error = bias_failure(injector.config, b.failed_joint,
                                      (first + b.done) * h_ns * 1e-9, b.q, b.qd, b.u_last)
                 break
+            if b.status == LAW_FAILED:          # the samples before it are recorded
+                status, law_error = "failed", b.law_error
+                break
             if b.status == DIVERGED:            # as the plant node: publish the diverged state
                 status = "diverged"
                 t_end = (first + b.done) * h_ns
@@ -234,11 +259,9 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
         else:
             status = "completed"
     finally:
-        wall = time.monotonic() - t0
-        sink.metadata("parameter_changes", {"changes": []})    # no ROS parameters here
-        sink.metadata("recording", {"complete": status == "completed", "status": status,
-                                    "counts": sink.recorded_counts(), "wall_s": round(wall, 3)})
-        sink.finish()
+        wall = close(status)
+    if law_error is not None:
+        raise law_error
     if error is not None:
         raise ValueError(f"fault model failed: {error}")
     return status, wall
@@ -250,12 +273,14 @@ def main(argv: list[str] | None = None) -> int:
     Runs one controller of the resolved scenario stored in FILE.json (as the orchestrator
     writes it), reporting :class:`Progress` and, at its end, :class:`Ended`
     (:mod:`scenarios.backends.status`); exit code 0 when it completed, 4 if the plant
-    diverged, 5 if the fault model failed (``Ended`` names ``fault_injector``), 130 on SIGINT
-    or SIGTERM (the recording is closed first, marked incomplete).
+    diverged, 5 if the fault model failed (``Ended`` names ``fault_injector``), 6 if a plug-in
+    law failed or hung (``Ended`` names ``ppc_controller``; the law's traceback or stack on
+    stderr), 130 on SIGINT or SIGTERM (the recording is closed first, marked incomplete).
     """
     import argparse
     import json
     import signal
+    import sys
     import threading
 
     from puma_sim_node import compiling
@@ -291,9 +316,19 @@ def main(argv: list[str] | None = None) -> int:
         from scenarios.recording.live import LiveServer
         from scenarios.recording.mcap_io import recorded_topics
         live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
+    from ppc_controller_node.plugin import LawError, PluginShell
+
+    hang_after_s = min(PluginShell.hang_after_s, r.watchdog_timeout_s / 2)
+    PluginShell.hang_after_s = hang_after_s          # what the plant's watchdog would allow
     try:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
-                           live=live, rtf=args.rtf)
+                           live=live, rtf=args.rtf,
+                           on_hang=lambda message: status_out.send(
+                               Ended("ppc_controller", "law_error", message)))
+    except LawError as err:                  # as the controller node: its traceback to the log
+        print(f"{err.details}{err}", file=sys.stderr, flush=True)
+        status_out.send(Ended("ppc_controller", "law_error", str(err)))
+        return int(ExitCode.LAW_ERROR)
     except ValueError as err:
         status_out.send(Ended("fault_injector", "protocol", str(err)))
         return int(ExitCode.PROTOCOL)          # as the fault injector node

@@ -220,6 +220,9 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
             procs.append(sim)
             _wait_for_ready(lines, procs, timeout_s=120.0)
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend])
+        if status == "completed" and not _closed_and_complete(mcap):
+            raise RunFailed(f"node {_HOLDS[backend]} ended (exit 0) but its recording "
+                            f"{mcap.name} is not closed and complete: the run did not finish")
     except RunFailed as err:
         status = "interrupted" if str(err) in ("interrupted", "cancelled") else "failed"
         message = str(err) + _stopped_note(procs)
@@ -249,6 +252,16 @@ def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
         except ValueError as err:
             message += f" (recording unreadable: {err})"
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message, recovered)
+
+
+def _closed_and_complete(mcap: Path) -> bool:
+    """Whether the recording was closed (footer and summary) and says it is complete."""
+    from puma_sim_node.formats.mcap_recover import is_closed
+    from puma_sim_node.formats.mcap_reader import read_metadata
+    try:
+        return is_closed(mcap) and bool(read_metadata(mcap)["recording"]["complete"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
 
 
 def _stopped_note(procs: list[_Proc]) -> str:
@@ -284,6 +297,8 @@ def _how(code: int) -> str:
     """How a process ended, in words: 'failed (protocol)', 'was killed by SIGKILL'."""
     if code < 0:
         return f"was killed by {signal.Signals(-code).name}"
+    if code == 0:
+        return "exited (0) before the end of the run"
     if code in ExitCode._value2member_map_:
         return f"failed ({ExitCode(code).name.lower()})"
     return f"died (exit {code})"
@@ -346,6 +361,9 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
     code = sim.p.returncode
     message = ended.message if ended else ""
     if code == ExitCode.OK:
+        if ended is None or ended.reason != "ok":
+            raise RunFailed(f"node {holds} exited (0) before the end of the run, without its "
+                            f"end status: {sim.tail(1) or 'nothing in its log'}")
         return "completed", message
     if code == ExitCode.DIVERGED:
         return "diverged", message or sim.tail(1)

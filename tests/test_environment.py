@@ -1,0 +1,179 @@
+"""A hostile machine costs one line, never a traceback: an unusable or damaged kernel cache, a
+full disk, no HOME, a closed terminal or stdout, Ctrl-C during the first compilation, files
+that are not the project's recordings. Each case is a class; the runs are real commands."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections import namedtuple
+from pathlib import Path
+
+import pytest
+
+from puma_sim_node import compiling
+from scenarios import run
+from test_bad_input import GOOD, _nothing_may_start, _refused  # noqa: F401 (the fixture)
+from test_e2e import RUN
+
+SHORT = "name: env\nduration_s: 0.2\ncontrol_rate_hz: 1000\ncontrollers: [pid]\n"
+
+
+@pytest.mark.parametrize("kind", ["a regular file", "inside a regular file"])
+def test_a_kernel_cache_folder_that_cannot_be_made_is_one_line(tmp_path, capsys, monkeypatch,
+                                                                kind):
+    a_file = tmp_path / "cache_file"
+    a_file.write_text("not a folder")
+    where = a_file if kind == "a regular file" else a_file / "below"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(where))
+    monkeypatch.setattr(compiling.config, "CACHE_DIR", str(where / "digest"))
+    f = tmp_path / "good.yaml"
+    f.write_text(GOOD)
+    line = _refused([str(f), "--out", str(tmp_path / "out")], capsys, tmp_path / "out")
+    assert "NUMBA_CACHE_DIR" in line and "cannot be made" in line, line
+
+
+@pytest.mark.parametrize("full", ["cache", "output"])
+def test_a_full_disk_is_one_line_before_anything_is_made(tmp_path, capsys, monkeypatch, full):
+    usage = namedtuple("usage", "total used free")
+    real = shutil.disk_usage
+    cache = Path(compiling.config.CACHE_DIR).resolve()
+
+    def disk_usage(path):
+        on_cache = Path(path).resolve() == cache
+        if (full == "cache") == on_cache:
+            return usage(10 ** 9, 10 ** 9 - 2 ** 20, 2 ** 20)     # 1 MiB free
+        return real(path)
+    monkeypatch.setattr(shutil, "disk_usage", disk_usage)
+    f = tmp_path / "good.yaml"
+    f.write_text(GOOD)
+    line = _refused([str(f), "--out", str(tmp_path / "out")], capsys, tmp_path / "out")
+    assert "1 MiB free" in line, line
+    assert ("NUMBA_CACHE_DIR" in line) == (full == "cache"), line
+
+
+def _scenario(tmp_path) -> Path:
+    f = tmp_path / "env.yaml"
+    f.write_text(SHORT)
+    return f
+
+
+def _summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_a_damaged_kernel_cache_entry_is_compiled_again_with_a_note(procs, tmp_path):
+    cache = tmp_path / "cache"
+    env = {**procs.env, "NUMBA_CACHE_DIR": str(cache)}
+    f = _scenario(tmp_path)
+    first = procs.start(RUN + [str(f), "--backend", "inprocess", "--out", str(tmp_path / "a"),
+                               "--no-plots"], env=env)
+    assert first.wait(timeout=600) == 0
+    entries = sorted(cache.rglob("*.nbi")) + sorted(cache.rglob("*.nbc"))
+    assert entries
+    for p in entries[::3]:                    # cut short, as a full disk or a crash leaves them
+        p.write_bytes(p.read_bytes()[: max(1, p.stat().st_size // 2)])
+    again = procs.start(RUN + [str(f), "--backend", "inprocess", "--out", str(tmp_path / "b"),
+                               "--no-plots"], env=env)
+    out, err = again.communicate(timeout=600)
+    assert again.returncode == 0, out + err
+    assert "Traceback" not in out + err
+    assert "damaged entry" in out
+    assert _summary(tmp_path / "b")["runs"][0]["status"] == "completed"
+
+
+def test_a_run_without_home_completes(procs, tmp_path):
+    """rcl puts its logs under $HOME: without one, a run's logs go to its output folder."""
+    env = {k: v for k, v in procs.env.items() if k not in ("HOME", "ROS_HOME", "ROS_LOG_DIR")}
+    p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", "composed", "--out",
+                           str(tmp_path / "out"), "--no-plots"], env=env)
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, out + err
+    assert _summary(tmp_path / "out")["runs"][0]["status"] == "completed"
+
+
+def test_a_closed_stdout_never_stops_a_run_or_loses_its_summary(procs, tmp_path):
+    """``run.py … | head -1``: the reader goes away after its first line."""
+    p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", "inprocess", "--out",
+                           str(tmp_path / "out"), "--no-plots"])
+    p.stdout.readline()
+    p.stdout.close()                          # as head does
+    err = p.stderr.read()
+    assert p.wait(timeout=600) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err
+    assert _summary(tmp_path / "out")["runs"][0]["status"] == "completed"
+
+
+def _wait_for(path: Path, p: subprocess.Popen, timeout_s: float = 120) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.05)
+
+
+def test_a_closed_terminal_stops_the_run_as_sigterm_does(procs, tmp_path):
+    """SIGHUP: every node stopped, summary.json written with the runs' true status."""
+    f = tmp_path / "long.yaml"
+    f.write_text("name: hup\nduration_s: 60\ncontrollers: [pid]\n")
+    p = procs.start(RUN + [str(f), "--backend", "composed", "--out", str(tmp_path / "out"),
+                           "--no-plots", "--rtf", "1"])
+    _wait_for(tmp_path / "out" / "pid.mcap", p)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGHUP)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, out + err
+    assert "Traceback" not in out + err
+    (r,) = _summary(tmp_path / "out")["runs"]
+    assert r["status"] == "interrupted"
+
+
+def test_ctrl_c_during_the_first_compilation_is_one_line(procs, tmp_path):
+    env = {**procs.env, "NUMBA_CACHE_DIR": str(tmp_path / "empty_cache")}
+    p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", "inprocess", "--out",
+                           str(tmp_path / "out"), "--no-plots"], env=env)
+    deadline = time.monotonic() + 120
+    while "compiling the kernels" not in (line := p.stdout.readline()):
+        assert line and time.monotonic() < deadline, p.communicate()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, out + err
+    assert "Traceback" not in out + err
+
+
+@pytest.mark.parametrize("what", ["png", "empty", "other_tool"])
+def test_score_py_names_what_is_not_one_of_its_recordings(tmp_path, what):
+    f = tmp_path / f"thing.{'png' if what == 'png' else 'mcap'}"
+    if what == "png":
+        f.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(200))
+    elif what == "empty":
+        f.write_bytes(b"")
+    else:                                     # a valid MCAP with a JointState of 2 joints
+        from mcap_ros2.writer import Writer
+        with open(f, "wb") as fh:
+            w = Writer(fh)
+            schema = w.register_msgdef("sensor_msgs/msg/JointState", (
+                "std_msgs/Header header\nstring[] name\nfloat64[] position\n"
+                "float64[] velocity\nfloat64[] effort\n================================"
+                "================================================\nMSG: std_msgs/Header\n"
+                "builtin_interfaces/Time stamp\nstring frame_id\n"))
+            for k in range(10):
+                w.write_message("/joint_states", schema, {
+                    "header": {"stamp": {"sec": 0, "nanosec": k}, "frame_id": ""},
+                    "name": ["a", "b"], "position": [0.0, 1.0], "velocity": [], "effort": []},
+                    log_time=k, publish_time=k)
+            w.finish()
+    score = [sys.executable, str(Path(run.__file__).parent / "score.py"), str(f),
+             "--out", str(tmp_path / "scored"), "--no-plots"]
+    p = subprocess.run(score, capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in p.stdout + p.stderr
+    if what == "other_tool":
+        assert p.returncode == 0, p.stderr
+        (r,) = json.loads((tmp_path / "scored" / "summary.json").read_text())["runs"]
+        assert "rms_rad" not in r and "not a recording" in r["message"], r
+    else:
+        assert p.returncode == 2 and "not an MCAP file" in p.stderr, p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1

@@ -1,0 +1,201 @@
+"""A plug-in law with bugs is named, never blamed on the graph: whatever it raises, a
+``sys.exit``, a bad output, a hang, or an ``os._exit`` ends the run as the law's failure (or as
+a process that did not finish), with summary.json true to the run and a readable recording of
+the samples before it; a law that prints, or has no gains, runs as any other."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from ppc_controller_node.plugin import LawError, PluginLaw, PluginShell
+from puma_sim_node.formats.mcap_reader import read_metadata
+from puma_sim_node.formats.mcap_recover import is_closed
+from test_e2e import RUN
+
+LAWS = '''
+import os, sys, time
+from ppc_controller_node.plugin import PluginLaw
+
+class Pd(PluginLaw):
+    def update(self, t_s, dt_s, q, qd, ref):
+        x, xd, _ = ref
+        return tuple(900.0 * (x[i] - q[i]) + 90.0 * (xd[i] - qd[i]) for i in range(3)), {}
+
+class Raises(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        if t_s >= 0.1:
+            {}.pop("a key the user forgot")
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Exits(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        if t_s >= 0.1:
+            sys.exit(3)
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Hangs(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        if t_s >= 0.1:
+            while True:
+                pass
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Vanishes(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        if t_s >= 0.1:
+            os._exit(0)
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Mutates(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        ref[0][1] = 0.0
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Wrong(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        return [0.0, 0.0], {}
+
+class Chatty(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        print('{"status": "ended", "node": "puma_sim", "reason": "ok", "message": "fake"}')
+        print('{"status": "ready"}', file=sys.stderr)
+        return super().update(t_s, dt_s, q, qd, ref)
+'''
+
+#: law -> (run status, what its message says)
+EXPECTED = {
+    "Raises": ("failed", "node ppc_controller failed (law_error): law hostile:Raises raised "
+                         "KeyError at t = 0.1 s: 'a key the user forgot'"),
+    "Exits": ("failed", "law hostile:Exits called sys.exit(3) at t = 0.1 s"),
+    "Hangs": ("failed", "law hostile:Hangs hung: update has not returned for"),
+    "Vanishes": ("failed", "exited (0) before the end of the run"),
+    "Mutates": ("failed", "law hostile:Mutates raised TypeError at t = 0 s"),
+    "Wrong": ("failed", "law hostile:Wrong.update returned ([0.0, 0.0], {}) at t = 0 s: u is "
+                        "not 3 torques"),
+    "Chatty": ("completed", ""),
+}
+
+
+@pytest.fixture
+def hostile(tmp_path):
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "hostile.py").write_text(LAWS)
+    return folder
+
+
+def _run(procs, hostile, tmp_path, law: str, backend: str) -> tuple[dict, str, str]:
+    f = tmp_path / "s.yaml"
+    f.write_text("name: hostile\nduration_s: 0.3\ncontrol_rate_hz: 1000\n")
+    env = {**procs.env, "PYTHONPATH": f"{hostile}:{procs.env.get('PYTHONPATH', '')}"}
+    p = procs.start(RUN + [str(f), "--controllers", f"hostile:{law}", "--backend", backend,
+                           "--out", str(tmp_path / "out"), "--no-plots"], env=env)
+    out, err = p.communicate(timeout=240)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    (run,) = summary["runs"]
+    return run, out, err
+
+
+def _check(run: dict, out: str, err: str, law: str, tmp_path) -> None:
+    status, says = EXPECTED[law]
+    assert run["status"] == status, (run, out, err)
+    assert says in run["message"], run["message"]
+    assert "Traceback" not in out + err
+    mcap = tmp_path / "out" / f"hostile:{law}.mcap"
+    assert is_closed(mcap)                          # closed by its writer, or recovered
+    meta = read_metadata(mcap)["recording"]
+    assert meta["complete"] == (status == "completed")
+    if law == "Raises":          # the law's own traceback is in the controller's log
+        logs = "".join(p.read_text() for p in (tmp_path / "out" / "logs").rglob("*.log"))
+        assert "a key the user forgot" in logs and 'hostile.py", line' in logs
+
+
+@pytest.mark.parametrize("law", sorted(EXPECTED))
+def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
+    run, out, err = _run(procs, hostile, tmp_path, law, "inprocess")
+    _check(run, out, err, law, tmp_path)
+    if law == "Raises":          # the samples before the failing one are recorded
+        assert run["samples"] == 100
+
+
+@pytest.mark.parametrize("backend", ["composed", "processes"])
+@pytest.mark.parametrize("law", ["Raises", "Hangs", "Vanishes"])
+def test_a_buggy_law_on_the_graph_is_named_the_same_way(procs, hostile, tmp_path, law,
+                                                        backend):
+    run, out, err = _run(procs, hostile, tmp_path, law, backend)
+    _check(run, out, err, law, tmp_path)
+
+
+class _Echo(PluginLaw):
+    def __init__(self, gains, trajectory, returns) -> None:
+        super().__init__(gains, trajectory)
+        self.returns = returns
+
+    def update(self, t_s, dt_s, q, qd, ref):
+        return self.returns
+
+
+@pytest.mark.parametrize("returns, what", [
+    ((0.0, 0.0), "u is not 3 torques"),
+    ((0.0, 0.0, 0.0), "not (u, extras)"),
+    (None, "not (u, extras)"),
+    (((0.0, 0.0), {}), "u is not 3 torques"),
+    (("abc", {}), "u is not 3 torques"),
+    (((0.0, "x", 0.0), {}), "u is not 3 torques"),
+    (((0.0, math.nan, 0.0), {}), "u is not finite"),
+    (((math.inf, 0.0, 0.0), None), "u is not finite"),
+    (((0.0, 0.0, 0.0), [1.0]), "its extras are not a dict"),
+    (((0.0, 0.0, 0.0), {"e": "high"}), "an extra of ('e',) is not a float"),
+])
+def test_every_output_outside_the_contract_is_a_law_error_naming_the_law(returns, what):
+    from ppc_controller_node.trajectory import SLOW
+    law = _Echo(None, SLOW, returns)
+    law.EXTRA = ("e",)
+    shell = PluginShell(law, "mine:Echo")
+    with pytest.raises(LawError, match=r"law mine:Echo\.update returned .* at t = 0 s: "):
+        shell.step(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    try:
+        shell.reset()
+        shell.step(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    except LawError as err:
+        assert str(err).endswith(what) and err.details == ""
+
+
+def test_a_law_gets_inputs_it_cannot_change_and_a_hang_is_named_after_its_limit():
+    """The inputs are tuples of floats (numpy arrays in, tuples out); a hang ends the
+    process with ExitCode.LAW_ERROR after the host's callbacks, the message last on stderr."""
+    import numpy as np
+    from ppc_controller_node.trajectory import SLOW
+
+    seen = []
+
+    class Keeps(PluginLaw):
+        def update(self, t_s, dt_s, q, qd, ref):
+            seen.append((q, qd, ref))
+            return (0.0, 0.0, 0.0), {}
+    PluginShell(Keeps(None, SLOW), "k").step(0, np.zeros(3), np.zeros(3))
+    q, qd, ref = seen[0]
+    assert all(type(v) is tuple and all(type(x) is float for x in v) for v in (q, qd, *ref))
+    code = textwrap.dedent("""
+        import sys, time
+        from ppc_controller_node.plugin import PluginLaw, PluginShell
+        from ppc_controller_node.trajectory import SLOW
+        class Sleeps(PluginLaw):
+            def update(self, t_s, dt_s, q, qd, ref):
+                time.sleep(60)
+        shell = PluginShell(Sleeps(None, SLOW), "mine:Sleeps")
+        shell.hang_after_s = 0.5
+        shell.on_hang.append(lambda m: print("host callback:", m, flush=True))
+        shell.step(0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    """)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 6
+    assert p.stdout.startswith("host callback: law mine:Sleeps hung")
+    assert p.stderr.strip().splitlines()[-1] == (
+        "law mine:Sleeps hung: update has not returned for 0.5 s at t = 0 s")
+    assert "time.sleep(60)" in p.stderr or "in update" in p.stderr     # where it hangs
