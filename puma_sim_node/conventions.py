@@ -77,6 +77,13 @@ class ExitCode(enum.IntEnum):
     DIVERGED = 4
     PROTOCOL = 5
     LAW_ERROR = 6        # a plug-in law raised, exited, hung or returned what it must not
+    DISK_FULL = 7        # the recording's disk filled up
+
+
+def disk_full(err: BaseException) -> bool:
+    """Whether ``err`` is a write that failed for want of space (no space, or over quota)."""
+    import errno
+    return isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
 
 
 def period_ns(rate_hz: float) -> int:

@@ -177,3 +177,21 @@ def test_score_py_names_what_is_not_one_of_its_recordings(tmp_path, what):
     else:
         assert p.returncode == 2 and "not an MCAP file" in p.stderr, p.stderr
         assert len(p.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+def test_a_disk_that_fills_during_a_run_is_named_as_such(procs, tmp_path, backend):
+    """The recording written to /dev/full (every write: no space left): the run fails naming
+    the recorder and the full disk, summary.json says so, no traceback in any log."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "pid.mcap").symlink_to("/dev/full")
+    p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", backend, "--out", str(out),
+                           "--no-plots"])
+    stdout, stderr = p.communicate(timeout=600)
+    assert p.returncode == 1, stdout + stderr
+    (r,) = _summary(out)["runs"]
+    assert r["status"] == "failed"
+    assert "node recorder failed (disk_full)" in r["message"] and "disk" in r["message"]
+    logs = "".join(f.read_text() for f in (out / "logs").rglob("*.log"))
+    assert "Traceback" not in logs + stdout + stderr

@@ -106,10 +106,17 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, halt.signal)
     meta = json.loads(open(args.metadata).read())
     measured = measured_run(meta)
-    sink = McapSink(args.output, recorded_topics(measured),
-                    library="puma-ppc composed backend (rclpy, publisher taps)")
-    for name, doc in meta.items():
-        sink.metadata(name, doc)
+    try:
+        sink = McapSink(args.output, recorded_topics(measured),
+                        library="puma-ppc composed backend (rclpy, publisher taps)")
+        for name, doc in meta.items():
+            sink.metadata(name, doc)
+    except OSError as err:
+        if not rc.disk_full(err):
+            raise
+        ended(status_out, "recorder", rc.ExitCode.DISK_FULL,
+              f"{args.output}: the disk is full ({err.strerror}); nothing was recorded")
+        return int(rc.ExitCode.DISK_FULL)
     if args.live is not None:
         from scenarios.recording.live import LiveServer
         sink.live = LiveServer(args.live, recorded_topics(measured))
@@ -175,11 +182,22 @@ def main(argv: list[str] | None = None) -> int:
             halt.watch(recorder.finished)
             _spin_while(ex, lambda: not recorder.finished.done(), 30.0, halt)
         ended(status_out, first.get_name(), code, first.ending.message)
+    except OSError as err:
+        if not rc.disk_full(err):
+            raise
+        ended(status_out, "recorder", rc.ExitCode.DISK_FULL,
+              f"{args.output}: the disk filled up ({err.strerror}); the recording holds what "
+              f"was written before")
+        code, status = int(rc.ExitCode.DISK_FULL), "failed"
     finally:
-        if recorder is not None:
-            recorder.close(status)
-        else:
-            sink.finish()
+        try:
+            if recorder is not None:
+                recorder.close(status)
+            else:
+                sink.finish()
+        except OSError as err:          # a full disk: what is on it is recovered
+            if not rc.disk_full(err):
+                raise
         if sink.live is not None:
             sink.live.close()
         for n in nodes:

@@ -275,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     (:mod:`scenarios.backends.status`); exit code 0 when it completed, 4 if the plant
     diverged, 5 if the fault model failed (``Ended`` names ``fault_injector``), 6 if a plug-in
     law failed or hung (``Ended`` names ``ppc_controller``; the law's traceback or stack on
-    stderr), 130 on SIGINT or SIGTERM (the recording is closed first, marked incomplete).
+    stderr), 7 if the recording's disk filled up (``Ended`` names ``recorder``), 130 on SIGINT
+    or SIGTERM (the recording is closed first, marked incomplete).
     """
     import argparse
     import json
@@ -284,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     from puma_sim_node import compiling
-    from puma_sim_node.conventions import ExitCode
+    from puma_sim_node.conventions import ExitCode, disk_full
     from puma_sim_node.process import adopt_parent
     from scenarios.backends.status import Ended, Progress, StatusWriter
 
@@ -325,6 +326,12 @@ def main(argv: list[str] | None = None) -> int:
                            live=live, rtf=args.rtf,
                            on_hang=lambda message: status_out.send(
                                Ended("ppc_controller", "law_error", message)))
+    except OSError as err:
+        if not disk_full(err):
+            raise
+        status_out.send(Ended("recorder", "disk_full", f"{args.output}: the disk filled up "
+                              f"({err.strerror}); the recording holds what was written before"))
+        return int(ExitCode.DISK_FULL)
     except LawError as err:                  # as the controller node: its traceback to the log
         print(f"{err.details}{err}", file=sys.stderr, flush=True)
         status_out.send(Ended("ppc_controller", "law_error", str(err)))
