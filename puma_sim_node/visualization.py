@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from puma_sim_node.compiling import jit
+from puma_sim_node.formats.cdr import stamp_fields
 
 #: Modified-DH lengths [m] (AKB).
 A2, D2, D3, A3, D4 = 0.4318, 0.2435, -0.0934, -0.0203, 0.4331
@@ -235,17 +236,22 @@ def arm_markers(t_ns: int, q: Sequence[float], ns: str = "arm",
     return bytes(arm_markers_block(np.array([t_ns]), np.array([q], dtype=float), ns, rgba)[0])
 
 
+def _stamped_rows(template: bytes, stamp_offsets: tuple[int, ...], t_ns) -> np.ndarray:
+    """``template`` once per stamp of ``t_ns`` [ns] (uint8 (N, size)), every stamp field of
+    it (at the byte offsets ``stamp_offsets``) set to its row's stamp."""
+    sec, nsec = stamp_fields(t_ns)
+    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(sec), 1))
+    for at in stamp_offsets:
+        rows[:, at:at + 4], rows[:, at + 4:at + 8] = sec, nsec
+    return rows
+
+
 def arm_markers_block(t_ns: np.ndarray, q: np.ndarray, ns: str = "arm",
                       rgba: tuple = (1.0, 0.55, 0.1, 1.0)) -> np.ndarray:
     """:func:`arm_markers` of many samples at once (namespace ``ns``, colour ``rgba``): (M,
     size) uint8, row k the message of stamp t_ns[k] and joint angles q[k] (M, 3)."""
     template, stamps, points = _layout(ns, tuple(rgba))
-    t_ns = np.asarray(t_ns, dtype=np.int64)
-    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(t_ns), 1))
-    sec = (t_ns // 1_000_000_000).astype("<i4").view(np.uint8).reshape(-1, 4)
-    nsec = (t_ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(-1, 4)
-    for at in stamps:
-        rows[:, at:at + 4], rows[:, at + 4:at + 8] = sec, nsec
+    rows = _stamped_rows(template, stamps, t_ns)
     fk = np.array([_fk(float(a), float(b), float(c)) for a, b, c in q]).reshape(-1, 6, 3)
     for at, p in points:
         rows[:, at:at + 24] = np.ascontiguousarray(fk[:, p, :], dtype="<f8").view(np.uint8)
@@ -333,13 +339,9 @@ def tf_block(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
     robot_state_publisher publishes them) at joint angles q[k] (M, 3) [rad], each stamped
     t_ns[k] [ns]. A joint's rotation is its origin's rotation times Rz(q_i)."""
     template, stamps, rotations = _tf_layout(TF_JOINTS)
-    t_ns = np.asarray(t_ns, dtype=np.int64)
-    q = np.asarray(q, dtype=float).reshape(len(t_ns), 3)
-    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(t_ns), 1))
-    sec = (t_ns // 1_000_000_000).astype("<i4").view(np.uint8).reshape(-1, 4)
-    nsec = (t_ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(-1, 4)
-    for i, (name, st, rot) in enumerate(zip(TF_JOINTS, stamps, rotations)):
-        rows[:, st:st + 4], rows[:, st + 4:st + 8] = sec, nsec
+    rows = _stamped_rows(template, stamps, t_ns)
+    q = np.asarray(q, dtype=float).reshape(len(rows), 3)
+    for i, (name, rot) in enumerate(zip(TF_JOINTS, rotations)):
         x, y, z, w = quaternion_of_rpy(*JOINTS[name][4])
         s, c = np.sin(q[:, i] / 2), np.cos(q[:, i] / 2)       # (x, y, z, w) * (0, 0, s, c)
         quat = np.stack([x * c + y * s, y * c - x * s, z * c + w * s, w * c - z * s], axis=1)
