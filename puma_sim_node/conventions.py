@@ -86,6 +86,13 @@ def disk_full(err: BaseException) -> bool:
     return isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
 
 
+def disk_full_message(recording: object, err: OSError) -> str:
+    """The one line of a run whose ``recording`` could not be written for want of space
+    (``err``, the failed write)."""
+    return (f"{recording}: the disk filled up ({err.strerror}); the recording holds what was "
+            f"written before")
+
+
 def period_ns(rate_hz: float) -> int:
     """Sample period [ns] of ``rate_hz``, which must divide 1 s into whole nanoseconds."""
     if not (rate_hz > 0.0 and math.isfinite(rate_hz)):

@@ -67,7 +67,10 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
         p = Path(getattr(item, "mcap", item))
         try:
             run = load_run(p)
-            return (run, score_run(run, p)), None
+            name = getattr(item, "controller", None) or run.scenario.get("controller", p.stem)
+            wall = getattr(item, "wall_s", None)
+            wall = round(wall, 2) if wall else (wall_s or {}).get(name)
+            return (run, name, score_run(run, p, wall)), None
         except (OSError, ValueError, KeyError, struct.error, McapError) as err:
             return None, err
         except Exception as err:        # any other file: not one this command can score
@@ -84,13 +87,8 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
                          "message": f"{getattr(item, 'message', '')} (no scores: {err})".strip(),
                          "samples": 0, "mcap": str(p)})
             continue
-        run, row = scored
-        name = name or run.scenario.get("controller", p.stem)
+        run, name, row = scored
         scenario_name = scenario_name or run.scenario.get("name", p.parent.name)
-        wall = getattr(item, "wall_s", None)
-        given = round(wall, 2) if wall else (wall_s or {}).get(name)
-        if given is not None:           # else the recording's own
-            row["wall_s"] = given
         row["status"] = getattr(item, "status", None) or run.recording.get("status") or (
             "completed" if run.recording.get("complete") else "incomplete")
         row["message"] = getattr(item, "message", "")

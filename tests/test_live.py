@@ -192,10 +192,7 @@ def test_a_viewer_that_stops_reading_never_holds_the_run_back(procs, tmp_path, b
         channels = json.loads(ws.recv(timeout=30))["channels"]        # advertise
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [
             {"id": c["id"], "channelId": c["id"]} for c in channels]}))
-        t0 = time.monotonic()
-        out, err = run.communicate(timeout=300)                       # and never read again
-        ended_in = time.monotonic() - t0
+        out, err = run.communicate(timeout=150)       # and never read again: a hang fails here
     assert run.returncode == 0, out + err
     logs = "".join(p.read_text() for p in (tmp_path / "out" / "logs" / "ppc").glob("*.log"))
     assert "reads slower than the run: dropping" in logs          # the recording process's
-    assert ended_in < 150, ended_in

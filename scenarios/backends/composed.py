@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         if not rc.disk_full(err):
             raise
         ended(status_out, "recorder", rc.ExitCode.DISK_FULL,
-              f"{args.output}: the disk is full ({err.strerror}); nothing was recorded")
+              rc.disk_full_message(args.output, err))
         return int(rc.ExitCode.DISK_FULL)
     if args.live is not None:
         from scenarios.recording.live import LiveServer
@@ -133,8 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             nodes.append(recorder)
             for n in nodes[:-1]:
                 _hosted(recorder, n)
-            law = getattr(next((n for n in nodes if n.get_name() == "ppc_controller"), None),
-                          "law", None)
+            law = next((n.law for n in nodes if isinstance(n, ControllerNode)), None)
             if isinstance(law, PluginShell):   # a hung law ends the process: the file first
                 law.on_hang += [lambda message: recorder.close("failed"),
                                 lambda message: ended(status_out, "ppc_controller",
@@ -186,8 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         if not rc.disk_full(err):
             raise
         ended(status_out, "recorder", rc.ExitCode.DISK_FULL,
-              f"{args.output}: the disk filled up ({err.strerror}); the recording holds what "
-              f"was written before")
+              rc.disk_full_message(args.output, err))
         code, status = int(rc.ExitCode.DISK_FULL), "failed"
     finally:
         try:

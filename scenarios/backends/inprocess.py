@@ -187,6 +187,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                 sink.finish()
         return wall
     if isinstance(law, PluginShell):       # a hung law ends the process: the file first
+        law.hang_after_s = min(law.hang_after_s, r.watchdog_timeout_s / 2)   # as the watchdog
         law.on_hang[:0] = [lambda message: close("failed")] + ([on_hang] if on_hang else [])
     sink.metadata("scenario", r.only(controller).record())
     sink.metadata("versions", versions())
@@ -285,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     from puma_sim_node import compiling
-    from puma_sim_node.conventions import ExitCode, disk_full
+    from puma_sim_node.conventions import ExitCode, disk_full, disk_full_message
     from puma_sim_node.process import adopt_parent
     from scenarios.backends.status import Ended, Progress, StatusWriter
 
@@ -317,10 +318,8 @@ def main(argv: list[str] | None = None) -> int:
         from scenarios.recording.live import LiveServer
         from scenarios.recording.mcap_io import recorded_topics
         live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
-    from ppc_controller_node.plugin import LawError, PluginShell
+    from ppc_controller_node.plugin import LawError
 
-    hang_after_s = min(PluginShell.hang_after_s, r.watchdog_timeout_s / 2)
-    PluginShell.hang_after_s = hang_after_s          # what the plant's watchdog would allow
     try:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
                            live=live, rtf=args.rtf,
@@ -329,8 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         if not disk_full(err):
             raise
-        status_out.send(Ended("recorder", "disk_full", f"{args.output}: the disk filled up "
-                              f"({err.strerror}); the recording holds what was written before"))
+        status_out.send(Ended("recorder", "disk_full", disk_full_message(args.output, err)))
         return int(ExitCode.DISK_FULL)
     except LawError as err:                  # as the controller node: its traceback to the log
         print(f"{err.details}{err}", file=sys.stderr, flush=True)
