@@ -39,6 +39,7 @@ class FaultInjectorNode(Node):
                                                     rc.QOS_LOCKSTEP))
         self._states: dict[int, tuple] = {}
         self._commands: dict[int, tuple] = {}
+        self._answered = -1        # stamp of the last sample answered on /applied_effort
         self.ending = rc.Ending()
         self._out_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_APPLIED_EFFORT,
                                           rc.QOS_LOCKSTEP)
@@ -52,11 +53,26 @@ class FaultInjectorNode(Node):
     def _fail(self, message: str) -> None:
         self.ending.end(self, rc.ExitCode.PROTOCOL, message)
 
+    def _out_of_turn(self, topic: str, what: str, t_ns: int, pending: dict) -> bool:
+        """Whether a message stamped ``t_ns`` on ``topic`` breaks the lock-step round (the run
+        then ended naming it): one sample is in flight, so a state or command is newer than the
+        last answered sample and is the only one of its kind waiting."""
+        if t_ns > self._answered and not pending:
+            return False
+        waiting = f", while the one stamped {min(pending)} ns waits" if pending else ""
+        self._fail(rc.protocol_refusal(self, topic, (
+            f"{what} stamped {t_ns} ns out of turn: the last answered sample is "
+            f"{self._answered} ns{waiting}")))
+        return True
+
     def _on_state(self, raw: bytes) -> None:
         try:
             t_ns, *pair = cdr.decode_state(raw, "joint_states")
         except (ValueError, struct.error):
             return   # a diverged last sample: the plant is ending the run
+        if self.ending.finished.done() or self._out_of_turn(
+                rc.TOPIC_JOINT_STATES, "state", t_ns, self._states):
+            return
         if self._measured_pub is not None:
             self._measured_pub.publish(measured_message(t_ns, *self._sensors.measure(t_ns, *pair)))
         self._states[t_ns] = pair
@@ -64,11 +80,16 @@ class FaultInjectorNode(Node):
 
     def _on_command(self, raw: bytes) -> None:
         try:
-            t_ns, self._commands[t_ns] = cdr.decode_effort(raw, "effort_command")
+            t_ns, u = cdr.decode_effort(raw, "effort_command")
         except (ValueError, struct.error) as err:
             t_ns = cdr.stamp_ns(raw) if len(raw) >= 12 else -1
-            self._fail(f"protocol: {err} at t={t_ns} ns")
+            self._fail(rc.protocol_refusal(self, rc.TOPIC_EFFORT_COMMAND,
+                                           f"{err} at t={t_ns} ns"))
             return
+        if self.ending.finished.done() or self._out_of_turn(
+                rc.TOPIC_EFFORT_COMMAND, "command", t_ns, self._commands):
+            return
+        self._commands[t_ns] = u
         self._try(t_ns)
 
     def _try(self, t_ns: int) -> None:
@@ -82,11 +103,10 @@ class FaultInjectorNode(Node):
         except ValueError as err:
             self._fail(f"fault model failed at t={t_ns * 1e-9:.6f} s: {err}")
             return
+        self._answered = t_ns
         applied, state = injector_messages(t_ns, u_a, g1, g2)
         self._out_pub.publish(applied)
         self._state_pub.publish(state)
-        for stale in [k for k in self._states if k < t_ns]:   # answered samples never come back
-            del self._states[stale]
 
 
 def injector_messages(t_ns: int, u_a, g1, g2) -> tuple[bytes, bytes]:

@@ -103,16 +103,8 @@ class ControllerNode(Node):
             self.ending.end(self, rc.ExitCode.LAW_ERROR, str(err))
             return
         except ValueError as err:    # the node fails at once, naming the sample
-            topic = self._p["state_topic"]
-            message = f"sample t={t_ns} ns on {topic} not answered: {err}"
-            foreign = rc.foreign_publishers(self, [topic])
-            if foreign:
-                message += f"; publishers outside the run's graph: {'; '.join(foreign)}"
-            elif "time must increase" in str(err):
-                message += ("; a message that is not the plant's next sample comes from a "
-                            "publisher outside the run's graph (msgs_conventions.md, foreign "
-                            "publishers)")
-            self.ending.end(self, rc.ExitCode.PROTOCOL, message)
+            self.ending.end(self, rc.ExitCode.PROTOCOL, rc.protocol_refusal(
+                self, self._p["state_topic"], f"sample t={t_ns} ns not answered: {err}"))
             return
         cmd, ref_msg, diag_msg = controller_messages(t_ns, u, diag, ref)
         self._cmd_pub.publish(cmd)

@@ -161,21 +161,23 @@ class PumaSimNode(Node):
 
     def _refused(self, raw: bytes, expected: int):
         """The command's effort if it is a valid answer to the sample, else None with the run
-        ended naming what is wrong (its decoding, its stamp, its effort, in that order)."""
+        ended naming what is wrong (its decoding, its stamp, its effort, in that order) and
+        who sent it if that is a foreign publisher (:func:`ros_common.protocol_refusal`)."""
+        topic = self._p["command_topic"]
         try:
             got, _, _, _, effort = cdr.decode_joint_state(raw)
         except (ValueError, struct.error) as err:
-            self._finish(rc.ExitCode.PROTOCOL, f"protocol: undecodable command: {err}")
-            return None
+            return self._refuse(topic, f"undecodable command: {err}")
         if not self._started or got != expected:
-            self._finish(rc.ExitCode.PROTOCOL, f"protocol: command stamped {got} ns on "
-                         f"{self._p['command_topic']}, expected {expected} ns (sample {self._k})")
-            return None
+            return self._refuse(topic, f"command stamped {got} ns, expected {expected} ns "
+                                f"(sample {self._k})")
         try:
-            return rc.read_vec3(effort, f"{self._p['command_topic']}.effort")
+            return rc.read_vec3(effort, f"{topic}.effort")
         except ValueError as err:
-            self._finish(rc.ExitCode.PROTOCOL, f"protocol: {err} at sample {self._k}")
-            return None
+            return self._refuse(topic, f"{err} at sample {self._k}")
+
+    def _refuse(self, topic: str, detail: str) -> None:
+        self._finish(rc.ExitCode.PROTOCOL, rc.protocol_refusal(self, topic, detail))
 
     def _on_command(self, raw: bytes) -> None:
         if self.ending.finished.done():

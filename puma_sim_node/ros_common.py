@@ -7,9 +7,10 @@ rclpy are in :mod:`puma_sim_node.conventions` (re-exported here). The contract b
 from __future__ import annotations
 
 import sys
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -139,20 +140,72 @@ class Ending:
 _UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 
 
-def foreign_publishers(node: Node, topics) -> list[str]:
-    """The publishers, seen from ``node``'s graph, of ``topics`` (names in
-    :data:`TOPIC_WRITERS`) that are not the topic's writer, each as ``"<node> on <topic>
-    (GID …)"``; a publisher whose node is not discovered yet is left for a later look."""
+class Foreign(NamedTuple):
+    """A publisher of a graph topic that is not the topic's writer: its node (``None`` while
+    discovery has not named it), the topic and its endpoint GID (hex)."""
+    node: str | None
+    topic: str
+    gid: str
+
+    def __str__(self) -> str:
+        who = self.node if self.node is not None else "a node not yet discovered"
+        return f"{who} on {self.topic} (GID {self.gid})"
+
+
+def foreign_publishers(node: Node, topics) -> list[Foreign]:
+    """The publishers, seen from ``node``'s graph, of ``topics`` that are not the topic's writer
+    (:data:`TOPIC_WRITERS`; a topic not in it has none to tell). A publisher whose node
+    discovery has not named yet is one of them once its topic has more than the one writer
+    (the graph's own writer, discovered by then, is never listed)."""
     out = []
     for topic in topics:
-        for info in node.get_publishers_info_by_topic(topic):
+        writer = TOPIC_WRITERS.get(topic)
+        infos = node.get_publishers_info_by_topic(topic) if writer else []
+        for info in infos:
+            gid = ".".join(f"{x:02x}" for x in info.endpoint_gid[:16])
             if info.node_name == _UNKNOWN_NODE:
+                if len(infos) > 1:
+                    out.append(Foreign(None, topic, gid))
                 continue
             name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-            if name != TOPIC_WRITERS[topic]:
-                gid = ".".join(f"{x:02x}" for x in info.endpoint_gid[:16])
-                out.append(f"{name} on {topic} (GID {gid})")
+            if name != writer:
+                out.append(Foreign(name, topic, gid))
     return out
+
+
+#: Why a foreign publisher stops the run (msgs_conventions.md, "Foreign publishers").
+FOREIGN_REASON = ("not a node of the run's graph, so its messages would be taken for the "
+                  "graph's own; the run is stopped")
+#: How long a node that has seen a foreign publisher waits for discovery to name its node.
+NAMING_WAIT_S = 1.0
+
+
+def foreign_message(foreign: list[Foreign], detail: str = "", recorded: bool = True) -> str:
+    """The one text of a run stopped for ``foreign`` publishers: ``foreign publisher <who>:
+    [<detail>; ]<FOREIGN_REASON>…``; ``recorded=False`` (the recorder's: it drops every message
+    of a topic that has a second writer) adds that none of their messages is in the record."""
+    what = f"{detail}; " if detail else ""
+    kept = "" if recorded else ", with none of its messages recorded"
+    return (f"foreign publisher {'; '.join(map(str, foreign))}: {what}{FOREIGN_REASON}{kept} "
+            "(msgs_conventions.md, foreign publishers)")
+
+
+def protocol_refusal(node: Node, topic: str, detail: str) -> str:
+    """The message by which a node of the graph ends the run (:data:`ExitCode.PROTOCOL`) for a
+    message on ``topic`` that breaks the lock-step protocol (``detail``: what it was). A
+    foreign publisher of the topic is what sends such a message: the graph is looked at for up
+    to :data:`NAMING_WAIT_S` of wall time until it shows one with its node named (discovery
+    lags the message), and the text is :func:`foreign_message`'s; with none seen,
+    ``protocol: <detail> on <topic>``."""
+    deadline = time.monotonic() + NAMING_WAIT_S
+    while True:
+        foreign = foreign_publishers(node, [topic])
+        if any(f.node for f in foreign) or time.monotonic() >= deadline:
+            break
+        time.sleep(0.05)
+    if foreign:
+        return foreign_message(foreign, detail)
+    return f"protocol: {detail} on {topic}"
 
 
 def ns_to_stamp(t_ns: int) -> Time:

@@ -5,6 +5,7 @@ import select
 import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -402,27 +403,154 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
     assert score_file(mcap)["parameter_changes"] == changes
 
 
-@pytest.mark.parametrize("backend", ["processes", "composed"])
-def test_a_foreign_publisher_on_a_graph_topic_stops_the_run_and_never_enters_its_record(
-        rclpy_ctx, ros_env, tmp_path, backend):
-    """What ``ros2 topic pub --qos-durability transient_local --qos-reliability reliable
-    /effort_command sensor_msgs/JointState '{effort: [50, 50, 50]}'`` does mid-run: the run
-    fails naming the foreign node, and no message of it is in the recording or its scores."""
-    from scenarios.analysis.scoring import score_file
-    from scenarios.config import Scenario, resolve
-    from puma_sim_node.formats.mcap_reader import read_tapes
-    r = resolve(Scenario(name="foreign", duration_s=4.0, control_rate_hz=1000.0,
-                         controllers=("pid",)), output_dir=str(tmp_path))
+class _Graph:
+    """A node's graph view for :func:`ros_common.foreign_publishers`: the publishers of each
+    topic as (node name or None while undiscovered, GID byte), changed by ``views`` one per
+    look."""
+
+    def __init__(self, *views: dict[str, list]) -> None:
+        self.views = list(views)
+
+    def get_publishers_info_by_topic(self, topic):
+        from types import SimpleNamespace
+        view = self.views.pop(0) if len(self.views) > 1 else self.views[0]
+        return [SimpleNamespace(node_name=n.rsplit("/", 1)[1] if n else "_NODE_NAME_UNKNOWN_",
+                                node_namespace="/", endpoint_gid=[g] * 24)
+                for n, g in view.get(topic, [])]
+
+
+def test_foreign_publishers_are_every_publisher_of_a_graph_topic_but_its_one_writer():
+    """Named, or by GID alone while discovery has not named its node; a lone undiscovered
+    publisher (the writer itself, early) and topics outside the graph are nobody's."""
+    js = rc.TOPIC_JOINT_STATES
+    assert rc.foreign_publishers(_Graph({js: [("/puma_sim", 1)]}), [js]) == []
+    assert rc.foreign_publishers(_Graph({js: [(None, 1)]}), [js]) == []
+    assert rc.foreign_publishers(_Graph({"/mine": [("/a", 1), ("/b", 2)]}), ["/mine"]) == []
+    named = rc.foreign_publishers(_Graph({js: [("/puma_sim", 1), ("/intruder", 2)]}), [js])
+    assert [str(f) for f in named] == [f"/intruder on {js} (GID {'.'.join(['02'] * 16)})"]
+    unnamed = rc.foreign_publishers(_Graph({js: [("/puma_sim", 1), (None, 3)]}), [js])
+    assert [str(f) for f in unnamed] == [
+        f"a node not yet discovered on {js} (GID {'.'.join(['03'] * 16)})"]
+    # the writer of one topic publishing another is foreign there
+    cmd = rc.TOPIC_EFFORT_COMMAND
+    assert [f.node for f in rc.foreign_publishers(
+        _Graph({cmd: [("/ppc_controller", 1), ("/puma_sim", 4)]}), [js, cmd])] == ["/puma_sim"]
+
+
+def test_a_protocol_refusal_waits_for_discovery_to_name_the_foreign_node(monkeypatch):
+    """The node is named once the graph shows it (within NAMING_WAIT_S); until then, or with
+    no foreign publisher at all, the message says what it can, and names the topic."""
+    cmd = rc.TOPIC_EFFORT_COMMAND
+    late = _Graph({cmd: [("/ppc_controller", 1), (None, 2)]},
+                  {cmd: [("/ppc_controller", 1), (None, 2)]},
+                  {cmd: [("/ppc_controller", 1), ("/intruder", 2)]})
+    text = rc.protocol_refusal(late, cmd, "command stamped 0 ns")
+    assert text.startswith(f"foreign publisher /intruder on {cmd} (GID 02.")
+    assert "command stamped 0 ns; not a node of the run's graph" in text
+    monkeypatch.setattr(rc, "NAMING_WAIT_S", 0.2)
+    never = _Graph({cmd: [("/ppc_controller", 1), (None, 2)]})
+    assert rc.protocol_refusal(never, cmd, "x").startswith(
+        f"foreign publisher a node not yet discovered on {cmd}")
+    alone = _Graph({cmd: [("/ppc_controller", 1)]})
+    assert rc.protocol_refusal(alone, cmd, "command stamped 0 ns") == (
+        f"protocol: command stamped 0 ns on {cmd}")
+
+
+_ROUNDS = {   # messages the fault injector gets, (kind, t in ms); whether it ends the run
+    "in turn": ([("s", 0), ("c", 0), ("c", 1), ("s", 1), ("s", 2)], False),
+    "a command before its state": ([("c", 0), ("s", 0), ("c", 1), ("s", 1)], False),
+    "a command of an answered sample": ([("s", 0), ("c", 0), ("s", 1), ("c", 0)], True),
+    "a state of an answered sample": ([("s", 0), ("c", 0), ("s", 0)], True),
+    "a second command waiting": ([("c", 0), ("c", 5)], True),
+    "a second state waiting": ([("s", 0), ("s", 1)], True),
+}
+
+
+@pytest.mark.parametrize("case", list(_ROUNDS))
+def test_the_fault_injector_refuses_a_state_or_command_out_of_turn(rclpy_ctx, monkeypatch,
+                                                                    case):
+    """One sample is in flight in the lock-step round: a state or command stamped at or before
+    the last answered sample, or while another of its kind waits, ends the run (protocol)
+    naming the topic; every message in turn is answered."""
+    from fault_injector_node.node import FaultInjectorNode
+    from puma_sim_node.formats import cdr
+    monkeypatch.setattr(rc, "NAMING_WAIT_S", 0.0)
+    node = FaultInjectorNode()
+    try:
+        sent, refused = _ROUNDS[case]
+        for kind, ms in sent:
+            t_ns = ms * 1_000_000
+            if kind == "s":
+                node._on_state(cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, (0.1,) * 3,
+                                                      (0.0,) * 3))
+            else:
+                node._on_command(cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, effort=(1.0,) * 3))
+        assert node.ending.finished.done() is refused, node.ending.message
+        if refused:
+            assert node.ending.exit_code == rc.ExitCode.PROTOCOL
+            topic = rc.TOPIC_JOINT_STATES if "state" in case else rc.TOPIC_EFFORT_COMMAND
+            assert node.ending.message.startswith("protocol: ") and "out of turn" in (
+                node.ending.message) and node.ending.message.endswith(f" on {topic}")
+        else:
+            assert node._answered == max(ms for kind, ms in sent if kind == "c") * 1_000_000
+    finally:
+        node.destroy_node()
+
+
+def _foreign_message(topic: str):
+    """An intruder's message for ``topic``, unlike any of the graph's: its type's default,
+    a clock at 999 s, a joint state stamped 0 with efforts of 50 N·m (``ros2 topic pub`` of a
+    copied command)."""
+    import importlib
+
+    from scenarios.recording.mcap_io import PROJECT_TOPICS
+    type_name, kind = PROJECT_TOPICS[topic]
+    pkg, _, name = type_name.split("/")
+    msg = getattr(importlib.import_module(f"{pkg}.msg"), name)()
+    if isinstance(msg, JointState):
+        msg = rc.joint_state(0, (0.0,) * 3, (0.0,) * 3, (50.0,) * 3)
+    elif hasattr(msg, "clock"):
+        msg.clock.sec = 999
+    return msg, rc.QOS_LATCHED if kind == "latched" else rc.QOS_LOCKSTEP
+
+
+#: Every topic of the graph on composed; the lock-step round's again on processes.
+_FOREIGN_CASES = ([("composed", t) for t in rc.TOPIC_WRITERS]
+                  + [("processes", t) for t in sorted(rc.LOOP_TOPICS)])
+
+
+@pytest.mark.parametrize("backend,topic", _FOREIGN_CASES)
+def test_a_foreign_publisher_on_any_graph_topic_stops_the_run_naming_it_and_is_not_recorded(
+        rclpy_ctx, ros_env, tmp_path, backend, topic):
+    """What ``ros2 topic pub --qos-durability transient_local --qos-reliability reliable <topic>
+    …`` does mid-run, on every topic of the graph: the run fails with the one protocol message
+    naming the topic and the foreign publisher, whichever node sees it first; no traceback in
+    any node's log; the recording is closed, and no message of the intruder is in it."""
+    import dataclasses
+
+    from mcap.reader import make_reader
+    from rclpy.serialization import serialize_message
+
+    from scenarios.config import Scenario, load_scenario, resolve
+    from puma_sim_node.formats.mcap_reader import read_metadata
+    if topic == rc.TOPIC_MEASURED_STATES:       # only a run with sensor faults has it
+        sensor_noise = Path(__file__).parents[1] / "scenarios" / "sensor_noise.yaml"
+        sc = dataclasses.replace(load_scenario(sensor_noise), name="foreign", duration_s=3.0,
+                                 control_rate_hz=1000.0, controllers=("pid",))
+    else:
+        sc = Scenario(name="foreign", duration_s=3.0, control_rate_hz=1000.0,
+                      controllers=("pid",))
+    r = resolve(sc, output_dir=str(tmp_path))
     run, progress, outcome = _run_in_thread(r, backend, tmp_path, ros_env, rtf=0.5)
     intruder = Node("intruder")
     ex = SingleThreadedExecutor()
     ex.add_node(intruder)
+    msg, qos = _foreign_message(topic)
     run.start()
     try:
-        _spin_until(ex, lambda: not run.is_alive() or (progress and progress[-1] >= 300), 120)
+        _spin_until(ex, lambda: not run.is_alive() or (progress and progress[-1] >= 200), 120)
         assert run.is_alive(), outcome
-        pub = intruder.create_publisher(JointState, rc.TOPIC_EFFORT_COMMAND, rc.QOS_LOCKSTEP)
-        msg = rc.joint_state(0, effort=(50.0, 50.0, 50.0))
+        pub = intruder.create_publisher(type(msg), topic, qos)
         for _ in range(20):
             pub.publish(msg)
             ex.spin_once(timeout_sec=0.05)
@@ -434,13 +562,20 @@ def test_a_foreign_publisher_on_a_graph_topic_stops_the_run_and_never_enters_its
     assert outcome and getattr(outcome[0], "outcome", None) is not None, outcome
     failed = outcome[0].outcome
     assert failed.status == "failed", failed
-    assert "foreign publisher /intruder on /effort_command" in failed.message, failed.message
-    efforts = read_tapes(tmp_path / "pid.mcap", [rc.TOPIC_EFFORT_COMMAND])[
-        rc.TOPIC_EFFORT_COMMAND]
-    assert len(efforts.t_ns) and not (efforts.effort == 50.0).any()
-    assert np.all(np.diff(efforts.t_ns) > 0)                  # only the graph's own, in order
-    s = score_file(tmp_path / "pid.mcap")
-    assert max(s["max_abs_effort_Nm"]) < 50.0, s["max_abs_effort_Nm"]
+    assert "(protocol): foreign publisher " in failed.message, failed.message
+    assert (f"/intruder on {topic} (GID " in failed.message
+            or f"a node not yet discovered on {topic} (GID " in failed.message), failed.message
+    assert "msgs_conventions.md, foreign publishers" in failed.message
+    logs = "".join(f.read_text(errors="replace") for f in tmp_path.rglob("*.log"))
+    assert "Traceback" not in logs, logs[-3000:]
+    mcap = tmp_path / "pid.mcap"
+    assert read_metadata(mcap)["recording"]["status"] == "failed"
+    foreign = serialize_message(msg)
+    with open(mcap, "rb") as f:
+        recorded = [m.data for _, _, m in make_reader(f).iter_messages(topics=[topic])]
+    assert foreign not in recorded
+    if topic in rc.LOOP_TOPICS | {rc.TOPIC_CLOCK}:
+        assert len(recorded) > 0
 
 
 def test_the_recorder_records_every_nodes_log_lines_at_the_simulation_time_it_has_reached(

@@ -66,7 +66,7 @@ class RecorderNode(Node):
         #: ends the run (PROTOCOL) when a publisher foreign to the graph is found
         self.ending = rc.Ending()
         self._watched = [t for t in run_topics(measured) if t in rc.TOPIC_WRITERS]
-        self._unnamed: dict[str, float] = {}    # topic -> when a second writer was first seen
+        self._foreign_since: float | None = None   # when a foreign publisher was first seen
         self.ready = False
         self._announced = False
         self._t0 = time.monotonic()
@@ -121,16 +121,12 @@ class RecorderNode(Node):
             if self.ending.finished.done():
                 return
             if self._subs[topic].get_publisher_count() > 1:
-                self._unnamed.setdefault(topic, time.monotonic())
                 return
             write(cdr)
         return write_own
 
-    def _refuse_foreign(self, publishers: list[str]) -> None:
-        self.ending.end(self, rc.ExitCode.PROTOCOL, (
-            f"foreign publisher {'; '.join(publishers)}: not a node of the run's graph, so its "
-            "messages would be taken for the graph's own; the run is stopped, with none of "
-            "them recorded (msgs_conventions.md, foreign publishers)"))
+    def _refuse_foreign(self, foreign: list[rc.Foreign]) -> None:
+        self.ending.end(self, rc.ExitCode.PROTOCOL, rc.foreign_message(foreign, recorded=False))
 
     def _changes_of(self, write):
         """``write`` for /parameter_events, which also keeps each parameter change accepted by
@@ -165,10 +161,10 @@ class RecorderNode(Node):
     def _on_tick(self) -> None:
         if not self.ending.finished.done():
             foreign = rc.foreign_publishers(self, self._watched)
-            if not foreign:   # a second writer whose node discovery has not named in 2 s
-                foreign = [f"(not yet named) on {t}" for t, since in self._unnamed.items()
-                           if time.monotonic() - since > 2.0]
-            if foreign:
+            if foreign and self._foreign_since is None:
+                self._foreign_since = time.monotonic()
+            if foreign and (any(f.node for f in foreign) or   # or discovery is given its time
+                            time.monotonic() - self._foreign_since >= rc.NAMING_WAIT_S):
                 self._refuse_foreign(foreign)
         if not self.ready and all(s.get_publisher_count() >= 1 for t, s in self._subs.items()
                                    if t not in _PLANT_TOPICS):
