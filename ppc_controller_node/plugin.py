@@ -142,6 +142,11 @@ class PluginShell(SampledLaw):
         self._watchdog: threading.Thread | None = None
 
     @property
+    def calling_t_s(self) -> float:
+        """The sample time [s] of the call of ``update`` in progress (or of the last one)."""
+        return self._calling_t
+
+    @property
     def gains(self) -> Any:
         return self.law.gains
 

@@ -13,7 +13,8 @@ import textwrap
 import pytest
 
 from ppc_controller_node.plugin import LawError, PluginLaw, PluginShell
-from puma_sim_node.formats.mcap_reader import read_metadata
+from puma_sim_node.conventions import TOPIC_JOINT_STATES as JS
+from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
 from puma_sim_node.formats.mcap_recover import is_closed
 from test_e2e import RUN
 
@@ -119,8 +120,10 @@ def _check(run: dict, out: str, err: str, law: str, tmp_path) -> None:
 def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
     run, out, err = _run(procs, hostile, tmp_path, law, "inprocess")
     _check(run, out, err, law, tmp_path)
-    if law == "Raises":          # the samples before the failing one are recorded
+    if law in ("Raises", "Hangs"):      # the samples before the failing one are recorded
         assert run["samples"] == 100
+        tapes = read_tapes(tmp_path / "out" / f"hostile:{law}.mcap", [JS])[JS]
+        assert len(tapes.t_ns) == 100 and tapes.t_ns[-1] == 99_000_000
 
 
 @pytest.mark.parametrize("backend", ["composed", "processes"])

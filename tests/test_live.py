@@ -116,6 +116,41 @@ def test_a_live_port_in_use_is_refused_in_one_line_before_anything_starts(procs,
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
 
 
+def _closed_by_the_listener() -> int:
+    """A port of 127.0.0.1 whose listener is gone and whose last connection the listening side
+    closed first (as a live run's server does at its end): that side waits in TIME_WAIT."""
+    import errno
+    listener = socket.create_server(("127.0.0.1", 0))          # SO_REUSEADDR, as a server
+    port = listener.getsockname()[1]
+    client = socket.create_connection(("127.0.0.1", port))
+    conn, _ = listener.accept()
+    conn.close()                    # the server's side first
+    assert client.recv(1) == b""
+    client.close()
+    listener.close()
+    with socket.socket() as plain:  # the TIME_WAIT is real: a bind without SO_REUSEADDR fails
+        with pytest.raises(OSError) as err:
+            plain.bind(("127.0.0.1", port))
+    assert err.value.errno == errno.EADDRINUSE
+    return port
+
+
+def test_a_port_a_live_run_just_served_on_is_free_for_the_next_live_run():
+    """Right after a live run (its connections closing, TIME_WAIT on the server's side), the
+    check before a run finds the port free and the live server listens on it again."""
+    from scenarios.recording.live import LiveServer
+    from scenarios.run import _port_free
+    port = _closed_by_the_listener()
+    _port_free(port)
+    server = LiveServer(port, {rc.TOPIC_JOINT_STATES: ("sensor_msgs/msg/JointState",
+                                                        "lockstep")})
+    try:
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"]) as ws:
+            assert json.loads(ws.recv(timeout=10))["op"] == "serverInfo"
+    finally:
+        server.close()
+
+
 JS = Path(__file__).resolve().parent / "js"
 
 
@@ -129,7 +164,7 @@ def test_foxgloves_own_protocol_client_decodes_joint_states_and_tf_from_a_live_r
     if shutil.which("node") is None:
         pytest.skip("no node on PATH (CI installs Node.js and runs npm ci in tests/js)")
     assert (JS / "node_modules" / "@foxglove" / "ws-protocol").is_dir(), \
-        "run: npm ci --prefix tests/js (bash .ci/setup does)"
+        "run: npm ci --prefix tests/js (bash .ci/run does)"
     port = _free_port()
     f = _scenario(tmp_path, 3.0)
     run = procs.start(RUN + [str(f), "--backend", backend, "--out", str(tmp_path / "out"),

@@ -240,11 +240,21 @@ class Block:
     law_error: Exception | None = None     # status LAW_FAILED: the plug-in law's LawError
 
 
+def block_arrays(n: int) -> dict[str, np.ndarray]:
+    """The per-sample arrays :func:`run_loop` fills for ``n`` samples (:class:`Block`'s, whole)."""
+    return {name: np.empty((n, width)) for name, width in
+            (("q", 3), ("qd", 3), ("u", 3), ("u_a", 3), ("g", 6), ("ref", 9), ("diag", 18),
+             ("measured", 6))}
+
+
 def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: int, h_ns: int,
-             max_speed: float, sensors=None) -> Block:
+             max_speed: float, sensors=None, arrays=None) -> Block:
     """Run samples first .. first + n - 1 of ``law`` (a KernelLaw) through ``faults`` (a
     FaultInjector) into the plant of ``plant_config`` from state (q, qd) at plant time t_plant,
     the law reading the state through ``sensors`` (a SensorPath; None: the exact state).
+    ``arrays`` (:func:`block_arrays` of at least ``n``; None: new ones) receive the samples,
+    row i as soon as sample first + i is done, so a host can read the rows of a block that
+    has not returned (a hung plug-in law).
 
     The law's, the injector's and the sensor path's memories are advanced in place, so
     consecutive calls continue one run exactly.
@@ -253,9 +263,8 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
         sensors = SensorPath()
     cfg = plant_config
     unc = cfg.uncertain_params
-    arrays = {name: np.empty((n, width)) for name, width in
-              (("q", 3), ("qd", 3), ("u", 3), ("u_a", 3), ("g", 6), ("ref", 9), ("diag", 18),
-               ("measured", 6))}
+    if arrays is None:
+        arrays = block_arrays(n)
     a = LoopArgs(
         k=getattr(law, "constants", None), mem=getattr(law, "memory", None),
         fk=faults.constants, fmem=faults.memory, sk=sensors.constants, smem=sensors.memory,

@@ -17,7 +17,8 @@ from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
 from fault_injector_node.sensors import SensorConfig, SensorPath
 from ppc_controller_node.base import SCALAR_COLUMNS, ControlLaw, Diagnostics, KernelLaw
 from puma_sim_node import plant
-from scenarios.backends._loop import COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, run_loop
+from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
+                                     run_loop)
 from scenarios.config import Resolved
 
 Vec3 = tuple[float, float, float]
@@ -147,8 +148,9 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     event ``stop`` is set (checked between blocks) or an exception ends the run. A failed bias
     expression raises ValueError after the samples before it are recorded and the file is
     closed; a plug-in law's failure raises its LawError after the file is closed as
-    ``failed``. A plug-in law that hangs ends the process (:class:`PluginShell`): the file is
-    closed as ``failed`` first, then ``on_hang`` (if given) is called with the message. The
+    ``failed``. A plug-in law that hangs ends the process (:class:`PluginShell`): the samples
+    before the hung one are written and the file is closed as ``failed`` first, then
+    ``on_hang`` (if given) is called with the message. The
     file's ``recording`` metadata says whether it is complete and counts what is in it.
     """
     import threading
@@ -186,9 +188,6 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                                             "wall_s": round(wall, 3)})
                 sink.finish()
         return wall
-    if isinstance(law, PluginShell):       # a hung law ends the process: the file first
-        law.hang_after_s = min(law.hang_after_s, r.watchdog_timeout_s / 2)   # as the watchdog
-        law.on_hang[:0] = [lambda message: close("failed")] + ([on_hang] if on_hang else [])
     sink.metadata("scenario", r.only(controller).record())
     sink.metadata("versions", versions())
     sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(cfg), 0)
@@ -201,43 +200,64 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     if live is not None or rtf > 0.0:
         block_samples = max(1, min(block_samples, visualization.MARKER_PERIOD_NS // h_ns))
     q, qd = r.initial.q, r.initial.qd
-    t_plant, last_effort = 0.0, np.zeros((1, 3))
-    t_prev = -visualization.MARKER_PERIOD_NS     # so that sample 0 carries markers
+    t_plant = 0.0
+    #: what the blocks written so far leave for the next: the held u_a, the last marker's time
+    #: (so that sample 0 carries markers), and the block being run (first sample, its arrays)
+    held = {"effort": np.zeros((1, 3)), "t_marker": -visualization.MARKER_PERIOD_NS,
+            "first": 0, "arrays": None}
+
+    def write_samples(first: int, done: int, a: dict) -> None:
+        """Samples first .. first + done - 1 of the run, rows 0 .. done - 1 of ``a``."""
+        if done == 0:
+            return
+        a = {k: v[:done] for k, v in a.items()}
+        t_ns = (first + np.arange(done, dtype=np.int64)) * h_ns
+        effort = np.concatenate([held["effort"], a["u_a"]])[:done]   # the held u_a
+        names = rc.JOINT_NAMES
+        jsf = cdr.joint_state_fields
+        sink.write_fields(topics, [
+            (cdr.encode_clock(0), []),
+            jsf(names, a["q"], a["qd"], effort),
+            *[jsf(names, a["measured"][:, :3], a["measured"][:, 3:])] * measured,
+            jsf(names, effort=a["u"]),
+            jsf(names, a["ref"][:, 0:3], a["ref"][:, 3:6], a["ref"][:, 6:9]),
+            jsf(DIAGNOSTIC_NAMES, a["diag"][:, list(SCALAR_COLUMNS)]),
+            jsf(names, effort=a["u_a"]),
+            jsf(FAULT_STATE_NAMES, a["g"])], t_ns)
+        # as the plant and the controller publish them: every 20 ms of simulation time
+        marked = visualization.marker_samples(np.concatenate([[held["t_marker"]], t_ns]))[1:] - 1
+        if len(marked):
+            sink.write_block([rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS, rc.TOPIC_TF], [
+                visualization.arm_markers_block(t_ns[marked], a["q"][marked]),
+                visualization.reference_markers_block(t_ns[marked], a["ref"][marked, 0:3]),
+                visualization.tf_block(t_ns[marked], a["q"][marked])], t_ns[marked])
+        held["t_marker"] = int(t_ns[-1])
+        held["effort"] = a["u_a"][-1:]
+
+    if isinstance(law, PluginShell):       # a hung law ends the process: the file first
+        def hung(message: str) -> None:
+            """The running block's samples before the hung one, then the file closed."""
+            k = round(law.calling_t_s * 1e9 / h_ns)
+            if held["arrays"] is not None:
+                write_samples(held["first"], k - held["first"], held["arrays"])
+            close("failed")
+        law.hang_after_s = min(law.hang_after_s, r.watchdog_timeout_s / 2)   # as the watchdog
+        law.on_hang[:0] = [hung] + ([on_hang] if on_hang else [])
     status, error, law_error = "interrupted", None, None
     try:
         for first in range(0, n, block_samples):
             if stop is not None and stop.is_set():
                 break
+            held["first"] = first
+            held["arrays"] = block_arrays(min(block_samples, n - first))
             b = run_loop(law, injector, cfg, q, qd, t_plant, first, min(block_samples, n - first),
-                         h_ns, r.max_speed_rad_s, path)
+                         h_ns, r.max_speed_rad_s, path, arrays=held["arrays"])
             if rtf > 0.0:                   # the block is shown when its last sample is due
                 wait = t0 + (first + b.done) * h_ns * 1e-9 / rtf - time.monotonic()
                 if wait > 0.0:
                     time.sleep(wait)
-            a = b.arrays
-            t_ns = (first + np.arange(b.done, dtype=np.int64)) * h_ns
-            effort = np.concatenate([last_effort, a["u_a"]])[:b.done]   # the held u_a
-            names = rc.JOINT_NAMES
-            jsf = cdr.joint_state_fields
-            sink.write_fields(topics, [
-                (cdr.encode_clock(0), []),
-                jsf(names, a["q"], a["qd"], effort),
-                *[jsf(names, a["measured"][:, :3], a["measured"][:, 3:])] * measured,
-                jsf(names, effort=a["u"]),
-                jsf(names, a["ref"][:, 0:3], a["ref"][:, 3:6], a["ref"][:, 6:9]),
-                jsf(DIAGNOSTIC_NAMES, a["diag"][:, list(SCALAR_COLUMNS)]),
-                jsf(names, effort=a["u_a"]),
-                jsf(FAULT_STATE_NAMES, a["g"])], t_ns)
-            # as the plant and the controller publish them: every 20 ms of simulation time
-            marked = visualization.marker_samples(np.concatenate([[t_prev], t_ns]))[1:] - 1
-            if len(marked):
-                sink.write_block([rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS, rc.TOPIC_TF], [
-                    visualization.arm_markers_block(t_ns[marked], a["q"][marked]),
-                    visualization.reference_markers_block(t_ns[marked], a["ref"][marked, 0:3]),
-                    visualization.tf_block(t_ns[marked], a["q"][marked])], t_ns[marked])
-            if b.done:
-                t_prev = int(t_ns[-1])
-                last_effort = a["u_a"][-1:]
+            held["arrays"] = None
+            write_samples(first, b.done, b.arrays)
             q, qd, t_plant = b.q, b.qd, b.t_plant
             if progress is not None:
                 progress((first + b.done) * h_ns * 1e-9, first + b.done, n)
@@ -253,7 +273,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                 status = "diverged"
                 t_end = (first + b.done) * h_ns
                 clock, state = sample_messages(t_end, plant.PlantState(t_plant, q, qd),
-                                               tuple(last_effort[0]))
+                                               tuple(held["effort"][0]))
                 sink.write(rc.TOPIC_CLOCK, clock, t_end)
                 sink.write(rc.TOPIC_JOINT_STATES, state, t_end)
                 break
