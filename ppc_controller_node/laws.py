@@ -49,7 +49,7 @@ def plugin_class(name: str) -> type:
     """The :class:`PluginLaw` subclass named ``name`` (``module:Class`` or an entry point of
     :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
     from ppc_controller_node.base import KernelLaw
-    from ppc_controller_node.plugin import PluginLaw
+    from ppc_controller_node.plugin import PluginLaw, check_extra, shown
     target = name
     if ":" not in name:
         eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}
@@ -60,9 +60,9 @@ def plugin_class(name: str) -> type:
     module, _, attr = target.partition(":")
     try:
         obj = importlib.import_module(module)
-    except Exception as err:        # any failure to import the user's module is theirs to fix
+    except (Exception, SystemExit) as err:   # any failure to import the user's module is theirs
         raise ValueError(f"controller {name!r}: cannot import {module!r}: "
-                         f"{type(err).__name__}: {err}") from None
+                         f"{type(err).__name__}: {shown(str, err)}") from None
     for part in attr.split("."):
         obj = getattr(obj, part, None)
     if not (isinstance(obj, type) and (issubclass(obj, PluginLaw) or (
@@ -72,6 +72,11 @@ def plugin_class(name: str) -> type:
     if issubclass(obj, PluginLaw) and obj.update is PluginLaw.update:
         raise ValueError(f"controller {name!r}: {target} has no update method of its own "
                          "(ppc_controller_node.plugin: update(t_s, dt_s, q, qd, ref))")
+    if issubclass(obj, PluginLaw):
+        try:
+            check_extra(obj.EXTRA, target)
+        except ValueError as err:
+            raise ValueError(f"controller {name!r}: {err}") from None
     return obj
 
 
@@ -118,11 +123,17 @@ def make_law(name: str, gains: object | dict[str, object] | None = None,
         gains = make_gains(name, gains)  # type: ignore[arg-type]
     if name in LAWS:
         return LAWS[name][0](gains, traj)
-    from ppc_controller_node.plugin import PluginShell
+    from ppc_controller_node.plugin import LawError, PluginShell, law_frames, shown
     cls = plugin_class(name)
+    try:
+        law = cls(gains, traj)
+    except (Exception, SystemExit) as err:      # the user's constructor: the law's failure
+        raise LawError(f"law {name} could not be made: {type(err).__name__} in its "
+                       f"constructor: {shown(str, err)}", law_frames(err.__traceback__)) \
+            from None
     if not hasattr(cls, "update_raw"):          # a PluginLaw: stepped through its shell
-        return PluginShell(cls(gains, traj), name)  # type: ignore[return-value]
-    return cls(gains, traj)                     # a user's KernelLaw: compiled like a built-in
+        return PluginShell(law, name)  # type: ignore[return-value]
+    return law                                  # a user's KernelLaw: compiled like a built-in
 
 
 def gain_defaults(name: str) -> dict[str, object]:

@@ -47,15 +47,21 @@ calls into the compiled sensor path, faults, trajectory and plant (figures:
 ``docs/benchmarks.md``). Tracking error, ‖e1‖ and the scores are computed for it as for the
 built-in laws.
 
-Failures are the law's, and named so (:class:`PluginShell`). The law gets copies of its inputs
-(tuples of floats, which it cannot change); whatever its ``update`` raises, a ``sys.exit``,
-or an output outside the contract (not 3 finite torques, extras not a dict of floats) ends the
-run as ``law_error`` (ExitCode.LAW_ERROR) with one line naming the law, the sample time and
-what happened, and the law's own traceback in the controller's log; a call that has not
-returned within :attr:`PluginShell.hang_after_s` (5 s, at most half the scenario's
-``watchdog_timeout_s`` in-process) is a hang, reported the same way with the law's stack. A
-law without gains (``Gains = None``) and a law that prints run as any other: status goes on a
-channel of its own (:mod:`scenarios.backends.status`).
+Failures are the law's, and named so (:class:`PluginShell`). A law is refused at its name,
+before any run, when its module fails or exits on import, its ``EXTRA`` is not a tuple of up to
+four distinct names, or its constructor raises or exits. The law gets copies of its inputs
+(tuples of floats, which it cannot change); whatever its ``update`` raises (any exception, a
+``BaseException`` such as ``asyncio.CancelledError``, a ``KeyboardInterrupt`` where the host
+takes Ctrl-C itself: in-process and composed), a ``sys.exit``, or an output outside the
+contract (not 3 finite torques, extras not a dict of floats) ends the run as ``law_error``
+(ExitCode.LAW_ERROR) with one line naming the law, the sample time and what happened, and the
+law's own traceback in the controller's log; a call that has not returned within
+:attr:`PluginShell.hang_after_s` (5 s, at most half the scenario's ``watchdog_timeout_s``
+in-process) is a hang, reported the same way with the law's stack. A law without gains
+(``Gains = None``) and a law that prints run as any other: status goes on a channel of its own
+(:mod:`scenarios.backends.status`). What a law leaves behind is ended by the orchestrator: a
+process it started, when its host exits; a thread that keeps its host from exiting, 30 s after
+the host's end status (the run keeps the status it ended with, with a note).
 """
 from __future__ import annotations
 
@@ -70,8 +76,9 @@ from typing import Any
 
 from ppc_controller_node.base import (Ref, SampledLaw, Vec3, check_inputs, diag_tuple,
                                       sample_inputs)
+from puma_sim_node.conventions import ExitCode
 
-__all__ = ["LawError", "PluginLaw", "PluginShell"]
+__all__ = ["LawError", "PluginLaw", "PluginShell", "check_extra", "law_frames", "shown"]
 
 #: diag_tuple as plain Python: a compiled function called with keywords from Python takes
 #: numba's slow dispatch path; the values are the same
@@ -108,12 +115,36 @@ class LawError(Exception):
     the contract does not allow. ``str()`` is one line naming the law, the sample and what
     happened; ``details`` the law's own traceback (empty for a bad output)."""
 
+    #: the exit code of a host process that ends for it
+    exit_code = ExitCode.LAW_ERROR
+
     def __init__(self, message: str, details: str = "") -> None:
         super().__init__(message)
         self.details = details
 
 
-def _law_frames(tb) -> str:
+def shown(show, obj: object) -> str:
+    """``show(obj)`` (str or repr), or a note if the object's own method fails."""
+    try:
+        return show(obj)
+    except Exception as err:
+        return f"<{type(obj).__name__} whose {show.__name__}() raised {type(err).__name__}>"
+
+
+def check_extra(extra: object, where: str) -> tuple[str, ...]:
+    """A law's ``EXTRA`` as a tuple of names: a tuple or list of up to four distinct
+    non-empty strings; ValueError naming ``where`` otherwise."""
+    if not isinstance(extra, (tuple, list)) or not all(
+            isinstance(n, str) and n for n in extra):
+        raise ValueError(f"{where}.EXTRA: a tuple of names (strings), got {shown(repr, extra)}")
+    if len(extra) > 4:
+        raise ValueError(f"{where}.EXTRA: at most 4 diagnostics, got {len(extra)}")
+    if len(set(extra)) != len(extra):
+        raise ValueError(f"{where}.EXTRA: names twice in {tuple(extra)}")
+    return tuple(extra)
+
+
+def law_frames(tb) -> str:
     """The traceback from the law's own frames on (the shell's frame dropped)."""
     return "".join(traceback.format_tb(tb.tb_next if tb is not None else None))
 
@@ -126,13 +157,15 @@ class PluginShell(SampledLaw):
     #: Wall-clock seconds a call of ``update`` may take before the law is called hung (the
     #: host may lower it below its plant's watchdog).
     hang_after_s: float = 5.0
+    #: Whether a KeyboardInterrupt out of ``update`` can only be the law's own (a LawError):
+    #: set by a host whose SIGINT handler raises none (in-process, composed); otherwise it is
+    #: the user's Ctrl-C and goes on as one.
+    interrupt_is_the_laws: bool = False
 
     def __init__(self, law: PluginLaw, name: str) -> None:
-        if len(law.EXTRA) > 4:
-            raise ValueError(f"{name}: at most 4 EXTRA diagnostics, got {len(law.EXTRA)}")
         self.law = law
         self.name = name
-        self.EXTRA = tuple(law.EXTRA)
+        self.EXTRA = check_extra(law.EXTRA, name)
         self.trajectory = law.trajectory
         #: called, in order, with the one-line message when the law hangs, before the process
         #: exits with ExitCode.LAW_ERROR (the hosts close their recording and send their status)
@@ -180,7 +213,8 @@ class PluginShell(SampledLaw):
 
     def _call(self, t_s: float, dt_s: float, q: Vec3, qd: Vec3, ref: Ref):
         """The law's ``update`` on copies of the inputs (tuples of floats, which it cannot
-        change), watched for a hang; whatever it raises, or a ``sys.exit``, as a LawError."""
+        change), watched for a hang; whatever it raises (any exception, ``sys.exit``, a
+        KeyboardInterrupt where :attr:`interrupt_is_the_laws`), as a LawError."""
         if self._watchdog is None:
             self._watchdog = threading.Thread(target=self._watch, daemon=True,
                                               name=f"law-watchdog {self.name}")
@@ -189,22 +223,29 @@ class PluginShell(SampledLaw):
         self._calling_since = time.monotonic()
         try:
             return self.law.update(t_s, dt_s, q, qd, ref)
-        except Exception as err:
-            raise LawError(f"law {self.name} raised {type(err).__name__} at t = {t_s:.6g} s"
-                           + (f": {err}" if str(err) else ""),
-                           _law_frames(err.__traceback__)) from None
         except SystemExit as err:
-            raise LawError(f"law {self.name} called sys.exit({err.code!r}) at t = {t_s:.6g} s",
-                           _law_frames(err.__traceback__)) from None
+            raise LawError(f"law {self.name} called sys.exit({shown(repr, err.code)}) at "
+                           f"t = {t_s:.6g} s", law_frames(err.__traceback__)) from None
+        except KeyboardInterrupt as err:
+            if not self.interrupt_is_the_laws:
+                raise                     # Ctrl-C, as the host takes it
+            raise self._raised(err, t_s) from None
+        except BaseException as err:      # noqa: B036 (every failure of the law is the law's)
+            raise self._raised(err, t_s) from None
         finally:
             self._calling_since = None
+
+    def _raised(self, err: BaseException, t_s: float) -> LawError:
+        text = shown(str, err)
+        return LawError(f"law {self.name} raised {type(err).__name__} at t = {t_s:.6g} s"
+                        + (f": {text}" if text else ""), law_frames(err.__traceback__))
 
     def _checked(self, out: object, t_s: float) -> tuple[Vec3, tuple]:
         """(u, the EXTRA values) of what ``update`` returned, or a LawError naming what is
         not (3 finite torques, a dict of floats or None)."""
         def bad(what: str) -> LawError:
-            return LawError(f"law {self.name}.update returned {out!r:.120} at t = {t_s:.6g} s: "
-                            f"{what}")
+            return LawError(f"law {self.name}.update returned {shown(repr, out):.120} at "
+                            f"t = {t_s:.6g} s: {what}")
         try:
             u, extra = out
         except (TypeError, ValueError):
@@ -229,7 +270,6 @@ class PluginShell(SampledLaw):
         """The watchdog thread: a call of ``update`` that has not returned within
         :attr:`hang_after_s` ends the process with ExitCode.LAW_ERROR, after printing the
         law's stack and one line naming it on stderr and running :attr:`on_hang`."""
-        from puma_sim_node.conventions import ExitCode
         while True:
             time.sleep(min(0.25, self.hang_after_s / 4))
             since = self._calling_since

@@ -326,7 +326,8 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     is interrupted.
 
     A node may expose ``ending`` (:class:`Ending`); a ValueError raised while building the node
-    (a bad parameter) exits with :attr:`ExitCode.BAD_PARAMETER`. The node's kernels are loaded
+    (a bad parameter) exits with :attr:`ExitCode.BAD_PARAMETER`, an exception with an
+    ``exit_code`` (a plug-in law's LawError) with that code. The node's kernels are loaded
     (or compiled) in its constructor, before it joins the graph.
     """
     from puma_sim_node import compiling
@@ -342,6 +343,11 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
         except ValueError as err:
             print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
             return int(ExitCode.BAD_PARAMETER)
+        except Exception as err:        # one that says its exit code (a plug-in's LawError)
+            if getattr(err, "exit_code", None) is None:
+                raise
+            print(f"{getattr(err, 'details', '')}[error] {err}", file=sys.stderr, flush=True)
+            return int(err.exit_code)
         executor = make_executor()
         executor.add_node(node)
         ending = getattr(node, "ending", None)

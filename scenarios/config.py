@@ -254,25 +254,33 @@ def _check_size(s: Scenario, allow_large: bool) -> None:
                             f"{MAX_STEPS:.3g}; --allow-large runs it anyway")
 
 
-def _check_output(folder: str) -> None:
-    """The output folder can be made and written, and nothing is created to find that out."""
+def folder_problem(folder: str | Path) -> str | None:
+    """Why ``folder`` cannot be made and written, in one line (None: it can); nothing is
+    created to find that out."""
     path = Path(folder)
     for part in path.parts:
         need_len = len(part.encode(errors="surrogateescape"))
         if need_len > 255:
-            raise ScenarioError(f"output_dir: a path component is {need_len} bytes long, "
-                                f"at most 255: {schema.show(part)}")
+            return f"a path component is {need_len} bytes long, at most 255: {schema.show(part)}"
     if path.exists() and not path.is_dir():
-        raise ScenarioError(f"output_dir: {folder} exists and is not a folder")
+        return f"{folder} exists and is not a folder"
     base = path.absolute()
     while not base.exists():
         base = base.parent
     if not base.is_dir():
-        raise ScenarioError(f"output_dir: {base} is not a folder, so {folder} cannot be made")
+        return f"{base} is not a folder, so {folder} cannot be made"
     try:
         tempfile.TemporaryDirectory(dir=base, prefix=".puma-ppc-probe-").cleanup()
     except OSError as err:
-        raise ScenarioError(f"output_dir: cannot write in {base}: {err.strerror}") from None
+        return f"cannot write in {base}: {err.strerror}"
+    return None
+
+
+def _check_output(folder: str) -> None:
+    """The output folder can be made and written (:func:`folder_problem`)."""
+    problem = folder_problem(folder)
+    if problem:
+        raise ScenarioError(f"output_dir: {problem}")
 
 
 def find_scenario(arg: str) -> Path:
@@ -540,8 +548,22 @@ def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: fl
     except ScenarioError as err:
         raise ScenarioError(f"command line: {err}" if overridden else str(err)) from None
     r = _resolved(s)
+    _check_plugins(r)
     _check_output(r.output_dir)
     return r
+
+
+def _check_plugins(r: Resolved) -> None:
+    """Each plug-in law of ``r`` made once with its gains: ScenarioError naming what its
+    constructor raised (the built-in laws' constructors cannot fail on checked gains)."""
+    from ppc_controller_node.laws import LAWS, make_law
+    from ppc_controller_node.plugin import LawError
+    for c in r.controllers:
+        if c not in LAWS:
+            try:
+                make_law(c, r.gains[c], r.trajectory)
+            except LawError as err:
+                raise ScenarioError(f"controllers: {err}") from None
 
 
 def _plain(x: object) -> object:

@@ -26,7 +26,23 @@ def _quiet_interrupt(kind, value, tb) -> None:
     sys.__excepthook__(kind, value, tb)
 
 
+def _standard_streams() -> None:
+    """File descriptors 0, 1 and 2 open, on /dev/null where the caller closed one
+    (``run.py … >&-``): otherwise the next file opened (a recording) takes its number and
+    every line a child writes to it; ``sys.stdout`` and ``sys.stderr`` then exist."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            os.open(os.devnull, os.O_RDWR)          # the lowest free descriptor: this one
+    if sys.stdout is None:
+        sys.stdout = open(1, "w", closefd=False)
+    if sys.stderr is None:
+        sys.stderr = open(2, "w", closefd=False)
+
+
 sys.excepthook = _quiet_interrupt
+_standard_streams()
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
@@ -38,7 +54,7 @@ from ppc_controller_node.laws import LAWS, check_law, label
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.config import (BYTES_PER_SAMPLE, Resolved, ScenarioError, find_scenario,
-                              load_scenario, resolve)
+                              folder_problem, load_scenario, resolve)
 from scenarios.backends.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one
 from scenarios.score import score_recordings
 
@@ -84,8 +100,10 @@ def _rtf(text: str) -> float:
 
 
 class PipeSafe:
-    """stdout that outlives its reader: once a write fails because the pipe was closed
-    (``run.py … | head``), what follows is dropped and the run goes on to its summary."""
+    """stdout that outlives its reader: once a write fails (the pipe was closed, ``run.py … |
+    head``; the disk under a redirected stdout is full, ``> /dev/full``), what follows is
+    dropped, with a line on stderr unless the reader just left, and the run goes on to its
+    summary."""
 
     def __init__(self, stream) -> None:
         self._stream = stream
@@ -95,19 +113,22 @@ class PipeSafe:
         if not self.closed_by_reader:
             try:
                 return self._stream.write(text)
-            except (BrokenPipeError, ValueError):
-                self._drop()
+            except (OSError, ValueError) as err:
+                self._drop(err)
         return len(text)
 
     def flush(self) -> None:
         if not self.closed_by_reader:
             try:
                 self._stream.flush()
-            except (BrokenPipeError, ValueError):
-                self._drop()
+            except (OSError, ValueError) as err:
+                self._drop(err)
 
-    def _drop(self) -> None:
+    def _drop(self, err: Exception) -> None:
         self.closed_by_reader = True
+        if isinstance(err, OSError) and not isinstance(err, BrokenPipeError):
+            print(f"note: stdout cannot be written ({err.strerror or err}): the run goes on "
+                  "without it, its summary is in the output folder", file=sys.stderr)
         try:                                    # the interpreter's last flush must not fail
             os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
         except OSError:
@@ -293,6 +314,34 @@ def _disk_problem(r: Resolved) -> str | None:
     return None
 
 
+def _ros_problem(backend: str) -> str | None:
+    """What keeps a ROS 2 graph from starting here, in one line with what to do, or None
+    (also for ``inprocess``, which starts none): an RMW_IMPLEMENTATION other than the one
+    installed, a log folder rcl cannot make (ROS_LOG_DIR, else ROS_HOME/log, else
+    ~/.ros/log; without HOME the run's own, see :func:`main`)."""
+    if backend == "inprocess":
+        return None
+    rmw = os.environ.pop("RMW_IMPLEMENTATION", "")   # rcl exits (102) when it is not the one
+    try:
+        from rclpy.utilities import get_rmw_implementation_identifier
+        have = get_rmw_implementation_identifier()
+    finally:
+        if rmw:
+            os.environ["RMW_IMPLEMENTATION"] = rmw
+    if rmw and rmw != have:
+        return (f"RMW_IMPLEMENTATION={rmw}: this installation has {have} only (the ROS 2 "
+                f"Jazzy wheels): unset it, or set it to {have}")
+    for var, folder in (("ROS_LOG_DIR", os.environ.get("ROS_LOG_DIR", "")),
+                        ("ROS_HOME", os.path.join(os.environ.get("ROS_HOME", ""), "log")),
+                        ("HOME", os.path.join(os.environ.get("HOME", ""), ".ros", "log"))):
+        if os.environ.get(var):
+            problem = folder_problem(os.path.expanduser(folder))
+            return (f"{var}={os.environ[var]}: rcl cannot make its log folder {folder} "
+                    f"({problem}): unset {var} or point it at a writable folder"
+                    if problem else None)
+    return None
+
+
 def _port_free(port: int) -> None:
     """OSError if nothing can listen on 127.0.0.1:``port`` (in use, or not allowed). A port
     whose last connections are still closing (TIME_WAIT, a live run just before) is free, as
@@ -337,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as err:
             return refuse(f"--live {args.live}: cannot serve on 127.0.0.1:{args.live}: "
                           f"{err.strerror or err}")
-    problem = compiling.cache_problem() or _disk_problem(r)
+    problem = compiling.cache_problem() or _disk_problem(r) or _ros_problem(args.backend)
     if problem:                                   # before anything is made
         return refuse(problem)
     try:

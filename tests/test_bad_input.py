@@ -204,6 +204,66 @@ def test_a_bad_flag_is_one_line_and_starts_nothing(tmp_path, capsys, flags, expe
     assert expected in line, line
 
 
+_UNMAKEABLE = """
+from ppc_controller_node.plugin import PluginLaw
+
+class Pd(PluginLaw):
+    def update(self, t_s, dt_s, q, qd, ref):
+        return (0.0, 0.0, 0.0), {}
+
+class FailsToStart(Pd):
+    def __init__(self, gains, trajectory):
+        raise RuntimeError("no model file")
+
+class ExitsAtStart(Pd):
+    def __init__(self, gains, trajectory):
+        raise SystemExit(3)
+
+class ExtraNumber(Pd):
+    EXTRA = 5
+
+class ExtraString(Pd):
+    EXTRA = "abc"
+
+class ExtraFive(Pd):
+    EXTRA = ("a", "b", "c", "d", "e")
+
+class ExtraTwice(Pd):
+    EXTRA = ("a", "a")
+
+class ExtraEmpty(Pd):
+    EXTRA = ("",)
+"""
+
+
+@pytest.mark.parametrize("law, expected", [
+    ("FailsToStart", "law {m}:FailsToStart could not be made: RuntimeError in its "
+                     "constructor: no model file"),
+    ("ExitsAtStart", "law {m}:ExitsAtStart could not be made: SystemExit in its constructor: 3"),
+    ("ExtraNumber", "{m}:ExtraNumber.EXTRA: a tuple of names (strings), got 5"),
+    ("ExtraString", "{m}:ExtraString.EXTRA: a tuple of names (strings), got 'abc'"),
+    ("ExtraFive", "{m}:ExtraFive.EXTRA: at most 4 diagnostics, got 5"),
+    ("ExtraTwice", "{m}:ExtraTwice.EXTRA: names twice in ('a', 'a')"),
+    ("ExtraEmpty", "{m}:ExtraEmpty.EXTRA: a tuple of names (strings), got ('',)"),
+    (None, "cannot import '{m}': SystemExit: 4"),
+    ("", "cannot import '{m}': ZeroDivisionError: division by zero"),
+])
+def test_a_plug_in_law_that_cannot_be_made_is_one_line_and_starts_nothing(
+        tmp_path, capsys, monkeypatch, law, expected):
+    """Its constructor raises or exits, its EXTRA is not up to four distinct names, its
+    module exits or fails on import: refused at its name, before any run."""
+    module = f"unmakeable_{tmp_path.name.replace('-', '_')}"
+    body = {None: "raise SystemExit(4)\n", "": "1 / 0\n"}.get(law, _UNMAKEABLE)
+    (tmp_path / f"{module}.py").write_text(body)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    f = tmp_path / "good.yaml"
+    f.write_text(GOOD)
+    out = tmp_path / "out"
+    line = _refused([str(f), "--out", str(out), "--controllers", f"{module}:{law or 'Pd'}"],
+                    capsys, out)
+    assert expected.format(m=module) in line, line
+
+
 def test_output_folders_that_cannot_be_made_are_refused(tmp_path, capsys):
     f = tmp_path / "good.yaml"
     f.write_text(GOOD)

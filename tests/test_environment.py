@@ -108,6 +108,52 @@ def test_a_closed_stdout_never_stops_a_run_or_loses_its_summary(procs, tmp_path)
     assert _summary(tmp_path / "out")["runs"][0]["status"] == "completed"
 
 
+@pytest.mark.parametrize("redirect", [">/dev/full", ">&-", ">&- 2>&- <&-"])
+def test_a_stdout_that_cannot_be_written_never_stops_a_run_or_spoils_its_files(procs, tmp_path,
+                                                                            redirect):
+    """stdout on a full disk, closed, or every standard stream closed (composed: the children
+    inherit them): the run completes, its summary is written and its recording is valid (no
+    file of the run takes a closed stream's number and a child's lines with it)."""
+    from scenarios.analysis.scoring import score_file
+    from puma_sim_node.formats.mcap_reader import read_metadata
+    from puma_sim_node.formats.mcap_recover import is_closed
+    out = tmp_path / "out"
+    p = procs.start(["bash", "-c", f'exec "$@" {redirect}', "run", *RUN,
+                     str(_scenario(tmp_path)), "--backend", "composed", "--out", str(out),
+                     "--no-plots"])
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    assert "Traceback" not in err
+    assert ("stdout cannot be written (No space left on device)" in err) == (
+        redirect == ">/dev/full"), err
+    assert _summary(out)["runs"][0]["status"] == "completed"
+    assert is_closed(out / "pid.mcap") and read_metadata(out / "pid.mcap")["recording"]["complete"]
+    assert score_file(out / "pid.mcap")["samples"] == 200
+
+
+@pytest.mark.parametrize("var, value, says", [
+    ("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp",
+     "RMW_IMPLEMENTATION=rmw_cyclonedds_cpp: this installation has rmw_fastrtps_cpp only"),
+    ("ROS_LOG_DIR", "{file}/logs", "ROS_LOG_DIR={file}/logs: rcl cannot make its log folder"),
+    ("ROS_LOG_DIR", "/proc/self/ros_logs", "ROS_LOG_DIR=/proc/self/ros_logs: rcl cannot make"),
+    ("ROS_HOME", "{file}", "ROS_HOME={file}: rcl cannot make its log folder {file}/log"),
+])
+def test_a_ros_environment_that_cannot_start_a_graph_is_one_line(procs, tmp_path, var, value,
+                                                                 says):
+    """A graph backend refuses, before anything is made, what would stop rcl in every node:
+    an RMW implementation that is not installed, a log folder that cannot be made."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    value, says = value.format(file=a_file), says.format(file=a_file)
+    out = tmp_path / "out"
+    p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", "composed", "--out",
+                           str(out), "--no-plots"], env={**procs.env, var: value})
+    stdout, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and stdout == "", stdout + err
+    assert len(err.strip().splitlines()) == 1 and says in err, err
+    assert not out.exists()
+
+
 def _wait_for(path: Path, p: subprocess.Popen, timeout_s: float = 120) -> None:
     deadline = time.monotonic() + timeout_s
     while not path.exists():

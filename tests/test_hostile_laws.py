@@ -9,6 +9,7 @@ import math
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -61,6 +62,43 @@ class Wrong(Pd):
     def update(self, t_s, dt_s, q, qd, ref):
         return [0.0, 0.0], {}
 
+class Interrupts(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        if t_s >= 0.1:
+            raise KeyboardInterrupt
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Cancelled(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        import asyncio
+        if t_s >= 0.1:
+            raise asyncio.CancelledError("the law's own task")     # a BaseException
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Unprintable(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        class Odd(Exception):
+            def __str__(self):
+                raise RuntimeError("no text")
+        if t_s >= 0.1:
+            raise Odd()
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Lingers(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        import threading
+        if t_s == 0.0:
+            threading.Thread(target=time.sleep, args=(1000,), name="lingers").start()
+        return super().update(t_s, dt_s, q, qd, ref)
+
+class Spawns(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        import subprocess
+        if t_s == 0.0:
+            subprocess.Popen([sys.executable, "-c", "import time; time.sleep(1000)",
+                              os.environ["HOSTILE_MARK"]])
+        return super().update(t_s, dt_s, q, qd, ref)
+
 class Chatty(Pd):
     def update(self, t_s, dt_s, q, qd, ref):
         print('{"status": "ended", "node": "puma_sim", "reason": "ok", "message": "fake"}')
@@ -79,6 +117,13 @@ EXPECTED = {
     "Wrong": ("failed", "law hostile:Wrong.update returned ([0.0, 0.0], {}) at t = 0 s: u is "
                         "not 3 torques"),
     "Chatty": ("completed", ""),
+    "Interrupts": ("failed", "law hostile:Interrupts raised KeyboardInterrupt at t = 0.1 s"),
+    "Cancelled": ("failed", "law hostile:Cancelled raised CancelledError at t = 0.1 s: the "
+                            "law's own task"),
+    "Unprintable": ("failed", "law hostile:Unprintable raised Odd at t = 0.1 s: <Odd whose "
+                              "str() raised RuntimeError>"),
+    "Lingers": ("completed", "held by a thread of its own"),
+    "Spawns": ("completed", ""),
 }
 
 
@@ -93,7 +138,8 @@ def hostile(tmp_path):
 def _run(procs, hostile, tmp_path, law: str, backend: str) -> tuple[dict, str, str]:
     f = tmp_path / "s.yaml"
     f.write_text("name: hostile\nduration_s: 0.3\ncontrol_rate_hz: 1000\n")
-    env = {**procs.env, "PYTHONPATH": f"{hostile}:{procs.env.get('PYTHONPATH', '')}"}
+    env = {**procs.env, "PYTHONPATH": f"{hostile}:{procs.env.get('PYTHONPATH', '')}",
+           "HOSTILE_MARK": _mark(tmp_path)}
     p = procs.start(RUN + [str(f), "--controllers", f"hostile:{law}", "--backend", backend,
                            "--out", str(tmp_path / "out"), "--no-plots"], env=env)
     out, err = p.communicate(timeout=240)
@@ -102,7 +148,24 @@ def _run(procs, hostile, tmp_path, law: str, backend: str) -> tuple[dict, str, s
     return run, out, err
 
 
+def _mark(tmp_path) -> str:
+    """A word on the command line of what a law starts, unique to the test."""
+    return f"hostile-mark-{tmp_path.name}-{id(tmp_path)}"
+
+
+def _left_running(mark: str) -> list[str]:
+    out = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if mark.encode() in cmdline.read_bytes():
+                out.append(cmdline.parent.name)
+        except OSError:
+            pass
+    return out
+
+
 def _check(run: dict, out: str, err: str, law: str, tmp_path) -> None:
+    assert _left_running(_mark(tmp_path)) == []          # nothing the law started survives
     status, says = EXPECTED[law]
     assert run["status"] == status, (run, out, err)
     assert says in run["message"], run["message"]
@@ -127,7 +190,7 @@ def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
 
 
 @pytest.mark.parametrize("backend", ["composed", "processes"])
-@pytest.mark.parametrize("law", ["Raises", "Hangs", "Vanishes"])
+@pytest.mark.parametrize("law", ["Raises", "Hangs", "Vanishes", "Cancelled", "Spawns"])
 def test_a_buggy_law_on_the_graph_is_named_the_same_way(procs, hostile, tmp_path, law,
                                                         backend):
     run, out, err = _run(procs, hostile, tmp_path, law, backend)

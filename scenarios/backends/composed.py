@@ -30,7 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
-from ppc_controller_node.plugin import PluginShell
+from ppc_controller_node.plugin import LawError, PluginShell
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
@@ -135,9 +135,15 @@ def main(argv: list[str] | None = None) -> int:
                 _hosted(recorder, n)
             law = next((n.law for n in nodes if isinstance(n, ControllerNode)), None)
             if isinstance(law, PluginShell):   # a hung law ends the process: the file first
+                law.interrupt_is_the_laws = True    # SIGINT here raises none (halt.signal)
                 law.on_hang += [lambda message: recorder.close("failed"),
                                 lambda message: ended(status_out, "ppc_controller",
                                                       rc.ExitCode.LAW_ERROR, message)]
+        except LawError as err:         # a plug-in law's constructor: its traceback to the log
+            print(f"{err.details}{err}", file=sys.stderr, flush=True)
+            ended(status_out, "ppc_controller", rc.ExitCode.LAW_ERROR, str(err))
+            code, status = int(rc.ExitCode.LAW_ERROR), "failed"
+            return code
         except ValueError as err:
             ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"

@@ -242,6 +242,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                 write_samples(held["first"], k - held["first"], held["arrays"])
             close("failed")
         law.hang_after_s = min(law.hang_after_s, r.watchdog_timeout_s / 2)   # as the watchdog
+        law.interrupt_is_the_laws = stop is not None    # main's SIGINT handler raises none
         law.on_hang[:0] = [hung] + ([on_hang] if on_hang else [])
     status, error, law_error = "interrupted", None, None
     try:

@@ -36,6 +36,7 @@ from scenarios.config import Resolved
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
+EXIT_GRACE_S = 30.0       # a process that has sent its end status has this long to exit
 CANCEL = threading.Event()   # set to stop every run in progress (Ctrl-C, or a failed parallel job)
 _LOG_PREFIX = re.compile(r"^\[(DEBUG|INFO|WARN|ERROR|FATAL)\] \[[\d.]+\] \[[^\]]*\]: ")
 
@@ -126,8 +127,40 @@ class _Proc:
         return self.p.poll() is None
 
 
+def end_leftovers(pr: _Proc) -> None:
+    """SIGKILL what is left in the process group of ``pr``'s exited process (a process or a
+    daemon a plug-in law started), with a line in its log naming each. Safe after the group's
+    leader is reaped: Linux gives no new process the id of a group that still has members."""
+    left = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue                                  # gone meanwhile
+        if int(fields[2]) == pr.p.pid:                # pgrp
+            left.append(_command(stat.parent.name))
+    try:
+        os.killpg(pr.p.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        return
+    if left and not pr._log_f.closed:
+        print(f"[warn] ended what its process left running: {', '.join(left)}",
+              file=pr._log_f, flush=True)
+
+
+def _command(pid: str) -> str:
+    """``pid (its command line)``, as /proc had it (its name where it has none: a zombie)."""
+    try:
+        cmd = (Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
+               or Path(f"/proc/{pid}/comm").read_text().strip())
+    except OSError:
+        return pid
+    return f"{pid} ({cmd})"
+
+
 def stop_all(procs: list[_Proc]) -> None:
-    """SIGINT every live process group, SIGKILL what is left after STOP_GRACE_S; reap all."""
+    """SIGINT every live process group, SIGKILL what is left after STOP_GRACE_S; reap all,
+    and end what each left in its group (:func:`end_leftovers`)."""
     for pr in procs:
         if pr.alive():
             try:
@@ -144,6 +177,7 @@ def stop_all(procs: list[_Proc]) -> None:
             except ProcessLookupError:
                 pass
             pr.p.wait()
+        end_leftovers(pr)
         pr._log_f.close()
 
 
@@ -341,14 +375,15 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
     has exited; returns ("completed" | "diverged", message), else raises RunFailed naming the
     node from its :class:`Ended` status, or the process if it died without one."""
     ended: Ended | None = None
-    exited = False
+    ended_at = 0.0
+    exited = held = False
     while True:
         status = _next_status(lines, 0.05)
         if status is not None:
             if progress is not None and isinstance(status, Progress):
                 progress(status.t_ns * 1e-9, status.samples, n)
             elif isinstance(status, Ended):
-                ended = status
+                ended, ended_at = status, time.monotonic()
             continue
         if exited:
             break
@@ -356,10 +391,20 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
             sim.drain()             # then read what is left in the queue, and stop
             exited = True
             continue
+        if ended is not None and time.monotonic() - ended_at > EXIT_GRACE_S:
+            held = True             # a thread of its own holds it: it has said how it ended
+            os.killpg(sim.p.pid, signal.SIGKILL)
+            sim.p.wait()
+            exited = True
+            continue
         _check_deaths(procs)
     sim.p.wait()
     code = sim.p.returncode
     message = ended.message if ended else ""
+    if held:
+        code = {"ok": ExitCode.OK, "diverged": ExitCode.DIVERGED}.get(ended.reason, code)
+        message += (f" (its process had not exited {EXIT_GRACE_S:g} s after its end, held by "
+                    "a thread of its own, a plug-in law's?, and was stopped)")
     if code == ExitCode.OK:
         if ended is None or ended.reason != "ok":
             raise RunFailed(f"node {holds} exited (0) before the end of the run, without its "
