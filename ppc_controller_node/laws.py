@@ -49,7 +49,7 @@ def plugin_class(name: str) -> type:
     """The :class:`PluginLaw` subclass named ``name`` (``module:Class`` or an entry point of
     :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
     from ppc_controller_node.base import KernelLaw
-    from ppc_controller_node.plugin import PluginLaw, check_extra, shown
+    from ppc_controller_node.plugin import PluginLaw, check_extra, check_label, shown
     target = name
     if ":" not in name:
         eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}
@@ -75,6 +75,7 @@ def plugin_class(name: str) -> type:
     if issubclass(obj, PluginLaw):
         try:
             check_extra(obj.EXTRA, target)
+            check_label(obj.label, target)
         except ValueError as err:
             raise ValueError(f"controller {name!r}: {err}") from None
     return obj

@@ -78,7 +78,8 @@ from ppc_controller_node.base import (Ref, SampledLaw, Vec3, check_inputs, diag_
                                       sample_inputs)
 from puma_sim_node.conventions import ExitCode
 
-__all__ = ["LawError", "PluginLaw", "PluginShell", "check_extra", "law_frames", "shown"]
+__all__ = ["LawError", "PluginLaw", "PluginShell", "check_extra", "check_label", "law_frames",
+           "shown"]
 
 #: diag_tuple as plain Python: a compiled function called with keywords from Python takes
 #: numba's slow dispatch path; the values are the same
@@ -142,6 +143,19 @@ def check_extra(extra: object, where: str) -> tuple[str, ...]:
     if len(set(extra)) != len(extra):
         raise ValueError(f"{where}.EXTRA: names twice in {tuple(extra)}")
     return tuple(extra)
+
+
+#: The longest ``label`` a law may have (a column of the score tables).
+LABEL_MAX = 32
+
+
+def check_label(label: object, where: str) -> str:
+    """A law's ``label``: a string of at most :data:`LABEL_MAX` printable characters on one
+    line (empty: the class name is used); ValueError naming ``where`` otherwise."""
+    if not isinstance(label, str) or len(label) > LABEL_MAX or not label.isprintable():
+        raise ValueError(f"{where}.label: one line of at most {LABEL_MAX} printable "
+                         f"characters, got {shown(repr, label):.80}")
+    return label
 
 
 def law_frames(tb) -> str:

@@ -208,7 +208,7 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                TimeElapsedColumn())
     plain = not console.is_terminal     # a log file or a pipe: plain progress lines instead
     with Progress(*columns, console=console, transient=False, disable=plain) as bar:
-        tasks = {c: bar.add_task(f"{label(c):>6}", total=r.duration_s, start=False,
+        tasks = {c: bar.add_task(f"{escape(label(c)):>6}", total=r.duration_s, start=False,
                                  info="queued") for c in r.controllers}
 
         def one(c: str) -> None:
@@ -217,8 +217,8 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
             where = ("in-process" if backend == "inprocess"
                      else f"ROS_DOMAIN_ID={lease.domain_id}")
             bar.start_task(tasks[c])         # elapsed counts from here, not from the command
-            bar.update(tasks[c], description=f"{label(c):>6} ({where})", info="starting")
-            console.print(f"{label(c)}: started ({where})", highlight=False)
+            bar.update(tasks[c], description=f"{escape(label(c)):>6} ({where})", info="starting")
+            console.print(f"{escape(label(c))}: started ({where})", highlight=False)
             shown = [0.0]
 
             def progress(t_s: float, k: int, n: int) -> None:
@@ -250,9 +250,10 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
             ended = f"{outcomes[c].status} in {time.monotonic() - t0:.1f} s"
             bar.update(tasks[c], completed=r.duration_s, info=ended)
             bar.stop_task(tasks[c])
-            console.print(f"{label(c)}: {ended}", highlight=False)
+            console.print(f"{escape(label(c))}: {ended}", highlight=False)
             if outcomes[c].status == "diverged":
-                console.print(f"  {label(c)}: {escape(outcomes[c].message)}", highlight=False)
+                console.print(f"  {escape(label(c))}: {escape(outcomes[c].message)}",
+                              highlight=False)
 
         with ThreadPoolExecutor(max_workers=len(leases)) as pool:
             futures = [pool.submit(one, c) for c in started_first(r.controllers)]
@@ -360,6 +361,11 @@ def refuse(err: Exception) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        os.getcwd()            # paths (the scenario, the output folder) are relative to it
+    except OSError as err:
+        return refuse(f"the current folder: {err.strerror} (removed while this shell was in "
+                      "it?): cd into a folder that exists")
     args = parse_args(argv)
     if not isinstance(sys.stdout, PipeSafe):
         sys.stdout = PipeSafe(sys.stdout)

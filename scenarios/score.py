@@ -98,7 +98,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     print_table(console, scenario_name, rows)
     for r in rows:                 # the record tells what ran: gains changed during a run
         for c in r.get("parameter_changes") or ():
-            console.print(f"{law_label(r['controller'])}: parameter change at t = "
+            console.print(f"{escape(law_label(r['controller']))}: parameter change at t = "
                           f"{c['time_s']:.4f} s: {c['node']} {c['name']} = {c['value']}",
                           highlight=False)
     statuses = {r["status"] for r in rows}
@@ -130,7 +130,7 @@ def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
         for header, _ in cols:
             table.add_column(escape(header), justify="right")   # "[s]" is not rich markup
         for r in rows:
-            label = law_label(r["controller"])
+            label = escape(law_label(r["controller"]))     # a plug-in's, never markup
             if "rms_rad" not in r:      # not scored: its status only
                 table.add_row(label, *[r["status"] if h == "status" else "-" for h, _ in cols])
             else:

@@ -18,7 +18,9 @@ from scenarios.backends._domain import lease_domain  # noqa: E402
 # Every DDS participant of this test process (rclpy in-test nodes) lives in a domain of its own,
 # confined to localhost. Set before any test imports rclpy.init.
 _LEASE = lease_domain()
-os.environ.update(_LEASE.env({}))
+_CONFINED = _LEASE.env()
+os.environ.clear()
+os.environ.update(_CONFINED)
 
 
 @pytest.fixture(scope="session")

@@ -233,6 +233,15 @@ class ExtraTwice(Pd):
 
 class ExtraEmpty(Pd):
     EXTRA = ("",)
+
+class LabelNumber(Pd):
+    label = 5
+
+class LabelTwoLines(Pd):
+    label = "P\\nD"
+
+class LabelLong(Pd):
+    label = "x" * 33
 """
 
 
@@ -245,13 +254,17 @@ class ExtraEmpty(Pd):
     ("ExtraFive", "{m}:ExtraFive.EXTRA: at most 4 diagnostics, got 5"),
     ("ExtraTwice", "{m}:ExtraTwice.EXTRA: names twice in ('a', 'a')"),
     ("ExtraEmpty", "{m}:ExtraEmpty.EXTRA: a tuple of names (strings), got ('',)"),
+    ("LabelNumber", "{m}:LabelNumber.label: one line of at most 32 printable characters, got 5"),
+    ("LabelTwoLines", "{m}:LabelTwoLines.label: one line of at most 32 printable characters"),
+    ("LabelLong", "{m}:LabelLong.label: one line of at most 32 printable characters"),
     (None, "cannot import '{m}': SystemExit: 4"),
     ("", "cannot import '{m}': ZeroDivisionError: division by zero"),
 ])
 def test_a_plug_in_law_that_cannot_be_made_is_one_line_and_starts_nothing(
         tmp_path, capsys, monkeypatch, law, expected):
-    """Its constructor raises or exits, its EXTRA is not up to four distinct names, its
-    module exits or fails on import: refused at its name, before any run."""
+    """Its constructor raises or exits, its EXTRA is not up to four distinct names, its label
+    not one short line, its module exits or fails on import: refused at its name, before any
+    run."""
     module = f"unmakeable_{tmp_path.name.replace('-', '_')}"
     body = {None: "raise SystemExit(4)\n", "": "1 / 0\n"}.get(law, _UNMAKEABLE)
     (tmp_path / f"{module}.py").write_text(body)

@@ -154,6 +154,52 @@ def test_a_ros_environment_that_cannot_start_a_graph_is_one_line(procs, tmp_path
     assert not out.exists()
 
 
+def test_every_node_process_is_confined_whatever_the_users_ros_environment(procs, tmp_path):
+    """A user's ROS setup (static peers, a discovery server, Fast DDS profiles, the old
+    localhost flag, another domain) never reaches a run's nodes: each has the run's own domain
+    and localhost discovery, and none of what reaches past it."""
+    from scenarios.backends._domain import BEYOND_LOCALHOST
+    from test_e2e import _descendants
+    f = tmp_path / "slow.yaml"
+    f.write_text("name: confined\nduration_s: 30\ncontrollers: [pid]\n")
+    user = {"ROS_STATIC_PEERS": "192.0.2.1", "ROS_DISCOVERY_SERVER": "192.0.2.1:11811",
+            "ROS_SUPER_CLIENT": "1", "FASTRTPS_DEFAULT_PROFILES_FILE": str(f),
+            "FASTDDS_DEFAULT_PROFILES_FILE": str(f), "ROS_LOCALHOST_ONLY": "0",
+            "ROS_DOMAIN_ID": "7", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+    assert set(user) >= set(BEYOND_LOCALHOST)
+    p = procs.start(RUN + [str(f), "--backend", "processes", "--out", str(tmp_path / "out"),
+                           "--no-plots", "--rtf", "1"], env={**procs.env, **user})
+    _wait_for(tmp_path / "out" / "pid.mcap", p)
+    envs = []
+    for pid in _descendants(p.pid):
+        try:
+            raw = Path(f"/proc/{pid}/environ").read_bytes()
+        except OSError:
+            continue
+        envs.append(dict(kv.split("=", 1) for kv in raw.decode(errors="replace").split("\0")
+                         if "=" in kv))
+    p.send_signal(signal.SIGINT)
+    p.communicate(timeout=120)
+    nodes = [e for e in envs if "ROS_DOMAIN_ID" in e]
+    assert len(nodes) >= 3, envs                   # plant with recorder, controller, injector
+    for e in nodes:
+        assert e["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+        assert e["ROS_DOMAIN_ID"] != "7"
+        assert not set(e) & set(BEYOND_LOCALHOST), set(e) & set(BEYOND_LOCALHOST)
+
+
+def test_a_current_folder_that_was_removed_is_one_line(procs, tmp_path):
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    p = procs.start(["bash", "-c", 'cd "$1" && rmdir "$1" && shift && exec "$@"', "run",
+                     str(gone), *RUN, str(_scenario(tmp_path)), "--out",
+                     str(tmp_path / "out")])
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and out == "", out + err
+    assert len(err.strip().splitlines()) == 1 and "the current folder" in err, err
+    assert not (tmp_path / "out").exists()
+
+
 def _wait_for(path: Path, p: subprocess.Popen, timeout_s: float = 120) -> None:
     deadline = time.monotonic() + timeout_s
     while not path.exists():

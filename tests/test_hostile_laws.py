@@ -99,6 +99,9 @@ class Spawns(Pd):
                               os.environ["HOSTILE_MARK"]])
         return super().update(t_s, dt_s, q, qd, ref)
 
+class Marked(Pd):
+    label = "[/]PD[bold"        # rich markup that does not parse: shown as it is
+
 class Chatty(Pd):
     def update(self, t_s, dt_s, q, qd, ref):
         print('{"status": "ended", "node": "puma_sim", "reason": "ok", "message": "fake"}')
@@ -124,6 +127,7 @@ EXPECTED = {
                               "str() raised RuntimeError>"),
     "Lingers": ("completed", "held by a thread of its own"),
     "Spawns": ("completed", ""),
+    "Marked": ("completed", ""),
 }
 
 
@@ -183,6 +187,8 @@ def _check(run: dict, out: str, err: str, law: str, tmp_path) -> None:
 def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
     run, out, err = _run(procs, hostile, tmp_path, law, "inprocess")
     _check(run, out, err, law, tmp_path)
+    if law == "Marked":
+        assert "[/]PD[bold: completed" in out and "[/]PD[bold" in out.split("controller")[-1]
     if law in ("Raises", "Hangs"):      # the samples before the failing one are recorded
         assert run["samples"] == 100
         tapes = read_tapes(tmp_path / "out" / f"hostile:{law}.mcap", [JS])[JS]

@@ -11,6 +11,13 @@ import tempfile
 from pathlib import Path
 
 DOMAIN_RANGE = range(20, 100)   # Fast DDS: 0..232 are valid; stay inside the usual 0..101
+#: The environment a user's ROS setup may hold that a run's graph drops: peers and discovery
+#: servers reached whatever the discovery range (rmw's ROS_STATIC_PEERS, Fast DDS's discovery
+#: server and XML profiles, which can name initial peers), and ROS_LOCALHOST_ONLY (deprecated
+#: in Jazzy, in conflict with the range).
+BEYOND_LOCALHOST = ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER", "ROS_SUPER_CLIENT",
+                    "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+                    "ROS_LOCALHOST_ONLY")
 
 
 class DomainLease:
@@ -21,11 +28,13 @@ class DomainLease:
         self._fd = fd
 
     def env(self, base: dict[str, str] | None = None) -> dict[str, str]:
-        """A copy of ``base`` (default os.environ) confined to this domain and to localhost."""
+        """A copy of ``base`` (default os.environ) confined to this domain and to localhost:
+        without what would reach past it (:data:`BEYOND_LOCALHOST`)."""
         env = dict(os.environ if base is None else base)
         env["ROS_DOMAIN_ID"] = str(self.domain_id)
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        env.pop("ROS_LOCALHOST_ONLY", None)   # deprecated in Jazzy, conflicts with the range
+        for name in BEYOND_LOCALHOST:
+            env.pop(name, None)
         return env
 
     def close(self) -> None:
