@@ -49,7 +49,8 @@ def plugin_class(name: str) -> type:
     """The :class:`PluginLaw` subclass named ``name`` (``module:Class`` or an entry point of
     :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
     from ppc_controller_node.base import KernelLaw
-    from ppc_controller_node.plugin import PluginLaw, check_extra, check_label, shown
+    from ppc_controller_node.plugin import (PluginLaw, check_extra, check_gains, check_label,
+                                            shown)
     target = name
     if ":" not in name:
         eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}
@@ -72,12 +73,13 @@ def plugin_class(name: str) -> type:
     if issubclass(obj, PluginLaw) and obj.update is PluginLaw.update:
         raise ValueError(f"controller {name!r}: {target} has no update method of its own "
                          "(ppc_controller_node.plugin: update(t_s, dt_s, q, qd, ref))")
-    if issubclass(obj, PluginLaw):
-        try:
+    try:
+        if issubclass(obj, PluginLaw):
             check_extra(obj.EXTRA, target)
             check_label(obj.label, target)
-        except ValueError as err:
-            raise ValueError(f"controller {name!r}: {err}") from None
+        check_gains(getattr(obj, "Gains", None), target)
+    except ValueError as err:
+        raise ValueError(f"controller {name!r}: {err}") from None
     return obj
 
 

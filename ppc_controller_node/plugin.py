@@ -49,7 +49,9 @@ built-in laws.
 
 Failures are the law's, and named so (:class:`PluginShell`). A law is refused at its name,
 before any run, when its module fails or exits on import, its ``EXTRA`` is not a tuple of up to
-four distinct names, or its constructor raises or exits. The law gets copies of its inputs
+four distinct names, its ``label`` not one printable line of up to 32 characters, its ``Gains``
+not a dataclass of ROS parameter types with valid defaults (:func:`check_gains`), or its
+constructor raises or exits. The law gets copies of its inputs
 (tuples of floats, which it cannot change); whatever its ``update`` raises (any exception, a
 ``BaseException`` such as ``asyncio.CancelledError``, a ``KeyboardInterrupt`` where the host
 takes Ctrl-C itself: in-process and composed), a ``sys.exit``, or an output outside the
@@ -65,6 +67,7 @@ the host's end status (the run keeps the status it ended with, with a note).
 """
 from __future__ import annotations
 
+import dataclasses
 import faulthandler
 import math
 import os
@@ -72,14 +75,16 @@ import sys
 import threading
 import time
 import traceback
+import types
+import typing
 from typing import Any
 
 from ppc_controller_node.base import (Ref, SampledLaw, Vec3, check_inputs, diag_tuple,
                                       sample_inputs)
 from puma_sim_node.conventions import ExitCode
 
-__all__ = ["LawError", "PluginLaw", "PluginShell", "check_extra", "check_label", "law_frames",
-           "shown"]
+__all__ = ["LawError", "PluginLaw", "PluginShell", "check_extra", "check_gains", "check_label",
+           "law_frames", "shown"]
 
 #: diag_tuple as plain Python: a compiled function called with keywords from Python takes
 #: numba's slow dispatch path; the values are the same
@@ -143,6 +148,44 @@ def check_extra(extra: object, where: str) -> tuple[str, ...]:
     if len(set(extra)) != len(extra):
         raise ValueError(f"{where}.EXTRA: names twice in {tuple(extra)}")
     return tuple(extra)
+
+
+def _parameter_type(tp: object, optional: bool) -> bool:
+    """Whether gain field type ``tp`` maps onto a ROS parameter (``optional``: may be None)."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if optional and origin in (typing.Union, types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return len(rest) == 1 and _parameter_type(rest[0], False)
+    if tp in (float, int, bool, str):
+        return True
+    return origin is tuple and bool(args) and all(a in (float, int, Ellipsis) for a in args)
+
+
+def check_gains(gains: object, where: str) -> None:
+    """A law's ``Gains``: None, or a dataclass type whose fields are ROS parameter types
+    (float, int, bool, str, a tuple of floats or ints; ``torque_limits`` may also be None) and
+    whose defaults, where it has them all, are valid values of them; ValueError naming
+    ``where`` and the field otherwise."""
+    from puma_sim_node import schema
+    if gains is None:
+        return
+    if not (isinstance(gains, type) and dataclasses.is_dataclass(gains)):
+        raise ValueError(f"{where}.Gains: a dataclass of the law's gains, or None; got "
+                         f"{shown(repr, gains):.80}")
+    try:
+        hints = typing.get_type_hints(gains)
+    except Exception as err:
+        raise ValueError(f"{where}.Gains: its field types cannot be read: "
+                         f"{type(err).__name__}: {shown(str, err)}") from None
+    for f in dataclasses.fields(gains):
+        if not _parameter_type(hints.get(f.name), f.name == "torque_limits"):
+            raise ValueError(f"{where}.Gains.{f.name}: {hints.get(f.name)!r} is not a ROS "
+                             "parameter type (float, int, bool, str, a tuple of floats or ints)")
+    try:
+        defaults = gains()
+    except TypeError:
+        return               # a gain without default: every scenario sets it (checked there)
+    schema.from_dict(gains, dataclasses.asdict(defaults), f"{where}.Gains")
 
 
 #: The longest ``label`` a law may have (a column of the score tables).

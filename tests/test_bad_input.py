@@ -242,6 +242,25 @@ class LabelTwoLines(Pd):
 
 class LabelLong(Pd):
     label = "x" * 33
+
+class GainsNotADataclass(Pd):
+    Gains = dict
+
+from dataclasses import dataclass, field
+
+@dataclass(frozen=True)
+class MapGains:
+    table: dict = field(default_factory=dict)
+
+class GainsOfNoParameterType(Pd):
+    Gains = MapGains
+
+@dataclass(frozen=True)
+class NanGains:
+    k: float = float("nan")
+
+class GainsDefaultNotFinite(Pd):
+    Gains = NanGains
 """
 
 
@@ -257,14 +276,19 @@ class LabelLong(Pd):
     ("LabelNumber", "{m}:LabelNumber.label: one line of at most 32 printable characters, got 5"),
     ("LabelTwoLines", "{m}:LabelTwoLines.label: one line of at most 32 printable characters"),
     ("LabelLong", "{m}:LabelLong.label: one line of at most 32 printable characters"),
+    ("GainsNotADataclass", "{m}:GainsNotADataclass.Gains: a dataclass of the law's gains, or "
+                           "None; got <class 'dict'>"),
+    ("GainsOfNoParameterType", "{m}:GainsOfNoParameterType.Gains.table: <class 'dict'> is not "
+                               "a ROS parameter type"),
+    ("GainsDefaultNotFinite", "{m}:GainsDefaultNotFinite.Gains.k: must be finite, got nan"),
     (None, "cannot import '{m}': SystemExit: 4"),
     ("", "cannot import '{m}': ZeroDivisionError: division by zero"),
 ])
 def test_a_plug_in_law_that_cannot_be_made_is_one_line_and_starts_nothing(
         tmp_path, capsys, monkeypatch, law, expected):
     """Its constructor raises or exits, its EXTRA is not up to four distinct names, its label
-    not one short line, its module exits or fails on import: refused at its name, before any
-    run."""
+    not one short line, its Gains not a dataclass of ROS parameter types with valid defaults,
+    its module exits or fails on import: refused at its name, before any run."""
     module = f"unmakeable_{tmp_path.name.replace('-', '_')}"
     body = {None: "raise SystemExit(4)\n", "": "1 / 0\n"}.get(law, _UNMAKEABLE)
     (tmp_path / f"{module}.py").write_text(body)

@@ -114,7 +114,7 @@ def test_the_shell_keeps_time_in_order_and_refuses_too_many_diagnostics():
 
     class Chatty(PluginLaw):
         EXTRA = ("a", "b", "c", "d", "e")
-    with pytest.raises(ValueError, match="at most 4 EXTRA"):
+    with pytest.raises(ValueError, match=r"EXTRA: at most 4 diagnostics"):
         PluginShell(Chatty(None, law.trajectory), "x:Chatty")
 
 
