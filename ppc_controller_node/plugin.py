@@ -158,12 +158,12 @@ def _parameter_type(tp: object, optional: bool) -> bool:
         return len(rest) == 1 and _parameter_type(rest[0], False)
     if tp in (float, int, bool, str):
         return True
-    return origin is tuple and bool(args) and all(a in (float, int, Ellipsis) for a in args)
+    return origin is tuple and bool(args) and all(a in (float, Ellipsis) for a in args)
 
 
 def check_gains(gains: object, where: str) -> None:
     """A law's ``Gains``: None, or a dataclass type whose fields are ROS parameter types
-    (float, int, bool, str, a tuple of floats or ints; ``torque_limits`` may also be None) and
+    (float, int, bool, str, a tuple of floats; ``torque_limits`` may also be None) and
     whose defaults, where it has them all, are valid values of them; ValueError naming
     ``where`` and the field otherwise."""
     from puma_sim_node import schema
@@ -180,7 +180,7 @@ def check_gains(gains: object, where: str) -> None:
     for f in dataclasses.fields(gains):
         if not _parameter_type(hints.get(f.name), f.name == "torque_limits"):
             raise ValueError(f"{where}.Gains.{f.name}: {hints.get(f.name)!r} is not a ROS "
-                             "parameter type (float, int, bool, str, a tuple of floats or ints)")
+                             "parameter type (float, int, bool, str, a tuple of floats)")
     try:
         defaults = gains()
     except TypeError:
