@@ -129,6 +129,18 @@ def test_what_is_not_a_law_is_refused_in_one_line(name, problem):
         check_law(name)
 
 
+def test_every_shipped_laws_gains_meet_the_plug_in_contract_and_round_trip_as_parameters():
+    """The contract check_gains states is the one the built-in laws live by: each Gains passes
+    it, and its defaults survive the controller node's ROS parameters and back."""
+    from ppc_controller_node.laws import (LAWS, gain_overrides, gain_parameters, gains_class,
+                                          make_gains)
+    from ppc_controller_node.plugin import check_gains
+    for name in (*LAWS, "ctc"):
+        check_gains(gains_class(name), name)
+        g = make_gains(name)
+        assert make_gains(name, gain_overrides(name, gain_parameters(name, g))) == g, name
+
+
 def test_plug_in_gains_are_checked_like_the_built_ins(user_module):
     g = make_gains("mylaws:Pd", {"kd": [1.0, 2.0, 3.0]})
     assert g.kd == (1.0, 2.0, 3.0) and g.kp == (900.0, 1600.0, 600.0)
