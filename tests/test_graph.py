@@ -514,9 +514,10 @@ def _foreign_message(topic: str):
     return msg, rc.QOS_LATCHED if kind == "latched" else rc.QOS_LOCKSTEP
 
 
-#: Every topic of the graph on composed; the lock-step round's again on processes.
+#: Every topic of the graph on composed; on processes again the commands, which the plant's
+#: and the injector's processes refuse (the controller's refusal is the composed one's code).
 _FOREIGN_CASES = ([("composed", t) for t in rc.TOPIC_WRITERS]
-                  + [("processes", t) for t in sorted(rc.LOOP_TOPICS)])
+                  + [("processes", t) for t in (rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_APPLIED_EFFORT)])
 
 
 @pytest.mark.parametrize("backend,topic", _FOREIGN_CASES)

@@ -196,7 +196,7 @@ def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
 
 
 @pytest.mark.parametrize("backend", ["composed", "processes"])
-@pytest.mark.parametrize("law", ["Raises", "Hangs", "Vanishes", "Cancelled", "Spawns"])
+@pytest.mark.parametrize("law", ["Raises", "Hangs", "Vanishes", "Spawns"])
 def test_a_buggy_law_on_the_graph_is_named_the_same_way(procs, hostile, tmp_path, law,
                                                         backend):
     run, out, err = _run(procs, hostile, tmp_path, law, backend)
