@@ -253,7 +253,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
             sim = _Proc(name, args + ["--log-level", "warn"], env, work / f"{name}.log", lines)
             procs.append(sim)
             _wait_for_ready(lines, procs, timeout_s=120.0)
-        status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend])
+        status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend], mcap)
         if status == "completed" and not _closed_and_complete(mcap):
             raise RunFailed(f"node {_HOLDS[backend]} ended (exit 0) but its recording "
                             f"{mcap.name} is not closed and complete: the run did not finish")
@@ -370,10 +370,14 @@ def _wait_for_ready(lines: queue.Queue, procs: list[_Proc], timeout_s: float) ->
 
 
 def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress,
-               holds: str) -> tuple[str, str]:
-    """Wait until the process that ends the run (the plant's; it closes the recording first)
-    has exited; returns ("completed" | "diverged", message), else raises RunFailed naming the
-    node from its :class:`Ended` status, or the process if it died without one."""
+               holds: str, mcap: Path) -> tuple[str, str]:
+    """Wait until the process that ends the run (the plant's; it closes the recording ``mcap``
+    first) has exited; returns ("completed" | "diverged", message), else raises RunFailed
+    naming the node from its :class:`Ended` status, or the process if it died without one.
+    A process that has sent its end status and closed its recording but not exited
+    :data:`EXIT_GRACE_S` later (4 times that with its recording not closed) is held by a
+    thread of its own: it is stopped, and the run keeps the status it ended with."""
+    from puma_sim_node.formats.mcap_recover import is_closed
     ended: Ended | None = None
     ended_at = 0.0
     exited = held = False
@@ -391,7 +395,9 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
             sim.drain()             # then read what is left in the queue, and stop
             exited = True
             continue
-        if ended is not None and time.monotonic() - ended_at > EXIT_GRACE_S:
+        since = time.monotonic() - ended_at
+        if ended is not None and since > EXIT_GRACE_S and (
+                (mcap.is_file() and is_closed(mcap)) or since > 4 * EXIT_GRACE_S):
             held = True             # a thread of its own holds it: it has said how it ended
             os.killpg(sim.p.pid, signal.SIGKILL)
             sim.p.wait()
