@@ -62,8 +62,8 @@ law's own traceback in the controller's log; a call that has not returned within
 in-process) is a hang, reported the same way with the law's stack. A law without gains
 (``Gains = None``) and a law that prints run as any other: status goes on a channel of its own
 (:mod:`scenarios.backends.status`). What a law leaves behind is ended by the orchestrator: a
-process it started, when its host exits; a thread that keeps its host from exiting, 30 s after
-the host's end status (the run keeps the status it ended with, with a note).
+process it started, when its host exits; a thread that keeps its host from exiting, 10 s after
+the host's end status and its recording's close (the run keeps the status it ended with, with a note).
 """
 from __future__ import annotations
 

@@ -36,7 +36,8 @@ from scenarios.config import Resolved
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
-EXIT_GRACE_S = 30.0       # a process that has sent its end status has this long to exit
+EXIT_GRACE_S = 10.0       # a process that has sent its end status and closed its recording
+                          # has this long to exit
 CANCEL = threading.Event()   # set to stop every run in progress (Ctrl-C, or a failed parallel job)
 _LOG_PREFIX = re.compile(r"^\[(DEBUG|INFO|WARN|ERROR|FATAL)\] \[[\d.]+\] \[[^\]]*\]: ")
 
