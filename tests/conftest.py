@@ -1,4 +1,5 @@
-"""Shared fixtures: a private ROS domain per test session, and process reaping."""
+"""Shared fixtures: a private ROS domain per test process (each pytest-xdist worker leases
+its own), and process reaping."""
 from __future__ import annotations
 
 import os
@@ -15,8 +16,9 @@ sys.path.insert(0, str(ROOT))
 
 from scenarios.backends._domain import lease_domain  # noqa: E402
 
-# Every DDS participant of this test process (rclpy in-test nodes) lives in a domain of its own,
-# confined to localhost. Set before any test imports rclpy.init.
+# Every DDS participant of this test process (rclpy in-test nodes, and the nodes its tests
+# start) lives in a domain of its own, confined to localhost. Set before any test imports
+# rclpy.init.
 _LEASE = lease_domain()
 _CONFINED = _LEASE.env()
 os.environ.clear()
