@@ -303,15 +303,17 @@ class PluginShell(SampledLaw):
         def bad(what: str) -> LawError:
             return LawError(f"law {self.name}.update returned {shown(repr, out):.120} at "
                             f"t = {t_s:.6g} s: {what}")
+        # Whatever the returned objects raise while they are read (a failing __iter__,
+        # __len__ or __float__, an int too large for a float) is this law's bad output.
         try:
             u, extra = out
-        except (TypeError, ValueError):
+        except Exception:
             raise bad("not (u, extras)") from None
         try:
             if len(u) != 3:
                 raise ValueError
             u = (float(u[0]), float(u[1]), float(u[2]))
-        except (TypeError, ValueError, IndexError):
+        except Exception:
             raise bad("u is not 3 torques") from None
         if not all(math.isfinite(v) for v in u):
             raise bad("u is not finite")
@@ -319,7 +321,7 @@ class PluginShell(SampledLaw):
             raise bad("its extras are not a dict")
         try:
             x = tuple(float((extra or {}).get(n, math.nan)) for n in self.EXTRA)
-        except (TypeError, ValueError):
+        except Exception:
             raise bad(f"an extra of {self.EXTRA} is not a float") from None
         return u, x
 

@@ -212,8 +212,28 @@ class _Echo(PluginLaw):
         return self.returns
 
 
+class _Fails:
+    """An object whose every protocol method raises something other than a TypeError."""
+
+    def _fail(self, *args):
+        raise ZeroDivisionError("the law's own object")
+    __iter__ = __len__ = __getitem__ = __float__ = _fail
+
+
+class _FailingGet(dict):
+    def get(self, *args):
+        raise KeyError("the law's own dict")
+
+
 @pytest.mark.parametrize("returns, what", [
     ((0.0, 0.0), "u is not 3 torques"),
+    (_Fails(), "not (u, extras)"),
+    ((_Fails(), {}), "u is not 3 torques"),
+    (((0.0, _Fails(), 0.0), {}), "u is not 3 torques"),
+    (((10 ** 400, 0.0, 0.0), {}), "u is not 3 torques"),          # OverflowError
+    (((1j, 0.0, 0.0), {}), "u is not 3 torques"),
+    (((0.0, 0.0, 0.0), {"e": 10 ** 400}), "an extra of ('e',) is not a float"),
+    (((0.0, 0.0, 0.0), _FailingGet(e=0.0)), "an extra of ('e',) is not a float"),
     ((0.0, 0.0, 0.0), "not (u, extras)"),
     (None, "not (u, extras)"),
     (((0.0, 0.0), {}), "u is not 3 torques"),
