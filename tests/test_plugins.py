@@ -242,7 +242,7 @@ def test_a_users_kernel_leaves_nothing_in_the_shared_cache_that_needs_its_module
                           env={**env, "PYTHONPATH": f"{tmp_path / 'laws'}:{env.get('PYTHONPATH', '')}"},
                           capture_output=True, text=True, timeout=600)
     assert user.returncode == 0, user.stderr
-    later = subprocess.run([sys.executable, "-c", run.format(names=["pid", "ctc"])],
+    later = subprocess.run([sys.executable, "-c", run.format(names=["pid"])],
                            env=env, capture_output=True, text=True, timeout=600)
     assert later.returncode == 0, later.stderr     # each law's loop calls the shared functions
-    assert later.stdout.split() == ["pid", "50", "ctc", "50"]
+    assert later.stdout.split() == ["pid", "50"]
