@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import importlib.metadata
+import sys
 
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM, ControlLaw, gains_from_dict
 from ppc_controller_node.logblf import BlfGains, LogBlf
@@ -50,7 +51,7 @@ def plugin_class(name: str) -> type:
     :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
     from ppc_controller_node.base import KernelLaw
     from ppc_controller_node.plugin import (PluginLaw, check_extra, check_gains, check_label,
-                                            shown)
+                                            shown, watched_start)
     target = name
     if ":" not in name:
         eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}
@@ -60,7 +61,11 @@ def plugin_class(name: str) -> type:
         target = eps[name]
     module, _, attr = target.partition(":")
     try:
-        obj = importlib.import_module(module)
+        if module in sys.modules:             # imported before (its watch has ended)
+            obj = importlib.import_module(module)
+        else:
+            with watched_start(name, f"importing its module {module!r}"):
+                obj = importlib.import_module(module)
     except (Exception, SystemExit) as err:   # any failure to import the user's module is theirs
         raise ValueError(f"controller {name!r}: cannot import {module!r}: "
                          f"{type(err).__name__}: {shown(str, err)}") from None
@@ -126,10 +131,12 @@ def make_law(name: str, gains: object | dict[str, object] | None = None,
         gains = make_gains(name, gains)  # type: ignore[arg-type]
     if name in LAWS:
         return LAWS[name][0](gains, traj)
-    from ppc_controller_node.plugin import LawError, PluginShell, law_frames, shown
+    from ppc_controller_node.plugin import (LawError, PluginShell, law_frames, shown,
+                                            watched_start)
     cls = plugin_class(name)
     try:
-        law = cls(gains, traj)
+        with watched_start(name, "its constructor"):
+            law = cls(gains, traj)
     except (Exception, SystemExit) as err:      # the user's constructor: the law's failure
         raise LawError(f"law {name} could not be made: {type(err).__name__} in its "
                        f"constructor: {shown(str, err)}", law_frames(err.__traceback__)) \

@@ -59,7 +59,9 @@ contract (not 3 finite torques, extras not a dict of floats) ends the run as ``l
 (ExitCode.LAW_ERROR) with one line naming the law, the sample time and what happened, and the
 law's own traceback in the controller's log; a call that has not returned within
 :attr:`PluginShell.hang_after_s` (5 s, at most half the scenario's ``watchdog_timeout_s``
-in-process) is a hang, reported the same way with the law's stack. A law without gains
+in-process) is a hang, reported the same way with the law's stack, and so is a module that has
+not finished importing, or a constructor that has not returned, within :data:`START_LIMIT_S`
+(60 s; the host's callbacks in :data:`ON_START_HANG` send its end status). A law without gains
 (``Gains = None``) and a law that prints run as any other: status goes on a channel of its own
 (:mod:`scenarios.backends.status`). What a law leaves behind is ended by the orchestrator: a
 process it started, when its host exits; a thread that keeps its host from exiting, 10 s after
@@ -83,8 +85,16 @@ from ppc_controller_node.base import (Ref, SampledLaw, Vec3, check_inputs, diag_
                                       sample_inputs)
 from puma_sim_node.conventions import ExitCode
 
-__all__ = ["LawError", "PluginLaw", "PluginShell", "check_extra", "check_gains", "check_label",
-           "law_frames", "shown"]
+__all__ = ["LawError", "ON_START_HANG", "PluginLaw", "PluginShell", "START_LIMIT_S",
+           "check_extra", "check_gains", "check_label", "law_frames", "shown", "watched_start"]
+
+#: Wall-clock seconds a plug-in law's module may take to import, and its constructor to
+#: return, before the law is called hung (:func:`watched_start`).
+START_LIMIT_S = 60.0
+#: Called, in order, with the one-line message when a plug-in law hangs while its module is
+#: imported or the law is made, before the process exits with ExitCode.LAW_ERROR: a host
+#: appends what sends its end status (or ends the process with a code of its own).
+ON_START_HANG: list = []
 
 #: diag_tuple as plain Python: a compiled function called with keywords from Python takes
 #: numba's slow dispatch path; the values are the same
@@ -199,6 +209,44 @@ def check_label(label: object, where: str) -> str:
         raise ValueError(f"{where}.label: one line of at most {LABEL_MAX} printable "
                          f"characters, got {shown(repr, label):.80}")
     return label
+
+
+def end_hung(message: str, callbacks: list) -> typing.NoReturn:
+    """A plug-in law hung: every thread's stack and the one-line ``message`` on stderr, then
+    each of ``callbacks`` with the message (a failing one is noted and skipped), then the
+    process exits with ExitCode.LAW_ERROR (the law holds the thread it hangs in)."""
+    faulthandler.dump_traceback(file=sys.stderr, all_threads=True)   # where it hangs
+    print(message, file=sys.stderr, flush=True)
+    for callback in callbacks:
+        try:
+            callback(message)
+        except Exception as err:          # still exit: the law holds the process
+            print(f"while ending after the hang: {err}", file=sys.stderr, flush=True)
+    os._exit(int(ExitCode.LAW_ERROR))
+
+
+class watched_start:
+    """``with watched_start(name, what):`` runs the law's start-up code (the import of its
+    module, its constructor) under a watch: if it has not returned within
+    :data:`START_LIMIT_S`, the law is hung (:func:`end_hung` with :data:`ON_START_HANG`;
+    the message says ``law <name> hung: <what> has not returned for …``)."""
+
+    def __init__(self, name: str, what: str) -> None:
+        self.name, self.what = name, what
+        self._done = threading.Event()
+
+    def _watch(self) -> None:
+        if not self._done.wait(START_LIMIT_S):
+            end_hung(f"law {self.name} hung: {self.what} has not returned for "
+                     f"{START_LIMIT_S:g} s", ON_START_HANG)
+
+    def __enter__(self) -> "watched_start":
+        threading.Thread(target=self._watch, daemon=True,
+                         name=f"law-watchdog {self.name}").start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._done.set()
 
 
 def law_frames(tb) -> str:
@@ -334,13 +382,5 @@ class PluginShell(SampledLaw):
             since = self._calling_since
             if since is None or time.monotonic() - since < self.hang_after_s:
                 continue
-            message = (f"law {self.name} hung: update has not returned for "
-                       f"{self.hang_after_s:g} s at t = {self._calling_t:.6g} s")
-            faulthandler.dump_traceback(file=sys.stderr, all_threads=True)   # where it hangs
-            print(message, file=sys.stderr, flush=True)
-            for callback in self.on_hang:
-                try:
-                    callback(message)
-                except Exception as err:      # still exit: the law holds the process
-                    print(f"while ending after the hang: {err}", file=sys.stderr, flush=True)
-            os._exit(int(ExitCode.LAW_ERROR))
+            end_hung(f"law {self.name} hung: update has not returned for "
+                     f"{self.hang_after_s:g} s at t = {self._calling_t:.6g} s", self.on_hang)

@@ -51,6 +51,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ppc_controller_node.laws import LAWS, check_law, label
+from ppc_controller_node.plugin import ON_START_HANG
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios.config import (BYTES_PER_SAMPLE, Resolved, ScenarioError, find_scenario,
@@ -360,7 +361,15 @@ def refuse(err: Exception) -> int:
     return 2
 
 
+def _refuse_hung(message: str) -> None:
+    """A plug-in law hung while it was imported or made: refused as a law that cannot be
+    made (the law's stack is above the line)."""
+    print(f"error: controllers: {message}", file=sys.stderr, flush=True)
+    os._exit(2)
+
+
 def main(argv: list[str] | None = None) -> int:
+    ON_START_HANG.append(_refuse_hung)
     try:
         os.getcwd()            # paths (the scenario, the output folder) are relative to it
     except OSError as err:

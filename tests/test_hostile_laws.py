@@ -291,3 +291,78 @@ def test_a_law_gets_inputs_it_cannot_change_and_a_hang_is_named_after_its_limit(
     assert p.stderr.strip().splitlines()[-1] == (
         "law mine:Sleeps hung: update has not returned for 0.5 s at t = 0 s")
     assert "time.sleep(60)" in p.stderr or "in update" in p.stderr     # where it hangs
+
+
+SLOW_START = '''
+import sys
+from ppc_controller_node import plugin
+plugin.START_LIMIT_S = 2.0              # the tests' limit (60 s by default)
+
+class Pd(plugin.PluginLaw):
+    def update(self, t_s, dt_s, q, qd, ref):
+        return (0.0, 0.0, 0.0), {}
+
+class HangsWhenMade(Pd):
+    def __init__(self, gains, trajectory):
+        super().__init__(gains, trajectory)
+        while True:
+            pass
+
+class HangsInItsHost(Pd):
+    """Made by run.py's check first, then hangs when the run's host makes it."""
+    def __init__(self, gains, trajectory):
+        super().__init__(gains, trajectory)
+        if not sys.argv[0].endswith("run.py"):
+            while True:
+                pass
+'''
+#: run.py with the start-up limit lowered before anything is imported (a module that hangs
+#: on import cannot lower it itself)
+RUN_LOW_LIMIT = [sys.executable, "-c", "import runpy, sys; from ppc_controller_node import plugin; "
+                 "plugin.START_LIMIT_S = 2.0; sys.argv = sys.argv[1:]; "
+                 "runpy.run_path(sys.argv[0], run_name='__main__')", RUN[1]]
+
+
+@pytest.fixture
+def slow_start(tmp_path):
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "slowstart.py").write_text(SLOW_START)
+    (folder / "hangs_on_import.py").write_text("while True:\n    pass\n")
+    return folder
+
+
+@pytest.mark.parametrize("law, what", [("hangs_on_import:Law", "importing its module "
+                                        "'hangs_on_import'"),
+                                       ("slowstart:HangsWhenMade", "its constructor")])
+def test_a_law_that_hangs_on_import_or_when_made_is_refused_in_one_line(procs, slow_start,
+                                                                        tmp_path, law, what):
+    f = tmp_path / "s.yaml"
+    f.write_text("name: hostile\nduration_s: 0.1\ncontrol_rate_hz: 1000\n")
+    env = {**procs.env, "PYTHONPATH": f"{slow_start}:{procs.env.get('PYTHONPATH', '')}"}
+    p = procs.start(RUN_LOW_LIMIT + [str(f), "--controllers", law, "--out",
+                                     str(tmp_path / "out")], env=env)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 2, out + err
+    assert err.strip().splitlines()[-1] == (
+        f"error: controllers: law {law} hung: {what} has not returned for 2 s")
+    assert "Traceback" not in err and 'line 2' in err     # the law's stack: where it hangs
+    assert not (tmp_path / "out").exists()                # nothing made
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])
+def test_a_law_that_hangs_when_its_host_makes_it_is_named_on_every_backend(procs, slow_start,
+                                                                         tmp_path, backend):
+    f = tmp_path / "s.yaml"
+    f.write_text("name: hostile\nduration_s: 0.1\ncontrol_rate_hz: 1000\n")
+    law = "slowstart:HangsInItsHost"
+    env = {**procs.env, "PYTHONPATH": f"{slow_start}:{procs.env.get('PYTHONPATH', '')}"}
+    p = procs.start(RUN + [str(f), "--controllers", law, "--backend", backend, "--out",
+                           str(tmp_path / "out"), "--no-plots"], env=env)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 1, out + err
+    assert "Traceback" not in out + err
+    (run,) = json.loads((tmp_path / "out" / "summary.json").read_text())["runs"]
+    assert run["status"] == "failed"
+    assert run["message"].startswith(f"node ppc_controller failed (law_error): law {law} hung: "
+                                     "its constructor has not returned for 2 s"), run["message"]

@@ -30,7 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
-from ppc_controller_node.plugin import LawError, PluginShell
+from ppc_controller_node.plugin import ON_START_HANG, LawError, PluginShell
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
@@ -125,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     code, status = 130, "interrupted"
     recorder = None
     tapped = set().union(*(NODES[h][1] for h in host))
+    ON_START_HANG.append(lambda message: ended(status_out, "ppc_controller",
+                                               rc.ExitCode.LAW_ERROR, message))
     try:
         try:
             nodes += [NODES[h][0]() for h in host if h != "plant"]

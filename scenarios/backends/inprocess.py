@@ -339,8 +339,9 @@ def main(argv: list[str] | None = None) -> int:
         from scenarios.recording.live import LiveServer
         from scenarios.recording.mcap_io import recorded_topics
         live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
-    from ppc_controller_node.plugin import LawError
-
+    from ppc_controller_node.plugin import ON_START_HANG, LawError
+    ON_START_HANG.append(lambda message: status_out.send(
+        Ended("ppc_controller", "law_error", message)))
     try:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
                            live=live, rtf=args.rtf,
