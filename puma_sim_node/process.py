@@ -10,6 +10,7 @@ process started by hand, without it, is left as it is.
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import os
 import signal
 
@@ -20,7 +21,9 @@ _PR_SET_PDEATHSIG = 1
 
 def adopt_parent() -> None:
     """Default SIGINT / SIGTERM, and SIGTERM when the orchestrator of :data:`PARENT_PID` dies
-    (Linux); if it has died already, SIGTERM now. Nothing without :data:`PARENT_PID`."""
+    (Linux); if it has died already, SIGTERM now. Nothing without :data:`PARENT_PID`. Python's
+    faulthandler on stderr (the process's log) in any case: a crash names where it happened."""
+    faulthandler.enable()
     parent = os.environ.get(PARENT_PID)
     if not parent:
         return

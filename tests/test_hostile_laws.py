@@ -53,6 +53,13 @@ class Vanishes(Pd):
             os._exit(0)
         return super().update(t_s, dt_s, q, qd, ref)
 
+class Crashes(Pd):
+    def update(self, t_s, dt_s, q, qd, ref):
+        import signal
+        if t_s >= 0.1:
+            os.kill(os.getpid(), signal.SIGSEGV)          # as a crash in a C extension
+        return super().update(t_s, dt_s, q, qd, ref)
+
 class Mutates(Pd):
     def update(self, t_s, dt_s, q, qd, ref):
         ref[0][1] = 0.0
@@ -116,6 +123,8 @@ EXPECTED = {
     "Exits": ("failed", "law hostile:Exits called sys.exit(3) at t = 0.1 s"),
     "Hangs": ("failed", "law hostile:Hangs hung: update has not returned for"),
     "Vanishes": ("failed", "exited (0) before the end of the run"),
+    "Crashes": ("failed", "was killed by SIGSEGV: Fatal Python error: Segmentation fault | "
+                          'File "'),
     "Mutates": ("failed", "law hostile:Mutates raised TypeError at t = 0 s"),
     "Wrong": ("failed", "law hostile:Wrong.update returned ([0.0, 0.0], {}) at t = 0 s: u is "
                         "not 3 torques"),
@@ -176,8 +185,11 @@ def _check(run: dict, out: str, err: str, law: str, tmp_path) -> None:
     assert "Traceback" not in out + err
     mcap = tmp_path / "out" / f"hostile:{law}.mcap"
     assert is_closed(mcap)                          # closed by its writer, or recovered
-    meta = read_metadata(mcap)["recording"]
-    assert meta["complete"] == (status == "completed")
+    meta = read_metadata(mcap)
+    assert meta["recording"]["complete"] == (status == "completed")
+    assert meta["scenario"]["name"] == "hostile"  # on disk from the start, whatever followed
+    if law == "Crashes":         # where it crashed: the law's own line
+        assert 'hostile.py", line' in run["message"], run["message"]
     if law == "Raises":          # the law's own traceback is in the controller's log
         logs = "".join(p.read_text() for p in (tmp_path / "out" / "logs").rglob("*.log"))
         assert "a key the user forgot" in logs and 'hostile.py", line' in logs
@@ -196,7 +208,7 @@ def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
 
 
 @pytest.mark.parametrize("backend", ["composed", "processes"])
-@pytest.mark.parametrize("law", ["Raises", "Hangs", "Vanishes", "Spawns"])
+@pytest.mark.parametrize("law", ["Raises", "Hangs", "Vanishes", "Spawns", "Crashes"])
 def test_a_buggy_law_on_the_graph_is_named_the_same_way(procs, hostile, tmp_path, law,
                                                         backend):
     run, out, err = _run(procs, hostile, tmp_path, law, backend)

@@ -414,6 +414,12 @@ class McapWriter:
                 OP_METADATA_INDEX, struct.pack("<QQ", start, len(rec)) + _s(name)))
         self._do(emit)
 
+    def flush(self) -> None:
+        """Hand what is written so far (not the open chunk) to the operating system, after
+        the writes asked before it (on the writer thread): a process killed later leaves it
+        in the file."""
+        self._do(self._out.flush)
+
     @property
     def counts(self) -> dict[int, int]:
         """Messages per channel id written so far (the open chunk included)."""

@@ -118,10 +118,17 @@ class _Proc:
             self._pump_thread.join(timeout=1.0)
 
     def tail(self, n: int = 3) -> str:
-        """The last ``n`` lines of the log, without rclpy's severity/stamp/name prefix."""
+        """The last ``n`` lines of the log, without rclpy's severity/stamp/name prefix; after
+        a crash that Python's faulthandler reported (a segmentation fault), its first line and
+        the innermost frame of the crashed thread instead of the list of modules it ends with."""
         if not self._log_f.closed:
             self._log_f.flush()
         text = [_LOG_PREFIX.sub("", ln) for ln in self.log.read_text().splitlines() if ln.strip()]
+        fatal = [i for i, ln in enumerate(text) if ln.startswith("Fatal Python error: ")]
+        if fatal:
+            frame = [text[i + 1].strip() for i in range(fatal[-1], len(text) - 1)
+                     if text[i].startswith("Current thread ")]
+            return " | ".join([text[fatal[-1]]] + frame[:1])
         return " | ".join(text[-n:])
 
     def alive(self) -> bool:
