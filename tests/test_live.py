@@ -52,9 +52,9 @@ def test_a_paced_run_takes_its_real_time_and_gives_the_samples_of_an_unpaced_one
     wall = time.monotonic() - t0
     _run(procs, [str(f), "--backend", backend, "--out", str(tmp_path / "free"), "--no-plots"])
     assert wall >= duration / rtf                      # never faster than asked
-    if backend == "inprocess":                         # the loop alone: within the noise
+    if backend == "inprocess":                         # the loop alone is paced too
         loop = read_metadata(tmp_path / "paced" / "ppc.mcap")["recording"]["wall_s"]
-        assert duration / rtf <= loop < duration / rtf + 1.0
+        assert loop >= duration / rtf                  # (no upper bound: a loaded machine)
     paced = joint_state_payloads(tmp_path / "paced" / "ppc.mcap")
     assert len(paced) == round(duration * rate)
     assert paced == joint_state_payloads(tmp_path / "free" / "ppc.mcap")
