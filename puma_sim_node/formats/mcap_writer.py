@@ -405,20 +405,16 @@ class McapWriter:
         return raw
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        """A Metadata record (written at once, outside any chunk)."""
+        """A Metadata record (written at once, outside any chunk, and handed to the operating
+        system with everything before it, as each chunk is: a process killed later keeps it)."""
         rec = _record(OP_METADATA, _s(name) + _map(data))
 
         def emit() -> None:
             start = self._emit(rec)
             self._metadata_indexes.append(_record(
                 OP_METADATA_INDEX, struct.pack("<QQ", start, len(rec)) + _s(name)))
+            self._out.flush()
         self._do(emit)
-
-    def flush(self) -> None:
-        """Hand what is written so far (not the open chunk) to the operating system, after
-        the writes asked before it (on the writer thread): a process killed later leaves it
-        in the file."""
-        self._do(self._out.flush)
 
     @property
     def counts(self) -> dict[int, int]:

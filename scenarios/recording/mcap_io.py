@@ -207,10 +207,9 @@ class McapSink:
         return {topic: written[cid] for topic, cid in self.channels.items()}
 
     def metadata(self, name: str, doc: object) -> None:
-        """A metadata record ``name`` holding ``{"json": json.dumps(doc)}``, handed to the
-        operating system with everything before it (a process killed later keeps it)."""
+        """A metadata record ``name`` holding ``{"json": json.dumps(doc)}`` (on disk at once:
+        :meth:`McapWriter.add_metadata`)."""
         self._writer.add_metadata(name, {"json": json.dumps(doc, sort_keys=True)})
-        self._writer.flush()
 
     @property
     def closed(self) -> bool:
