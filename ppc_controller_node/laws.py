@@ -4,6 +4,7 @@ sixth shipped law, computed torque ``ctc``, is registered that way, as a user's 
 Build any of them by name from its gains dataclass or a dict of gain overrides."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
 import importlib.metadata
@@ -61,11 +62,9 @@ def plugin_class(name: str) -> type:
         target = eps[name]
     module, _, attr = target.partition(":")
     try:
-        if module in sys.modules:             # imported before (its watch has ended)
+        with (contextlib.nullcontext() if module in sys.modules     # imported before
+              else watched_start(name, f"importing its module {module!r}")):
             obj = importlib.import_module(module)
-        else:
-            with watched_start(name, f"importing its module {module!r}"):
-                obj = importlib.import_module(module)
     except (Exception, SystemExit) as err:   # any failure to import the user's module is theirs
         raise ValueError(f"controller {name!r}: cannot import {module!r}: "
                          f"{type(err).__name__}: {shown(str, err)}") from None

@@ -211,7 +211,7 @@ def check_label(label: object, where: str) -> str:
     return label
 
 
-def end_hung(message: str, callbacks: list) -> typing.NoReturn:
+def _end_hung(message: str, callbacks: list) -> typing.NoReturn:
     """A plug-in law hung: every thread's stack and the one-line ``message`` on stderr, then
     each of ``callbacks`` with the message (a failing one is noted and skipped), then the
     process exits with ExitCode.LAW_ERROR (the law holds the thread it hangs in)."""
@@ -228,7 +228,7 @@ def end_hung(message: str, callbacks: list) -> typing.NoReturn:
 class watched_start:
     """``with watched_start(name, what):`` runs the law's start-up code (the import of its
     module, its constructor) under a watch: if it has not returned within
-    :data:`START_LIMIT_S`, the law is hung (:func:`end_hung` with :data:`ON_START_HANG`;
+    :data:`START_LIMIT_S`, the law is hung (:func:`_end_hung` with :data:`ON_START_HANG`;
     the message says ``law <name> hung: <what> has not returned for …``)."""
 
     def __init__(self, name: str, what: str) -> None:
@@ -237,7 +237,7 @@ class watched_start:
 
     def _watch(self) -> None:
         if not self._done.wait(START_LIMIT_S):
-            end_hung(f"law {self.name} hung: {self.what} has not returned for "
+            _end_hung(f"law {self.name} hung: {self.what} has not returned for "
                      f"{START_LIMIT_S:g} s", ON_START_HANG)
 
     def __enter__(self) -> "watched_start":
@@ -382,5 +382,5 @@ class PluginShell(SampledLaw):
             since = self._calling_since
             if since is None or time.monotonic() - since < self.hang_after_s:
                 continue
-            end_hung(f"law {self.name} hung: update has not returned for "
+            _end_hung(f"law {self.name} hung: update has not returned for "
                      f"{self.hang_after_s:g} s at t = {self._calling_t:.6g} s", self.on_hang)
