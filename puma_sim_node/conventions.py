@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import enum
 import math
+import signal
 from collections.abc import Sequence
 
 JOINT_NAMES: tuple[str, str, str] = ("joint_1", "joint_2", "joint_3")
@@ -78,6 +79,12 @@ class ExitCode(enum.IntEnum):
     PROTOCOL = 5
     LAW_ERROR = 6        # a plug-in law raised, exited, hung or returned what it must not
     DISK_FULL = 7        # the recording's disk filled up
+
+
+#: The signal the orchestrator sends the process that holds a run's recording when it stops the
+#: run because the run failed in another of its processes (one died, or ended with a failure):
+#: the holder stops as it does on SIGINT and closes the recording with status ``failed``.
+STOP_FAILED = signal.SIGUSR1
 
 
 def disk_full(err: BaseException) -> bool:

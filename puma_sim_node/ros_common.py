@@ -28,7 +28,7 @@ from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' o
     TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
     TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS,
     TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_ROSOUT, TOPIC_TF, TOPIC_TF_STATIC,
-    TOPIC_WRITERS, GRAPH_NODES, ExitCode, disk_full, disk_full_message, period_ns,
+    TOPIC_WRITERS, GRAPH_NODES, ExitCode, STOP_FAILED, disk_full, disk_full_message, period_ns,
     read_vec3)
 
 def _profile(spec: dict) -> QoSProfile:
@@ -285,17 +285,24 @@ class Halt:
     rclpy 7.1's EventsExecutor returns from a timed ``spin_until_future_complete`` only when
     it runs out of events or its future is done: in a lock-step run events never run out, so
     a flag set by a signal handler is never looked at. A signal handler (which Python runs
-    between two callbacks) calls :meth:`signal`, and the futures a host waits for call
-    :meth:`wake`: both complete the future the executor spins on.
+    between two callbacks) calls :meth:`signal` (:meth:`fail` for :data:`STOP_FAILED`), and
+    the futures a host waits for call :meth:`wake`: all complete the future the executor
+    spins on.
     """
 
     def __init__(self) -> None:
         self.signalled = False
+        #: stopped by :data:`STOP_FAILED`: the run failed in another of its processes
+        self.failed = False
         self._future = Future()
 
     def signal(self, *_) -> None:
         self.signalled = True
         self.wake()
+
+    def fail(self, *_) -> None:
+        self.failed = True
+        self.signal()
 
     def wake(self, *_) -> None:
         if not self._future.done():

@@ -248,6 +248,8 @@ def test_killing_a_node_mid_run_fails_fast_names_it_and_leaves_a_readable_mcap(p
     counts = topic_counts(mcap)                              # closed properly, readable
     n = counts[rc.TOPIC_JOINT_STATES]
     assert 0 < n < 120_000
+    # the plant's process was stopped because the run failed: its recording says so
+    assert read_metadata(mcap)["recording"]["status"] == "failed"
     # What the protocol guarantees: the plant published sample k only after the applied effort
     # of k - 1 came back, so the controller had published commands 0 .. n - 2; the recorder
     # holds an in-order prefix of them (reliable delivery from one writer is in order, but a

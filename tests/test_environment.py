@@ -20,6 +20,8 @@ from scenarios import run
 from test_bad_input import GOOD, _nothing_may_start, _refused  # noqa: F401 (the fixture)
 from test_e2e import RUN
 
+ROOT = Path(__file__).resolve().parents[1]
+
 SHORT = "name: env\nduration_s: 0.2\ncontrol_rate_hz: 1000\ncontrollers: [pid]\n"
 
 
@@ -271,7 +273,7 @@ def test_score_py_names_what_is_not_one_of_its_recordings(tmp_path, what):
         assert len(p.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+@pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])
 def test_a_disk_that_fills_during_a_run_is_named_as_such(procs, tmp_path, backend):
     """The recording written to /dev/full (every write: no space left): the run fails naming
     the recorder and the full disk, summary.json says so, no traceback in any log."""
@@ -287,3 +289,14 @@ def test_a_disk_that_fills_during_a_run_is_named_as_such(procs, tmp_path, backen
     assert "node recorder failed (disk_full)" in r["message"] and "disk" in r["message"]
     logs = "".join(f.read_text() for f in (out / "logs").rglob("*.log"))
     assert "Traceback" not in logs + stdout + stderr
+
+
+def test_the_standalone_recorder_on_a_full_disk_is_one_line(procs, tmp_path):
+    """``python -m scenarios.recording.recorder`` (for a graph started some other way) with
+    its file on a full disk: one line naming it, exit 7."""
+    p = procs.start([sys.executable, "-m", "scenarios.recording.recorder", "--output",
+                     "/dev/full", "--samples", "10"], cwd=ROOT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 7, out + err
+    assert err.strip() == ("recorder: /dev/full: the disk filled up (No space left on device); "
+                           "the recording holds what was written before"), err

@@ -16,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from puma_sim_node import compiling
+from puma_sim_node.conventions import STOP_FAILED
 from puma_sim_node.formats import cdr
 from puma_sim_node import ros_common as rc
 from scenarios.backends._domain import FolderBusy, lock_folder
@@ -353,24 +354,32 @@ def test_sigterm_to_run_py_stops_everything_and_writes_the_summary(procs, tmp_pa
     assert summary["status"] == "interrupted" and summary["runs"][0]["samples"] > 0
 
 
-@pytest.mark.parametrize("backend", ["processes", "composed"])
-def test_sigint_to_the_host_process_itself_ends_the_run_cleanly(procs, tmp_path, backend):
-    """Ctrl-C reaches the host process alone (a user's kill -INT): rclpy's EventsExecutor never
+@pytest.mark.parametrize("backend,sig,status", [
+    ("processes", signal.SIGINT, "interrupted"), ("composed", signal.SIGINT, "interrupted"),
+    *[(b, STOP_FAILED, "failed") for b in ("processes", "composed", "inprocess")]])
+def test_a_signal_to_the_host_process_itself_ends_the_run_cleanly(procs, tmp_path, backend, sig,
+                                                                  status):
+    """Ctrl-C reaches the host process alone (a user's kill -INT), or the orchestrator's
+    STOP_FAILED (the run failed in another of its processes): rclpy's EventsExecutor never
     returns while lock-step events flow, so this is seen only if the signal wakes its spin.
-    The host closes its recording itself, and the command fails naming the run."""
-    f = _scenario(tmp_path, duration=60.0, controller="pid")
+    The host closes its recording itself, with the status the signal gives, and the command
+    fails naming the run."""
+    duration = 600.0 if backend == "inprocess" else 60.0
+    f = _scenario(tmp_path, duration=duration, controller="pid")
     p = procs.start(RUN + [str(f), "--backend", backend])
     mcap = tmp_path / "out" / "pid.mcap"
-    _wait_for_samples(mcap, size=150_000)
-    host = [k for k in _descendants(p.pid) if "scenarios.backends.composed" in _cmdline(k)]
+    _wait_for_samples(mcap, size=1_500_000 if backend == "inprocess" else 150_000)
+    module = "scenarios.backends." + ("inprocess" if backend == "inprocess" else "composed")
+    host = [k for k in _descendants(p.pid) if module in _cmdline(k)]
     assert host, "no host process"
-    os.kill(host[0], signal.SIGINT)
+    os.kill(host[0], sig)
     out, err = p.communicate(timeout=120)
     out = " ".join(out.split())
     assert p.returncode == 1 and "run interrupted: pid" in out, out + err
     rec = read_metadata(mcap)["recording"]
     assert is_closed(mcap) and rec["complete"] is False and not rec.get("recovered"), out
+    assert rec["status"] == status
     n = topic_counts(mcap)[rc.TOPIC_JOINT_STATES]
-    assert 0 < n < 60 * 2000                      # stopped before the end of the run
+    assert 0 < n < duration * 2000                # stopped before the end of the run
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["runs"][0]["status"] == "interrupted" and summary["runs"][0]["samples"] == n

@@ -15,7 +15,8 @@ the ``processes`` backend. Reports its status like the recorder
 (:mod:`scenarios.backends.status`), then :class:`Ended` naming the node whose ending
 ended the run (the plant when it completes or diverges, else the node that failed,
 at once), and exits with that node's exit code; SIGINT or SIGTERM end it between callbacks,
-with the recording closed and marked incomplete (exit 130).
+with the recording closed and marked incomplete (exit 130), as does
+:data:`~puma_sim_node.conventions.STOP_FAILED`, with the recording closed as ``failed``.
 """
 from __future__ import annotations
 
@@ -104,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     halt = rc.Halt()                # SIGINT / SIGTERM: end between callbacks, never inside one
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, halt.signal)
+    signal.signal(rc.STOP_FAILED, halt.fail)    # the orchestrator: the run failed elsewhere
     meta = json.loads(open(args.metadata).read())
     measured = measured_run(meta)
     try:
@@ -188,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         if code == rc.ExitCode.OK:
             halt.watch(recorder.finished)
             _spin_while(ex, lambda: not recorder.finished.done(), 30.0, halt)
+        if status != "failed":          # closed before it says so: a full disk is found here
+            recorder.close(status)
         ended(status_out, first.get_name(), code, first.ending.message)
     except OSError as err:
         if not rc.disk_full(err):
@@ -196,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
               rc.disk_full_message(args.output, err))
         code, status = int(rc.ExitCode.DISK_FULL), "failed"
     finally:
+        if halt.failed and status == "interrupted":
+            status = "failed"
         try:
             if recorder is not None:
                 recorder.close(status)

@@ -134,7 +134,7 @@ def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
 
 def record(r: Resolved, controller: str, mcap: Path, progress=None,
            block_samples: int = 20_000, stop=None, live=None, rtf: float = 0.0,
-           on_hang=None) -> tuple[str, float]:
+           on_hang=None, stop_status=None) -> tuple[str, float]:
     """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
     node graph: the compiled closed loop (:mod:`scenarios.backends._loop`) in blocks of
     ``block_samples``, each block's messages encoded at once (:func:`cdr.encode_joint_states`,
@@ -145,7 +145,9 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     time; neither changes a sample.
 
     Returns ("completed" | "diverged" | "interrupted", wall seconds); "interrupted" when the
-    event ``stop`` is set (checked between blocks) or an exception ends the run. A failed bias
+    event ``stop`` is set (checked between blocks; ``stop_status()``, if given, is then the
+    status instead, e.g. "failed" when the run failed elsewhere) or an exception ends the
+    run. A failed bias
     expression raises ValueError after the samples before it are recorded and the file is
     closed; a plug-in law's failure raises its LawError after the file is closed as
     ``failed``. A plug-in law that hangs ends the process (:class:`PluginShell`): the samples
@@ -248,6 +250,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     try:
         for first in range(0, n, block_samples):
             if stop is not None and stop.is_set():
+                status = "interrupted" if stop_status is None else stop_status()
                 break
             held["first"] = first
             held["arrays"] = block_arrays(min(block_samples, n - first))
@@ -298,7 +301,8 @@ def main(argv: list[str] | None = None) -> int:
     diverged, 5 if the fault model failed (``Ended`` names ``fault_injector``), 6 if a plug-in
     law failed or hung (``Ended`` names ``ppc_controller``; the law's traceback or stack on
     stderr), 7 if the recording's disk filled up (``Ended`` names ``recorder``), 130 on SIGINT
-    or SIGTERM (the recording is closed first, marked incomplete).
+    or SIGTERM (the recording is closed first, marked incomplete), or on
+    :data:`~puma_sim_node.conventions.STOP_FAILED` (closed the same way, as ``failed``).
     """
     import argparse
     import json
@@ -307,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     from puma_sim_node import compiling
-    from puma_sim_node.conventions import ExitCode, disk_full, disk_full_message
+    from puma_sim_node.conventions import STOP_FAILED, ExitCode, disk_full, disk_full_message
     from puma_sim_node.process import adopt_parent
     from scenarios.backends.status import Ended, Progress, StatusWriter
 
@@ -324,8 +328,10 @@ def main(argv: list[str] | None = None) -> int:
     r = Resolved.from_record(json.loads(Path(args.metadata).read_text())["resolved"],
                              args.metadata)
     stop = threading.Event()
+    failed: list[int] = []                            # STOP_FAILED: the run failed elsewhere
     for sig in (signal.SIGINT, signal.SIGTERM):      # no exception in the middle of a write
         signal.signal(sig, lambda *_: stop.set())
+    signal.signal(STOP_FAILED, lambda sig, _: (failed.append(sig), stop.set()))
     last = [0.0]
 
     def progress(t_s: float, k: int, n: int) -> None:
@@ -345,6 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
                            live=live, rtf=args.rtf,
+                           stop_status=lambda: "failed" if failed else "interrupted",
                            on_hang=lambda message: status_out.send(
                                Ended("ppc_controller", "law_error", message)))
     except OSError as err:
@@ -362,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if live is not None:
             live.close()
-    if status == "interrupted":
+    if status in ("interrupted", "failed"):          # stopped (the file says which)
         return 130
     if status == "diverged":
         status_out.send(Ended("puma_sim", "diverged", f"diverged (see {args.output})"))

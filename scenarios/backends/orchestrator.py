@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from puma_sim_node.conventions import ExitCode
+from puma_sim_node.conventions import STOP_FAILED, ExitCode
 from puma_sim_node.process import PARENT_PID
 from scenarios import build
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
@@ -166,13 +166,19 @@ def _command(pid: str) -> str:
     return f"{pid} ({cmd})"
 
 
-def stop_all(procs: list[_Proc]) -> None:
+def stop_all(procs: list[_Proc], failed: _Proc | None = None) -> None:
     """SIGINT every live process group, SIGKILL what is left after STOP_GRACE_S; reap all,
-    and end what each left in its group (:func:`end_leftovers`)."""
-    for pr in procs:
+    and end what each left in its group (:func:`end_leftovers`). ``failed``: the process that
+    holds the recording of a run that failed elsewhere, which is sent
+    :data:`~puma_sim_node.conventions.STOP_FAILED` (first) instead (it closes the recording
+    with status ``failed``)."""
+    for pr in ([failed] if failed is not None else []) + [p for p in procs if p is not failed]:
         if pr.alive():
             try:
-                os.killpg(pr.p.pid, signal.SIGINT)
+                if pr is failed:
+                    os.kill(pr.p.pid, STOP_FAILED)
+                else:
+                    os.killpg(pr.p.pid, signal.SIGINT)
             except ProcessLookupError:
                 pass
     deadline = time.monotonic() + STOP_GRACE_S
@@ -233,6 +239,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
     n = r.samples
     lines: queue.Queue = queue.Queue()
     procs: list[_Proc] = []
+    sim: _Proc | None = None        # the process that holds the recording
     t0 = time.monotonic()
     rec_args = ["--output", str(mcap), "--samples", str(n), "--metadata", str(meta)]
     try:
@@ -268,7 +275,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
     except RunFailed as err:
         status = "interrupted" if str(err) in ("interrupted", "cancelled") else "failed"
         message = str(err) + _stopped_note(procs)
-        stop_all(procs)
+        stop_all(procs, failed=sim if status == "failed" else None)
         raise RunFailed(message, _closed_outcome(controller, mcap, status, message, t0)) \
             from None
     except BaseException:

@@ -248,10 +248,20 @@ def main(argv: list[str] | None = None) -> int:
     adopt_parent()
     meta = json.loads(open(args.metadata).read()) if args.metadata else {}
     measured = measured_run(meta)
-    sink = McapSink(args.output, recorded_topics(measured),
-                    library="puma-ppc recorder (rclpy raw subscriptions)")
-    for name, doc in meta.items():
-        sink.metadata(name, doc)
+    full: list[OSError] = []          # the write that found the disk full, if one did
+
+    def keep_full(err: OSError) -> None:
+        if not rc.disk_full(err):
+            raise err
+        full.append(err)
+    try:
+        sink = McapSink(args.output, recorded_topics(measured),
+                        library="puma-ppc recorder (rclpy raw subscriptions)")
+        for name, doc in meta.items():
+            sink.metadata(name, doc)
+    except OSError as err:
+        keep_full(err)
+        return _disk_full(args.output, err)
     rclpy.init(args=["recorder", *ros_args])
     node = RecorderNode(sink, args.samples, measured=measured)
     try:
@@ -263,13 +273,24 @@ def main(argv: list[str] | None = None) -> int:
         rc.spin_until(ex, done)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except OSError as err:
+        keep_full(err)
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)     # a second signal must not cut the close
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        node.close("failed" if node.ending.finished.done() else None)
+        try:
+            node.close("failed" if node.ending.finished.done() or full else None)
+        except OSError as err:
+            keep_full(err)
         node.destroy_node()
         rclpy.try_shutdown()
-    return int(node.ending.exit_code)
+    return _disk_full(args.output, full[0]) if full else int(node.ending.exit_code)
+
+
+def _disk_full(output: str, err: OSError) -> int:
+    """Say in one line that the disk of ``output`` filled up (``err``); the exit code."""
+    print(f"recorder: {rc.disk_full_message(output, err)}", file=sys.stderr)
+    return int(rc.ExitCode.DISK_FULL)
 
 
 if __name__ == "__main__":
