@@ -93,7 +93,9 @@ def test_a_second_process_loads_every_kernel_and_closed_loop_from_the_cache(tmp_
 
 # ----------------------------------------------------------------------------- recovery
 def _recording(path: Path, samples: int) -> None:
-    sink = McapSink(path)
+    """``samples`` samples of /clock and /joint_states, in chunks of 64 KiB (about 400 samples
+    each: many chunks in a small file)."""
+    sink = McapSink(path, chunk_size=1 << 16)
     sink.metadata("scenario", {"name": "cut"})
     sink.write(rc.TOPIC_INERTIAL_PARAMETERS, b"\x00\x01\x00\x00\x03\x00\x00\x00{}\x00", 0)
     for k in range(samples):
@@ -114,10 +116,10 @@ def test_recovery_keeps_every_complete_chunk_wherever_the_file_was_cut(tmp_path)
     inside the summary): the recovered file is valid, indexed, marked incomplete, and holds a
     prefix of the original messages in file order: all of those in complete chunks."""
     full = tmp_path / "full.mcap"
-    _recording(full, 40_000)
+    _recording(full, 4_000)
     original = _messages(full)
     data = full.read_bytes()
-    for frac in (0.02, 0.13, 0.37, 0.5, 0.61, 0.88, 0.97, 0.999):
+    for frac in (0.1, 0.13, 0.37, 0.5, 0.61, 0.88, 0.97, 0.999):
         cut = tmp_path / f"cut{frac}.mcap"
         cut.write_bytes(data[:int(len(data) * frac)])
         assert not is_closed(cut)
@@ -146,7 +148,7 @@ def test_a_damaged_chunk_is_found_by_verify_and_nothing_after_it_is_kept(tmp_pat
     """Flip one byte inside the compressed data of the third chunk: the fast copy cannot see
     it, ``verify`` stops before that chunk and keeps the two before it."""
     full = tmp_path / "full.mcap"
-    _recording(full, 40_000)
+    _recording(full, 4_000)
     data = bytearray(full.read_bytes())
     chunk_starts = []
     pos = 8

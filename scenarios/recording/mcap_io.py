@@ -88,12 +88,14 @@ def qos_yaml(kind: str) -> str:
 
 
 class McapSink:
-    """An MCAP writer with one channel per project topic; ``finish`` closes it properly."""
+    """An MCAP writer with one channel per project topic; ``finish`` closes it properly.
+    ``chunk_size``: the uncompressed bytes of messages a chunk holds (at least)."""
 
     def __init__(self, output: str | Path | IO[bytes], topics: dict[str, tuple[str, str]] = PROJECT_TOPICS,
-                 library: str = "puma-ppc") -> None:
+                 library: str = "puma-ppc", chunk_size: int = 1 << 20) -> None:
         self._file = open(output, "wb") if isinstance(output, (str, Path)) else None
-        self._writer = McapWriter(self._file or output, profile="ros2", library=library)
+        self._writer = McapWriter(self._file or output, profile="ros2", library=library,
+                                  chunk_size=chunk_size)
         schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
