@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -216,6 +217,40 @@ def test_a_file_left_open_keeps_every_flushed_chunk_readable(tmp_path):
     with pytest.raises(ValueError, match="not closed"):
         topic_counts(path)
 
+
+class _FillsAfter:
+    """A slow file that takes ``room`` bytes and then fails every write as a full disk does."""
+
+    def __init__(self, room: int) -> None:
+        self.room, self.got = room, bytearray()
+
+    def write(self, data: bytes) -> int:
+        time.sleep(0.005)                       # the writer thread lags behind its caller
+        if len(self.got) + len(data) > self.room:
+            raise OSError(28, "No space left on device")
+        self.got += data
+        return len(data)
+
+    def flush(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize("room", [0, 8, 200, 2_000, 6_000])
+def test_a_file_that_cannot_take_its_header_schemas_and_channels_fails_the_sink_at_once(
+        tmp_path, room):
+    """Whatever the writer thread's timing: the constructor raises the write's error (a recorder
+    waiting for messages would otherwise never hear of it), and a file with room for all of
+    it gives a sink that works."""
+    with pytest.raises(OSError) as err:
+        McapSink(_FillsAfter(room))
+    assert err.value.errno == 28
+    with pytest.raises(OSError) as err:
+        McapSink("/dev/full")                   # buffered: the error comes at the flush
+    assert err.value.errno == 28
+    roomy = _FillsAfter(1 << 20)
+    sink = McapSink(roomy)
+    assert bytes(roomy.got[:8]) == b"\x89MCAP0\r\n" and len(roomy.got) > 6_000
+    sink.finish()
 
 def test_bulk_encoders_give_the_bytes_of_the_one_message_encoders():
     from puma_sim_node.formats import cdr

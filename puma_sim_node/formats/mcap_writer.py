@@ -186,6 +186,12 @@ class McapWriter:
         self._pending.append(future)
         return future
 
+    def sync(self) -> None:
+        """Hand everything asked for so far to the operating system and wait until it is there
+        (raising an error of the writer thread: a full disk)."""
+        self._do(self._out.flush)
+        self._drain()
+
     def _drain(self) -> None:
         """Wait until every write asked for is done (raising an error of the thread)."""
         while self._pending:

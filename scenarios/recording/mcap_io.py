@@ -89,7 +89,9 @@ def qos_yaml(kind: str) -> str:
 
 class McapSink:
     """An MCAP writer with one channel per project topic; ``finish`` closes it properly.
-    ``chunk_size``: the uncompressed bytes of messages a chunk holds (at least)."""
+    ``chunk_size``: the uncompressed bytes of messages a chunk holds (at least). The header,
+    schemas and channels are on disk when the constructor returns; an ``OSError`` of writing
+    them (a full disk) is raised by it."""
 
     def __init__(self, output: str | Path | IO[bytes], topics: dict[str, tuple[str, str]] = PROJECT_TOPICS,
                  library: str = "puma-ppc", chunk_size: int = 1 << 20) -> None:
@@ -106,6 +108,7 @@ class McapSink:
             self.channels[topic] = self._writer.register_channel(
                 topic, "cdr", schemas[full_type], {"offered_qos_profiles": qos_yaml(qos)})
             self.counts[topic] = 0
+        self._writer.sync()         # a file that cannot be written fails here, not later
         self._closed = False
         #: a :class:`scenarios.recording.live.LiveServer` that gets every message too, or None
         self.live = None
