@@ -411,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     compiling.prepare_cache()
     if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
                                            or os.environ.get("ROS_HOME")):
-        os.environ["ROS_LOG_DIR"] = str(out / "logs" / "ros")   # rcl's logs need a home
+        os.environ["ROS_LOG_DIR"] = str(out.absolute() / "logs" / "ros")   # rcl's need a home
     for sig in (signal.SIGTERM, signal.SIGHUP):    # a closed terminal stops as SIGTERM does
         signal.signal(sig, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     jobs = 1 if args.live is not None else max(1, min(args.jobs, len(r.controllers)))

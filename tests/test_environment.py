@@ -300,3 +300,32 @@ def test_the_standalone_recorder_on_a_full_disk_is_one_line(procs, tmp_path):
     assert p.returncode == 7, out + err
     assert err.strip() == ("recorder: /dev/full: the disk filled up (No space left on device); "
                            "the recording holds what was written before"), err
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])
+def test_a_run_from_another_folder_with_relative_paths_writes_where_it_was_told(procs, tmp_path,
+                                                                              backend):
+    """Started in a folder of its own (spaces and unicode in its name) with the scenario and
+    ``--out`` relative to it, under ``LANG=C``, with ``TMPDIR`` naming no folder: the run
+    completes and every file lands in that folder, none in the project's."""
+    here = tmp_path / "a wörk dir"
+    here.mkdir()
+    (here / "env.yaml").write_text(SHORT)
+    before = set(ROOT.iterdir())
+    env = {**procs.env, "LANG": "C", "LC_ALL": "C", "TMPDIR": str(tmp_path / "gone")}
+    p = procs.start(RUN + ["env.yaml", "--backend", backend, "--out", "out ü/run", "--no-plots"],
+                    env=env, cwd=here)
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, out + err
+    run_dir = here / "out ü" / "run"
+    assert _summary(run_dir)["runs"][0]["status"] == "completed"
+    assert (run_dir / "pid.mcap").is_file() and (run_dir / "logs" / "pid").is_dir()
+    assert set(ROOT.iterdir()) == before
+
+
+def test_the_default_output_folder_is_under_the_folder_the_run_was_started_in(procs, tmp_path):
+    (tmp_path / "env.yaml").write_text(SHORT)
+    p = procs.start(RUN + ["env.yaml", "--backend", "processes", "--no-plots"], cwd=tmp_path)
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, out + err
+    assert _summary(tmp_path / "runs" / "env")["runs"][0]["status"] == "completed"

@@ -234,6 +234,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
     ``rtf`` > 0: pace it to that real-time factor (the samples do not change)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    out = Path(out).absolute()               # the nodes' processes run in the project's folder
     work, mcap, files, meta = _prepare(r, controller, out, backend, rtf)
     view = ([] if live_port is None else ["--live", str(live_port)])
     n = r.samples
