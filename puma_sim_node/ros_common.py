@@ -335,7 +335,8 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     A node may expose ``ending`` (:class:`Ending`); a ValueError raised while building the node
     (a bad parameter) exits with :attr:`ExitCode.BAD_PARAMETER`, an exception with an
     ``exit_code`` (a plug-in law's LawError) with that code. The node's kernels are loaded
-    (or compiled) in its constructor, before it joins the graph.
+    (or compiled) in its constructor, before it joins the graph; a stop signal (SIGINT,
+    SIGTERM) during the construction ends the process quietly, as it does during the spin.
     """
     from puma_sim_node import compiling
     from puma_sim_node.process import adopt_parent
@@ -347,11 +348,13 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     try:
         try:
             node = make_node()
-        except ValueError as err:
-            print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
-            return int(ExitCode.BAD_PARAMETER)
-        except Exception as err:        # one that says its exit code (a plug-in's LawError)
-            if getattr(err, "exit_code", None) is None:
+        except Exception as err:
+            if not rclpy.ok():          # a stop signal came while it was being built: quiet
+                return code
+            if isinstance(err, ValueError):
+                print(f"[error] bad parameter: {err}", file=sys.stderr, flush=True)
+                return int(ExitCode.BAD_PARAMETER)
+            if getattr(err, "exit_code", None) is None:  # else it says its code (a LawError)
                 raise
             print(f"{getattr(err, 'details', '')}[error] {err}", file=sys.stderr, flush=True)
             return int(err.exit_code)

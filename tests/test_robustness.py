@@ -385,3 +385,23 @@ def test_a_signal_to_the_host_process_itself_ends_the_run_cleanly(procs, tmp_pat
     assert 0 < n < duration * 2000                # stopped before the end of the run
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["runs"][0]["status"] == "interrupted" and summary["runs"][0]["samples"] == n
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_while_a_node_is_being_built_ends_its_process_quietly(procs, sig):
+    """The orchestrator stops a run's other processes when one fails at its start, perhaps
+    while they still build their nodes (compile kernels, make publishers on a context that
+    the signal shut down): the process ends without a traceback."""
+    code = ("import os, signal, sys, time\n"
+            "from rclpy.node import Node\n"
+            "from puma_sim_node import ros_common as rc\n"
+            "def make():\n"
+            f"    os.kill(os.getpid(), {int(sig)})\n"
+            "    time.sleep(0.2)\n"
+            "    node = Node('built_after_a_stop')\n"
+            "    node.create_publisher(rc.JointState, '/joint_states', 10)\n"
+            "    return node\n"
+            "sys.exit(rc.run(make, []))\n")
+    p = procs.start([sys.executable, "-c", code], cwd=ROOT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 0 and "Traceback" not in out + err, out + err
