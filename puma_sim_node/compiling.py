@@ -116,6 +116,24 @@ def cache_problem(folder: Path | None = None) -> str | None:
     return None
 
 
+class CacheFull(Exception):
+    """The kernel cache could not take a compiled kernel for want of space (its disk filled,
+    a quota, the file size limit); its message is one line with what to do."""
+
+
+def cache_full(err: BaseException, folder: Path | None = None) -> CacheFull | None:
+    """``err``, raised while kernels were loaded or compiled, as the :class:`CacheFull` of a
+    cache write that failed for want of space (:func:`puma_sim_node.conventions.disk_full`),
+    or None; ``folder``: the cache it names (default: the one in use)."""
+    from puma_sim_node.conventions import disk_full
+    if not disk_full(err):
+        return None
+    folder = Path(config.CACHE_DIR) if folder is None else folder
+    return CacheFull(f"the kernel cache {folder}: a compiled kernel could not be saved "
+                     f"({err.strerror}): free some space, raise the file size limit (ulimit -f) "
+                     f"or point NUMBA_CACHE_DIR at another disk")
+
+
 def is_cache_damage(err: BaseException) -> bool:
     """Whether ``err`` was raised while numba read a file of the kernel cache (an entry cut
     short by a full disk or a crash): then the entry is to be compiled again."""

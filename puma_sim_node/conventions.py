@@ -88,16 +88,19 @@ STOP_FAILED = signal.SIGUSR1
 
 
 def disk_full(err: BaseException) -> bool:
-    """Whether ``err`` is a write that failed for want of space (no space, or over quota)."""
+    """Whether ``err`` is a write that failed for want of space: no space, over quota, or
+    beyond the process's file size limit (``ulimit -f``)."""
     import errno
-    return isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
+    return isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
 def disk_full_message(recording: object, err: OSError) -> str:
     """The one line of a run whose ``recording`` could not be written for want of space
-    (``err``, the failed write)."""
-    return (f"{recording}: the disk filled up ({err.strerror}); the recording holds what was "
-            f"written before")
+    (``err``, the failed write: :func:`disk_full`)."""
+    import errno
+    what = ("reached the file size limit of its process (ulimit -f)" if err.errno == errno.EFBIG
+            else "the disk filled up")
+    return f"{recording}: {what} ({err.strerror}); the recording holds what was written before"
 
 
 def period_ns(rate_hz: float) -> int:

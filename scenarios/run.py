@@ -177,20 +177,30 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def warm_up(r: Resolved, backend: str, console: Console) -> None:
     """Load, or the first time compile, every kernel the runs need, before any run starts; a
-    damaged entry of the kernel cache is compiled again, with a note."""
+    damaged entry of the kernel cache is compiled again, with a note; a cache that cannot take
+    a compiled kernel for want of space raises :class:`compiling.CacheFull`."""
     from scenarios.backends._warm import warm_up as load_kernels
+
+    def load():
+        try:
+            return load_kernels(r, r.controllers, loops=backend == "inprocess")
+        except Exception as err:
+            full = compiling.cache_full(err)
+            if full is not None:
+                raise full from None
+            raise
     if not compiling.has_compiled_code():
         console.print("compiling the kernels (first run after installation or a change of a "
                       "core file; cached for the runs after it) ...", highlight=False)
     try:
-        w = load_kernels(r, r.controllers, loops=backend == "inprocess")
+        w = load()
     except Exception as err:
-        if not compiling.is_cache_damage(err):
+        if isinstance(err, compiling.CacheFull) or not compiling.is_cache_damage(err):
             raise
         console.print(f"the kernel cache has a damaged entry ({type(err).__name__}: {err}): "
                       f"compiling the kernels again ...", highlight=False)
         compiling.clear_cache()
-        w = load_kernels(r, r.controllers, loops=backend == "inprocess")
+        w = load()
     if w.compiled:
         console.print(f"compiled {w.compiled} kernels in {w.seconds:.1f} s (cache: {w.cache})",
                       highlight=False)
@@ -302,7 +312,8 @@ def _in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[R
 
 def _disk_problem(r: Resolved) -> str | None:
     """The output folder's disk without room for the recordings (about
-    :data:`BYTES_PER_SAMPLE` a sample, each controller), in one line, or None."""
+    :data:`BYTES_PER_SAMPLE` a sample, each controller), or a file size limit below one of
+    them, in one line, or None."""
     import shutil
     need = r.samples * BYTES_PER_SAMPLE * len(r.controllers) + 50 * 2 ** 20
     where = Path(r.output_dir).resolve()
@@ -313,6 +324,13 @@ def _disk_problem(r: Resolved) -> str | None:
         return (f"{r.output_dir}: its disk has {free / 2 ** 20:.0f} MiB free and the "
                 f"recordings need about {need / 2 ** 20:.0f} MiB: free some space or "
                 f"--out elsewhere")
+    import resource
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    one = r.samples * BYTES_PER_SAMPLE + 16 * 2 ** 20        # a recording, a kernel cache file
+    if limit != resource.RLIM_INFINITY and limit < one:
+        return (f"the file size limit of this shell (ulimit -f) is {limit / 2 ** 20:.3g} MiB "
+                f"and a recording of this scenario needs about {one / 2 ** 20:.0f} MiB: "
+                f"raise it (ulimit -f unlimited)")
     return None
 
 
@@ -404,6 +422,7 @@ def main(argv: list[str] | None = None) -> int:
     problem = compiling.cache_problem() or _disk_problem(r) or _ros_problem(args.backend)
     if problem:                                   # before anything is made
         return refuse(problem)
+    made = not out.exists()
     try:
         lock = lock_folder(out)
     except (FolderBusy, OSError) as err:
@@ -438,6 +457,9 @@ def main(argv: list[str] | None = None) -> int:
                                          "; add --rtf 1 to watch at real time"),
                               highlight=False)
             outcomes = run_all(r, out, args.backend, leases, console, args.live, args.rtf)
+        except compiling.CacheFull as err:             # before any run started
+            code = refuse(err)
+            return code
         except Interrupted as err:
             outcomes, code = err.outcomes, 130
         except KeyboardInterrupt:            # before any run started
@@ -464,6 +486,12 @@ def main(argv: list[str] | None = None) -> int:
         for lease in leases:
             lease.close()
         lock.close()
+        if code == 2 and made:                       # refused: nothing of it is left
+            (out / ".run.lock").unlink(missing_ok=True)
+            try:
+                out.rmdir()
+            except OSError:                          # not empty: someone else's files
+                pass
     return code
 
 

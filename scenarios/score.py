@@ -21,6 +21,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from ppc_controller_node.laws import label as law_label
+from puma_sim_node.conventions import disk_full, disk_full_message
 from scenarios.analysis.scoring import load_run, score_run
 
 
@@ -175,6 +176,11 @@ def main(argv: list[str] | None = None) -> int:
             kept = recover(f, verify=True)      # a file from anywhere: check every chunk
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
+            return 2
+        except OSError as err:
+            if not disk_full(err):
+                raise
+            print(f"error: {disk_full_message(f, err)}: not recovered", file=sys.stderr)
             return 2
         print(f"recovered {f}: {kept.chunks} complete chunks, "
               f"{kept.counts.get('/joint_states', 0)} samples ({kept.reason})")

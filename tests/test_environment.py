@@ -68,6 +68,42 @@ def _summary(out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
+def test_a_file_size_limit_below_a_recording_is_one_line_before_anything_is_made(
+        tmp_path, capsys, monkeypatch):
+    import resource
+    real = resource.getrlimit
+    monkeypatch.setattr(resource, "getrlimit", lambda what: (
+        (2 ** 20, resource.RLIM_INFINITY) if what == resource.RLIMIT_FSIZE else real(what)))
+    f = tmp_path / "good.yaml"
+    f.write_text(GOOD)
+    line = _refused([str(f), "--out", str(tmp_path / "out")], capsys, tmp_path / "out")
+    assert "ulimit -f" in line and "1 MiB" in line, line
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+def test_a_kernel_cache_that_cannot_take_a_compiled_kernel_is_one_line(procs, tmp_path, backend):
+    """A file size limit (as a disk that fills during the first compilation) makes numba's save
+    of a kernel fail: one line naming the cache, exit 2, no output folder left, never the
+    damaged-entry loop. (run.py refuses such a limit before it compiles: that check is set
+    aside here to reach the compilation.)"""
+    f = _scenario(tmp_path)
+    code = ("import sys; sys.path.insert(0, %r)\n"
+            "from scenarios import run\n"
+            "run._disk_problem = lambda r: None\n"
+            "sys.exit(run.main([%r, '--backend', %r, '--out', %r, '--no-plots']))\n"
+            % (str(ROOT), str(f), backend, str(tmp_path / "out")))
+    env = {**procs.env, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    p = procs.start(["bash", "-c", 'ulimit -f 64 && exec "$0" -c "$1"', sys.executable, code],
+                    env=env)
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 2, out + err
+    assert "Traceback" not in out + err and "damaged entry" not in out, out + err
+    (line,) = err.strip().splitlines()
+    assert line.startswith("error: the kernel cache ") and "could not be saved" in line, line
+    assert "ulimit -f" in line and "NUMBA_CACHE_DIR" in line, line
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_damaged_kernel_cache_entry_is_compiled_again_with_a_note(procs, tmp_path):
     cache = tmp_path / "cache"
     env = {**procs.env, "NUMBA_CACHE_DIR": str(cache)}
@@ -291,15 +327,23 @@ def test_a_disk_that_fills_during_a_run_is_named_as_such(procs, tmp_path, backen
     assert "Traceback" not in logs + stdout + stderr
 
 
-def test_the_standalone_recorder_on_a_full_disk_is_one_line(procs, tmp_path):
+@pytest.mark.parametrize("where", ["a full disk", "a file size limit"])
+def test_the_standalone_recorder_without_room_for_its_file_is_one_line(procs, tmp_path, where):
     """``python -m scenarios.recording.recorder`` (for a graph started some other way) with
-    its file on a full disk: one line naming it, exit 7."""
-    p = procs.start([sys.executable, "-m", "scenarios.recording.recorder", "--output",
-                     "/dev/full", "--samples", "10"], cwd=ROOT)
+    its file on a full disk, or under a file size limit (``ulimit -f``) smaller than its
+    header: one line naming the file and the cause, exit 7."""
+    output = "/dev/full" if where == "a full disk" else str(tmp_path / "r.mcap")
+    cmd = [sys.executable, "-m", "scenarios.recording.recorder", "--output", output,
+           "--samples", "10"]
+    if where == "a file size limit":
+        cmd = ["bash", "-c", 'ulimit -f 4 && exec "$@"', "bash", *cmd]
+    p = procs.start(cmd, cwd=ROOT)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 7, out + err
-    assert err.strip() == ("recorder: /dev/full: the disk filled up (No space left on device); "
-                           "the recording holds what was written before"), err
+    cause = ("the disk filled up (No space left on device)" if where == "a full disk" else
+             "reached the file size limit of its process (ulimit -f) (File too large)")
+    assert err.strip() == (f"recorder: {output}: {cause}; the recording holds what was "
+                           f"written before"), err
 
 
 @pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])

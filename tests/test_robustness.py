@@ -172,6 +172,38 @@ def test_recovery_refuses_what_is_not_mcap(tmp_path):
         recover(bad)
 
 
+def test_a_recovery_without_room_for_its_copy_leaves_the_cut_file_as_it_was(tmp_path):
+    """Every user of :func:`recover` when the disk is full (the copy it writes is symlinked to
+    /dev/full): the function raises the write's error and leaves neither a partial copy nor a
+    changed file; the orchestrator names it in the run's message; ``score.py --recover`` says
+    it in one line."""
+    from scenarios.backends.orchestrator import _closed_outcome
+    full = tmp_path / "full.mcap"
+    _recording(full, 4_000)
+    cut = tmp_path / "pid.mcap"
+    raw = full.read_bytes()[: full.stat().st_size // 2]
+
+    def cut_again() -> Path:
+        cut.write_bytes(raw)
+        (tmp_path / "pid.mcap.recovering").symlink_to("/dev/full")
+        return cut
+    with pytest.raises(OSError) as err:
+        recover(cut_again())
+    assert err.value.errno == 28
+    assert cut.read_bytes() == raw and sorted(p.name for p in tmp_path.iterdir()) == [
+        "full.mcap", "pid.mcap"]
+    outcome = _closed_outcome("pid", cut_again(), "failed", "node recorder failed", 0.0)
+    assert not outcome.recovered and "recording not recovered: no room" in outcome.message
+    assert "score.py --recover" in outcome.message and cut.read_bytes() == raw
+    p = subprocess.run([sys.executable, str(ROOT / "scenarios" / "score.py"), "--recover",
+                        str(cut_again()), "--no-plots"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    (line,) = p.stderr.strip().splitlines()
+    assert "the disk filled up" in line and "not recovered" in line, line
+    assert cut.read_bytes() == raw
+
+
 def test_an_interrupted_in_process_run_is_marked_incomplete_with_true_counts(tmp_path):
     """Ctrl-C (the stop event) between blocks: the file says it is incomplete, and its
     Statistics count exactly the messages in it."""

@@ -150,13 +150,26 @@ def recover(src: str | Path, dst: str | Path | None = None, verify: bool = False
     atomically); returns what was kept. With ``verify``, every chunk is decompressed (its zstd
     checksum) and its CRC, where one is given, checked (otherwise only those whose message
     indexes are missing). Raises ValueError if
-    ``src`` is not an MCAP file."""
+    ``src`` is not an MCAP file, and the OSError of a write that failed (a full disk), with
+    ``src`` as it was and no partial file left."""
     src = Path(src)
     dst = src if dst is None else Path(dst)
     raw = src.read_bytes()
     if not raw.startswith(MAGIC):
         raise ValueError(f"{src}: not an MCAP file (no magic)")
     tmp = dst.with_name(dst.name + ".recovering")
+    try:
+        result = _recover_into(src, raw, tmp, verify)
+    except BaseException:                    # a full disk, a signal: nothing half-made is left
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, dst)
+    return result
+
+
+def _recover_into(src: Path, raw: bytes, tmp: Path, verify: bool) -> Recovered:
+    """The body of :func:`recover`: the complete part of ``raw`` (read from ``src``) into
+    ``tmp``."""
     result = Recovered(bytes_total=len(raw))
     with open(tmp, "wb") as out:
         copy = _Copy(out)
@@ -225,5 +238,4 @@ def recover(src: str | Path, dst: str | Path | None = None, verify: bool = False
             "complete": False, "recovered": True, "counts": result.counts,
             "recovered_chunks": result.chunks, "cut": result.reason}, sort_keys=True)})
         copy.writer.finish()
-    os.replace(tmp, dst)
     return result

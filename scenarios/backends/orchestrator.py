@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from puma_sim_node.conventions import STOP_FAILED, ExitCode
+from puma_sim_node.conventions import STOP_FAILED, ExitCode, disk_full
 from puma_sim_node.process import PARENT_PID
 from scenarios import build
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
@@ -290,7 +290,8 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
 def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
                     t0: float) -> RunOutcome:
     """The outcome of a run that did not end by itself; a recording left unclosed (its writer
-    was killed) is recovered in place, every complete chunk kept."""
+    was killed) is recovered in place, every complete chunk kept (left as it is, and said so,
+    where there is no room for the recovered copy)."""
     from puma_sim_node.formats.mcap_recover import is_closed, recover
     recovered = False
     if mcap.is_file() and not is_closed(mcap):
@@ -301,6 +302,12 @@ def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
                         f"{kept.counts.get('/joint_states', 0)} samples)")
         except ValueError as err:
             message += f" (recording unreadable: {err})"
+        except OSError as err:
+            if not disk_full(err):
+                raise
+            message += (f" (recording not recovered: no room for its recovered copy "
+                        f"({err.strerror}); scenarios/score.py --recover {mcap} once there is "
+                        f"room)")
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message, recovered)
 
 
