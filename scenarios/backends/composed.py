@@ -38,8 +38,8 @@ from puma_sim_node.node import PumaSimNode
 from puma_sim_node.process import adopt_parent
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
 from scenarios.backends.status import Ended, StatusWriter
-from scenarios.recording.mcap_io import McapSink, recorded_topics, run_topics
-from scenarios.recording.recorder import RecorderNode, measured_run
+from scenarios.recording.mcap_io import recorded_topics, run_topics
+from scenarios.recording.recorder import RecorderNode, measured_run, open_recording
 
 #: hostable node -> (class, the recorded topics it publishes, tapped when it is hosted here)
 NODES = {
@@ -109,10 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     meta = json.loads(open(args.metadata).read())
     measured = measured_run(meta)
     try:
-        sink = McapSink(args.output, recorded_topics(measured),
-                        library="puma-ppc composed backend (rclpy, publisher taps)")
-        for name, doc in meta.items():
-            sink.metadata(name, doc)
+        sink = open_recording(args.output, meta, measured,
+                              "puma-ppc composed backend (rclpy, publisher taps)")
     except OSError as err:
         if not rc.disk_full(err):
             raise

@@ -235,6 +235,16 @@ def measured_run(metadata: dict) -> bool:
     return not Resolved.from_record(metadata["scenario"], "scenario").sensors.is_pass_through()
 
 
+def open_recording(output: str, meta: dict, measured: bool, library: str) -> McapSink:
+    """A run's recording at ``output``: the topics it records (``measured``: with
+    /measured_joint_states, :func:`measured_run`) and every metadata document of ``meta``;
+    ``library`` names the writer. Raises the OSError of a write that failed (a full disk)."""
+    sink = McapSink(output, recorded_topics(measured), library=library)
+    for name, doc in meta.items():
+        sink.metadata(name, doc)
+    return sink
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point ``python -m scenarios.recording.recorder``."""
     argv = sys.argv[1:] if argv is None else argv
@@ -255,10 +265,8 @@ def main(argv: list[str] | None = None) -> int:
             raise err
         full.append(err)
     try:
-        sink = McapSink(args.output, recorded_topics(measured),
-                        library="puma-ppc recorder (rclpy raw subscriptions)")
-        for name, doc in meta.items():
-            sink.metadata(name, doc)
+        sink = open_recording(args.output, meta, measured,
+                              "puma-ppc recorder (rclpy raw subscriptions)")
     except OSError as err:
         keep_full(err)
         return _disk_full(args.output, err)
