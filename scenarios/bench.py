@@ -116,7 +116,7 @@ def main_command_rate(env: dict[str, str]) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--samples", type=int, default=20000)
     ap.add_argument("--rate", type=float, default=5000.0)
     ap.add_argument("--no-main", action="store_true", help="skip the main command")

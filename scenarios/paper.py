@@ -225,7 +225,7 @@ def adaptive_extremes(mcap: Path) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("report"))
     ap.add_argument("--backend", default="inprocess")
     ap.add_argument("--jobs", type=int, default=2)

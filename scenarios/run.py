@@ -147,7 +147,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = OneLineParser(prog="run.py", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="run.py", description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("scenario", help="scenario file, or its name in scenarios/")
     ap.add_argument("--controllers", type=_controllers,
                     help=f"comma-separated subset of {','.join(LAWS)}, or plug-in laws as "
@@ -337,8 +337,9 @@ def _disk_problem(r: Resolved) -> str | None:
 def _ros_problem(backend: str) -> str | None:
     """What keeps a ROS 2 graph from starting here, in one line with what to do, or None
     (also for ``inprocess``, which starts none): an RMW_IMPLEMENTATION other than the one
-    installed, a log folder rcl cannot make (ROS_LOG_DIR, else ROS_HOME/log, else
-    ~/.ros/log; without HOME the run's own, see :func:`main`)."""
+    installed, warning filters (PYTHONWARNINGS) under which the ROS 2 wheels' own imports
+    fail, a log folder rcl cannot make (ROS_LOG_DIR, else ROS_HOME/log, else ~/.ros/log;
+    without HOME the run's own, see :func:`main`)."""
     if backend == "inprocess":
         return None
     rmw = os.environ.pop("RMW_IMPLEMENTATION", "")   # rcl exits (102) when it is not the one
@@ -351,6 +352,16 @@ def _ros_problem(backend: str) -> str | None:
     if rmw and rmw != have:
         return (f"RMW_IMPLEMENTATION={rmw}: this installation has {have} only (the ROS 2 "
                 f"Jazzy wheels): unset it, or set it to {have}")
+    warnings = os.environ.get("PYTHONWARNINGS")
+    if warnings:                # the nodes' processes import what makes messages' type support
+        import subprocess
+        probe = subprocess.run([sys.executable, "-c", "import rclpy, rosidl_generator_py"],
+                               capture_output=True, text=True, timeout=120)
+        if probe.returncode != 0:
+            last = (probe.stderr.strip().splitlines() or ["(no message)"])[-1]
+            return (f"PYTHONWARNINGS={warnings}: the ROS 2 wheels' own imports fail under it "
+                    f"({last}), so no node could start: unset it, add "
+                    f"ignore::DeprecationWarning, or use --backend inprocess")
     for var, folder in (("ROS_LOG_DIR", os.environ.get("ROS_LOG_DIR", "")),
                         ("ROS_HOME", os.path.join(os.environ.get("ROS_HOME", ""), "log")),
                         ("HOME", os.path.join(os.environ.get("HOME", ""), ".ros", "log"))):

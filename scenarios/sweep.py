@@ -420,7 +420,7 @@ def _kept_fraction(results: list[dict], controllers: list[str]) -> dict[str, flo
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("kind", choices=["severity", "montecarlo", "search", "horizon", "sensors",
                                      "sensor_montecarlo", *STUDIES])
     ap.add_argument("--controllers",

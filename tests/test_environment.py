@@ -373,3 +373,38 @@ def test_the_default_output_folder_is_under_the_folder_the_run_was_started_in(pr
     out, err = p.communicate(timeout=600)
     assert p.returncode == 0, out + err
     assert _summary(tmp_path / "runs" / "env")["runs"][0]["status"] == "completed"
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])
+@pytest.mark.parametrize("setting", [{"PYTHONWARNINGS": "error,ignore::DeprecationWarning"},
+                                     {"PYTHONOPTIMIZE": "2"}], ids=["warnings", "optimize"])
+def test_a_run_under_strict_warnings_or_without_docstrings_is_clean(procs, tmp_path, backend,
+                                                                    setting):
+    """Every warning of the project's own code an error (files left open included), or
+    ``python -OO`` (no docstrings, no asserts): the run completes as it does otherwise and no
+    log holds a traceback or a warning."""
+    out = tmp_path / "out"
+    p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", backend, "--out", str(out),
+                           "--no-plots"], env={**procs.env, **setting})
+    stdout, stderr = p.communicate(timeout=600)
+    assert p.returncode == 0, stdout + stderr
+    assert _summary(out)["runs"][0]["status"] == "completed"
+    logs = "".join(f.read_text() for f in (out / "logs").rglob("*.log"))
+    assert "Traceback" not in logs + stdout + stderr and "Warning" not in logs + stderr, logs
+
+
+@pytest.mark.parametrize("backend", ["composed", "processes"])
+def test_warning_filters_the_ros_wheels_cannot_import_under_are_one_line(
+        tmp_path, capsys, monkeypatch, _nothing_may_start, backend):
+    """``PYTHONWARNINGS=error``: a module the ROS 2 wheels import warns (lark's use of
+    sre_parse), so no node's process could start; the in-process backend starts none."""
+    monkeypatch.setenv("PYTHONWARNINGS", "error")
+    f = tmp_path / "good.yaml"
+    f.write_text(GOOD)
+    line = _refused([str(f), "--backend", backend, "--out", str(tmp_path / "out")], capsys,
+                    tmp_path / "out")
+    assert line.startswith("error: PYTHONWARNINGS=error: the ROS 2 wheels' own imports fail")
+    assert "DeprecationWarning" in line and "--backend inprocess" in line, line
+    assert run._ros_problem("inprocess") is None
+    monkeypatch.setenv("PYTHONWARNINGS", "error,ignore::DeprecationWarning")
+    assert run._ros_problem(backend) is None

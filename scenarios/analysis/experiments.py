@@ -121,7 +121,7 @@ def instability(duration_s: float = 60.0, workers: int | None = None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--workers", type=int)

@@ -25,6 +25,7 @@ import json
 import signal
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -87,7 +88,7 @@ def ended(status: StatusWriter, node: str, code: int, message: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    ap = argparse.ArgumentParser(prog="composed", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="composed", description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--output", required=True)
     ap.add_argument("--samples", type=int, required=True)
     ap.add_argument("--metadata", required=True)
@@ -106,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, halt.signal)
     signal.signal(rc.STOP_FAILED, halt.fail)    # the orchestrator: the run failed elsewhere
-    meta = json.loads(open(args.metadata).read())
+    meta = json.loads(Path(args.metadata).read_text())
     measured = measured_run(meta)
     try:
         sink = open_recording(args.output, meta, measured,

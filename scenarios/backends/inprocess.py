@@ -315,7 +315,8 @@ def main(argv: list[str] | None = None) -> int:
     from puma_sim_node.process import adopt_parent
     from scenarios.backends.status import Ended, Progress, StatusWriter
 
-    ap = argparse.ArgumentParser(prog="inprocess", description=main.__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="inprocess",
+                                 description=(main.__doc__ or "").partition("\n")[0])
     ap.add_argument("--metadata", required=True)
     ap.add_argument("--controller", required=True)
     ap.add_argument("--output", required=True)

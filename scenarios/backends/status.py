@@ -95,7 +95,7 @@ class StatusWriter:
         if out is not None:
             self._out = out
         elif fd:
-            self._out = os.fdopen(int(fd), "w", buffering=1)
+            self._out = os.fdopen(int(fd), "w", buffering=1, closefd=False)  # open till exit
         else:
             self._out = sys.stdout
 

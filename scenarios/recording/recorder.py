@@ -15,6 +15,7 @@ import json
 import signal
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -250,13 +251,13 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
     own = argv[:len(argv) - len(ros_args)]
-    ap = argparse.ArgumentParser(prog="recorder", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="recorder", description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--output", required=True)
     ap.add_argument("--samples", type=int, required=True)
     ap.add_argument("--metadata", help="JSON file {name: document} written as MCAP metadata")
     args = ap.parse_args(own)
     adopt_parent()
-    meta = json.loads(open(args.metadata).read()) if args.metadata else {}
+    meta = json.loads(Path(args.metadata).read_text()) if args.metadata else {}
     measured = measured_run(meta)
     full: list[OSError] = []          # the write that found the disk full, if one did
 
