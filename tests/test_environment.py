@@ -58,6 +58,16 @@ def test_a_full_disk_is_one_line_before_anything_is_made(tmp_path, capsys, monke
     assert ("NUMBA_CACHE_DIR" in line) == (full == "cache"), line
 
 
+PD_LAW = """
+from ppc_controller_node.plugin import PluginLaw
+
+class Pd(PluginLaw):
+    def update(self, t_s, dt_s, q, qd, ref):
+        x, xd, _ = ref
+        return tuple(900.0 * (x[i] - q[i]) + 90.0 * (xd[i] - qd[i]) for i in range(3)), {}
+"""
+
+
 def _scenario(tmp_path) -> Path:
     f = tmp_path / "env.yaml"
     f.write_text(SHORT)
@@ -349,21 +359,29 @@ def test_the_standalone_recorder_without_room_for_its_file_is_one_line(procs, tm
 @pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])
 def test_a_run_from_another_folder_with_relative_paths_writes_where_it_was_told(procs, tmp_path,
                                                                               backend):
-    """Started in a folder of its own (spaces and unicode in its name) with the scenario and
-    ``--out`` relative to it, under ``LANG=C``, with ``TMPDIR`` naming no folder: the run
-    completes and every file lands in that folder, none in the project's."""
+    """Started in a folder of its own (spaces and unicode in its name) with the scenario,
+    ``--out``, a plug-in law's PYTHONPATH and rcl's ROS_LOG_DIR relative to it, under
+    ``LANG=C``, with ``TMPDIR`` naming no folder: the runs complete and every file lands in
+    that folder, none in the project's. A ``scenarios/`` folder of the user's there shadows
+    none of the project's modules."""
     here = tmp_path / "a wörk dir"
-    here.mkdir()
+    (here / "my laws").mkdir(parents=True)
+    (here / "my laws" / "mylaw.py").write_text(PD_LAW)
+    (here / "scenarios").mkdir()                       # a user's own, beside the command
+    (here / "scenarios" / "__init__.py").write_text("raise ImportError('the user\'s own')\n")
     (here / "env.yaml").write_text(SHORT)
     before = set(ROOT.iterdir())
-    env = {**procs.env, "LANG": "C", "LC_ALL": "C", "TMPDIR": str(tmp_path / "gone")}
-    p = procs.start(RUN + ["env.yaml", "--backend", backend, "--out", "out ü/run", "--no-plots"],
-                    env=env, cwd=here)
+    env = {**procs.env, "LANG": "C", "LC_ALL": "C", "TMPDIR": str(tmp_path / "gone"),
+           "PYTHONPATH": "my laws", "ROS_LOG_DIR": "ros logs"}
+    p = procs.start(RUN + ["env.yaml", "--backend", backend, "--out", "out ü/run", "--no-plots",
+                           "--controllers", "pid,mylaw:Pd"], env=env, cwd=here)
     out, err = p.communicate(timeout=600)
     assert p.returncode == 0, out + err
     run_dir = here / "out ü" / "run"
-    assert _summary(run_dir)["runs"][0]["status"] == "completed"
+    assert [r["status"] for r in _summary(run_dir)["runs"]] == ["completed", "completed"]
     assert (run_dir / "pid.mcap").is_file() and (run_dir / "logs" / "pid").is_dir()
+    assert (run_dir / "mylaw:Pd.mcap").is_file()
+    assert (here / "ros logs").is_dir() == (backend != "inprocess")
     assert set(ROOT.iterdir()) == before
 
 

@@ -34,7 +34,6 @@ from scenarios import build
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
 from scenarios.config import Resolved
 
-ROOT = Path(__file__).resolve().parents[2]
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
 EXIT_GRACE_S = 10.0       # a process that has sent its end status and closed its recording
                           # has this long to exit
@@ -91,7 +90,7 @@ class _Proc:
             read_fd, write_fd = os.pipe()
             env[STATUS_FD] = str(write_fd)
         try:
-            self.p = subprocess.Popen(args, env=env, cwd=ROOT, stdin=subprocess.DEVNULL,
+            self.p = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL,
                                       stdout=self._log_f, stderr=self._log_f, text=True,
                                       start_new_session=True,
                                       pass_fds=() if write_fd is None else (write_fd,))
@@ -195,8 +194,16 @@ def stop_all(procs: list[_Proc], failed: _Proc | None = None) -> None:
         pr._log_f.close()
 
 
+def python_module(module: str) -> list[str]:
+    """The command that runs ``module`` of the project in the caller's folder, so that every
+    relative path of the caller (its arguments, PYTHONPATH, NUMBA_CACHE_DIR, ROS_LOG_DIR, ...)
+    means the same in the child; ``-P`` keeps that folder off ``sys.path`` (a user's own
+    ``scenarios/`` folder never shadows the project's)."""
+    return [sys.executable, "-P", "-m", module]
+
+
 def _node_cmd(module: str, params_file: Path) -> list[str]:
-    return [sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file),
+    return [*python_module(module), "--ros-args", "--params-file", str(params_file),
             "--log-level", "warn"]
 
 
@@ -234,7 +241,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
     ``rtf`` > 0: pace it to that real-time factor (the samples do not change)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    out = Path(out).absolute()               # the nodes' processes run in the project's folder
+    out = Path(out).absolute()
     work, mcap, files, meta = _prepare(r, controller, out, backend, rtf)
     view = ([] if live_port is None else ["--live", str(live_port)])
     n = r.samples
@@ -245,7 +252,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
     rec_args = ["--output", str(mcap), "--samples", str(n), "--metadata", str(meta)]
     try:
         if backend == "inprocess":
-            sim = _Proc("inprocess", [sys.executable, "-m", "scenarios.backends.inprocess",
+            sim = _Proc("inprocess", [*python_module("scenarios.backends.inprocess"),
                                       "--metadata", str(work / "resolved.json"), "--controller",
                                       controller, "--output", str(mcap), *view,
                                       "--rtf", repr(float(rtf))], env,
@@ -260,7 +267,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
                                      ("fault_injector", "fault_injector_node.node")):
                     procs.append(_Proc(name, _node_cmd(module, files[name]), env,
                                        work / f"{name}.log"))
-            args = [sys.executable, "-m", "scenarios.backends.composed", *rec_args, *view,
+            args = [*python_module("scenarios.backends.composed"), *rec_args, *view,
                     "--host", host, "--ros-args"]
             for name, f in files.items():
                 if backend == "composed" or name == "puma_sim":
