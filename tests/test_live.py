@@ -210,7 +210,7 @@ def test_a_viewer_that_stops_reading_never_holds_the_run_back(procs, tmp_path, b
     """A client subscribed to every channel that then reads nothing: the run ends as it
     would without it and says in its log that it dropped that viewer's messages."""
     port = _free_port()
-    f = _scenario(tmp_path, 20.0)
+    f = _scenario(tmp_path, 10.0)         # about 50 MB of messages: three times what fits
     run = procs.start(RUN + [str(f), "--backend", backend, "--out", str(tmp_path / "out"),
                              "--no-plots", "--live", str(port)])
     deadline = time.monotonic() + 120
@@ -231,3 +231,63 @@ def test_a_viewer_that_stops_reading_never_holds_the_run_back(procs, tmp_path, b
     assert run.returncode == 0, out + err
     logs = "".join(p.read_text() for p in (tmp_path / "out" / "logs" / "ppc").glob("*.log"))
     assert "reads slower than the run: dropping" in logs          # the recording process's
+
+
+def test_closing_the_server_cuts_a_viewer_that_stopped_reading_and_closes_the_others_cleanly(
+        monkeypatch):
+    """At the end of a run: a client that reads closes with 1001 (going away) after every
+    message; one that stopped reading, with its send buffer full, is cut, never waited for
+    through a closing handshake it would not read (that held the run's end 10 s a client).
+    The handshake's timeout is made 60 s here: a close that waited for it is told from one
+    that did not by a minute, whatever the machine's load."""
+    import contextlib
+    import threading
+    from websockets.exceptions import ConnectionClosed, ConnectionClosedOK
+    from scenarios.recording import live
+    from scenarios.recording.live import SEND_BUFFER_BYTES, LiveServer
+    monkeypatch.setattr(live, "CLOSE_TIMEOUT_S", 60.0)
+    server = LiveServer(0)
+    port = server.port
+    stack = contextlib.ExitStack()
+
+    def subscribed(**kw):
+        ws = stack.enter_context(connect(f"ws://127.0.0.1:{port}",
+                                         subprotocols=["foxglove.websocket.v1"], **kw))
+        ws.recv(timeout=30)
+        channels = json.loads(ws.recv(timeout=30))["channels"]
+        (js,) = [c for c in channels if c["topic"] == rc.TOPIC_JOINT_STATES]
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": js["id"]}]}))
+        return ws
+    stalled, reader = subscribed(max_queue=1), subscribed()
+    got, ended = [], []
+
+    def read() -> None:
+        try:
+            while True:
+                frame = reader.recv(timeout=60)
+                if isinstance(frame, bytes) and frame[0] == 0x01:
+                    got.append(struct.unpack_from("<Q", frame, 5)[0])
+        except ConnectionClosed as err:
+            ended.append(err)
+    thread = threading.Thread(target=read)
+    thread.start()
+    time.sleep(0.5)                                  # both subscriptions are in
+    payload = b"\x00\x01\x00\x00" + bytes(1 << 16)
+    n = 3 * SEND_BUFFER_BYTES // len(payload)
+    for k in range(n):
+        server.write(rc.TOPIC_JOINT_STATES, payload, k)
+        while len(got) < k - 50:                      # the reader keeps up; the other does not
+            time.sleep(0.001)
+    while len(got) < n:
+        time.sleep(0.01)
+    t0 = time.monotonic()
+    server.close()
+    assert time.monotonic() - t0 < 30.0, "close waited for a closing handshake"
+    thread.join(timeout=60)
+    assert isinstance(ended[0], ConnectionClosedOK) and ended[0].rcvd.code == 1001
+    assert got == list(range(n))
+    with pytest.raises(ConnectionClosed) as cut:
+        while True:
+            stalled.recv(timeout=60)
+    assert cut.value.rcvd is None                     # no closing handshake: cut
+    stack.close()

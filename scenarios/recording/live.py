@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import struct
 import sys
 import threading
@@ -37,6 +38,8 @@ from scenarios.recording.mcap_io import PROJECT_TOPICS
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 #: Bytes a client may have unread before messages to it are dropped.
 SEND_BUFFER_BYTES = 16 * 1024 * 1024
+#: Seconds the server waits for a client's answer to its closing handshake.
+CLOSE_TIMEOUT_S = 2.0
 _MESSAGE_DATA, _TIME = 0x01, 0x02
 _HEADER = struct.Struct("<BIQ")
 _TIME_FRAME = struct.Struct("<BQ")
@@ -84,6 +87,11 @@ class _Client:
                 self.close()
                 return
 
+    def behind(self) -> bool:
+        """Whether frames wait for this client, or some were dropped."""
+        with self._wake:
+            return bool(self._queue) or self.dropped > 0
+
     def close(self) -> None:
         with self._wake:
             self.closed = True
@@ -118,7 +126,7 @@ class LiveServer:
             "metadata": {"ROS_DISTRO": os.environ.get("ROS_DISTRO", "jazzy")},
             "sessionId": f"{os.getpid()}"})
         self._server = serve(self._serve, host, port, subprotocols=list(SUBPROTOCOLS),
-                             compression=None, max_size=2 ** 20)
+                             compression=None, max_size=2 ** 20, close_timeout=CLOSE_TIMEOUT_S)
         self._thread = threading.Thread(target=self._server.serve_forever, daemon=True,
                                         name="live-server")
         self._thread.start()
@@ -162,16 +170,21 @@ class LiveServer:
                 "this client reads slower than the run: messages are being dropped")}))
 
     def close(self) -> None:
-        """Stop the server; connected clients are disconnected, none is waited for."""
-        self._server.shutdown()
+        """Stop the server; connected clients are disconnected, none is waited for: one that
+        is behind (frames unsent or dropped) has its connection cut, since it may never read
+        the closing handshake; the others are closed with code 1001 (going away), within
+        :data:`CLOSE_TIMEOUT_S`."""
         with self._lock:
             clients, self._clients = list(self._clients), []
         for client in clients:
+            behind = client.behind()
             client.close()
-            try:
-                client.conn.socket.close()
-            except OSError:
-                pass
+            if behind:
+                try:
+                    client.conn.socket.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+        self._server.shutdown()
         self._thread.join(timeout=5)
 
     # -- a client's side -------------------------------------------------------------------
