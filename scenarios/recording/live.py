@@ -15,7 +15,8 @@ app reads ``ros2msg`` schemas by it), advertises one channel per topic of the re
 gives a client that subscribes to a latched topic its message once, with the stamp it was
 recorded at. A client never holds the run back: what it has not read yet waits in a buffer of
 :data:`SEND_BUFFER_BYTES`, and what would overflow it is dropped, with a warning to the client
-and one line on stderr, the run's log (foxglove_bridge's ``send_buffer_limit``, there 10 MB).
+and one line on stderr, the run's log (foxglove_bridge's ``send_buffer_limit``, there 10 MB);
+at the run's end a client that is behind is disconnected at once (:meth:`LiveServer.close`).
 """
 from __future__ import annotations
 
