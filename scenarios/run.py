@@ -334,6 +334,24 @@ def _disk_problem(r: Resolved) -> str | None:
     return None
 
 
+#: Address space [bytes] a run's processes need at the least (numba's compiler, rclpy, Fast
+#: DDS; a composed run failed below 1.1 GiB, 2026-12-20): below it, OpenBLAS's start-up in
+#: scipy loops on its failing allocations and never returns.
+MIN_ADDRESS_SPACE = 2 * 2 ** 30
+
+
+def _memory_problem() -> str | None:
+    """An address-space limit (``ulimit -v``) below :data:`MIN_ADDRESS_SPACE`, in one line, or
+    None."""
+    import resource
+    limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if limit != resource.RLIM_INFINITY and limit < MIN_ADDRESS_SPACE:
+        return (f"the address-space limit of this shell (ulimit -v) is {limit / 2 ** 20:.0f} "
+                f"MiB and a run's processes need {MIN_ADDRESS_SPACE / 2 ** 30:.0f} GiB at the "
+                f"least (numba, rclpy, Fast DDS): raise it (ulimit -v unlimited)")
+    return None
+
+
 def _ros_problem(backend: str) -> str | None:
     """What keeps a ROS 2 graph from starting here, in one line with what to do, or None
     (also for ``inprocess``, which starts none): an RMW_IMPLEMENTATION other than the one
@@ -430,7 +448,8 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as err:
             return refuse(f"--live {args.live}: cannot serve on 127.0.0.1:{args.live}: "
                           f"{err.strerror or err}")
-    problem = compiling.cache_problem() or _disk_problem(r) or _ros_problem(args.backend)
+    problem = (compiling.cache_problem() or _disk_problem(r) or _memory_problem()
+               or _ros_problem(args.backend))
     if problem:                                   # before anything is made
         return refuse(problem)
     made = not out.exists()

@@ -78,16 +78,20 @@ def _summary(out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
-def test_a_file_size_limit_below_a_recording_is_one_line_before_anything_is_made(
-        tmp_path, capsys, monkeypatch):
+@pytest.mark.parametrize("limit, says", [("RLIMIT_FSIZE", "ulimit -f) is 1 MiB"),
+                                          ("RLIMIT_AS", "ulimit -v) is 1 MiB")])
+def test_a_resource_limit_below_what_a_run_needs_is_one_line_before_anything_is_made(
+        tmp_path, capsys, monkeypatch, limit, says):
+    """A file size limit below a recording, an address-space limit below what the processes
+    need (below it, OpenBLAS's start-up in scipy looped for ever)."""
     import resource
     real = resource.getrlimit
     monkeypatch.setattr(resource, "getrlimit", lambda what: (
-        (2 ** 20, resource.RLIM_INFINITY) if what == resource.RLIMIT_FSIZE else real(what)))
+        (2 ** 20, resource.RLIM_INFINITY) if what == getattr(resource, limit) else real(what)))
     f = tmp_path / "good.yaml"
     f.write_text(GOOD)
     line = _refused([str(f), "--out", str(tmp_path / "out")], capsys, tmp_path / "out")
-    assert "ulimit -f" in line and "1 MiB" in line, line
+    assert says in line and "raise it" in line, line
 
 
 @pytest.mark.parametrize("backend", ["inprocess", "composed"])
