@@ -339,7 +339,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     SIGTERM) during the construction ends the process quietly, as it does during the spin.
     """
     from puma_sim_node import compiling
-    from puma_sim_node.process import adopt_parent
+    from puma_sim_node.process import adopt_parent, started
     adopt_parent()
     compiling.prepare_cache()
     rclpy.init(args=args)
@@ -358,6 +358,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
                 raise
             print(f"{getattr(err, 'details', '')}[error] {err}", file=sys.stderr, flush=True)
             return int(err.exit_code)
+        started()                      # made: the orchestrator's death is now SIGTERM
         executor = make_executor()
         executor.add_node(node)
         ending = getattr(node, "ending", None)

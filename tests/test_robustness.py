@@ -437,3 +437,40 @@ def test_a_stop_signal_while_a_node_is_being_built_ends_its_process_quietly(proc
     p = procs.start([sys.executable, "-c", code], cwd=ROOT)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 0 and "Traceback" not in out + err, out + err
+
+
+@pytest.mark.parametrize("phase", ["starting", "started"])
+def test_a_child_never_outlives_its_orchestrator_even_stuck_in_its_start(procs, tmp_path, phase):
+    """The orchestrator killed by SIGKILL: a child still starting is killed with it, even one
+    whose SIGTERM handler never runs (a start-up stuck in a library's C code, with the host's
+    handler installed); a child that has started gets SIGTERM, which its host handles by
+    closing its recording."""
+    mark = tmp_path / "got SIGTERM"
+    child = ("import os, signal, sys, time\n"
+             "from puma_sim_node.process import adopt_parent, started\n"
+             "adopt_parent()\n"
+             f"signal.signal(signal.SIGTERM, lambda *_: open({str(mark)!r}, 'w').close())\n"
+             + ("started()\n" if phase == "started" else "")
+             + "print('ready', flush=True)\n"
+             "while True:\n"
+             "    time.sleep(0.05)\n")
+    parent = ("import os, subprocess, sys, time\n"
+              "env = {**os.environ, 'PUMA_PPC_PARENT_PID': str(os.getpid())}\n"
+              f"c = subprocess.Popen([sys.executable, '-c', {child!r}], env=env,\n"
+              "                     stdout=subprocess.PIPE, text=True)\n"
+              "assert c.stdout.readline() == 'ready\\n'\n"
+              "print(c.pid, flush=True)\n"
+              "time.sleep(1000)\n")
+    p = procs.start([sys.executable, "-c", parent], cwd=ROOT)
+    pid = int(p.stdout.readline())
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(timeout=30)
+    try:
+        deadline = time.monotonic() + 60
+        while _alive([pid]) and not (phase == "started" and mark.exists()):
+            assert time.monotonic() < deadline, "the child outlived its orchestrator"
+            time.sleep(0.05)
+        assert mark.exists() == (phase == "started")
+    finally:                                    # it handled SIGTERM (or failed): it is ours
+        if _alive([pid]):
+            os.kill(pid, signal.SIGKILL)

@@ -36,7 +36,7 @@ from ppc_controller_node.plugin import ON_START_HANG, LawError, PluginShell
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
-from puma_sim_node.process import adopt_parent
+from puma_sim_node.process import adopt_parent, started
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
 from scenarios.backends.status import Ended, StatusWriter
 from scenarios.recording.mcap_io import recorded_topics, run_topics
@@ -151,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
             ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
             code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
             return code
+        started()                       # made: the orchestrator's death is now SIGTERM
         ex = rc.make_executor()
         for n in nodes:
             ex.add_node(n)

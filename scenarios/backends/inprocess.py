@@ -312,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from puma_sim_node import compiling
     from puma_sim_node.conventions import STOP_FAILED, ExitCode, disk_full, disk_full_message
-    from puma_sim_node.process import adopt_parent
+    from puma_sim_node.process import adopt_parent, started
     from scenarios.backends.status import Ended, Progress, StatusWriter
 
     ap = argparse.ArgumentParser(prog="inprocess",
@@ -337,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def progress(t_s: float, k: int, n: int) -> None:
         import time
+        if not last[0]:                 # the loop runs: the orchestrator's death is SIGTERM
+            started()
         if time.monotonic() - last[0] > 0.2:
             last[0] = time.monotonic()
             status_out.send(Progress(round(t_s * 1e9), k))

@@ -29,7 +29,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import ros_common as rc
-from puma_sim_node.process import adopt_parent
+from puma_sim_node.process import adopt_parent, started
 from puma_sim_node.formats.cdr import stamp_ns
 from puma_sim_node.visualization import marker_array_stamp_ns
 from scenarios.backends.status import Done, Progress, Ready, StatusWriter
@@ -273,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         return _disk_full(args.output, err)
     rclpy.init(args=["recorder", *ros_args])
     node = RecorderNode(sink, args.samples, measured=measured)
+    started()                          # made: the orchestrator's death is now SIGTERM
     try:
         ex = rc.make_executor()
         ex.add_node(node)
