@@ -8,13 +8,18 @@ outlives its orchestrator: SIGKILL while the process starts, SIGTERM once it has
 (:func:`started`), which lets a host close its recording. The parent's pid comes in the
 environment variable :data:`PARENT_PID`; a process started by hand, without it, is left as it
 is.
+
+Before any of that, a command makes sure the libraries that read their configuration from the
+environment when they are imported can start (:func:`exit_unless_libraries_start`).
 """
 from __future__ import annotations
 
 import ctypes
 import faulthandler
+import importlib
 import os
 import signal
+import sys
 
 #: The environment variable holding the orchestrator's pid, for its children.
 PARENT_PID = "PUMA_PPC_PARENT_PID"
@@ -52,3 +57,34 @@ def _on_parent_death(sig: int) -> None:
         return
     if os.getppid() != int(os.environ[PARENT_PID]):   # it died before the request was made
         os.kill(os.getpid(), sig)
+
+
+#: The libraries that read their configuration from the environment when they are imported,
+#: with the prefixes of the variables each reads.
+CONFIGURED_BY_ENVIRONMENT = {"numpy": ("NPY_", "OPENBLAS_", "OMP_", "MKL_"),
+                             "numba": ("NUMBA_",)}
+
+
+def libraries_problem() -> str | None:
+    """What stops a library of :data:`CONFIGURED_BY_ENVIRONMENT` from being imported here
+    (``NUMBA_NUM_THREADS=0``), in one line naming the library, its message and those of its
+    variables that are set, with what to do; None when each is imported."""
+    for name, prefixes in CONFIGURED_BY_ENVIRONMENT.items():
+        try:
+            importlib.import_module(name)
+        except Exception as err:            # noqa: BLE001 (whatever its start-up raised)
+            why = " ".join(f"{type(err).__name__}: {err}".split())
+            set_ = [f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith(prefixes)]
+            return f"{name} cannot start ({why})" + (
+                f" with {' '.join(set_)}: unset or correct it" if set_
+                else ": reinstall it (bash .ci/setup)")
+    return None
+
+
+def exit_unless_libraries_start() -> None:
+    """A command's first step: :func:`libraries_problem` as ``error: …`` on stderr and exit
+    code 2, before anything is made."""
+    problem = libraries_problem()
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(2)

@@ -27,7 +27,9 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
+from puma_sim_node.process import exit_unless_libraries_start
 
+exit_unless_libraries_start()                   # before the imports that start numpy and numba
 from rich.console import Console
 
 from ppc_controller_node.laws import PC_LAWS, label

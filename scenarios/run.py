@@ -43,6 +43,9 @@ def _standard_streams() -> None:
 
 sys.excepthook = _quiet_interrupt
 _standard_streams()
+from puma_sim_node.process import exit_unless_libraries_start
+
+exit_unless_libraries_start()                   # before the imports that start numpy and numba
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 

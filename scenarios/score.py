@@ -14,7 +14,9 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from puma_sim_node.process import exit_unless_libraries_start
 
+exit_unless_libraries_start()                   # before the imports that start numpy and numba
 from mcap.exceptions import McapError
 from rich.console import Console
 from rich.markup import escape

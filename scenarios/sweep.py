@@ -40,6 +40,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from puma_sim_node.process import exit_unless_libraries_start
 from scenarios.analysis import studies
 
 #: the sweeps' default controllers: the report's laws
@@ -443,6 +444,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
     ap.add_argument("--replot", action="store_true", help="redraw the plot from OUT/KIND.json")
     args = ap.parse_args(argv)
+    exit_unless_libraries_start()
     from puma_sim_node import compiling
     compiling.prepare_cache()
     if args.replot:

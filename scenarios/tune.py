@@ -25,6 +25,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from puma_sim_node.process import exit_unless_libraries_start
+
 #: law -> the gains a study tunes (each by one multiplier)
 TUNED: dict[str, tuple[str, ...]] = {
     "pid": ("kp", "ki", "kd"),
@@ -112,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("report/tuning"))
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
+    exit_unless_libraries_start()
     laws = [x for x in args.laws.split(",") if x]
     bad = [x for x in laws if x not in TUNED]
     if bad or args.trials < 1:

@@ -94,6 +94,37 @@ def test_a_resource_limit_below_what_a_run_needs_is_one_line_before_anything_is_
     assert says in line and "raise it" in line, line
 
 
+def _missing_cpu_feature() -> str | None:
+    """A CPU feature numpy could dispatch to and this machine lacks (numpy refuses to be
+    imported with it in NPY_ENABLE_CPU_FEATURES), or None."""
+    import numpy as np
+    return next(iter(np.show_config(mode="dicts")["SIMD Extensions"]["not found"]), None)
+
+
+@pytest.mark.parametrize("command", ["run.py", "score.py", "sweep.py"])
+@pytest.mark.parametrize("var, library", [("NUMBA_NUM_THREADS", "numba"),
+                                          ("NPY_ENABLE_CPU_FEATURES", "numpy")])
+def test_a_library_configuration_that_stops_its_import_is_one_line(procs, tmp_path, var,
+                                                                   library, command):
+    """numpy and numba read variables of their own when they are imported; a value that stops
+    the import is refused by every command in one line naming the library and the variable,
+    nothing made."""
+    value = "0" if library == "numba" else _missing_cpu_feature()
+    if value is None:
+        pytest.skip("this machine has every CPU feature numpy dispatches to")
+    out = tmp_path / "out"
+    args = {"run.py": [str(_scenario(tmp_path)), "--out", str(out), "--no-plots"],
+            "score.py": [str(tmp_path / "pid.mcap"), "--out", str(out)],
+            "sweep.py": ["severity", "--out", str(out)]}[command]
+    p = procs.start([sys.executable, str(ROOT / "scenarios" / command), *args],
+                    env={**procs.env, var: value})
+    stdout, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and stdout == "", stdout + err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f"error: {library} cannot start (") and f"{var}={value}" in err, err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("backend", ["inprocess", "composed"])
 def test_a_kernel_cache_that_cannot_take_a_compiled_kernel_is_one_line(procs, tmp_path, backend):
     """A file size limit (as a disk that fills during the first compilation) makes numba's save

@@ -18,6 +18,9 @@ import sys
 import time
 from pathlib import Path
 
+from puma_sim_node.process import exit_unless_libraries_start
+
+exit_unless_libraries_start()                   # before numpy and numba start
 import numpy as np
 
 #: the paper's Table 2 PC row of scenario 1 [rad]
