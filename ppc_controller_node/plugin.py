@@ -38,7 +38,7 @@ Contract: ``update(t_s, dt_s, q, qd, ref)`` gets each sample in time order: t_s 
 (increasing from 0), dt_s [s] since the previous sample (0 at the first), the measured state q
 [rad] and qd [rad/s] as 3-tuples and the reference sample ``ref`` = (x_d [rad], xd_d [rad/s],
 xdd_d [rad/s^2]); it returns the torque u [N m] (3 floats) and a dict of its ``EXTRA``
-diagnostics (missing ones are NaN); ``reset()`` returns to t = 0. The law reads
+diagnostics (missing ones are NaN, a name not in ``EXTRA`` is refused); ``reset()`` returns to t = 0. The law reads
 ``self.gains`` (its ``Gains`` dataclass, or None); the caller (the controller node, the
 in-process loop) evaluates the reference, the law never does. It runs unchanged in the
 controller node, and stepped as plain Python in the in-process backend, with the same samples
@@ -55,7 +55,7 @@ constructor raises or exits. The law gets copies of its inputs
 (tuples of floats, which it cannot change); whatever its ``update`` raises (any exception, a
 ``BaseException`` such as ``asyncio.CancelledError``, a ``KeyboardInterrupt`` where the host
 takes Ctrl-C itself: in-process and composed), a ``sys.exit``, or an output outside the
-contract (not 3 finite torques, extras not a dict of floats) ends the run as ``law_error``
+contract (not 3 finite torques, extras not a dict of floats named in ``EXTRA``) ends the run as ``law_error``
 (ExitCode.LAW_ERROR) with one line naming the law, the sample time and what happened, and the
 law's own traceback in the controller's log; a call that has not returned within
 :attr:`PluginShell.hang_after_s` (5 s, at most half the scenario's ``watchdog_timeout_s``
@@ -367,6 +367,12 @@ class PluginShell(SampledLaw):
             raise bad("u is not finite")
         if extra is not None and not isinstance(extra, dict):
             raise bad("its extras are not a dict")
+        try:
+            unknown = [shown(repr, k) for k in (extra or ()) if k not in self.EXTRA]
+        except Exception:
+            raise bad("its extras' names cannot be read") from None
+        if unknown:                               # a misspelt name would leave its value NaN
+            raise bad(f"its extras name {', '.join(unknown)}, not in its EXTRA {self.EXTRA}")
         try:
             x = tuple(float((extra or {}).get(n, math.nan)) for n in self.EXTRA)
         except Exception:

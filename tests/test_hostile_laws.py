@@ -255,6 +255,8 @@ class _FailingGet(dict):
     (((math.inf, 0.0, 0.0), None), "u is not finite"),
     (((0.0, 0.0, 0.0), [1.0]), "its extras are not a dict"),
     (((0.0, 0.0, 0.0), {"e": "high"}), "an extra of ('e',) is not a float"),
+    (((0.0, 0.0, 0.0), {"E": 1.0}), "its extras name 'E', not in its EXTRA ('e',)"),
+    (((0.0, 0.0, 0.0), {"e": 1.0, 2: 0.0}), "its extras name 2, not in its EXTRA ('e',)"),
 ])
 def test_every_output_outside_the_contract_is_a_law_error_naming_the_law(returns, what):
     from ppc_controller_node.trajectory import SLOW
