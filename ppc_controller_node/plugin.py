@@ -34,13 +34,13 @@ mymod:Pd``, ``controllers:`` and ``gains:`` of a scenario file, the controller n
 ``puma_ppc.laws`` of the package that ships it (``pyproject.toml``: ``[project.entry-points.
 "puma_ppc.laws"] pd = "mymod:Pd"``); the module must be importable (``PYTHONPATH``).
 
-Contract: ``update(t_s, dt_s, q, qd, ref)`` gets each sample in time order: t_s [s]
-(increasing from 0), dt_s [s] since the previous sample (0 at the first), the measured state q
-[rad] and qd [rad/s] as 3-tuples and the reference sample ``ref`` = (x_d [rad], xd_d [rad/s],
-xdd_d [rad/s^2]); it returns the torque u [N m] (3 floats) and a dict of its ``EXTRA``
-diagnostics (missing ones are NaN, a name not in ``EXTRA`` is refused); ``reset()`` returns to t = 0. The law reads
-``self.gains`` (its ``Gains`` dataclass, or None); the caller (the controller node, the
-in-process loop) evaluates the reference, the law never does. It runs unchanged in the
+Contract: ``update(t_s, dt_s, q, qd, ref)`` gets each sample in time order: t_s [s] (increasing
+from 0), dt_s [s] since the previous sample (0 at the first), the measured state q [rad] and qd
+[rad/s] as 3-tuples and the reference sample ``ref`` = (x_d [rad], xd_d [rad/s], xdd_d
+[rad/s^2]); it returns the torque u [N m] (3 floats) and a dict of its ``EXTRA`` diagnostics
+(missing ones are NaN, a name not in ``EXTRA`` is refused); ``reset()`` returns to t = 0. The
+law reads ``self.gains`` (its ``Gains`` dataclass, or None); the caller (the controller node,
+the in-process loop) evaluates the reference, the law never does. It runs unchanged in the
 controller node, and stepped as plain Python in the in-process backend, with the same samples
 (tested). In the in-process backend a plain-Python law costs its ``update`` plus the loop's
 calls into the compiled sensor path, faults, trajectory and plant (figures:
@@ -51,11 +51,11 @@ Failures are the law's, and named so (:class:`PluginShell`). A law is refused at
 before any run, when its module fails or exits on import, its ``EXTRA`` is not a tuple of up to
 four distinct names, its ``label`` not one printable line of up to 32 characters, its ``Gains``
 not a dataclass of ROS parameter types with valid defaults (:func:`check_gains`), or its
-constructor raises or exits. The law gets copies of its inputs
-(tuples of floats, which it cannot change); whatever its ``update`` raises (any exception, a
-``BaseException`` such as ``asyncio.CancelledError``, a ``KeyboardInterrupt`` where the host
-takes Ctrl-C itself: in-process and composed), a ``sys.exit``, or an output outside the
-contract (not 3 finite torques, extras not a dict of floats named in ``EXTRA``) ends the run as ``law_error``
+constructor raises or exits. The law gets copies of its inputs (tuples of floats, which it
+cannot change); whatever its ``update`` raises (any exception, a ``BaseException`` such as
+``asyncio.CancelledError``, a ``KeyboardInterrupt`` where the host takes Ctrl-C itself:
+in-process and composed), a ``sys.exit``, or an output outside the contract (not 3 finite
+torques, extras not a dict of floats named in ``EXTRA``) ends the run as ``law_error``
 (ExitCode.LAW_ERROR) with one line naming the law, the sample time and what happened, and the
 law's own traceback in the controller's log; a call that has not returned within
 :attr:`PluginShell.hang_after_s` (5 s, at most half the scenario's ``watchdog_timeout_s``

@@ -359,8 +359,9 @@ def _ros_problem(backend: str) -> str | None:
     """What keeps a ROS 2 graph from starting here, in one line with what to do, or None
     (also for ``inprocess``, which starts none): an RMW_IMPLEMENTATION other than the one
     installed, warning filters (PYTHONWARNINGS) under which the ROS 2 wheels' own imports
-    fail, a log folder rcl cannot make (ROS_LOG_DIR, else ROS_HOME/log, else ~/.ros/log;
-    without HOME the run's own, see :func:`main`)."""
+    fail, a ROS 2 security setup (ROS_SECURITY_*) under which rcl cannot start, a log folder
+    rcl cannot make (ROS_LOG_DIR, else ROS_HOME/log, else ~/.ros/log; without HOME the run's
+    own, see :func:`main`)."""
     if backend == "inprocess":
         return None
     rmw = os.environ.pop("RMW_IMPLEMENTATION", "")   # rcl exits (102) when it is not the one
@@ -383,6 +384,18 @@ def _ros_problem(backend: str) -> str | None:
             return (f"PYTHONWARNINGS={warnings}: the ROS 2 wheels' own imports fail under it "
                     f"({last}), so no node could start: unset it, add "
                     f"ignore::DeprecationWarning, or use --backend inprocess")
+    security = [f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith("ROS_SECURITY_")]
+    if security:                # SROS2: Enforce without a keystore for the nodes stops rcl
+        import subprocess
+        with lease_domain() as lease:
+            probe = subprocess.run([sys.executable, "-c", "import rclpy; rclpy.init(); "
+                                    "rclpy.shutdown()"], env=lease.env(),
+                                   capture_output=True, text=True, timeout=120)
+        if probe.returncode != 0:
+            last = (probe.stderr.strip().splitlines() or ["(no message)"])[-1]
+            return (f"{' '.join(security)}: rcl cannot start a node under this ROS 2 security "
+                    f"setup ({last}): unset ROS_SECURITY_ENABLE, or give a keystore with an "
+                    f"enclave for the run's nodes")
     for var, folder in (("ROS_LOG_DIR", os.environ.get("ROS_LOG_DIR", "")),
                         ("ROS_HOME", os.path.join(os.environ.get("ROS_HOME", ""), "log")),
                         ("HOME", os.path.join(os.environ.get("HOME", ""), ".ros", "log"))):

@@ -214,23 +214,29 @@ def test_a_stdout_that_cannot_be_written_never_stops_a_run_or_spoils_its_files(p
     assert score_file(out / "pid.mcap")["samples"] == 200
 
 
-@pytest.mark.parametrize("var, value, says", [
-    ("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp",
+@pytest.mark.parametrize("setting, says", [
+    ({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
      "RMW_IMPLEMENTATION=rmw_cyclonedds_cpp: this installation has rmw_fastrtps_cpp only"),
-    ("ROS_LOG_DIR", "{file}/logs", "ROS_LOG_DIR={file}/logs: rcl cannot make its log folder"),
-    ("ROS_LOG_DIR", "/proc/self/ros_logs", "ROS_LOG_DIR=/proc/self/ros_logs: rcl cannot make"),
-    ("ROS_HOME", "{file}", "ROS_HOME={file}: rcl cannot make its log folder {file}/log"),
+    ({"ROS_LOG_DIR": "{file}/logs"}, "ROS_LOG_DIR={file}/logs: rcl cannot make its log folder"),
+    ({"ROS_LOG_DIR": "/proc/self/ros_logs"}, "ROS_LOG_DIR=/proc/self/ros_logs: rcl cannot make"),
+    ({"ROS_HOME": "{file}"}, "ROS_HOME={file}: rcl cannot make its log folder {file}/log"),
+    ({"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Enforce"},
+     "ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce: rcl cannot start a node under"),
+    ({"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Enforce",
+      "ROS_SECURITY_KEYSTORE": "{file}"}, "SECURITY ERROR"),
 ])
-def test_a_ros_environment_that_cannot_start_a_graph_is_one_line(procs, tmp_path, var, value,
+def test_a_ros_environment_that_cannot_start_a_graph_is_one_line(procs, tmp_path, setting,
                                                                  says):
     """A graph backend refuses, before anything is made, what would stop rcl in every node:
-    an RMW implementation that is not installed, a log folder that cannot be made."""
+    an RMW implementation that is not installed, a log folder that cannot be made, a security
+    setup (SROS2 enforced) without a keystore for the nodes."""
     a_file = tmp_path / "a_file"
     a_file.write_text("not a folder")
-    value, says = value.format(file=a_file), says.format(file=a_file)
+    setting = {var: value.format(file=a_file) for var, value in setting.items()}
+    says = says.format(file=a_file)
     out = tmp_path / "out"
     p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", "composed", "--out",
-                           str(out), "--no-plots"], env={**procs.env, var: value})
+                           str(out), "--no-plots"], env={**procs.env, **setting})
     stdout, err = p.communicate(timeout=120)
     assert p.returncode == 2 and stdout == "", stdout + err
     assert len(err.strip().splitlines()) == 1 and says in err, err
