@@ -7,7 +7,10 @@ children with SIGINT) and asks Linux for a signal when the parent dies, so that 
 outlives its orchestrator: SIGKILL while the process starts, SIGTERM once it has
 (:func:`started`), which lets a host close its recording. The parent's pid comes in the
 environment variable :data:`PARENT_PID`; a process started by hand, without it, is left as it
-is.
+is. The orchestrator starts each child through this module (``python -m puma_sim_node.process
+MODULE ARGS…``, :func:`launch`), so that this is done before the child imports anything: a stop
+during its imports (numba, rclpy take seconds on a loaded machine) ends it as the signal's
+default does, never with a traceback.
 
 Before any of that, a command makes sure the libraries that read their configuration from the
 environment when they are imported can start (:func:`exit_unless_libraries_start`).
@@ -18,6 +21,7 @@ import ctypes
 import faulthandler
 import importlib
 import os
+import runpy
 import signal
 import sys
 
@@ -88,3 +92,17 @@ def exit_unless_libraries_start() -> None:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         sys.exit(2)
+
+
+def launch(argv: list[str]) -> None:
+    """Run the module ``argv[0]`` as ``__main__`` with the arguments ``argv[1:]``, after
+    :func:`adopt_parent`: what ``python -m puma_sim_node.process MODULE ARGS…`` does."""
+    if not argv:
+        sys.exit("usage: python -m puma_sim_node.process MODULE [ARGS...]")
+    adopt_parent()
+    sys.argv = list(argv)
+    runpy.run_module(argv[0], run_name="__main__", alter_sys=True)
+
+
+if __name__ == "__main__":
+    launch(sys.argv[1:])

@@ -474,3 +474,20 @@ def test_a_child_never_outlives_its_orchestrator_even_stuck_in_its_start(procs, 
     finally:                                    # it handled SIGTERM (or failed): it is ours
         if _alive([pid]):
             os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("module", ["puma_sim_node.node", "ppc_controller_node.node",
+                                    "fault_injector_node.node", "scenarios.recording.recorder",
+                                    "scenarios.backends.composed",
+                                    "scenarios.backends.inprocess"])
+def test_a_stop_signal_while_a_child_imports_its_modules_ends_it_quietly(procs, module):
+    """The orchestrator stops a run's other processes when one fails at its start, perhaps
+    while they still import numba and rclpy: each child is started so that it has attached
+    itself before any import (SIGINT then ends it by its default action), never a traceback."""
+    from scenarios.backends.orchestrator import python_module
+    p = procs.start(python_module(module), cwd=ROOT,
+                    env={**procs.env, "PUMA_PPC_PARENT_PID": str(os.getpid())})
+    time.sleep(0.1)                                  # a cold start imports for far longer
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == -signal.SIGINT and "Traceback" not in out + err, out + err

@@ -198,8 +198,9 @@ def python_module(module: str) -> list[str]:
     """The command that runs ``module`` of the project in the caller's folder, so that every
     relative path of the caller (its arguments, PYTHONPATH, NUMBA_CACHE_DIR, ROS_LOG_DIR, ...)
     means the same in the child; ``-P`` keeps that folder off ``sys.path`` (a user's own
-    ``scenarios/`` folder never shadows the project's)."""
-    return [sys.executable, "-P", "-m", module]
+    ``scenarios/`` folder never shadows the project's). The child attaches itself to this
+    process before it imports anything (:func:`puma_sim_node.process.launch`)."""
+    return [sys.executable, "-P", "-m", "puma_sim_node.process", module]
 
 
 def _node_cmd(module: str, params_file: Path) -> list[str]:
