@@ -343,15 +343,24 @@ def _disk_problem(r: Resolved) -> str | None:
 MIN_ADDRESS_SPACE = 2 * 2 ** 30
 
 
-def _memory_problem() -> str | None:
-    """An address-space limit (``ulimit -v``) below :data:`MIN_ADDRESS_SPACE`, in one line, or
-    None."""
+#: Open files a run's processes need at the least (each imports hundreds of modules, opens
+#: its logs, pipes and DDS sockets; runs failed with EMFILE below about 24).
+MIN_OPEN_FILES = 64
+
+
+def _limits_problem() -> str | None:
+    """An address-space limit (``ulimit -v``) below :data:`MIN_ADDRESS_SPACE` or an open-files
+    limit (``ulimit -n``) below :data:`MIN_OPEN_FILES`, in one line, or None."""
     import resource
     limit = resource.getrlimit(resource.RLIMIT_AS)[0]
     if limit != resource.RLIM_INFINITY and limit < MIN_ADDRESS_SPACE:
         return (f"the address-space limit of this shell (ulimit -v) is {limit / 2 ** 20:.0f} "
                 f"MiB and a run's processes need {MIN_ADDRESS_SPACE / 2 ** 30:.0f} GiB at the "
                 f"least (numba, rclpy, Fast DDS): raise it (ulimit -v unlimited)")
+    limit = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+    if limit != resource.RLIM_INFINITY and limit < MIN_OPEN_FILES:
+        return (f"the open-files limit of this shell (ulimit -n) is {limit} and a run's "
+                f"processes need {MIN_OPEN_FILES} at the least: raise it (ulimit -n 1024)")
     return None
 
 
@@ -464,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as err:
             return refuse(f"--live {args.live}: cannot serve on 127.0.0.1:{args.live}: "
                           f"{err.strerror or err}")
-    problem = (compiling.cache_problem() or _disk_problem(r) or _memory_problem()
+    problem = (compiling.cache_problem() or _disk_problem(r) or _limits_problem()
                or _ros_problem(args.backend))
     if problem:                                   # before anything is made
         return refuse(problem)

@@ -78,16 +78,18 @@ def _summary(out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
-@pytest.mark.parametrize("limit, says", [("RLIMIT_FSIZE", "ulimit -f) is 1 MiB"),
-                                          ("RLIMIT_AS", "ulimit -v) is 1 MiB")])
+@pytest.mark.parametrize("limit, value, says", [("RLIMIT_FSIZE", 2 ** 20, "ulimit -f) is 1 MiB"),
+                                                 ("RLIMIT_AS", 2 ** 20, "ulimit -v) is 1 MiB"),
+                                                 ("RLIMIT_NOFILE", 20, "ulimit -n) is 20")])
 def test_a_resource_limit_below_what_a_run_needs_is_one_line_before_anything_is_made(
-        tmp_path, capsys, monkeypatch, limit, says):
+        tmp_path, capsys, monkeypatch, limit, value, says):
     """A file size limit below a recording, an address-space limit below what the processes
-    need (below it, OpenBLAS's start-up in scipy looped for ever)."""
+    need (below it, OpenBLAS's start-up in scipy looped for ever), an open-files limit below
+    what they need (EMFILE while a node imported its modules)."""
     import resource
     real = resource.getrlimit
     monkeypatch.setattr(resource, "getrlimit", lambda what: (
-        (2 ** 20, resource.RLIM_INFINITY) if what == getattr(resource, limit) else real(what)))
+        (value, resource.RLIM_INFINITY) if what == getattr(resource, limit) else real(what)))
     f = tmp_path / "good.yaml"
     f.write_text(GOOD)
     line = _refused([str(f), "--out", str(tmp_path / "out")], capsys, tmp_path / "out")
