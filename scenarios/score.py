@@ -153,10 +153,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="rewrite a recording whose writer was killed (no summary) in place as a "
                          "valid, indexed MCAP with every complete chunk, marked incomplete")
     args = ap.parse_args(argv)
-    missing = [str(f) for f in args.files if not f.is_file()]
-    if missing:
-        print(f"error: no such file: {', '.join(missing)}", file=sys.stderr)
-        return 2
+    for f in args.files:
+        if not f.is_file():
+            what = ("a folder" if f.is_dir() else "not a regular file" if f.exists()
+                    else "no such file")
+            print(f"error: {f}: {what}: name the recordings (.mcap files) to score",
+                  file=sys.stderr)
+            return 2
     from puma_sim_node.formats.mcap_recover import is_closed, recover
     from puma_sim_node.formats.mcap_writer import MAGIC
     foreign = []

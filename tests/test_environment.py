@@ -327,6 +327,24 @@ def test_ctrl_c_during_the_first_compilation_is_one_line(procs, tmp_path):
     assert "Traceback" not in out + err
 
 
+@pytest.mark.parametrize("what, says", [("folder", "a folder"), ("missing", "no such file"),
+                                        ("fifo", "not a regular file")])
+def test_score_py_names_a_path_that_is_not_a_file(tmp_path, what, says):
+    """What is not a regular file (a folder, a FIFO that would block the reader for ever, a
+    path that does not exist) is named as such in one line, before anything is read."""
+    f = tmp_path / "thing.mcap"
+    if what == "folder":
+        f.mkdir()
+    elif what == "fifo":
+        os.mkfifo(f)
+    score = [sys.executable, str(Path(run.__file__).parent / "score.py"), str(f),
+             "--out", str(tmp_path / "scored"), "--no-plots"]
+    p = subprocess.run(score, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and p.stdout == "", p.stdout + p.stderr
+    assert p.stderr == f"error: {f}: {says}: name the recordings (.mcap files) to score\n"
+    assert not (tmp_path / "scored").exists()
+
+
 @pytest.mark.parametrize("what", ["png", "empty", "other_tool"])
 def test_score_py_names_what_is_not_one_of_its_recordings(tmp_path, what):
     f = tmp_path / f"thing.{'png' if what == 'png' else 'mcap'}"
