@@ -190,7 +190,8 @@ def check_gains(gains: object, where: str) -> None:
     for f in dataclasses.fields(gains):
         if not _parameter_type(hints.get(f.name), f.name == "torque_limits"):
             raise ValueError(f"{where}.Gains.{f.name}: {hints.get(f.name)!r} is not a ROS "
-                             "parameter type (float, int, bool, str, a tuple of floats)")
+                             "parameter type: annotate it float, int, bool, str or "
+                             "tuple[float, ...]")
     try:
         defaults = gains()
     except TypeError:

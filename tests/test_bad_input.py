@@ -256,6 +256,13 @@ class GainsOfNoParameterType(Pd):
     Gains = MapGains
 
 @dataclass(frozen=True)
+class BareTupleGains:
+    k: tuple = (1.0, 2.0, 3.0)
+
+class GainsOfABareTuple(Pd):
+    Gains = BareTupleGains
+
+@dataclass(frozen=True)
 class NanGains:
     k: float = float("nan")
 
@@ -280,6 +287,9 @@ class GainsDefaultNotFinite(Pd):
                            "None; got <class 'dict'>"),
     ("GainsOfNoParameterType", "{m}:GainsOfNoParameterType.Gains.table: <class 'dict'> is not "
                                "a ROS parameter type"),
+    ("GainsOfABareTuple", "{m}:GainsOfABareTuple.Gains.k: <class 'tuple'> is not a ROS "
+                          "parameter type: annotate it float, int, bool, str or "
+                          "tuple[float, ...]"),
     ("GainsDefaultNotFinite", "{m}:GainsDefaultNotFinite.Gains.k: must be finite, got nan"),
     (None, "cannot import '{m}': SystemExit: 4"),
     ("", "cannot import '{m}': ZeroDivisionError: division by zero"),
