@@ -69,6 +69,12 @@ CONFIGURED_BY_ENVIRONMENT = {"numpy": ("NPY_", "OPENBLAS_", "OMP_", "MKL_"),
                              "numba": ("NUMBA_",)}
 
 
+def environment_settings(prefixes: str | tuple[str, ...]) -> list[str]:
+    """The environment variables whose names begin with one of ``prefixes``, as sorted
+    ``NAME=value`` strings."""
+    return [f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith(prefixes)]
+
+
 def libraries_problem() -> str | None:
     """What stops a library of :data:`CONFIGURED_BY_ENVIRONMENT` from being imported here
     (``NUMBA_NUM_THREADS=0``), in one line naming the library, its message and those of its
@@ -78,7 +84,7 @@ def libraries_problem() -> str | None:
             importlib.import_module(name)
         except Exception as err:            # noqa: BLE001 (whatever its start-up raised)
             why = " ".join(f"{type(err).__name__}: {err}".split())
-            set_ = [f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith(prefixes)]
+            set_ = environment_settings(prefixes)
             return f"{name} cannot start ({why})" + (
                 f" with {' '.join(set_)}: unset or correct it" if set_
                 else ": reinstall it (bash .ci/setup)")

@@ -43,7 +43,7 @@ def _standard_streams() -> None:
 
 sys.excepthook = _quiet_interrupt
 _standard_streams()
-from puma_sim_node.process import exit_unless_libraries_start
+from puma_sim_node.process import environment_settings, exit_unless_libraries_start
 
 exit_unless_libraries_start()                   # before the imports that start numpy and numba
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -384,24 +384,16 @@ def _ros_problem(backend: str) -> str | None:
         return (f"RMW_IMPLEMENTATION={rmw}: this installation has {have} only (the ROS 2 "
                 f"Jazzy wheels): unset it, or set it to {have}")
     warnings = os.environ.get("PYTHONWARNINGS")
-    if warnings:                # the nodes' processes import what makes messages' type support
-        import subprocess
-        probe = subprocess.run([sys.executable, "-c", "import rclpy, rosidl_generator_py"],
-                               capture_output=True, text=True, timeout=120)
-        if probe.returncode != 0:
-            last = (probe.stderr.strip().splitlines() or ["(no message)"])[-1]
-            return (f"PYTHONWARNINGS={warnings}: the ROS 2 wheels' own imports fail under it "
-                    f"({last}), so no node could start: unset it, add "
-                    f"ignore::DeprecationWarning, or use --backend inprocess")
-    security = [f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith("ROS_SECURITY_")]
+    # the nodes' processes import what makes messages' type support
+    if warnings and (last := _python_fails("import rclpy, rosidl_generator_py")) is not None:
+        return (f"PYTHONWARNINGS={warnings}: the ROS 2 wheels' own imports fail under it "
+                f"({last}), so no node could start: unset it, add "
+                f"ignore::DeprecationWarning, or use --backend inprocess")
+    security = environment_settings("ROS_SECURITY_")
     if security:                # SROS2: Enforce without a keystore for the nodes stops rcl
-        import subprocess
         with lease_domain() as lease:
-            probe = subprocess.run([sys.executable, "-c", "import rclpy; rclpy.init(); "
-                                    "rclpy.shutdown()"], env=lease.env(),
-                                   capture_output=True, text=True, timeout=120)
-        if probe.returncode != 0:
-            last = (probe.stderr.strip().splitlines() or ["(no message)"])[-1]
+            last = _python_fails("import rclpy; rclpy.init(); rclpy.shutdown()", lease.env())
+        if last is not None:
             return (f"{' '.join(security)}: rcl cannot start a node under this ROS 2 security "
                     f"setup ({last}): unset ROS_SECURITY_ENABLE, or give a keystore with an "
                     f"enclave for the run's nodes")
@@ -414,6 +406,17 @@ def _ros_problem(backend: str) -> str | None:
                     f"({problem}): unset {var} or point it at a writable folder"
                     if problem else None)
     return None
+
+
+def _python_fails(code: str, env: dict[str, str] | None = None) -> str | None:
+    """Run ``python -c code`` (in ``env``, default this process's): the last line it wrote
+    on stderr if it failed, else None."""
+    import subprocess
+    probe = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=120)
+    if probe.returncode == 0:
+        return None
+    return (probe.stderr.strip().splitlines() or ["(no message)"])[-1]
 
 
 def _port_free(port: int) -> None:
