@@ -47,16 +47,24 @@ TOPIC_WRITERS = {
 LOOP_TOPICS = frozenset({TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES, TOPIC_EFFORT_COMMAND,
                          TOPIC_APPLIED_EFFORT})
 
-#: The graph's two QoS profiles as plain data (``ros_common`` makes the rclpy profiles of them,
+#: The samples a writer of a per-sample topic keeps in its history (0.2 s at 5 kHz): what a
+#: transient-local subscriber that joins mid-run gets first, and how far a reader of the graph
+#: may fall behind before it loses a sample (in the lock-step round at most one sample is in
+#: flight; the recorder of ``processes`` reads a few behind at most).
+HISTORY_DEPTH = 1000
+
+#: The graph's QoS profiles as plain data (``ros_common`` makes the rclpy profiles of them,
 #: the recorder writes them as rosbag2's ``offered_qos_profiles``).
-#: Lock-step data: nothing may be dropped, so reliable and keep-all (a slow reader, e.g. a
-#: recorder on a loaded machine, throttles the writer instead of losing samples);
+#: Lock-step data: reliable, so that no sample of the round is lost; keep-last
+#: :data:`HISTORY_DEPTH`, so that no reader outside the graph (``ros2 topic echo``, a viewer
+#: that stalls or dies) can ever block or fail a write: a reader more than that many samples
+#: behind loses the oldest (its own message-lost event says so) while the run goes on;
 #: transient-local so that a reader that matches a writer only after its first sample still
 #: gets it (a match has two sides, and a volatile reader whose side comes late never gets
 #: sample 0, on which the lock-step round waits). Latched: published once, kept for late
 #: joiners (the recorder, ``ros2 topic echo``).
 QOS = {
-    "lockstep": {"history": "keep_all", "depth": 1000, "reliability": "reliable",
+    "lockstep": {"history": "keep_last", "depth": HISTORY_DEPTH, "reliability": "reliable",
                  "durability": "transient_local"},
     "latched": {"history": "keep_last", "depth": 1, "reliability": "reliable",
                 "durability": "transient_local"},

@@ -28,7 +28,7 @@ from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' o
     TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
     TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS,
     TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_ROSOUT, TOPIC_TF, TOPIC_TF_STATIC,
-    TOPIC_WRITERS, GRAPH_NODES, ExitCode, STOP_FAILED, disk_full, disk_full_message, period_ns,
+    TOPIC_WRITERS, GRAPH_NODES, HISTORY_DEPTH, ExitCode, STOP_FAILED, disk_full, disk_full_message, period_ns,
     read_vec3)
 
 def _profile(spec: dict) -> QoSProfile:
@@ -44,23 +44,22 @@ QOS_EVENTS = _profile(QOS["events"])
 QOS_ROSOUT = _profile(QOS["rosout"])
 
 
-#: Messages a writer of the graph keeps for a subscriber that matches late: Fast DDS's history
-#: limit of a keep-all, transient-local writer (``max_samples`` 5000).
-WRITER_BACKLOG = 5000
-
-
 class GraphPublisher:
     """A node's publisher of one topic of the graph, through which every message it publishes
     passes (rclpy's public API only).
 
     Without a tap it is the rclpy publisher. With taps (:meth:`add_tap`: the recorder of the
     same process, a composed host's sim clocks), :meth:`publish` hands every message to each
-    tap as CDR, then to DDS. A tapped
-    topic outside the lock-step round (not in :data:`LOOP_TOPICS`, not latched) is handed to
-    DDS only while it has a matched subscription; meanwhile its last :data:`WRITER_BACKLOG`
-    messages are kept, and published first when a transient-local subscription matches, so a
-    subscriber that joins mid-run gets what the writer's history would have given it (a
-    volatile one: from the live sample on), on every backend."""
+    tap as CDR, then to DDS. A tapped topic outside the lock-step round (not in
+    :data:`LOOP_TOPICS`, not latched) is handed to DDS from the first message at which it has
+    a matched subscription on, and before that not at all: meanwhile its last
+    :data:`HISTORY_DEPTH` messages are kept, and published first if that subscription is
+    transient-local. So the writer's DDS history always ends at the current message once
+    anybody has subscribed, and a subscriber that joins at any time gets what a writer that
+    had published every message would give it: a transient-local one the last messages up to
+    the current one, then every message; a volatile one every message from its match on.
+    A topic nobody ever reads costs only its taps. No write ever waits for a reader (the
+    writer's history is keep-last, :data:`QOS`)."""
 
     def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
         self.topic = topic
@@ -68,15 +67,15 @@ class GraphPublisher:
         self.publisher = node.create_publisher(msg_type, topic, qos)
         self._taps: list[Callable[[bytes], None]] = []
         self._always = topic in LOOP_TOPICS or qos == QOS_LATCHED
-        self._backlog: deque | None = None
+        self._backlog: deque | None = None         # kept while nobody has subscribed yet
         self._send = self.publisher.publish               # CDR bytes -> DDS
         self._count = self.publisher.get_subscription_count
 
-    def add_tap(self, write: Callable[[bytes], None], backlog: int = WRITER_BACKLOG) -> None:
+    def add_tap(self, write: Callable[[bytes], None], backlog: int = HISTORY_DEPTH) -> None:
         """Hand every message published from now on to ``write`` (CDR bytes) as well, keeping
-        the last ``backlog`` ones for a late subscriber while the topic has none."""
+        the last ``backlog`` ones for the first subscriber while the topic has none."""
         self._taps.append(write)
-        if not self._always:
+        if not self._always and self._backlog is None:
             self._backlog = deque(maxlen=backlog)
 
     def bind(self, send: Callable[[bytes], None], count: Callable[[], int]) -> None:
@@ -96,10 +95,10 @@ class GraphPublisher:
         if backlog is None:
             self._send(raw)
         elif self._count():
-            if backlog and self._late_reader_wants_history():
-                while backlog:
-                    self._send(backlog.popleft())
-            backlog.clear()
+            self._backlog = None                      # from now on every message goes out
+            if self._first_reader_wants_history():
+                for kept in backlog:
+                    self._send(kept)
             self._send(raw)
         else:
             backlog.append(raw)
@@ -107,7 +106,7 @@ class GraphPublisher:
     def get_subscription_count(self) -> int:
         return self._count()
 
-    def _late_reader_wants_history(self) -> bool:
+    def _first_reader_wants_history(self) -> bool:
         return any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                    for info in self._node.get_subscriptions_info_by_topic(self.topic))
 

@@ -78,7 +78,7 @@ class RecorderNode(Node):
                 continue
             write = self._progress_of(topic, self._writer_for(topic))
             if topic == rc.TOPIC_PARAMETER_EVENTS:
-                write = self._changes_of(write)
+                write = self._changes_of(self._at_sim_time(topic))
             elif topic == rc.TOPIC_ROSOUT:
                 write = self._at_sim_time(topic)
             else:
@@ -138,9 +138,10 @@ class RecorderNode(Node):
         return write_event
 
     def _at_sim_time(self, topic: str):
-        """The writer of a topic that every node writes stamped by the wall clock (/rosout):
-        each message as it is, logged at the simulation time of the last /joint_states
-        recorded (0 before the first)."""
+        """The writer of a topic that every node writes with stamps of its own clock, the wall
+        clock for some (/rosout, /parameter_events): each message as it is, logged at the
+        simulation time of the last /joint_states recorded (0 before the first), so that a
+        recording's timeline is the run's simulation time alone."""
         def write(cdr: bytes) -> None:
             t_ns = 0 if self._last_state is None else stamp_ns(self._last_state)
             self._sink.write(topic, cdr, t_ns)

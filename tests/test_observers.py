@@ -1,0 +1,127 @@
+"""Observers from outside the graph change nothing: subscribers with every QoS the ros2 CLI
+asks for (``tests/observer.py``), joining, stalling, being killed and leaving while a paced
+run goes on, on the graph backends; and a recording's timeline is the run's simulation time."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from puma_sim_node import ros_common as rc
+from test_e2e import joint_state_payloads
+
+OBSERVER = [sys.executable, str(Path(__file__).with_name("observer.py"))]
+
+#: Waves of observers, each started together once the one before has ended:
+#: (topic, profile, mode, seconds). ``stall`` ones are SIGKILLed when their wave ends.
+WAVES = [
+    [(rc.TOPIC_CLOCK, "echo", "once", 0.3), (rc.TOPIC_CONTROLLER_DIAGNOSTICS, "echo", "read", 1.0),
+     (rc.TOPIC_CLOCK, "keep_all", "slow", 1.5), (rc.TOPIC_JOINT_STATES, "keep_all", "stall", 3.0)],
+    [(rc.TOPIC_CLOCK, "echo", "once", 0.3), (rc.TOPIC_JOINT_STATES, "sensor", "read", 0.5),
+     (rc.TOPIC_REFERENCE, "keep_all", "stall", 1.0), (rc.TOPIC_CLOCK, "keep_all", "slow", 1.5),
+     (rc.TOPIC_CONTROLLER_DIAGNOSTICS, "echo_volatile", "read", 0.5)],
+    [(rc.TOPIC_CLOCK, "echo", "once", 0.3), (rc.TOPIC_JOINT_STATES, "echo", "once", 0.3),
+     (rc.TOPIC_FAULT_STATE, "keep_all", "slow", 1.0)],
+]
+
+
+def _observe(procs, run: threading.Thread) -> list[tuple[tuple, dict | None]]:
+    """Start the waves of :data:`WAVES` while ``run`` is alive; each observer's report."""
+    reports = []
+    for wave in WAVES:
+        if not run.is_alive():
+            break
+        started = [(spec, procs.start(OBSERVER + [spec[0], spec[1], spec[2], str(spec[3])]))
+                   for spec in wave]
+        for spec, p in started:
+            if spec[2] == "stall":                 # a reader that stalls and is killed
+                p.stdout.readline()                # subscribed
+                time.sleep(spec[3])
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+                reports.append((spec, None))
+                continue
+            out, err = p.communicate(timeout=120)
+            assert p.returncode == 0, err
+            reports.append((spec, json.loads(out.splitlines()[-1])))
+    return reports
+
+
+@pytest.mark.parametrize("backend", ["composed", "processes"])
+def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_env, tmp_path,
+                                                                      backend):
+    """During a paced run (``--rtf 1``), waves of outside subscribers: ``echo`` (once and
+    reading), ``echo --qos-durability volatile``, ``hz``'s sensor-data profile, keep-all readers
+    whose callback takes 10 ms, and keep-all readers that never read and are killed. The run
+    completes with /joint_states bit for bit those of the unobserved in-process run, every
+    per-sample topic complete; a transient-local ``echo --once`` that joins after an earlier
+    one gets no message older than what the earlier one had seen (the writer's history ends at
+    the current sample, not where an earlier subscriber left it)."""
+    from scenarios.backends.orchestrator import run_one
+    from scenarios.config import find_scenario, load_scenario, resolve
+    from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
+    from puma_sim_node.formats.mcap_reader import topic_counts
+    r = resolve(load_scenario(find_scenario("fault")), controllers=["ppc"], duration_s=10.0,
+                output_dir=str(tmp_path))
+    base = run_one(r, "ppc", tmp_path / "inprocess", ros_env, "inprocess")
+    progress: list[int] = []
+    outcome: list = []
+
+    def run_it() -> None:
+        try:
+            outcome.append(run_one(r, "ppc", tmp_path / backend, ros_env, backend,
+                                   lambda t, k, n: progress.append(k), rtf=1.0))
+        except Exception as err:          # RunFailed: its message says why
+            outcome.append(err)
+    run = threading.Thread(target=run_it)
+    run.start()
+    try:
+        deadline = time.monotonic() + 120
+        while run.is_alive() and not progress and time.monotonic() < deadline:
+            time.sleep(0.05)
+        reports = _observe(procs, run)
+    finally:
+        run.join(timeout=300)
+    assert outcome and getattr(outcome[0], "status", None) == "completed", outcome
+    observed = [rep for spec, rep in reports if rep and rep["count"]]
+    assert len(observed) >= 5, reports            # the observers overlapped the run
+    assert joint_state_payloads(outcome[0].mcap) == joint_state_payloads(base.mcap)
+    counts = topic_counts(outcome[0].mcap)
+    assert all(counts[t] == r.samples for t in PER_SAMPLE_TOPICS), counts
+    onces = [rep for spec, rep in reports
+             if spec[:3] == (rc.TOPIC_CLOCK, "echo", "once") and rep and rep["count"]]
+    for before, after in zip(onces, onces[1:]):
+        assert after["first"] >= before["max"], onces      # never the history left behind
+
+
+@pytest.mark.parametrize("backend", ["composed", "processes", "inprocess"])
+def test_a_recording_spans_exactly_the_runs_simulation_time(procs, ros_env, tmp_path, backend):
+    """Every message of a recording is logged on the run's simulation clock: its statistics
+    (and rosbags' view of it) start at 0 and end at the last sample, though the nodes'
+    parameter declarations and log lines carry wall-clock stamps of their own."""
+    from rosbags.highlevel import AnyReader
+    from mcap.reader import make_reader
+
+    from scenarios.backends.orchestrator import run_one
+    from scenarios.config import Scenario, resolve
+    r = resolve(Scenario(name="span", duration_s=2.0, control_rate_hz=1000.0,
+                         controllers=("pid",)), output_dir=str(tmp_path))
+    out = run_one(r, "pid", tmp_path, ros_env, backend)
+    last = (r.samples - 1) * 1_000_000
+    with open(out.mcap, "rb") as f:
+        reader = make_reader(f)
+        stats = reader.get_summary().statistics
+        events = [m.log_time for _, ch, m in reader.iter_messages(
+            topics=[rc.TOPIC_PARAMETER_EVENTS, rc.TOPIC_ROSOUT])]
+    assert stats.message_start_time == 0 and stats.message_end_time == last, stats
+    assert all(0 <= t <= last for t in events), events
+    if backend != "inprocess":
+        assert events, "the graph's nodes declare parameters: /parameter_events has messages"
+    with AnyReader([Path(out.mcap)]) as bag:
+        assert bag.start_time == 0 and bag.end_time == last + 1     # rosbags: end exclusive
