@@ -252,11 +252,18 @@ def fixed_parameters(node: Node, names) -> None:
 
     def refuse(params: list) -> SetParametersResult:
         fixed = [p.name for p in params if p.name in fixed_names]
-        if fixed:
-            return SetParametersResult(successful=False, reason=(
-                f"{', '.join(fixed)}: fixed for the run ({node.get_name()} reads it once, when "
-                f"it starts, and the lock-step depends on it); set it in the scenario file"))
-        return SetParametersResult(successful=True)
+        if not fixed:
+            return SetParametersResult(successful=True)
+        why = []
+        read_once = [n for n in fixed if n not in LOCKSTEP_PARAMETERS]
+        if read_once:
+            why.append(f"{node.get_name()} reads {', '.join(read_once)} once, when it starts, "
+                       "from the run's scenario (a new value takes a new run)")
+        if len(read_once) < len(fixed):
+            why.append("use_sim_time is always true: the lock-step runs on the plant's "
+                       "simulation time")
+        return SetParametersResult(successful=False, reason=(
+            f"{', '.join(fixed)}: fixed for the run ({'; '.join(why)})"))
     node.add_on_set_parameters_callback(refuse)
 
 

@@ -48,6 +48,7 @@ def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
         "real_time_factor": float(real_time_factor),
     }
     ctrl = {"controller": controller, "trajectory": r.trajectory,
+            "forward_command_topic": r.forward_command_topic,
             "state_topic": rc.TOPIC_MEASURED_STATES if measured else rc.TOPIC_JOINT_STATES,
             **laws.gain_parameters(controller, r.gains[controller])}
     return {"puma_sim": schema.check_parameters("puma_sim", parameters.parameter_spec(), sim),

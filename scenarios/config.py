@@ -21,6 +21,7 @@ from fault_injector_node.sensors import SENSOR_STAGES, JointSensor, SensorConfig
 from ppc_controller_node.laws import PAPER_LAWS, check_law, gains_class, make_gains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
+from puma_sim_node import conventions
 from puma_sim_node.conventions import period_ns
 from puma_sim_node.parameters import constants_from_mapping
 
@@ -28,6 +29,13 @@ SCENARIO_DIR = Path(__file__).resolve().parent
 
 #: A scenario's name: it names the output folder and the figure files.
 NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+#: A ROS 2 topic name without substitutions: tokens of letters, digits and '_' (not starting
+#: with a digit) between '/'s, absolute or relative.
+TOPIC_NAME = re.compile(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
+#: The topics of the run's graph, which no forwarded command may take.
+GRAPH_TOPICS = frozenset({*conventions.TOPIC_WRITERS, conventions.TOPIC_PARAMETER_EVENTS,
+                          conventions.TOPIC_ROSOUT, conventions.TOPIC_TF,
+                          conventions.TOPIC_TF_STATIC})
 #: Bounds on one run, refused above unless allowed (``--allow-large``): samples per controller
 #: (10x the paper's 60 s at 5 kHz; a recording holds ~270 bytes per sample) and plant steps.
 MAX_SAMPLES = 3_000_000
@@ -143,6 +151,9 @@ class Scenario:
     seed: int = 0
     output_dir: str = ""               # "" -> runs/<name>
     watchdog_timeout_s: float = 10.0
+    #: also publish u as std_msgs/Float64MultiArray here ("" = off): the input of a
+    #: ros2_control forward_command_controller (msgs_conventions.md, Topics)
+    forward_command_topic: str = ""
     notes: str = ""                    # what was chosen where the paper is silent, and why
 
 
@@ -181,6 +192,12 @@ def _check_ranges(s: Scenario) -> None:
         need(math.isfinite(value) and value > 0, f"bound.{key}",
              f"must be finite and > 0, got {value}")
     need(s.watchdog_timeout_s > 0, "watchdog_timeout_s", "must be > 0")
+    fwd = s.forward_command_topic
+    need(not fwd or bool(TOPIC_NAME.fullmatch(fwd)), "forward_command_topic",
+         f"must be a ROS topic name (letters, digits and '_' between '/'s, e.g. "
+         f"/forward_effort_controller/commands) or empty, got {schema.show(fwd)}")
+    need(("/" + fwd.lstrip("/")) not in GRAPH_TOPICS, "forward_command_topic",
+         f"{fwd} is a topic of the run's graph; name the forward command controller's input")
     try:
         by_name(s.trajectory)
     except ValueError as err:
@@ -399,6 +416,7 @@ class Resolved:
     seed: int
     output_dir: str
     watchdog_timeout_s: float
+    forward_command_topic: str
     notes: str
 
     @property
@@ -443,7 +461,8 @@ class Resolved:
                 "gravity": u.gravity,
                 "drawn_constants": cfg.uncertain_params.as_dict()},  # type: ignore[union-attr]
             "seed": self.seed, "output_dir": self.output_dir,
-            "watchdog_timeout_s": self.watchdog_timeout_s, "notes": self.notes}
+            "watchdog_timeout_s": self.watchdog_timeout_s,
+            "forward_command_topic": self.forward_command_topic, "notes": self.notes}
         if len(self.controllers) == 1:
             doc["controller"] = self.controllers[0]
         return _plain(doc)  # type: ignore[return-value]
@@ -507,7 +526,7 @@ def _resolved(s: Scenario, drawn: plant.PumaParams | None = None) -> Resolved:
         gains={law: _law_gains(law, s) for law in s.controllers},
         faults=faults, sensors=sensor_config, inertia_draw=draw, seed=s.seed,
         output_dir=s.output_dir or f"runs/{s.name}", watchdog_timeout_s=s.watchdog_timeout_s,
-        notes=s.notes)
+        forward_command_topic=s.forward_command_topic, notes=s.notes)
 
 
 def _law_gains(law: str, s: Scenario) -> object:

@@ -327,17 +327,17 @@ def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
 
 def _run_in_pool(pool, r, out: Path, console: Console) -> list:
     """Every controller of ``r`` in the run workers; the outcomes in controller order."""
-    from scenarios.backends.orchestrator import RunOutcome
+    from scenarios.backends.orchestrator import RunOutcome, recording_path
     from scenarios.run import started_first
     out.mkdir(parents=True, exist_ok=True)
-    futures = {c: pool.submit(_record_one, r.only(c), c, str(out / f"{c}.mcap"))
+    futures = {c: pool.submit(_record_one, r.only(c), c, str(recording_path(out, c)))
                for c in started_first(r.controllers)}
     outcomes = []
     for c in r.controllers:
         status, wall, message = futures[c].result()
         console.print(f"{label(c)}: {status} in {wall:.1f} s (in-process run worker)",
                       highlight=False)
-        outcomes.append(RunOutcome(c, out / f"{c}.mcap", status, wall, message))
+        outcomes.append(RunOutcome(c, recording_path(out, c), status, wall, message))
     return outcomes
 
 

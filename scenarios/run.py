@@ -56,10 +56,12 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from ppc_controller_node.laws import LAWS, check_law, label
 from ppc_controller_node.plugin import ON_START_HANG
 from puma_sim_node import compiling
-from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
+from scenarios.backends._domain import (VALID_DOMAINS, DomainBusy, FolderBusy, chosen_domain,
+                                        hold_domain, lease_domain, lock_folder)
 from scenarios.config import (BYTES_PER_SAMPLE, Resolved, ScenarioError, find_scenario,
                               folder_problem, load_scenario, resolve)
-from scenarios.backends.orchestrator import BACKENDS, CANCEL, RunFailed, RunOutcome, run_one
+from scenarios.backends.orchestrator import (BACKENDS, CANCEL, RunFailed, RunOutcome,
+                                            recording_path, run_one)
 from scenarios.score import score_recordings
 
 
@@ -91,6 +93,7 @@ def _int_in(lo: int, hi: int, what: str):
 
 _jobs = _int_in(1, 64, "a whole number")
 _port = _int_in(1, 65535, "a port number")
+_domain = _int_in(VALID_DOMAINS.start, VALID_DOMAINS.stop - 1, "a ROS domain id")
 
 
 def _rtf(text: str) -> float:
@@ -172,10 +175,24 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--live", type=_port, nargs="?", const=8765, metavar="PORT",
                     help="serve the run to the Foxglove app over the Foxglove WebSocket protocol "
                          "(default port 8765; one run at a time)")
+    ap.add_argument("--domain", type=_domain, metavar="N",
+                    help="run the graph on ROS domain N (default: an exported ROS_DOMAIN_ID, "
+                         "else a free one, printed); one run at a time on it")
     ap.add_argument("--rtf", type=_rtf, default=0.0, metavar="X",
                     help="pace the run to X simulated seconds per wall-clock second (1: real "
                          "time, for watching); the samples are the same as unpaced")
     return ap.parse_args(argv)
+
+
+def _domains(args: argparse.Namespace, jobs: int):
+    """The domains of the graph runs, held, how many run at a time, and a note of where the
+    domain came from: the user's choice (``--domain``, an exported ROS_DOMAIN_ID:
+    :func:`chosen_domain`) alone, so one run at a time, or ``jobs`` free ones (no note).
+    ValueError or DomainBusy naming the value at fault."""
+    chosen = None if args.backend == "inprocess" else chosen_domain(dict(os.environ), args.domain)
+    if chosen is None:
+        return [lease_domain() for _ in range(jobs)], jobs, ""
+    return [hold_domain(*chosen)], 1, f" (as {chosen[1]} asks)"
 
 
 def warm_up(r: Resolved, backend: str, console: Console) -> None:
@@ -253,7 +270,7 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                     CANCEL.set()          # a failed job stops the others too
                 return
             except Exception as err:      # the orchestrator's own failure: said, never lost
-                outcomes[c] = RunOutcome(c, out / f"{c}.mcap", "failed",
+                outcomes[c] = RunOutcome(c, recording_path(out, c), "failed",
                                          time.monotonic() - t0,
                                          f"not run: {type(err).__name__}: {err}")
                 bar.stop_task(tasks[c])
@@ -309,7 +326,7 @@ def started_first(controllers) -> list[str]:
 
 def _in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[RunOutcome]:
     """Outcomes in controller order; a run never started counts as interrupted."""
-    return [outcomes.get(c) or RunOutcome(c, out / f"{c}.mcap", "interrupted", 0.0, "not started")
+    return [outcomes.get(c) or RunOutcome(c, recording_path(out, c), "interrupted", 0.0, "not started")
             for c in r.controllers]
 
 
@@ -480,10 +497,17 @@ def main(argv: list[str] | None = None) -> int:
                or _ros_problem(args.backend))
     if problem:                                   # before anything is made
         return refuse(problem)
+    jobs = 1 if args.live is not None else max(1, min(args.jobs, len(r.controllers)))
+    try:
+        leases, jobs, whose = _domains(args, jobs)
+    except (ValueError, DomainBusy) as err:
+        return refuse(err)
     made = not out.exists()
     try:
         lock = lock_folder(out)
     except (FolderBusy, OSError) as err:
+        for lease in leases:
+            lease.close()
         return refuse(err)
     compiling.prepare_cache()
     if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
@@ -491,8 +515,6 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["ROS_LOG_DIR"] = str(out.absolute() / "logs" / "ros")   # rcl's need a home
     for sig in (signal.SIGTERM, signal.SIGHUP):    # a closed terminal stops as SIGTERM does
         signal.signal(sig, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-    jobs = 1 if args.live is not None else max(1, min(args.jobs, len(r.controllers)))
-    leases = [lease_domain() for _ in range(jobs)]
     code = 0
     try:
         domains = ", ".join(str(lease.domain_id) for lease in leases)
@@ -503,7 +525,7 @@ def main(argv: list[str] | None = None) -> int:
             console.print("backend inprocess: no ROS graph (cores stepped directly, same MCAP)")
         else:
             d = leases[0].domain_id
-            console.print(f"backend {args.backend}: ROS graph on ROS_DOMAIN_ID={domains}, "
+            console.print(f"backend {args.backend}: ROS graph on ROS_DOMAIN_ID={domains}{whose}, "
                           f"localhost only. Inspect it with:\n  ROS_DOMAIN_ID={d} "
                           f"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ros2 topic list",
                           highlight=False)

@@ -65,6 +65,12 @@ FILES = [
     ("name: x\nplant: {substeps: 2.5}\n", "plant.substeps: expected an integer"),
     ("name: x\nplant: {max_speed_rad_s: .inf}\n", "plant.max_speed_rad_s: must be finite"),
     ("name: x\nwatchdog_timeout_s: 1e300\n", "watchdog_timeout_s: must be <= 3600"),
+    ("name: x\nforward_command_topic: 'a b'\n", "forward_command_topic: must be a ROS topic name"),
+    ("name: x\nforward_command_topic: /cmd/\n", "forward_command_topic: must be a ROS topic name"),
+    ("name: x\nforward_command_topic: 7\n", "forward_command_topic: expected a string"),
+    ("name: x\nforward_command_topic: /effort_command\n", "/effort_command is a topic of the "
+                                                          "run's graph"),
+    ("name: x\nforward_command_topic: clock\n", "clock is a topic of the run's graph"),
     ("name: x\ncontrollers: ppc\n", "controllers: expected a list"),
     ("name: x\ncontrollers: []\n", "controllers: must list at least one"),
     ("name: x\ncontrollers: [ppc, 3]\n", "controllers[1]: expected a string"),
@@ -193,6 +199,9 @@ GOOD = "name: good\nduration_s: 0.01\ncontrollers: [pid, ppc]\n"
     (["--live", "0"], "--live: must be between 1 and 65535"),
     (["--live", "70000"], "--live: must be between 1 and 65535"),
     (["--live", "web"], "--live: expected a port number"),
+    (["--domain", "233"], "--domain: must be between 0 and 232"),
+    (["--domain", "-1"], "--domain: must be between 0 and 232"),
+    (["--domain", "mine"], "--domain: expected a ROS domain id"),
     (["--backend", "ros1"], "--backend: invalid choice"),
     (["--bogus"], "unrecognized arguments: --bogus"),
 ])

@@ -226,6 +226,10 @@ def test_a_stdout_that_cannot_be_written_never_stops_a_run_or_spoils_its_files(p
      "ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce: rcl cannot start a node under"),
     ({"ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Enforce",
       "ROS_SECURITY_KEYSTORE": "{file}"}, "SECURITY ERROR"),
+    ({"ROS_DOMAIN_ID": "abc"}, "ROS_DOMAIN_ID=abc: not a ROS domain id (a whole number from 0"),
+    ({"ROS_DOMAIN_ID": "233"}, "ROS_DOMAIN_ID=233: not a ROS domain id"),
+    ({"ROS_DOMAIN_ID": "-1"}, "ROS_DOMAIN_ID=-1: not a ROS domain id"),
+    ({"ROS_DOMAIN_ID": "4.5"}, "ROS_DOMAIN_ID=4.5: not a ROS domain id"),
 ])
 def test_a_ros_environment_that_cannot_start_a_graph_is_one_line(procs, tmp_path, setting,
                                                                  says):
@@ -247,8 +251,9 @@ def test_a_ros_environment_that_cannot_start_a_graph_is_one_line(procs, tmp_path
 
 def test_every_node_process_is_confined_whatever_the_users_ros_environment(procs, tmp_path):
     """A user's ROS setup (static peers, a discovery server, Fast DDS profiles, the old
-    localhost flag, another domain) never reaches a run's nodes: each has the run's own domain
-    and localhost discovery, and none of what reaches past it."""
+    localhost flag, a discovery range beyond the machine) never reaches a run's nodes: each has
+    localhost discovery and none of what reaches past it; the domain the user exported is
+    the run's (it is free)."""
     from scenarios.backends._domain import BEYOND_LOCALHOST
     from test_e2e import _descendants
     f = tmp_path / "slow.yaml"
@@ -275,8 +280,55 @@ def test_every_node_process_is_confined_whatever_the_users_ros_environment(procs
     assert len(nodes) >= 3, envs                   # plant with recorder, controller, injector
     for e in nodes:
         assert e["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-        assert e["ROS_DOMAIN_ID"] != "7"
+        assert e["ROS_DOMAIN_ID"] == "7"
         assert not set(e) & set(BEYOND_LOCALHOST), set(e) & set(BEYOND_LOCALHOST)
+
+
+@pytest.mark.parametrize("how", ["exported", "flag"])
+def test_a_domain_another_run_holds_is_refused_in_one_line(procs, tmp_path, how):
+    """The domain a user chose (ROS_DOMAIN_ID, --domain) while another run of the machine holds
+    it: one line naming it and the holder, exit 2, nothing made."""
+    from scenarios.backends._domain import hold_domain
+    with hold_domain(8) as held:
+        env = {**procs.env, "ROS_DOMAIN_ID": "8"} if how == "exported" else procs.env
+        flags = ["--domain", "8"] if how == "flag" else []
+        out = tmp_path / "out"
+        p = procs.start(RUN + [str(_scenario(tmp_path)), "--out", str(out), *flags], env=env)
+        stdout, err = p.communicate(timeout=120)
+        assert held.domain_id == 8
+    assert p.returncode == 2 and stdout == "", stdout + err
+    what = "ROS_DOMAIN_ID=8" if how == "exported" else "--domain 8"
+    assert err.strip().splitlines() == [
+        f"error: {what}: another run on this machine holds ROS domain 8 (pid {os.getpid()}); "
+        "choose another, or unset ROS_DOMAIN_ID to be given a free one"], err
+    assert not out.exists()
+
+
+def test_the_domain_flag_puts_the_graph_on_that_domain(procs, tmp_path):
+    """``--domain N`` (over an exported ROS_DOMAIN_ID): every node of the run is on N, the one
+    run at a time there, and the run says so."""
+    from test_e2e import _descendants
+    f = tmp_path / "slow.yaml"
+    f.write_text("name: mine\nduration_s: 30\ncontrollers: [pid, ppc]\n")
+    p = procs.start(RUN + [str(f), "--backend", "processes", "--out", str(tmp_path / "out"),
+                           "--no-plots", "--rtf", "1", "--domain", "9"],
+                    env={**procs.env, "ROS_DOMAIN_ID": "10"})
+    _wait_for(tmp_path / "out" / "ppc.mcap", p)          # the paper's law runs first
+    domains = set()
+    for pid in _descendants(p.pid):
+        try:
+            raw = Path(f"/proc/{pid}/environ").read_bytes()
+        except OSError:
+            continue
+        env = dict(kv.split("=", 1) for kv in raw.decode(errors="replace").split("\0")
+                   if "=" in kv)
+        if "ROS_DOMAIN_ID" in env:               # a node's process (not a probe of run.py)
+            domains.add(env["ROS_DOMAIN_ID"])
+    p.send_signal(signal.SIGINT)
+    stdout, _ = p.communicate(timeout=120)
+    assert domains == {"9"}, domains             # the plant's, the controller's, the injector's
+    assert "ROS graph on ROS_DOMAIN_ID=9 (as --domain 9 asks)" in stdout, stdout
+    assert "2 run(s) of 30 s at 5000 Hz, 1 at a time" in stdout, stdout
 
 
 def test_a_current_folder_that_was_removed_is_one_line(procs, tmp_path):
@@ -441,7 +493,7 @@ def test_a_run_from_another_folder_with_relative_paths_writes_where_it_was_told(
     run_dir = here / "out ü" / "run"
     assert [r["status"] for r in _summary(run_dir)["runs"]] == ["completed", "completed"]
     assert (run_dir / "pid.mcap").is_file() and (run_dir / "logs" / "pid").is_dir()
-    assert (run_dir / "mylaw:Pd.mcap").is_file()
+    assert (run_dir / "mylaw.Pd.mcap").is_file()
     assert (here / "ros logs").is_dir() == (backend != "inprocess")
     assert set(ROOT.iterdir()) == before
 

@@ -183,7 +183,7 @@ def _check(run: dict, out: str, err: str, law: str, tmp_path) -> None:
     assert run["status"] == status, (run, out, err)
     assert says in run["message"], run["message"]
     assert "Traceback" not in out + err
-    mcap = tmp_path / "out" / f"hostile:{law}.mcap"
+    mcap = tmp_path / "out" / f"hostile.{law}.mcap"
     assert is_closed(mcap)                          # closed by its writer, or recovered
     meta = read_metadata(mcap)
     assert meta["recording"]["complete"] == (status == "completed")
@@ -203,7 +203,7 @@ def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
         assert "[/]PD[bold: completed" in out and "[/]PD[bold" in out.split("controller")[-1]
     if law in ("Raises", "Hangs"):      # the samples before the failing one are recorded
         assert run["samples"] == 100
-        tapes = read_tapes(tmp_path / "out" / f"hostile:{law}.mcap", [JS])[JS]
+        tapes = read_tapes(tmp_path / "out" / f"hostile.{law}.mcap", [JS])[JS]
         assert len(tapes.t_ns) == 100 and tapes.t_ns[-1] == 99_000_000
 
 

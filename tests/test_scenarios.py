@@ -135,3 +135,18 @@ def test_command_line_overrides_are_checked_too():
     assert r.controllers == ("ppc",) and r.duration_s == 2.0 and r.seed == 4
     with pytest.raises(ScenarioError, match="command line: duration_s"):
         resolve(s, duration_s=-1.0)
+
+
+def test_the_forward_command_topic_of_a_scenario_reaches_the_controller_and_the_record():
+    """``forward_command_topic`` (the ros2_control bridge) is the controller's parameter of
+    that name, is in the recorded scenario and read back from it; off by default."""
+    from scenarios.build import node_parameters
+    from scenarios.config import Resolved, Scenario, resolve
+    on = resolve(Scenario(name="fwd", controllers=("pid",),
+                          forward_command_topic="/forward_effort_controller/commands"))
+    off = resolve(Scenario(name="fwd", controllers=("pid",)))
+    assert node_parameters(on, "pid")["ppc_controller"]["forward_command_topic"] == \
+        "/forward_effort_controller/commands"
+    assert node_parameters(off, "pid")["ppc_controller"]["forward_command_topic"] == ""
+    back = Resolved.from_record(on.only("pid").record())
+    assert back.forward_command_topic == "/forward_effort_controller/commands"

@@ -215,10 +215,22 @@ _HOLDS = {"composed": "composed process (puma_sim, ppc_controller, fault_injecto
           "inprocess": "inprocess run (plant, law and faults in one compiled loop)"}
 
 
+def file_stem(controller: str) -> str:
+    """The name of ``controller``'s files in an output folder (its recording, its logs): the
+    controller's name with the ':' of a plug-in law (``module:Class``) as '.', since a colon
+    is no part of a portable file name; the recording's metadata keeps the name itself."""
+    return controller.replace(":", ".")
+
+
+def recording_path(out: Path, controller: str) -> Path:
+    """Where the run of ``controller`` in output folder ``out`` is recorded."""
+    return Path(out) / f"{file_stem(controller)}.mcap"
+
+
 def _prepare(r: Resolved, controller: str, out: Path, backend: str,
              rtf: float = 0.0) -> tuple[Path, Path, dict[str, Path], Path]:
     """Folder, MCAP path, params files and metadata file of one run."""
-    work = out / "logs" / controller
+    work = out / "logs" / file_stem(controller)
     work.mkdir(parents=True, exist_ok=True)
     files = {}
     clock_subscribers = 0 if backend == "composed" else 2   # composed: clocks set directly
@@ -230,7 +242,7 @@ def _prepare(r: Resolved, controller: str, out: Path, backend: str,
     meta.write_text(json.dumps({"scenario": r.only(controller).record(),
                                 "versions": versions()}))
     (work / "resolved.json").write_text(json.dumps({"resolved": r.record()}))
-    return work, out / f"{controller}.mcap", files, meta
+    return work, recording_path(out, controller), files, meta
 
 
 def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
