@@ -25,9 +25,9 @@ TOPIC_ARM_MARKERS = "/puma_sim/markers"                    # the arm, 50 Hz of s
 TOPIC_REFERENCE_MARKERS = "/ppc_controller/reference_markers"   # x_d as a ghost arm
 TOPIC_PARAMETER_EVENTS = "/parameter_events"    # rclpy's: every accepted parameter change
 TOPIC_ROSOUT = "/rosout"                         # rclpy's: every node's log lines
-#: The links' transforms as robot_state_publisher would publish them, computed by the recording
-#: from /joint_states and the URDF: in recordings and the live view, not on DDS (the wheels
-#: have no tf2_msgs type support; msgs_conventions.md, "Derived topics").
+#: The links' transforms as robot_state_publisher would publish them for the URDF: on DDS by
+#: the plant, in recordings and the live view computed from /joint_states by the same function
+#: (msgs_conventions.md, "/tf and /tf_static"; tf2_msgs is built at set-up).
 TOPIC_TF = "/tf"
 TOPIC_TF_STATIC = "/tf_static"
 #: The nodes of a run's graph (their fully qualified names).
@@ -71,6 +71,9 @@ QOS = {
     # rcl's rosout profile, which every node's /rosout writer offers (its 10 s lifespan aside)
     "rosout": {"history": "keep_last", "depth": 1000, "reliability": "reliable",
                "durability": "transient_local"},
+    # tf2_ros's DynamicBroadcasterQoS, which robot_state_publisher's /tf writer offers
+    "tf": {"history": "keep_last", "depth": 100, "reliability": "reliable",
+           "durability": "volatile"},
     # rclpy's qos_profile_parameter_events, which every node's /parameter_events writer offers
     "events": {"history": "keep_last", "depth": 1000, "reliability": "reliable",
                "durability": "volatile"},

@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import plant
@@ -75,6 +76,10 @@ class PumaSimNode(Node):
                                                       rc.QOS_LATCHED)
         self._markers_pub = rc.GraphPublisher(self, MarkerArray, rc.TOPIC_ARM_MARKERS,
                                                   rc.QOS_LOCKSTEP)
+        # as robot_state_publisher would for the URDF of /robot_description
+        self._tf_pub = rc.GraphPublisher(self, TFMessage, rc.TOPIC_TF, rc.QOS_TF)
+        self._tf_static_pub = rc.GraphPublisher(self, TFMessage, rc.TOPIC_TF_STATIC,
+                                                rc.QOS_LATCHED)
         self._last_marker_ns = None
         self._cmd_sub = self.create_subscription(JointState, p["command_topic"], self._on_command,
                                                  rc.QOS_LOCKSTEP, raw=True)
@@ -82,6 +87,7 @@ class PumaSimNode(Node):
         self._tick = self.create_timer(0.02, self._on_tick, clock=steady)
         self._publish_parameters(uncertain)
         self._description_pub.publish(String(data=visualization.urdf()))
+        self._tf_static_pub.publish(visualization.tf_static())
 
     @property
     def clock_publisher(self) -> rc.GraphPublisher:
@@ -157,6 +163,7 @@ class PumaSimNode(Node):
         if visualization.marker_due(t_ns, self._last_marker_ns):
             self._last_marker_ns = t_ns
             self._markers_pub.publish(visualization.arm_markers(t_ns, self._state.q))
+            self._tf_pub.publish(visualization.tf_message(t_ns, self._state.q))
         self._waiting_since = time.monotonic()
 
     def _refused(self, raw: bytes, expected: int):

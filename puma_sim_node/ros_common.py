@@ -42,6 +42,7 @@ QOS_LOCKSTEP = _profile(QOS["lockstep"])
 QOS_LATCHED = _profile(QOS["latched"])
 QOS_EVENTS = _profile(QOS["events"])
 QOS_ROSOUT = _profile(QOS["rosout"])
+QOS_TF = _profile(QOS["tf"])
 
 
 class GraphPublisher:

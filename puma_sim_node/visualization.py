@@ -12,8 +12,8 @@ Markers (frame ``world``, stamped with simulation time): the arm as a line strip
 shoulder -> shoulder offset -> elbow -> forearm -> wrist centre plus spheres at the joints
 (namespace ``arm``), and the reference pose x_d as a translucent ghost (namespace
 ``reference``). /tf and /tf_static as robot_state_publisher would publish them for the URDF
-(:func:`tf_block`, :func:`tf_static`), encoded here as well: the wheels have no tf2_msgs type
-support, so these are written into recordings and the live view only.
+(:func:`tf_block`, :func:`tf_static`), encoded here as well: the one encoding of them, which
+the plant publishes on DDS and every recording and the live view carry.
 """
 from __future__ import annotations
 

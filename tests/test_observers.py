@@ -125,3 +125,59 @@ def test_a_recording_spans_exactly_the_runs_simulation_time(procs, ros_env, tmp_
         assert events, "the graph's nodes declare parameters: /parameter_events has messages"
     with AnyReader([Path(out.mcap)]) as bag:
         assert bag.start_time == 0 and bag.end_time == last + 1     # rosbags: end exclusive
+
+
+@pytest.mark.parametrize("backend", ["composed", "processes"])
+def test_tf_is_on_dds_as_robot_state_publisher_would_publish_it(rclpy_ctx, ros_env, tmp_path,
+                                                                backend):
+    """A tf listener's subscriptions (tf2_ros's QoS) during a run get /tf with the three moving
+    transforms and /tf_static with the fixed ones, as real tf2_msgs messages; each /tf message
+    is the recording's of the same stamp, byte for byte."""
+    from mcap.reader import make_reader
+    from rclpy.node import Node
+    from rclpy.serialization import deserialize_message
+    from tf2_msgs.msg import TFMessage
+
+    from scenarios.backends.orchestrator import run_one
+    from scenarios.config import Scenario, resolve
+    r = resolve(Scenario(name="tf", duration_s=3.0, control_rate_hz=1000.0,
+                         controllers=("pid",)), output_dir=str(tmp_path))
+    got: dict[str, list[bytes]] = {rc.TOPIC_TF: [], rc.TOPIC_TF_STATIC: []}
+    listener = Node("tf_listener")
+    for topic, qos in ((rc.TOPIC_TF, rc.QOS_TF), (rc.TOPIC_TF_STATIC, rc.QOS_LATCHED)):
+        listener.create_subscription(TFMessage, topic, got[topic].append, qos, raw=True)
+    ex = rc.make_executor()
+    ex.add_node(listener)
+    outcome: list = []
+    run = threading.Thread(target=lambda: outcome.append(
+        run_one(r, "pid", tmp_path, ros_env, backend, rtf=1.0)))
+    run.start()
+    try:
+        while run.is_alive():
+            ex.spin_once(timeout_sec=0.05)
+        deadline = time.monotonic() + 2
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        run.join(timeout=300)
+        ex.remove_node(listener)
+        listener.destroy_node()
+    assert outcome and outcome[0].status == "completed", outcome
+    static = [deserialize_message(m, TFMessage) for m in got[rc.TOPIC_TF_STATIC]]
+    assert len(static) == 1
+    assert {(t.header.frame_id, t.child_frame_id) for t in static[0].transforms} == {
+        ("world", "base_link"), ("link3", "wrist")}
+    moving = [deserialize_message(m, TFMessage) for m in got[rc.TOPIC_TF]]
+    assert len(moving) >= 50, len(moving)                         # 50 Hz of simulation time
+    assert all([(t.header.frame_id, t.child_frame_id) for t in m.transforms] == [
+        ("base_link", "link1"), ("link1", "link2"), ("link2", "link3")] for m in moving)
+    with open(outcome[0].mcap, "rb") as f:
+        recorded = {m.log_time: m.data for _, _, m in make_reader(f).iter_messages(
+            topics=[rc.TOPIC_TF])}
+        f.seek(0)
+        recorded_static = [m.data for _, _, m in make_reader(f).iter_messages(
+            topics=[rc.TOPIC_TF_STATIC])]
+    for raw, msg in zip(got[rc.TOPIC_TF], moving):
+        t_ns = msg.transforms[0].header.stamp.sec * 10**9 + msg.transforms[0].header.stamp.nanosec
+        assert recorded[t_ns] == raw, t_ns
+    assert recorded_static == got[rc.TOPIC_TF_STATIC]

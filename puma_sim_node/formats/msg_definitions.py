@@ -1,8 +1,10 @@
 """The ``ros2msg`` definition text of a message type as rosbag2 writes it into an MCAP schema:
 its installed ``.msg`` file, then each dependency once, depth first.
 
-A type whose package the wheels lack (``tf2_msgs/msg/TFMessage``) has its ``.msg`` file, as
-its package ships it, under ``share/`` beside this module (:data:`OWN_SHARE`), searched last.
+A type whose package the wheels lack (``tf2_msgs/msg/TFMessage``) is read from the package's
+sources the project keeps (:data:`OWN_SHARE`, :mod:`puma_sim_node.interfaces`, laid out as a
+``share/``: ``<package>/msg/<Type>.msg``), searched last, so a recording's schema never depends
+on whether set-up has built it.
 """
 from __future__ import annotations
 
@@ -13,8 +15,8 @@ from pathlib import Path
 
 SEPARATOR = "=" * 80
 
-#: The definitions the project ships itself, laid out as an install prefix's ``share/``.
-OWN_SHARE = Path(__file__).resolve().parent / "share"
+#: The interface packages the project keeps (their sources), laid out as a ``share/``.
+OWN_SHARE = Path(__file__).resolve().parents[1] / "interfaces"
 
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
                "int32", "uint32", "int64", "uint64", "string", "wstring"}

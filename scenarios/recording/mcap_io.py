@@ -41,17 +41,19 @@ PROJECT_TOPICS: dict[str, tuple[str, str]] = {
     rc.TOPIC_PARAMETER_EVENTS: ("rcl_interfaces/msg/ParameterEvent", "events"),
     rc.TOPIC_ROSOUT: ("rcl_interfaces/msg/Log", "rosout"),
 }
-#: The topics a recording computes itself from the graph's (no node publishes them on DDS):
-#: the links' transforms, from /joint_states at the markers' samples, and the fixed ones.
+#: The topics a recording computes itself from the graph's, with the function the plant
+#: publishes them on DDS by (:func:`puma_sim_node.visualization.tf_message`), so that every
+#: backend, the in-process one included, records the same bytes: the links' transforms, from
+#: /joint_states at the markers' samples, and the fixed ones.
 DERIVED_TOPICS: dict[str, tuple[str, str]] = {
-    rc.TOPIC_TF: ("tf2_msgs/msg/TFMessage", "decimated"),
+    rc.TOPIC_TF: ("tf2_msgs/msg/TFMessage", "tf"),
     rc.TOPIC_TF_STATIC: ("tf2_msgs/msg/TFMessage", "latched"),
 }
 #: QoS of each kind of topic: "decimated" topics (a message every 20 ms of simulation time,
 #: not every sample) and the "measured" one (per sample, in a run with sensor faults only)
 #: travel like the lock-step ones.
 KIND_QOS = {"lockstep": "lockstep", "decimated": "lockstep", "measured": "lockstep",
-            "latched": "latched", "events": "events", "rosout": "rosout"}
+            "latched": "latched", "events": "events", "rosout": "rosout", "tf": "tf"}
 
 
 def run_topics(measured: bool) -> dict[str, tuple[str, str]]:

@@ -1,0 +1,3 @@
+"""ROS interface packages the wheels lack, kept as their sources (``tf2_msgs/``: ROS 2 Jazzy's,
+as geometry2 ships it, with its license) and built into the environment at set-up
+(:mod:`puma_sim_node.interfaces.build`)."""
