@@ -49,6 +49,9 @@ class FaultInjectorNode(Node):
                                  rc.QOS_LOCKSTEP, raw=True)
         self.create_subscription(JointState, rc.TOPIC_JOINT_STATES, self._on_state,
                                  rc.QOS_LOCKSTEP, raw=True)
+        self.get_logger().info("faults: " + _stages(self._core.config.joints) + "; sensor path: "
+                               + ("none" if self._sensors.constants.pass_through else
+                                  _stages(self._sensors.config.joints)))
 
     def _fail(self, message: str) -> None:
         self.ending.end(self, rc.ExitCode.PROTOCOL, message)
@@ -122,6 +125,14 @@ def measured_message(t_ns: int, q, qd) -> bytes:
     """CDR of /measured_joint_states of one sample (also used in-process)."""
     return cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, q, qd)
 
+
+
+def _stages(joints) -> str:
+    """The enabled stages of each joint's faults, e.g. ``joint_2: effectiveness, bias``."""
+    on = [f"joint_{i}: " + ", ".join(n for n in vars(j) if getattr(j, n) is not None)
+          for i, j in enumerate(joints, start=1)
+          if any(getattr(j, n) is not None for n in vars(j))]
+    return "; ".join(on) or "none (a pass-through)"
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``fault_injector``."""

@@ -154,7 +154,8 @@ def gain_defaults(name: str) -> dict[str, object]:
 
 
 #: The controller node's parameters fixed at start (all others are gains and may change).
-FIXED_PARAMETERS = ("controller", "trajectory", "forward_command_topic", "state_topic")
+FIXED_PARAMETERS = ("controller", "trajectory", "forward_command_topic", "state_topic",
+                    "bound.gamma1", "bound.settling_time_s")
 
 
 def parameter_spec(plugins: tuple[str, ...] = ()) -> dict[str, tuple[object, str]]:
@@ -169,6 +170,10 @@ def parameter_spec(plugins: tuple[str, ...] = ()) -> dict[str, tuple[object, str
         "forward_command_topic": ("", "if set, also publish Float64MultiArray efforts here"),
         "state_topic": (TOPIC_JOINT_STATES, "the JointState samples answered: /joint_states, "
                         f"or {TOPIC_MEASURED_STATES} behind the injector's sensor path"),
+        # the scenario's bound, carried by every diagnostics message whatever the law (the
+        # paper's values by default; the orchestrator sets the scenario's)
+        "bound.gamma1": (0.1, "the scenario's bound: |e1| < gamma1 for t >= settling_time_s [rad]"),
+        "bound.settling_time_s": (5.0, "the scenario's bound's settling time [s]"),
     }
     for law in (*LAWS, *plugins):
         for name, default in gain_defaults(law).items():

@@ -8,16 +8,18 @@ forward_command_controller (effort interface). Contract: ``msgs_conventions.md``
 """
 from __future__ import annotations
 
+import operator
 import struct
 import sys
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from puma_ppc_msgs.msg import ControllerDiagnostics
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from ppc_controller_node.base import DIAGNOSTIC_NAMES, Diagnostics, diag_scalars
+from ppc_controller_node.base import EXTRA_COLUMNS, Diagnostics, diag_scalars
 from ppc_controller_node.plugin import LawError
 from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, check_law, gain_overrides,
                                       make_gains, make_law, parameter_spec)
@@ -54,13 +56,21 @@ class ControllerNode(Node):
         self._ghost_pub = rc.GraphPublisher(self, MarkerArray, rc.TOPIC_REFERENCE_MARKERS,
                                                 rc.QOS_LOCKSTEP)
         self._last_marker_ns = None
-        self._diag_pub = rc.GraphPublisher(self, JointState, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
-                                               rc.QOS_LOCKSTEP)
+        self._diag_pub = rc.GraphPublisher(self, ControllerDiagnostics,
+                                           rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.QOS_LOCKSTEP)
+        self._messages = ControllerMessages(self._name, tuple(self._law.EXTRA),
+                                            self._p["bound.gamma1"],
+                                            self._p["bound.settling_time_s"])
         fwd = self._p["forward_command_topic"]
         self._fwd_pub = (self.create_publisher(Float64MultiArray, fwd, rc.QOS_LOCKSTEP)
                          if fwd else None)
         self.create_subscription(JointState, self._p["state_topic"], self._on_state,
                                  rc.QOS_LOCKSTEP, raw=True)
+        self.get_logger().info(
+            f"law {self._name}, trajectory {self._p['trajectory']}, answering "
+            f"{self._p['state_topic']}; judged against the bound |e1| < "
+            f"{self._p['bound.gamma1']:g} rad from {self._p['bound.settling_time_s']:g} s"
+            + (f"; forwarding u on {fwd}" if fwd else ""))
 
     def _gains_with(self, params: list) -> object:
         """The running law's gains with ``params`` applied to the current parameters; every
@@ -106,7 +116,7 @@ class ControllerNode(Node):
             self.ending.end(self, rc.ExitCode.PROTOCOL, rc.protocol_refusal(
                 self, self._p["state_topic"], f"sample t={t_ns} ns not answered: {err}"))
             return
-        cmd, ref_msg, diag_msg = controller_messages(t_ns, u, diag, ref)
+        cmd, ref_msg, diag_msg = self._messages(t_ns, u, diag, ref)
         self._cmd_pub.publish(cmd)
         self._ref_pub.publish(ref_msg)
         self._diag_pub.publish(diag_msg)
@@ -117,14 +127,34 @@ class ControllerNode(Node):
             self._fwd_pub.publish(Float64MultiArray(data=list(u)))
 
 
-def controller_messages(t_ns: int, u, diag: Diagnostics | tuple, ref) -> tuple[bytes, ...]:
-    """CDR of /effort_command, reference and diagnostics of one sample; ``diag`` is a
-    Diagnostics or a kernel's diagnostics tuple (``base.DIAG_FIELDS``), ``ref`` the reference
-    sample the law was given (x_d, xd_d, xdd_d)."""
-    scalars = diag.scalars() if isinstance(diag, Diagnostics) else diag_scalars(diag)
-    return (cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, effort=u),
-            _REFERENCE(t_ns, *ref),
-            cdr.encode_joint_state(t_ns, DIAGNOSTIC_NAMES, scalars))
+class ControllerMessages:
+    """The CDR of what the controller publishes for one sample: ``(t_ns, u, diag, ref)`` ->
+    (/effort_command, reference, diagnostics). ``diag`` is a Diagnostics or a kernel's
+    diagnostics tuple (``base.DIAG_FIELDS``), ``ref`` the reference sample the law was given
+    (x_d, xd_d, xdd_d). The diagnostics are a ``puma_ppc_msgs/msg/ControllerDiagnostics`` of
+    ``law``: its scalars, the scenario's bound (``bound_gamma1``, ``bound_settling_time_s``,
+    the same for every law) and the law's ``extra_names`` (its EXTRA) with their values."""
+
+    def __init__(self, law: str, extra_names: tuple[str, ...], bound_gamma1: float,
+                 bound_settling_time_s: float) -> None:
+        self._encode = cdr.diagnostics_encoder(law, extra_names)
+        self._bound = (float(bound_gamma1), float(bound_settling_time_s))
+        self._names = extra_names
+        self._extras = operator.itemgetter(*EXTRA_COLUMNS[:len(extra_names)]) \
+            if extra_names else (lambda d: ())
+
+    def __call__(self, t_ns: int, u, diag: Diagnostics | tuple, ref) -> tuple[bytes, ...]:
+        if isinstance(diag, Diagnostics):
+            scalars = diag.scalars()
+            extras = tuple(float(diag.extra.get(n, float("nan"))) for n in self._names)
+        else:
+            scalars = diag_scalars(diag)
+            extras = self._extras(diag)
+            if len(self._names) == 1:
+                extras = (extras,)
+        return (cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, effort=u),
+                _REFERENCE(t_ns, *ref),
+                self._encode(t_ns, (*scalars, *self._bound), extras))
 
 
 _REFERENCE = cdr.joint_state_encoder(rc.JOINT_NAMES, 3, 3, 3)

@@ -85,6 +85,12 @@ class PumaSimNode(Node):
                                                  rc.QOS_LOCKSTEP, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._tick = self.create_timer(0.02, self._on_tick, clock=steady)
+        self.get_logger().info(
+            f"{self._n_samples} samples at {p['control_rate_hz']:g} Hz ({self._h_ns} ns), "
+            f"friction {'on' if self._config.friction else 'off'}, substeps "
+            f"{self._config.substeps}, inertia uncertainty "
+            + (f"from t = {self._config.uncertainty_time_s:g} s" if uncertain else "none")
+            + (f", paced at {self._rtf:g}x real time" if self._rtf > 0 else ""))
         self._publish_parameters(uncertain)
         self._description_pub.publish(String(data=visualization.urdf()))
         self._tf_static_pub.publish(visualization.tf_static())

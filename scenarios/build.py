@@ -49,6 +49,8 @@ def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
     }
     ctrl = {"controller": controller, "trajectory": r.trajectory,
             "forward_command_topic": r.forward_command_topic,
+            "bound.gamma1": float(r.bound.gamma1),
+            "bound.settling_time_s": float(r.bound.settling_time_s),
             "state_topic": rc.TOPIC_MEASURED_STATES if measured else rc.TOPIC_JOINT_STATES,
             **laws.gain_parameters(controller, r.gains[controller])}
     return {"puma_sim": schema.check_parameters("puma_sim", parameters.parameter_spec(), sim),

@@ -219,7 +219,8 @@ def set2_start() -> tuple[float, float]:
 
 def adaptive_extremes(mcap: Path) -> tuple[float, float]:
     """(max kappa_hat, max |xi|) of a PC recording."""
-    d = read_tapes(mcap, ["/ppc_controller/diagnostics"])["/ppc_controller/diagnostics"]
+    topic = "/ppc_controller/diagnostics"
+    d = read_tapes(mcap, [], diagnostics=(topic,))[topic]
     import numpy as np
     kappa_hat, xi = d.column("kappa_hat"), d.column("xi")
     ok = kappa_hat[~np.isnan(kappa_hat)]

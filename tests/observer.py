@@ -27,6 +27,7 @@ import time
 import rclpy
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
+from puma_ppc_msgs.msg import ControllerDiagnostics
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -56,8 +57,8 @@ def main() -> None:
         stamps.append(stamp_ns(raw))
         if mode == "slow":
             time.sleep(0.01)
-    node.create_subscription(Clock if topic == "/clock" else JointState, topic, on,
-                             PROFILES[profile], raw=True)
+    kind = {"/clock": Clock, "/ppc_controller/diagnostics": ControllerDiagnostics}
+    node.create_subscription(kind.get(topic, JointState), topic, on, PROFILES[profile], raw=True)
     print(json.dumps({"subscribed": True}), flush=True)
     start = time.monotonic()
     if mode == "stall":

@@ -105,3 +105,32 @@ def test_row_stamps_read_back_the_stamps_written_into_rows():
     assert np.array_equal(cdr.row_stamps(rows), t)
     assert np.array_equal(cdr.row_stamps(cdr.encode_clocks(t)), t)
     assert [cdr.stamp_ns(bytes(r)) for r in rows] == list(t)
+
+
+DIAG_CASES = [("ppc", ()), ("mylaws:Pd", ("norm_u",)), ("ab", ("x", "yy", "zzz", "wwww")),
+              ("a_law_with_a_longer_name", ("q",))]
+
+
+@pytest.mark.parametrize("law, extra", DIAG_CASES)
+def test_diagnostics_go_both_ways_with_rclpy_and_in_bulk(law, extra):
+    """ControllerDiagnostics: our bytes deserialize with rclpy to the same fields, rclpy's bytes
+    decode to the same values, and the bulk rows of the in-process backend are the single
+    messages, byte for byte."""
+    from puma_ppc_msgs.msg import ControllerDiagnostics
+    rng = np.random.default_rng(len(law) + len(extra))
+    fields, extras = rng.normal(size=(3, 13)), rng.normal(size=(3, len(extra)))
+    fields[0, 0] = np.nan
+    t = np.array([0, 1_733_000_123_456_789, 5 * 10**9 + 200_000])
+    singles = [cdr.encode_diagnostics(int(ti), law, f, extra, x)
+               for ti, f, x in zip(t, fields, extras)]
+    msg = deserialize_message(singles[1], ControllerDiagnostics)
+    assert rc.stamp_to_ns(msg.header.stamp) == t[1] and msg.law == law
+    assert [getattr(msg, f) for f in cdr.DIAGNOSTICS_FIELDS] == list(fields[1])
+    assert list(msg.extra_names) == list(extra) and list(msg.extra_values) == list(extras[1])
+    t_ns, got_law, values = cdr.decode_diagnostics(serialize_message(msg))
+    assert (t_ns, got_law) == (t[1], law)
+    assert list(values) == [*cdr.DIAGNOSTICS_FIELDS, *extra]
+    assert list(values.values()) == [*fields[1], *extras[1]]
+    template, described = cdr.diagnostics_fields(law, extra, fields, extras if extra else None)
+    rows = cdr.template_rows(template, t, described)
+    assert [bytes(r) for r in rows] == singles

@@ -19,7 +19,7 @@ from mcap_ros2.decoder import DecoderFactory
 from puma_sim_node import ros_common as rc
 from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
 from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes, topic_counts
-from puma_sim_node.formats.cdr import decode_joint_state
+from puma_sim_node.formats.cdr import decode_diagnostics, decode_joint_state
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [sys.executable, str(ROOT / "scenarios/run.py")]
@@ -52,7 +52,8 @@ def run_cli(procs, args: list[str], timeout: float = 300) -> subprocess.Complete
 
 
 def joint_state_payloads(path: Path, topic: str = rc.TOPIC_JOINT_STATES) -> list[tuple]:
-    """Every JointState payload of ``topic`` as (stamp, names, bit patterns of all doubles).
+    """Every JointState payload of ``topic`` as (stamp, names, bit patterns of all doubles)
+    (of the diagnostics: stamp, (law, field and extra names), bit patterns of their values).
 
     Raw CDR bytes are not compared: the alignment padding before the float64 arrays is not
     initialised by every serializer, so it differs run to run while the data do not.
@@ -60,6 +61,10 @@ def joint_state_payloads(path: Path, topic: str = rc.TOPIC_JOINT_STATES) -> list
     out = []
     with open(path, "rb") as f:
         for _, _, m in make_reader(f).iter_messages(topics=[topic]):
+            if topic == rc.TOPIC_CONTROLLER_DIAGNOSTICS:      # ControllerDiagnostics
+                t, law, values = decode_diagnostics(m.data)
+                out.append((t, (law, *values), struct.pack(f"<{len(values)}d", *values.values())))
+                continue
             t, names, pos, vel, eff = decode_joint_state(m.data)
             out.append((t, tuple(names), struct.pack(f"<{len(pos) + len(vel) + len(eff)}d",
                                                      *pos, *vel, *eff)))

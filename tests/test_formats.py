@@ -30,14 +30,15 @@ JOINT_STATE_TOPICS = [t for t, (ty, _) in run_topics(True).items()
 
 
 def _one_by_one(path, appended: bool) -> None:
-    """A recording of 300 samples of every per-sample topic, written message by message or
-    through the appenders (blocks), with the latched topics and a parameter event."""
+    """A recording of 300 samples of every per-sample topic (the diagnostics of a plug-in law
+    with an EXTRA), written message by message or through the appenders (blocks), with the
+    latched topics and a parameter event."""
     sink = McapSink(path, run_topics(True))
     sink.metadata("scenario", {"name": "formats"})
     sink.write(rc.TOPIC_ROBOT_DESCRIPTION, cdr.encode_string("<robot name='x'/>"), 0)
     write = {t: (sink.appender(t) if appended else
                  (lambda raw, t=t: sink.write(t, raw, cdr.stamp_ns(raw))))
-             for t in JOINT_STATE_TOPICS + [rc.TOPIC_CLOCK]}
+             for t in JOINT_STATE_TOPICS + [rc.TOPIC_CLOCK, rc.TOPIC_CONTROLLER_DIAGNOSTICS]}
     rng = np.random.default_rng(3)
     for k in range(300):
         t_ns = k * 200_000
@@ -45,6 +46,10 @@ def _one_by_one(path, appended: bool) -> None:
         for t in JOINT_STATE_TOPICS:
             v = tuple(rng.normal(size=3))
             write[t](cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, v, v[::-1], (k, -k, 0.5)))
+        fields = [*rng.normal(size=11), 0.1, 5.0]
+        fields[0] = np.nan                          # a value the law does not have
+        write[rc.TOPIC_CONTROLLER_DIAGNOSTICS](cdr.encode_diagnostics(
+            t_ns, "mylaws:Pd", fields, ("norm_u",), (float(k),)))
     sink.finish()
 
 
@@ -133,10 +138,21 @@ def test_rosbags_opens_the_file_and_deserializes_every_message_alike(recording):
     ours = _mcap_messages(recording)
     with rosbags_rosbag2.Reader(recording) as reader:
         assert reader.message_count == len(ours)
+        # the project's own type, which no store of rosbags knows: from the file's own
+        # definitions, as rosbags' AnyReader registers them
+        for connection in reader.connections:
+            if connection.msgtype not in store.types:
+                store.register(rosbags_typesys.get_types_from_msg(connection.msgdef.data,
+                                                                  connection.msgtype))
         got = []
         for connection, t_ns, raw in reader.messages():
             msg = store.deserialize_cdr(raw, connection.msgtype)
             got.append((connection.topic, t_ns, bytes(raw)))
+            if connection.topic == rc.TOPIC_CONTROLLER_DIAGNOSTICS:
+                _, law, values = cdr.decode_diagnostics(bytes(raw))
+                assert msg.law == law and list(msg.extra_names) == list(values)[13:]
+                assert _same([getattr(msg, f) for f in cdr.DIAGNOSTICS_FIELDS],
+                             [values[f] for f in cdr.DIAGNOSTICS_FIELDS])
             if connection.topic in JOINT_STATE_TOPICS:
                 _, names, pos, vel, eff = cdr.decode_joint_state(bytes(raw))
                 assert list(msg.name) == names and _same(msg.position, pos)
@@ -156,6 +172,13 @@ def test_the_project_reader_reads_what_the_libraries_read(recording):
             decoded = [cdr.decode_joint_state(d) for d in raw]
             assert list(tape.t_ns) == [d[0] for d in decoded]
             assert _same(tape.position, [d[2] for d in decoded]), topic
+    diag = read_tapes(recording, [], diagnostics=(rc.TOPIC_CONTROLLER_DIAGNOSTICS,))[
+        rc.TOPIC_CONTROLLER_DIAGNOSTICS]
+    decoded = [cdr.decode_diagnostics(d) for tp, _, d in messages
+               if tp == rc.TOPIC_CONTROLLER_DIAGNOSTICS]
+    assert decoded and list(diag.t_ns) == [d[0] for d in decoded]
+    assert diag.names == list(decoded[0][2]) and {d[1] for d in decoded} == {diag.law}
+    assert _same(diag.values, [list(d[2].values()) for d in decoded])
 
 
 def test_a_recording_copied_elsewhere_reads_the_same(recording, tmp_path):

@@ -23,12 +23,18 @@ LOCKSTEP_TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_APPL
                    rc.TOPIC_REFERENCE, rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_FAULT_STATE]
 
 
+def msg_type(topic: str) -> type:
+    """The message type of a per-sample topic of the graph."""
+    from puma_ppc_msgs.msg import ControllerDiagnostics
+    return ControllerDiagnostics if topic == rc.TOPIC_CONTROLLER_DIAGNOSTICS else JointState
+
+
 class Probe(Node):
     def __init__(self) -> None:
         super().__init__("probe")
         self.stamps: dict[str, list[int]] = defaultdict(list)
         self.last: dict[str, JointState] = {}
-        self.subs = {t: self.create_subscription(JointState, t, self._cb(t), rc.QOS_LOCKSTEP)
+        self.subs = {t: self.create_subscription(msg_type(t), t, self._cb(t), rc.QOS_LOCKSTEP)
                      for t in LOCKSTEP_TOPICS}
         self.forward: list[list[float]] = []
         self.subs["fwd"] = self.create_subscription(
@@ -115,15 +121,17 @@ def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     fault_state = probe.last[rc.TOPIC_FAULT_STATE]
     assert list(fault_state.name[:3]) == ["gamma1_1", "gamma1_2", "gamma1_3"]
     assert fault_state.position[1] == pytest.approx(0.5)
-    diag = probe.last[rc.TOPIC_CONTROLLER_DIAGNOSTICS]
-    assert "kappa_hat" in diag.name and "barrier_violation" in diag.name
+    diag = probe.last[rc.TOPIC_CONTROLLER_DIAGNOSTICS]        # typed, with named fields
+    assert diag.law == "pid" and np.isnan(diag.kappa_hat) and np.isfinite(diag.norm_e1)
+    assert (diag.bound_gamma1, diag.bound_settling_time_s) == (0.1, 5.0)   # for every law
 
     # what `ros2 node list` / `ros2 topic list -t` / `ros2 param get|set` see
     names = probe.get_node_names()
     assert "ppc_controller" in names and "fault_injector" in names
     topics = dict(probe.get_topic_names_and_types())
     for topic in LOCKSTEP_TOPICS[1:]:
-        assert topics[topic] == ["sensor_msgs/msg/JointState"], topic
+        assert topics[topic] == [msg_type(topic).__module__.split(".")[0] + "/msg/"
+                                 + msg_type(topic).__name__], topic
     got = call(ex, probe, GetParameters, "/ppc_controller/get_parameters",
                GetParameters.Request(names=["controller", "ppc.k1", "pid.kp"]))
     assert got.values[0].string_value == "pid" and got.values[1].double_value == 200.0
@@ -296,7 +304,7 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
                              "durability": DurabilityPolicy.VOLATILE})
         stamps: dict[str, list[int]] = defaultdict(list)
         for t in late:
-            probe.create_subscription(JointState, t, lambda m, t=t: stamps[t].append(
+            probe.create_subscription(msg_type(t), t, lambda m, t=t: stamps[t].append(
                 rc.stamp_to_ns(m.header.stamp)), echo)
         while run.is_alive() and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)

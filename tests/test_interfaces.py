@@ -20,6 +20,7 @@ def test_tf2_msgs_is_built_into_the_environment_as_jazzy_has_it():
     and the installed type's hash is Jazzy's (so it talks to any Jazzy node's /tf)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT_", "CMAKE_"))}
     code = ("from tf2_msgs.msg import TFMessage; from tf2_msgs.srv import FrameGraph; "
+            "from puma_ppc_msgs.msg import ControllerDiagnostics; "
             "from rclpy.serialization import serialize_message; "
             "print(len(serialize_message(TFMessage())))")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
@@ -33,7 +34,7 @@ def test_tf2_msgs_is_built_into_the_environment_as_jazzy_has_it():
 def test_a_second_build_is_a_no_op(capsys):
     assert build.up_to_date(Path(sys.prefix))
     assert build.main([]) == 0
-    assert capsys.readouterr().out.startswith("interfaces: tf2_msgs up to date in ")
+    assert capsys.readouterr().out.startswith("interfaces: tf2_msgs, puma_ppc_msgs up to date in ")
 
 
 def test_another_source_or_prefix_is_not_up_to_date(tmp_path, monkeypatch):

@@ -181,3 +181,27 @@ def test_tf_is_on_dds_as_robot_state_publisher_would_publish_it(rclpy_ctx, ros_e
         t_ns = msg.transforms[0].header.stamp.sec * 10**9 + msg.transforms[0].header.stamp.nanosec
         assert recorded[t_ns] == raw, t_ns
     assert recorded_static == got[rc.TOPIC_TF_STATIC]
+
+
+@pytest.mark.parametrize("backend", ["composed", "processes"])
+def test_rosout_carries_the_runs_own_info_lines(ros_env, tmp_path, backend):
+    """Each node says on /rosout (and so in the recording) what it runs: the plant its samples,
+    the controller its law and the bound it is judged against, the injector its faults."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from scenarios.backends.orchestrator import run_one
+    from scenarios.config import find_scenario, load_scenario, resolve
+    r = resolve(load_scenario(find_scenario("fault")), controllers=["pid"], duration_s=0.2,
+                output_dir=str(tmp_path))
+    out = run_one(r, "pid", tmp_path, ros_env, backend)
+    with open(out.mcap, "rb") as f:
+        lines = {(msg.name, msg.msg) for _, _, _, msg in make_reader(
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=[rc.TOPIC_ROSOUT]) if msg.level == 20}          # INFO
+    assert ("puma_sim", "1000 samples at 5000 Hz (200000 ns), friction on, substeps 1, inertia "
+            "uncertainty none") in lines, lines
+    assert ("ppc_controller", "law pid, trajectory slow, answering /joint_states; judged "
+            "against the bound |e1| < 0.1 rad from 5 s") in lines, lines
+    assert ("fault_injector", "faults: joint_1: bias; joint_2: effectiveness; sensor path: "
+            "none") in lines, lines

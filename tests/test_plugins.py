@@ -69,8 +69,20 @@ def test_a_law_from_outside_the_tree_runs_on_every_backend_with_the_same_samples
         payloads[backend] = [joint_state_payloads(out / f"{c}.mcap") for c in ("mylaws.Pd", "ctc")]
         # no colon in a file name; the recording says which law it holds
         assert not [f for f in out.rglob("*") if ":" in f.name], list(out.rglob("*:*"))
-        from puma_sim_node.formats.mcap_reader import read_metadata
+        from puma_sim_node import conventions as rc
+        from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
         assert read_metadata(out / "mylaws.Pd.mcap")["scenario"]["controller"] == "mylaws:Pd"
+        # its EXTRA under its own name: in every diagnostics message, and in summary.json
+        diag = read_tapes(out / "mylaws.Pd.mcap", [], diagnostics=(
+            rc.TOPIC_CONTROLLER_DIAGNOSTICS,))[rc.TOPIC_CONTROLLER_DIAGNOSTICS]
+        u = read_tapes(out / "mylaws.Pd.mcap", [rc.TOPIC_EFFORT_COMMAND])[
+            rc.TOPIC_EFFORT_COMMAND].effort
+        assert diag.law == "mylaws:Pd" and diag.names[-1] == "norm_u" and len(diag.t_ns) == 800
+        np.testing.assert_allclose(diag.column("norm_u"), np.linalg.norm(u, axis=1), rtol=1e-12)
+        assert (diag.column("bound_gamma1") == 0.1).all()          # the scenario's bound
+        extra = summary["runs"][0]["extra"]["norm_u"]
+        assert extra["max"] == pytest.approx(np.linalg.norm(u, axis=1).max(), rel=1e-12)
+        assert set(summary["runs"][1]["extra"]) == {"norm_e_dot"}         # ctc's EXTRA
     assert payloads["inprocess"] == payloads["composed"] == payloads["processes"]
 
 

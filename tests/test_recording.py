@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from ppc_controller_node.base import Diagnostics
-from ppc_controller_node.node import controller_messages
+from ppc_controller_node.node import ControllerMessages
 from ppc_controller_node.trajectory import SLOW
 from puma_sim_node import ros_common as rc
 from puma_sim_node.messages import sample_messages
@@ -42,7 +42,8 @@ def _synthetic(path, offset: np.ndarray, n: int = 2000, h_ns: int = 5_000_000,
         qd = (math.nan, 0.0, 0.0) if diverge_at is not None and k >= diverge_at else xd_d
         clock, state = sample_messages(t_ns, PlantState(t_ns * 1e-9, q, qd), (0.0, 0.0, 0.0))
         u = (float(k), -2.0 * k, 0.5)
-        cmd, ref, diag = controller_messages(t_ns, u, Diagnostics(), SLOW(t_ns * 1e-9))
+        cmd, ref, diag = ControllerMessages("ppc", (), 0.1, 5.0)(t_ns, u, Diagnostics(),
+                                                                 SLOW(t_ns * 1e-9))
         for topic, msg in ((rc.TOPIC_CLOCK, clock), (rc.TOPIC_JOINT_STATES, state),
                            (rc.TOPIC_EFFORT_COMMAND, cmd), (rc.TOPIC_REFERENCE, ref),
                            (rc.TOPIC_CONTROLLER_DIAGNOSTICS, diag)):

@@ -260,7 +260,6 @@ def test_a_sensor_fault_scenario_is_bit_identical_across_backends_and_reruns(pro
     from test_e2e import RUN, joint_state_payloads
 
     from puma_sim_node import conventions as rc
-    from ppc_controller_node.base import DIAGNOSTIC_NAMES
     from scenarios.recording.mcap_io import per_sample_topics
     from puma_sim_node.formats.mcap_reader import read_tapes, topic_counts
     topics = [rc.TOPIC_JOINT_STATES, rc.TOPIC_MEASURED_STATES, rc.TOPIC_EFFORT_COMMAND,
@@ -281,7 +280,8 @@ def test_a_sensor_fault_scenario_is_bit_identical_across_backends_and_reruns(pro
     assert payloads["e"][rc.TOPIC_MEASURED_STATES] != payloads["a"][rc.TOPIC_MEASURED_STATES]
     assert payloads["e"][rc.TOPIC_JOINT_STATES] != payloads["a"][rc.TOPIC_JOINT_STATES]
     # the recorded measurement is the sensor path of the recorded truth, and the law used it
-    tapes = read_tapes(tmp_path / "d" / "pid.mcap", [*topics, rc.TOPIC_REFERENCE])
+    tapes = read_tapes(tmp_path / "d" / "pid.mcap",
+                       [*topics[:-1], rc.TOPIC_REFERENCE])      # the JointState ones
     states, measured = tapes[rc.TOPIC_JOINT_STATES], tapes[rc.TOPIC_MEASURED_STATES]
     from scenarios.config import load_scenario, resolve
     r = resolve(load_scenario(tmp_path / "d.yaml"), output_dir=str(tmp_path / "d"))
@@ -292,7 +292,8 @@ def test_a_sensor_fault_scenario_is_bit_identical_across_backends_and_reruns(pro
     assert np.array_equal(np.array([a[1] for a in again]), measured.velocity)
     assert not np.array_equal(measured.position, states.position)
     ref = tapes[rc.TOPIC_REFERENCE].position
-    norm_e1 = tapes[rc.TOPIC_CONTROLLER_DIAGNOSTICS].position[:, DIAGNOSTIC_NAMES.index("norm_e1")]
+    norm_e1 = read_tapes(tmp_path / "d" / "pid.mcap", [], diagnostics=(
+        rc.TOPIC_CONTROLLER_DIAGNOSTICS,))[rc.TOPIC_CONTROLLER_DIAGNOSTICS].column("norm_e1")
     assert np.allclose(norm_e1, np.linalg.norm(measured.position - ref, axis=1), rtol=1e-12)
     assert not np.allclose(norm_e1, np.linalg.norm(states.position - ref, axis=1), rtol=1e-6)
 

@@ -180,12 +180,13 @@ def test_tf_is_what_pinocchio_places_each_link_of_the_urdf_at(q):
 
 def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
     """Every plot path of scenarios/foxglove_layout.json is a recorded topic, and each
-    diagnostics index is the channel its label names (the indices follow DIAGNOSTIC_NAMES)."""
+    diagnostics path is a field of the diagnostics message that its label names (the bound,
+    the scenario's, present for every law)."""
     import json
     import re
     from pathlib import Path
 
-    from ppc_controller_node.base import DIAGNOSTIC_NAMES
+    from puma_sim_node.formats.cdr import DIAGNOSTICS_FIELDS
     from scenarios.recording.mcap_io import PROJECT_TOPICS
     layout = json.loads((Path(__file__).resolve().parents[1] / "scenarios"
                          / "foxglove_layout.json").read_text())
@@ -195,15 +196,17 @@ def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
     (urdf,) = [v for v in panels["3D!arm"]["layers"].values() if v["layerId"] == "foxglove.Urdf"]
     assert (urdf["sourceType"], urdf["topic"]) == ("topic", rc.TOPIC_ROBOT_DESCRIPTION)
     assert urdf.get("controlMode", "tf") == "tf" and panels["3D!arm"]["followTf"] == "world"
-    names = {"‖e1‖": "norm_e1", "γ1": "gamma1", "Φ (1 from Ts on)": "Phi", "κ̂": "kappa_hat",
-             "ξ": "xi", "N(ξ)": "N_xi"}
+    names = {"‖e1‖": "norm_e1", "γ1 (the scenario's bound)": "bound_gamma1",
+             "Φ (1 from Ts on)": "phi", "κ̂": "kappa_hat", "ξ": "xi", "N(ξ)": "n_xi"}
     seen = 0
     for key, panel in panels.items():
         for p in panel.get("paths", []):
-            topic, field, index = re.fullmatch(r"(/[\w/]+)\.(\w+)\[(\d+)\]", p["value"]).groups()
+            topic, field, index = re.fullmatch(r"(/[\w/]+)\.(\w+)(?:\[(\d+)\])?",
+                                               p["value"]).groups()
             assert topic in PROJECT_TOPICS, p
             if topic == rc.TOPIC_CONTROLLER_DIAGNOSTICS:
-                assert DIAGNOSTIC_NAMES[int(index)] == names[p["label"]], p
+                assert index is None and field in DIAGNOSTICS_FIELDS, p
+                assert field == names[p["label"]], p
             else:
                 assert field == "effort" and int(index) == int(p["label"][-1]) - 1, p
             seen += 1
@@ -215,4 +218,5 @@ def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
     plots = {k: v for k, v in panels.items() if k.startswith("Plot!")}
     assert all("foxglovePanelTitle" in v and "title" not in v for v in plots.values())
     assert [p["label"] for p in panels["Plot!e1"]["paths"]] == ["‖e1‖"]
-    assert [p["label"] for p in panels["Plot!phi"]["paths"]] == ["Φ (1 from Ts on)", "γ1"]
+    assert [p["label"] for p in panels["Plot!phi"]["paths"]] == ["Φ (1 from Ts on)",
+                                                                 "γ1 (the scenario's bound)"]

@@ -100,7 +100,12 @@ def _header_and_names(cdr: bytes) -> tuple[memoryview, list[str], int]:
         raise ValueError("not little-endian CDR")
     buf = memoryview(cdr)[4:]
     (flen,) = struct.unpack_from("<I", buf, 8)
-    off = 12 + flen
+    names, off = _strings(buf, 12 + flen)
+    return buf, names, off
+
+
+def _strings(buf, off: int) -> tuple[list[str], int]:
+    """The sequence<string> at body offset ``off`` (aligned to 4 first), and the offset after it."""
     off += _pad(off, 4)
     (count,) = struct.unpack_from("<I", buf, off)
     off += 4
@@ -110,7 +115,7 @@ def _header_and_names(cdr: bytes) -> tuple[memoryview, list[str], int]:
         (slen,) = struct.unpack_from("<I", buf, off)
         names.append(bytes(buf[off + 4:off + 3 + slen]).decode())
         off += 4 + slen
-    return buf, names, off
+    return names, off
 
 
 def _doubles(buf, off: int) -> tuple[tuple[float, ...], int]:
@@ -298,3 +303,110 @@ def pack_rows(raw: np.ndarray, floats: np.ndarray, f_at: np.ndarray, ints: np.nd
             o, c = i4_at[k, 0], 8 * i4_at[k, 1]
             for b in range(4):
                 raw[i, o + b] = ints[i, c + b]
+
+
+# ----------------------------------------------------------------------------- diagnostics
+#: The float64 fields of ``puma_ppc_msgs/msg/ControllerDiagnostics`` after ``header`` and
+#: ``law``, in their order (``puma_sim_node/interfaces/puma_ppc_msgs``).
+DIAGNOSTICS_FIELDS = ("kappa_hat", "xi", "n_xi", "phi", "norm_z1", "norm_e1", "gamma1",
+                      "barrier_violation", "barrier_violations", "nussbaum_sign_changes",
+                      "saturated", "bound_gamma1", "bound_settling_time_s")
+
+
+def _string_at(text: str, start: int) -> bytes:
+    """A CDR string (aligned to 4 first) starting at body offset ``start``."""
+    raw = text.encode() + b"\x00"
+    return b"\x00" * _pad(start, 4) + struct.pack("<I", len(raw)) + raw
+
+
+@lru_cache(maxsize=64)
+def _diagnostics_layout(law: str, extra_names: tuple[str, ...]):
+    """(Struct, law block, names block) of a ControllerDiagnostics of ``law`` with
+    ``extra_names``; the Struct packs encapsulation, sec, nanosec, the law block, the
+    :data:`DIAGNOSTICS_FIELDS`, the names block and the extra values."""
+    head = 8 + 5                                   # sec, nsec, frame_id "" (len 1 + NUL)
+    law_block = _string_at(law, head)
+    off = head + len(law_block)
+    p8 = _pad(off, 8)
+    off += p8 + 8 * len(DIAGNOSTICS_FIELDS)
+    names_block = _names_block(extra_names, off)
+    off += len(names_block)
+    p4 = _pad(off, 4)
+    off += p4 + 4
+    p8e = _pad(off, 8) if extra_names else 0
+    fmt = (f"<4siI{5 + len(law_block)}s{p8}x{len(DIAGNOSTICS_FIELDS)}d{len(names_block)}s"
+           f"{p4}xI{p8e}x{len(extra_names)}d")
+    return struct.Struct(fmt), b"\x01\x00\x00\x00\x00" + law_block, names_block
+
+
+def diagnostics_encoder(law: str, extra_names: Sequence[str] = ()):
+    """The encoder of ControllerDiagnostics messages of ``law`` with ``extra_names`` (a hot
+    path: the layout is looked up once): ``encode(t_ns, fields, extras)`` with the 13 values of
+    :data:`DIAGNOSTICS_FIELDS` and one extra value per name (struct.error otherwise)."""
+    names = tuple(extra_names)
+    st, law_block, names_block = _diagnostics_layout(law, names)
+    pack, k = st.pack, len(names)
+
+    def encode(t_ns: int, fields: Sequence[float], extras: Sequence[float] = ()) -> bytes:
+        return pack(ENCAPSULATION, t_ns // 1_000_000_000, t_ns % 1_000_000_000, law_block,
+                    *fields, names_block, k, *extras)
+    return encode
+
+
+def encode_diagnostics(t_ns: int, law: str, fields: Sequence[float],
+                       extra_names: Sequence[str] = (), extras: Sequence[float] = ()) -> bytes:
+    """CDR bytes of one ``puma_ppc_msgs/msg/ControllerDiagnostics`` stamped ``t_ns`` [ns], of
+    ``law``, with the 13 ``fields`` (:data:`DIAGNOSTICS_FIELDS`) and one of ``extras`` per name
+    of ``extra_names`` (:func:`diagnostics_encoder`)."""
+    return diagnostics_encoder(law, extra_names)(t_ns, fields, extras)
+
+
+def diagnostics_layout(cdr: bytes) -> tuple[str, list[str], int, int]:
+    """(law, extra names, byte offset of the :data:`DIAGNOSTICS_FIELDS`, byte offset of the
+    extra values) of ControllerDiagnostics bytes ``cdr``; offsets count from the start of
+    ``cdr`` (encapsulation included), so that many messages of one layout read at once."""
+    if len(cdr) < 4 or cdr[1] != 1:
+        raise ValueError("not little-endian CDR")
+    buf = memoryview(cdr)[4:]
+    (flen,) = struct.unpack_from("<I", buf, 8)
+    off = 12 + flen
+    off += _pad(off, 4)
+    (llen,) = struct.unpack_from("<I", buf, off)
+    law = bytes(buf[off + 4:off + 3 + llen]).decode()
+    off += 4 + llen
+    off += _pad(off, 8)
+    fields_at = off
+    names, off = _strings(buf, off + 8 * len(DIAGNOSTICS_FIELDS))
+    count = len(names)
+    off += _pad(off, 4)
+    (k,) = struct.unpack_from("<I", buf, off)
+    off += 4
+    if k:
+        off += _pad(off, 8)
+    if k != count:
+        raise ValueError(f"{count} extra names but {k} extra values")
+    return law, names, 4 + fields_at, 4 + off
+
+
+def decode_diagnostics(cdr: bytes) -> tuple[int, str, dict[str, float]]:
+    """(stamp_ns, law, {field or extra name: value}) of ControllerDiagnostics bytes ``cdr``."""
+    law, names, fields_at, extras_at = diagnostics_layout(cdr)
+    values = struct.unpack_from(f"<{len(DIAGNOSTICS_FIELDS)}d", cdr, fields_at)
+    extras = struct.unpack_from(f"<{len(names)}d", cdr, extras_at)
+    return stamp_ns(cdr), law, {**dict(zip(DIAGNOSTICS_FIELDS, values)), **dict(zip(names, extras))}
+
+
+def diagnostics_fields(law: str, extra_names: Sequence[str], fields, extras=None
+                       ) -> tuple[bytes, list[tuple[int, np.ndarray]]]:
+    """Many ControllerDiagnostics messages of ``law`` with ``extra_names``, described as
+    :func:`joint_state_fields` describes JointStates: the message of stamp 0 with zeros, and
+    the byte offsets of ``fields`` ((N, 13) float64, :data:`DIAGNOSTICS_FIELDS`) and of
+    ``extras`` ((N, len(extra_names)) or None)."""
+    names = tuple(extra_names)
+    template = encode_diagnostics(0, law, [0.0] * len(DIAGNOSTICS_FIELDS), names,
+                                  [0.0] * len(names))
+    _, _, fields_at, extras_at = diagnostics_layout(template)
+    out = [(fields_at, np.asarray(fields, dtype=np.float64))]
+    if names:
+        out.append((extras_at, np.asarray(extras, dtype=np.float64)))
+    return template, out

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 
-from puma_sim_node.formats.cdr import decode_joint_state, joint_state_layout, row_stamps
+from puma_sim_node.formats.cdr import (DIAGNOSTICS_FIELDS, decode_diagnostics, decode_joint_state,
+                                       diagnostics_layout, joint_state_layout, row_stamps)
 from puma_sim_node.formats.mcap_writer import MESSAGE_HEADER_SIZE, chunk_body, parse_chunk
 
 
@@ -30,6 +31,22 @@ class JointStateTape:
     def column(self, name: str, field: str = "position") -> np.ndarray:
         """The (N,) values of the joint (or diagnostics channel) ``name`` in ``field``."""
         return getattr(self, field)[:, self.names.index(name)]
+
+
+@dataclass
+class DiagnosticsTape:
+    """One ``puma_ppc_msgs/msg/ControllerDiagnostics`` topic as arrays: t_ns (N,), the law,
+    names (:data:`~puma_sim_node.formats.cdr.DIAGNOSTICS_FIELDS`, then the law's extra names)
+    and values (N, len(names))."""
+
+    t_ns: np.ndarray
+    law: str
+    names: list[str]
+    values: np.ndarray
+
+    def column(self, name: str) -> np.ndarray:
+        """The (N,) values of field or extra ``name``."""
+        return self.values[:, self.names.index(name)]
 
 
 def _rows(values: list[list[float]]) -> np.ndarray:
@@ -141,26 +158,31 @@ def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[byt
             for t, blocks in _payload_blocks(path, topics).items()}
 
 
-def read_tapes(path: str | Path, topics: list[str]) -> dict[str, JointStateTape]:
-    """Decode the JointState ``topics`` of an MCAP file into arrays, sorted by stamp.
+def read_tapes(path: str | Path, topics: list[str],
+               diagnostics: tuple[str, ...] = ()) -> dict[str, JointStateTape | DiagnosticsTape]:
+    """Decode the JointState ``topics`` and the ControllerDiagnostics topics ``diagnostics``
+    of an MCAP file into arrays, sorted by stamp, in one reading of the file.
 
     Messages that share one layout (the common case: fixed names and array sizes) are decoded
     at once with numpy; anything else message by message.
     """
-    found = _payload_blocks(path, topics)
-    tapes = {}
-    for t in topics:
+    found = _payload_blocks(path, [*topics, *diagnostics])
+    tapes: dict[str, JointStateTape | DiagnosticsTape] = {}
+    for t in (*topics, *diagnostics):
         blocks = found[t]
+        diag = t in diagnostics
         if not blocks:
-            tapes[t] = JointStateTape(np.zeros(0, dtype=np.int64), [], np.zeros((0, 0)),
-                                      np.zeros((0, 0)), np.zeros((0, 0)))
+            tapes[t] = (DiagnosticsTape(np.zeros(0, dtype=np.int64), "", list(DIAGNOSTICS_FIELDS),
+                                        np.zeros((0, len(DIAGNOSTICS_FIELDS)))) if diag else
+                        JointStateTape(np.zeros(0, dtype=np.int64), [], np.zeros((0, 0)),
+                                       np.zeros((0, 0)), np.zeros((0, 0))))
             continue
+        layout = _diagnostics_arrays if diag else joint_state_layout
         first = blocks[0][0] if not isinstance(blocks[0], np.ndarray) else blocks[0][0].tobytes()
         size = len(first)
-        names, arrays = joint_state_layout(first)
+        names, arrays = layout(first)
         uniform = all(isinstance(b, np.ndarray) and b.shape[1] == size for b in blocks) and all(
-            joint_state_layout(b[-1].tobytes())[1] == arrays for b in (blocks[len(blocks) // 2],
-                                                                       blocks[-1]))
+            layout(b[-1].tobytes())[1] == arrays for b in (blocks[len(blocks) // 2], blocks[-1]))
         if uniform:
             whole = np.concatenate(blocks)            # one copy of the strided chunk rows
 
@@ -171,14 +193,31 @@ def read_tapes(path: str | Path, topics: list[str]) -> dict[str, JointStateTape]
             cols = [column(o, o + 8 * k).view("<f8") if k else np.zeros((n, 0)) for o, k in arrays]
         else:
             items = [bytes(r) if isinstance(b, np.ndarray) else r for b in blocks for r in b]
-            rows = [decode_joint_state(x) for x in items]
-            stamps = np.array([r[0] for r in rows], dtype=np.int64)
-            cols = [_rows([list(r[i]) for r in rows]) for i in (2, 3, 4)]
+            if diag:
+                rows = [decode_diagnostics(x) for x in items]
+                stamps = np.array([r[0] for r in rows], dtype=np.int64)
+                cols = [_rows([[r[2].get(k, np.nan) for k in names] for r in rows])]
+            else:
+                rows = [decode_joint_state(x) for x in items]
+                stamps = np.array([r[0] for r in rows], dtype=np.int64)
+                cols = [_rows([list(r[i]) for r in rows]) for i in (2, 3, 4)]
         if len(stamps) > 1 and np.any(stamps[1:] < stamps[:-1]):
             order = np.argsort(stamps, kind="stable")
             stamps, cols = stamps[order], [c[order] for c in cols]
-        tapes[t] = JointStateTape(stamps, names, *cols)
+        if diag:
+            tapes[t] = DiagnosticsTape(stamps, diagnostics_layout(first)[0], names,
+                                       np.hstack(cols) if len(cols) > 1 else cols[0])
+        else:
+            tapes[t] = JointStateTape(stamps, names, *cols)
     return tapes
+
+
+def _diagnostics_arrays(cdr: bytes) -> tuple[list[str], tuple[tuple[int, int], ...]]:
+    """Names and the (byte offset, count) of the fields and the extras of ControllerDiagnostics
+    bytes, as :func:`joint_state_layout` gives them of a JointState."""
+    _, extra, fields_at, extras_at = diagnostics_layout(cdr)
+    return [*DIAGNOSTICS_FIELDS, *extra], ((fields_at, len(DIAGNOSTICS_FIELDS)),
+                                           (extras_at, len(extra)))
 
 
 def read_metadata(path: str | Path) -> dict[str, object]:

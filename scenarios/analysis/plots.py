@@ -155,7 +155,7 @@ def _pc_figure(name: str, run: Run, path: Path) -> Path:
     ts, _ = _bound(run)
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
     s = _thin(len(run.t))
-    panels = [("Phi", "Φ (9)"), ("xi", "ξ (20)"), ("N_xi", "N(ξ) (19)"), ("kappa_hat", "κ̂ (16)")]
+    panels = [("phi", "Φ (9)"), ("xi", "ξ (20)"), ("n_xi", "N(ξ) (19)"), ("kappa_hat", "κ̂ (16)")]
     for ax, (key, label) in zip(axes, panels):
         ax.plot(run.t[s], run.diag[s, idx[key]], lw=1.0)
         ax.set_ylabel(label)

@@ -29,7 +29,7 @@ from scenarios.config import Bound, Resolved, ScenarioError
 from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
 
 TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
-          rc.TOPIC_CONTROLLER_DIAGNOSTICS, rc.TOPIC_APPLIED_EFFORT]
+          rc.TOPIC_APPLIED_EFFORT]
 
 
 @dataclass
@@ -42,8 +42,8 @@ class Run:
     x_d: np.ndarray          # (N, 3) [rad]
     u: np.ndarray            # (N, 3) [N m]
     u_a: np.ndarray          # (N, 3) [N m]
-    diag: np.ndarray         # (N, k) diagnostics channels
-    diag_names: list[str]
+    diag: np.ndarray         # (N, k) diagnostics: the message's fields, then the law's extras
+    diag_names: list[str]    # their names (cdr.DIAGNOSTICS_FIELDS, then the law's EXTRA)
     scenario: dict           # the recorded scenario document (Resolved.record())
     recording: dict
     resolved: Resolved       # the same, parsed
@@ -66,7 +66,7 @@ def load_run(path: str | Path) -> Run:
         resolved = Resolved.from_record(meta["scenario"], "scenario")
     except ScenarioError as err:
         raise ValueError(f"{path}: its recorded scenario is not readable: {err}") from None
-    tapes = read_tapes(path, TOPICS)
+    tapes = read_tapes(path, TOPICS, diagnostics=(rc.TOPIC_CONTROLLER_DIAGNOSTICS,))
     if not len(tapes[rc.TOPIC_JOINT_STATES].t_ns):
         raise ValueError(f"{path}: no /joint_states sample was recorded")
     js = tapes[rc.TOPIC_JOINT_STATES]
@@ -90,7 +90,7 @@ def load_run(path: str | Path) -> Run:
                x_d=aligned(rc.TOPIC_REFERENCE, "position"),
                u=aligned(rc.TOPIC_EFFORT_COMMAND, "effort"),
                u_a=aligned(rc.TOPIC_APPLIED_EFFORT, "effort"),
-               diag=aligned(rc.TOPIC_CONTROLLER_DIAGNOSTICS, "position"),
+               diag=aligned(rc.TOPIC_CONTROLLER_DIAGNOSTICS, "values"),
                diag_names=diag_tape.names, scenario=meta["scenario"],
                recording=meta.get("recording", {}), resolved=resolved,
                parameter_changes=meta.get("parameter_changes", {}).get("changes"))
@@ -142,8 +142,25 @@ def score_run(run: Run, path: str | Path, wall_s: float | None = None) -> dict:
             "parameter_changes": changes,
             **score_arrays(run.t, run.q, run.qd, run.x_d, run.u, b.settling_time_s, b.gamma1,
                            run.resolved.max_speed_rad_s),
+            "extra": extra_summary(run),
             "wall_s": run.recording.get("wall_s") if wall_s is None else wall_s,
             "mcap": str(path), "complete": run.recording.get("complete")}
+
+
+def extra_summary(run: Run) -> dict[str, dict[str, float | None]]:
+    """The law's own diagnostics (its EXTRA, recorded under their names) over the run: for
+    each, its ``final`` value and its ``min`` and ``max`` (None where it has no finite value)."""
+    from puma_sim_node.formats.cdr import DIAGNOSTICS_FIELDS
+    out = {}
+    for i, name in enumerate(run.diag_names):
+        if i < len(DIAGNOSTICS_FIELDS):
+            continue
+        v = run.diag[:, i]
+        ok = v[np.isfinite(v)]
+        out[name] = {"final": float(v[-1]) if len(v) and np.isfinite(v[-1]) else None,
+                     "min": float(ok.min()) if ok.size else None,
+                     "max": float(ok.max()) if ok.size else None}
+    return out
 
 
 def score_file(path: str | Path) -> dict:

@@ -15,7 +15,8 @@ import numpy as np
 
 from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
 from fault_injector_node.sensors import SensorConfig, SensorPath
-from ppc_controller_node.base import SCALAR_COLUMNS, ControlLaw, Diagnostics, KernelLaw
+from ppc_controller_node.base import (EXTRA_COLUMNS, SCALAR_COLUMNS, ControlLaw, Diagnostics,
+                                      KernelLaw)
 from puma_sim_node import plant
 from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
                                      run_loop)
@@ -159,7 +160,6 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     import time
 
     from fault_injector_node.faults import FAULT_STATE_NAMES
-    from ppc_controller_node.base import DIAGNOSTIC_NAMES
     from ppc_controller_node.laws import make_law
     from ppc_controller_node.plugin import LawError, PluginShell
     from puma_sim_node import visualization
@@ -171,6 +171,8 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
 
     t0 = time.monotonic()
     law = make_law(controller, r.gains[controller], r.trajectory)
+    extra = tuple(law.EXTRA)           # the law's own diagnostics, in its message by name
+    bound = np.array([r.bound.gamma1, r.bound.settling_time_s], dtype=np.float64)
     cfg = r.plant
     injector = FaultInjector(r.faults)
     path = SensorPath(r.sensors)
@@ -223,7 +225,9 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
             *[jsf(names, a["measured"][:, :3], a["measured"][:, 3:])] * measured,
             jsf(names, effort=a["u"]),
             jsf(names, a["ref"][:, 0:3], a["ref"][:, 3:6], a["ref"][:, 6:9]),
-            jsf(DIAGNOSTIC_NAMES, a["diag"][:, list(SCALAR_COLUMNS)]),
+            cdr.diagnostics_fields(controller, extra, np.column_stack(
+                [a["diag"][:, list(SCALAR_COLUMNS)], np.broadcast_to(bound, (done, 2))]),
+                a["diag"][:, list(EXTRA_COLUMNS[:len(extra)])]),
             jsf(names, effort=a["u_a"]),
             jsf(FAULT_STATE_NAMES, a["g"])], t_ns)
         # as the plant and the controller publish them: every 20 ms of simulation time

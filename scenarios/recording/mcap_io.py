@@ -32,7 +32,7 @@ PROJECT_TOPICS: dict[str, tuple[str, str]] = {
     rc.TOPIC_EFFORT_COMMAND: ("sensor_msgs/msg/JointState", "lockstep"),
     rc.TOPIC_APPLIED_EFFORT: ("sensor_msgs/msg/JointState", "lockstep"),
     rc.TOPIC_REFERENCE: ("sensor_msgs/msg/JointState", "lockstep"),
-    rc.TOPIC_CONTROLLER_DIAGNOSTICS: ("sensor_msgs/msg/JointState", "lockstep"),
+    rc.TOPIC_CONTROLLER_DIAGNOSTICS: ("puma_ppc_msgs/msg/ControllerDiagnostics", "lockstep"),
     rc.TOPIC_FAULT_STATE: ("sensor_msgs/msg/JointState", "lockstep"),
     rc.TOPIC_INERTIAL_PARAMETERS: ("std_msgs/msg/String", "latched"),
     rc.TOPIC_ROBOT_DESCRIPTION: ("std_msgs/msg/String", "latched"),

@@ -23,6 +23,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rcl_interfaces.msg import Log, ParameterEvent
+from puma_ppc_msgs.msg import ControllerDiagnostics
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -38,7 +39,8 @@ from scenarios.recording.mcap_io import (PROJECT_TOPICS, McapSink, TfWriter, per
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
           "std_msgs/msg/String": String, "visualization_msgs/msg/MarkerArray": MarkerArray,
-          "rcl_interfaces/msg/ParameterEvent": ParameterEvent, "rcl_interfaces/msg/Log": Log}
+          "rcl_interfaces/msg/ParameterEvent": ParameterEvent, "rcl_interfaces/msg/Log": Log,
+          "puma_ppc_msgs/msg/ControllerDiagnostics": ControllerDiagnostics}
 _PROFILES = {"latched": rc.QOS_LATCHED, "events": rc.QOS_EVENTS, "rosout": rc.QOS_ROSOUT}
 _PLANT_TOPICS = {rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, rc.TOPIC_INERTIAL_PARAMETERS,
                  rc.TOPIC_ROBOT_DESCRIPTION, rc.TOPIC_ARM_MARKERS}
