@@ -264,7 +264,7 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
     machine, may still be behind when the host exits, and nothing waits for it.)"""
     import threading
 
-    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
 
     from scenarios.backends.orchestrator import run_one
     from scenarios.config import Scenario, resolve
@@ -299,9 +299,11 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
             ex.spin_once(timeout_sec=0.05)
         assert set(listed) <= set(dict(probe.get_topic_names_and_types()))
         assert progress and progress[-1] < r.samples - 500, progress[-3:]   # joins mid-run
-        echo = QoSProfile(**{**{k: getattr(rc.QOS_LOCKSTEP, k) for k in
-                                ("history", "depth", "reliability")},
-                             "durability": DurabilityPolicy.VOLATILE})
+        # ``ros2 topic echo --qos-history keep_all --qos-durability volatile``: a reader that
+        # wants every sample from its match on (its history holds what it has not read yet)
+        echo = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
+                          reliability=rc.QOS_LOCKSTEP.reliability,
+                          durability=DurabilityPolicy.VOLATILE)
         stamps: dict[str, list[int]] = defaultdict(list)
         for t in late:
             probe.create_subscription(msg_type(t), t, lambda m, t=t: stamps[t].append(
@@ -407,7 +409,13 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
     assert (k_set - 1) * h <= changes[0]["time_s"] <= (k_after + 1) * h, (changes, k_set)
     with open(mcap, "rb") as f:
         events = [m for _, c, m in make_reader(f).iter_messages(topics=[rc.TOPIC_PARAMETER_EVENTS])]
-    assert any(m.log_time == round(changes[0]["time_s"] * 1e9) for m in events)
+    # recorded when the recorder saw it: on the run's clock, at or after the change's stamp
+    # (the event reaches the recorder a few samples later under load), within the run
+    from rclpy.serialization import deserialize_message
+    from rcl_interfaces.msg import ParameterEvent
+    (seen,) = [m.log_time for m in events if deserialize_message(
+        m.data, ParameterEvent).changed_parameters]
+    assert round(changes[0]["time_s"] * 1e9) <= seen <= (r.samples - 1) * r.period_ns
     assert score_file(mcap)["parameter_changes"] == changes
 
 
