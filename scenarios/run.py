@@ -184,6 +184,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+#: What stops every run: Ctrl-C, SIGTERM, and a terminal that closes.
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _stop_once(*_) -> None:
+    """A stop signal: every run is stopped (a KeyboardInterrupt in the main thread), once; a
+    second one while they stop (Ctrl-C pressed twice) is ignored, so that no stop is cut
+    short inside the thread pool's wait."""
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def _domains(args: argparse.Namespace, jobs: int):
     """The domains of the graph runs, held, how many run at a time, and a note of where the
     domain came from: the user's choice (``--domain``, an exported ROS_DOMAIN_ID:
@@ -513,8 +526,8 @@ def main(argv: list[str] | None = None) -> int:
     if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
                                            or os.environ.get("ROS_HOME")):
         os.environ["ROS_LOG_DIR"] = str(out.absolute() / "logs" / "ros")   # rcl's need a home
-    for sig in (signal.SIGTERM, signal.SIGHUP):    # a closed terminal stops as SIGTERM does
-        signal.signal(sig, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    for sig in _STOP_SIGNALS:                      # a closed terminal stops as SIGTERM does
+        signal.signal(sig, _stop_once)
     code = 0
     try:
         domains = ", ".join(str(lease.domain_id) for lease in leases)

@@ -297,8 +297,10 @@ def test_parallel_jobs_give_the_same_results_as_a_sequential_run(procs, tmp_path
     assert runs[(1, "inprocess")] == runs[(2, "inprocess")] == runs[(2, "composed")]
 
 
-@pytest.mark.parametrize("backend", ["processes", "composed"])
-def test_ctrl_c_stops_every_node_cleanly(procs, tmp_path, backend):
+@pytest.mark.parametrize("backend, presses", [("processes", 1), ("composed", 1), ("composed", 2)])
+def test_ctrl_c_stops_every_node_cleanly(procs, tmp_path, backend, presses):
+    """Ctrl-C (SIGINT to the orchestrator), also pressed twice a few milliseconds apart: every
+    node stops, no traceback, the recording is closed and the summary says interrupted."""
     # PID without faults: nothing ends this run by itself (at 2 kHz the PC diverges, after
     # ~11 s under SHORT's faults and ~31 s without), so the signal always finds it running
     f = tmp_path / "steady.yaml"
@@ -312,9 +314,12 @@ def test_ctrl_c_stops_every_node_cleanly(procs, tmp_path, backend):
     assert mcap.exists() and mcap.stat().st_size > 50_000, "the run never got under way"
     family = _descendants(p.pid)
     assert family, "no node was started"
-    os.kill(p.pid, signal.SIGINT)                  # what Ctrl-C sends to the orchestrator
+    for _ in range(presses):
+        os.kill(p.pid, signal.SIGINT)              # what Ctrl-C sends to the orchestrator
+        time.sleep(0.005)
     out, err = p.communicate(timeout=300)   # a hang detector, not a time limit
     assert p.returncode == 130 and "interrupted" in out, out + err
+    assert "Traceback" not in err, err
     assert not _alive(family), f"orphans: {[(k, _cmdline(k)) for k in _alive(family)]}"
     assert topic_counts(mcap)[rc.TOPIC_JOINT_STATES] > 0        # closed properly, readable
     assert read_metadata(mcap)["recording"]["complete"] is False
