@@ -102,9 +102,10 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
 
 @pytest.mark.parametrize("backend", ["composed", "processes", "inprocess"])
 def test_a_recording_spans_exactly_the_runs_simulation_time(procs, ros_env, tmp_path, backend):
-    """Every message of a recording is logged on the run's simulation clock: its statistics
-    (and rosbags' view of it) start at 0 and end at the last sample, though the nodes'
-    parameter declarations and log lines carry wall-clock stamps of their own."""
+    """Every message of a recording is logged on the run's simulation clock: its statistics,
+    rosbags' view of it and the sqlite3 bag rosbags-convert makes of it start at 0 and end at
+    the last sample, though the nodes' parameter declarations and log lines carry wall-clock
+    stamps of their own."""
     from rosbags.highlevel import AnyReader
     from mcap.reader import make_reader
 
@@ -125,6 +126,16 @@ def test_a_recording_spans_exactly_the_runs_simulation_time(procs, ros_env, tmp_
         assert events, "the graph's nodes declare parameters: /parameter_events has messages"
     with AnyReader([Path(out.mcap)]) as bag:
         assert bag.start_time == 0 and bag.end_time == last + 1     # rosbags: end exclusive
+    # and the sqlite3 bag rosbags-convert makes of it (ros2 bag play's kind of bag)
+    import subprocess
+    import yaml
+    subprocess.run([str(Path(sys.executable).with_name("rosbags-convert")), "--src", str(out.mcap),
+                    "--dst", str(tmp_path / "converted"), "--dst-storage", "sqlite3"],
+                   check=True, capture_output=True, timeout=300)
+    info = yaml.safe_load((tmp_path / "converted" / "metadata.yaml").read_text())
+    bag = info["rosbag2_bagfile_information"]
+    assert bag["starting_time"]["nanoseconds_since_epoch"] == 0
+    assert bag["duration"]["nanoseconds"] == last
 
 
 @pytest.mark.parametrize("backend", ["composed", "processes"])
