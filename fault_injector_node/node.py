@@ -126,13 +126,12 @@ def measured_message(t_ns: int, q, qd) -> bytes:
     return cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, q, qd)
 
 
-
 def _stages(joints) -> str:
     """The enabled stages of each joint's faults, e.g. ``joint_2: effectiveness, bias``."""
-    on = [f"joint_{i}: " + ", ".join(n for n in vars(j) if getattr(j, n) is not None)
-          for i, j in enumerate(joints, start=1)
-          if any(getattr(j, n) is not None for n in vars(j))]
+    enabled = ([n for n, stage in vars(j).items() if stage is not None] for j in joints)
+    on = [f"joint_{i}: {', '.join(names)}" for i, names in enumerate(enabled, start=1) if names]
     return "; ".join(on) or "none (a pass-through)"
+
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``fault_injector``."""

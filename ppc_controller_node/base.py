@@ -117,8 +117,8 @@ SCALAR_COLUMNS = tuple(DIAG_FIELDS.index(n) for n in Diagnostics.SCALARS)
 
 #: :meth:`Diagnostics.scalars` straight from a kernel's diagnostics tuple (same order).
 diag_scalars = operator.itemgetter(*SCALAR_COLUMNS)
-#: Positions in a kernel's diagnostics tuple of its four extra slots (the law's ``EXTRA``).
-EXTRA_COLUMNS = tuple(DIAG_FIELDS.index(f"extra_{i}") for i in range(1, 5))
+#: The four extra slots of a kernel's diagnostics tuple (the law's ``EXTRA``, its last fields).
+EXTRA_COLUMNS = slice(DIAG_FIELDS.index("extra_1"), DIAG_FIELDS.index("extra_4") + 1)
 
 
 Ref = tuple[Vec3, Vec3, Vec3]

@@ -171,9 +171,11 @@ def parameter_spec(plugins: tuple[str, ...] = ()) -> dict[str, tuple[object, str
         "state_topic": (TOPIC_JOINT_STATES, "the JointState samples answered: /joint_states, "
                         f"or {TOPIC_MEASURED_STATES} behind the injector's sensor path"),
         # the scenario's bound, carried by every diagnostics message whatever the law (the
-        # paper's values by default; the orchestrator sets the scenario's)
-        "bound.gamma1": (0.1, "the scenario's bound: |e1| < gamma1 for t >= settling_time_s [rad]"),
-        "bound.settling_time_s": (5.0, "the scenario's bound's settling time [s]"),
+        # paper's values, its PC's, by default; the orchestrator sets the scenario's)
+        "bound.gamma1": (PpcGains.gamma1, "the scenario's bound: |e1| < gamma1 for "
+                                          "t >= settling_time_s [rad]"),
+        "bound.settling_time_s": (PpcGains.settling_time_s,
+                                  "the scenario's bound's settling time [s]"),
     }
     for law in (*LAWS, *plugins):
         for name, default in gain_defaults(law).items():

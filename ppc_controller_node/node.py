@@ -8,7 +8,6 @@ forward_command_controller (effort interface). Contract: ``msgs_conventions.md``
 """
 from __future__ import annotations
 
-import operator
 import struct
 import sys
 
@@ -140,8 +139,6 @@ class ControllerMessages:
         self._encode = cdr.diagnostics_encoder(law, extra_names)
         self._bound = (float(bound_gamma1), float(bound_settling_time_s))
         self._names = extra_names
-        self._extras = operator.itemgetter(*EXTRA_COLUMNS[:len(extra_names)]) \
-            if extra_names else (lambda d: ())
 
     def __call__(self, t_ns: int, u, diag: Diagnostics | tuple, ref) -> tuple[bytes, ...]:
         if isinstance(diag, Diagnostics):
@@ -149,9 +146,7 @@ class ControllerMessages:
             extras = tuple(float(diag.extra.get(n, float("nan"))) for n in self._names)
         else:
             scalars = diag_scalars(diag)
-            extras = self._extras(diag)
-            if len(self._names) == 1:
-                extras = (extras,)
+            extras = diag[EXTRA_COLUMNS][:len(self._names)]
         return (cdr.encode_joint_state(t_ns, rc.JOINT_NAMES, effort=u),
                 _REFERENCE(t_ns, *ref),
                 self._encode(t_ns, (*scalars, *self._bound), extras))

@@ -28,8 +28,8 @@ from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' o
     TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
     TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS,
     TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_ROSOUT, TOPIC_TF, TOPIC_TF_STATIC,
-    TOPIC_WRITERS, GRAPH_NODES, HISTORY_DEPTH, ExitCode, STOP_FAILED, disk_full, disk_full_message, period_ns,
-    read_vec3)
+    TOPIC_WRITERS, GRAPH_NODES, HISTORY_DEPTH, ExitCode, STOP_FAILED, disk_full,
+    disk_full_message, period_ns, read_vec3)
 
 def _profile(spec: dict) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy[spec["history"].upper()], depth=spec["depth"],

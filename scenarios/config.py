@@ -19,6 +19,7 @@ import yaml
 from fault_injector_node.faults import STAGES, FaultConfig, JointFaults
 from fault_injector_node.sensors import SENSOR_STAGES, JointSensor, SensorConfig
 from ppc_controller_node.laws import PAPER_LAWS, check_law, gains_class, make_gains
+from ppc_controller_node.ppc import PpcGains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node import plant, schema
 from puma_sim_node import conventions
@@ -64,8 +65,8 @@ class Bound:
     scenario is scored against: ``‖e1(t)‖ < gamma1`` for every ``t >= settling_time_s`` (the
     paper's PPB, Theorem 1 (ii)). The PC's own Ts and gamma1 default to it."""
 
-    settling_time_s: float = 5.0       # Ts [s], the paper's
-    gamma1: float = 0.1                # [rad], the paper's
+    settling_time_s: float = PpcGains.settling_time_s   # Ts [s], the paper's (its PC's)
+    gamma1: float = PpcGains.gamma1                     # [rad], the paper's
 
     def as_dict(self) -> dict[str, float]:
         return {"settling_time_s": self.settling_time_s, "gamma1": self.gamma1}

@@ -29,15 +29,25 @@ def _pad(off: int, align: int) -> int:
     return (-off) % align
 
 
+#: A Header's body after its stamp, with frame_id "": the sec and nanosec (8 bytes), then
+#: this string (length 1, NUL); what follows it starts at body offset :data:`_HEAD`.
+_EMPTY_FRAME_ID = b"\x01\x00\x00\x00\x00"
+_HEAD = 8 + len(_EMPTY_FRAME_ID)
+
+
+def _string_at(text: str, start: int) -> bytes:
+    """A CDR string (aligned to 4 first) starting at body offset ``start``."""
+    raw = text.encode() + b"\x00"
+    return b"\x00" * _pad(start, 4) + struct.pack("<I", len(raw)) + raw
+
+
 @lru_cache(maxsize=64)
 def _names_block(names: tuple[str, ...], start: int) -> bytes:
     """The serialized name sequence starting at offset ``start`` (aligned to 4 first)."""
     out = bytearray(b"\x00" * _pad(start, 4))
     out += struct.pack("<I", len(names))
     for n in names:
-        out += b"\x00" * _pad(start + len(out), 4)
-        raw = n.encode() + b"\x00"
-        out += struct.pack("<I", len(raw)) + raw
+        out += _string_at(n, start + len(out))
     return bytes(out)
 
 
@@ -52,10 +62,9 @@ def _layout(names: tuple[str, ...], kp: int, kv: int, ke: int) -> tuple[struct.S
     The format is: encapsulation + frame_id + names as one constant ``s`` field, then the three
     float64 sequences with their counts and zero padding as ``x``.
     """
-    head = 8 + 5                                   # sec, nsec, frame_id "" (len 1 + NUL)
-    block = _names_block(names, head)
+    block = _names_block(names, _HEAD)
     fmt = [f"<4s{8}x{5 + len(block)}s"]            # placeholder for sec/nsec, patched below
-    off = head + len(block)
+    off = _HEAD + len(block)
     for n in (kp, kv, ke):
         p = _pad(off, 4)
         off += p + 4
@@ -64,7 +73,7 @@ def _layout(names: tuple[str, ...], kp: int, kv: int, ke: int) -> tuple[struct.S
         off += p8 + 8 * n
     # sec/nsec as real fields: replace the 8 pad bytes with iI
     f = "".join(fmt).replace("<4s8x", "<4siI", 1)
-    return struct.Struct(f), b"\x01\x00\x00\x00\x00" + block
+    return struct.Struct(f), _EMPTY_FRAME_ID + block
 
 
 def encode_joint_state(t_ns: int, names: tuple[str, ...], position: Sequence[float] = (),
@@ -104,6 +113,13 @@ def _header_and_names(cdr: bytes) -> tuple[memoryview, list[str], int]:
     return buf, names, off
 
 
+def _string(buf, off: int) -> tuple[str, int]:
+    """The string at body offset ``off`` (aligned to 4 first), and the offset after it."""
+    off += _pad(off, 4)
+    (slen,) = struct.unpack_from("<I", buf, off)
+    return bytes(buf[off + 4:off + 3 + slen]).decode(), off + 4 + slen
+
+
 def _strings(buf, off: int) -> tuple[list[str], int]:
     """The sequence<string> at body offset ``off`` (aligned to 4 first), and the offset after it."""
     off += _pad(off, 4)
@@ -111,10 +127,8 @@ def _strings(buf, off: int) -> tuple[list[str], int]:
     off += 4
     names = []
     for _ in range(count):
-        off += _pad(off, 4)
-        (slen,) = struct.unpack_from("<I", buf, off)
-        names.append(bytes(buf[off + 4:off + 3 + slen]).decode())
-        off += 4 + slen
+        name, off = _string(buf, off)
+        names.append(name)
     return names, off
 
 
@@ -313,20 +327,13 @@ DIAGNOSTICS_FIELDS = ("kappa_hat", "xi", "n_xi", "phi", "norm_z1", "norm_e1", "g
                       "saturated", "bound_gamma1", "bound_settling_time_s")
 
 
-def _string_at(text: str, start: int) -> bytes:
-    """A CDR string (aligned to 4 first) starting at body offset ``start``."""
-    raw = text.encode() + b"\x00"
-    return b"\x00" * _pad(start, 4) + struct.pack("<I", len(raw)) + raw
-
-
 @lru_cache(maxsize=64)
 def _diagnostics_layout(law: str, extra_names: tuple[str, ...]):
     """(Struct, law block, names block) of a ControllerDiagnostics of ``law`` with
     ``extra_names``; the Struct packs encapsulation, sec, nanosec, the law block, the
     :data:`DIAGNOSTICS_FIELDS`, the names block and the extra values."""
-    head = 8 + 5                                   # sec, nsec, frame_id "" (len 1 + NUL)
-    law_block = _string_at(law, head)
-    off = head + len(law_block)
+    law_block = _string_at(law, _HEAD)
+    off = _HEAD + len(law_block)
     p8 = _pad(off, 8)
     off += p8 + 8 * len(DIAGNOSTICS_FIELDS)
     names_block = _names_block(extra_names, off)
@@ -336,7 +343,7 @@ def _diagnostics_layout(law: str, extra_names: tuple[str, ...]):
     p8e = _pad(off, 8) if extra_names else 0
     fmt = (f"<4siI{5 + len(law_block)}s{p8}x{len(DIAGNOSTICS_FIELDS)}d{len(names_block)}s"
            f"{p4}xI{p8e}x{len(extra_names)}d")
-    return struct.Struct(fmt), b"\x01\x00\x00\x00\x00" + law_block, names_block
+    return struct.Struct(fmt), _EMPTY_FRAME_ID + law_block, names_block
 
 
 def diagnostics_encoder(law: str, extra_names: Sequence[str] = ()):
@@ -369,11 +376,7 @@ def diagnostics_layout(cdr: bytes) -> tuple[str, list[str], int, int]:
         raise ValueError("not little-endian CDR")
     buf = memoryview(cdr)[4:]
     (flen,) = struct.unpack_from("<I", buf, 8)
-    off = 12 + flen
-    off += _pad(off, 4)
-    (llen,) = struct.unpack_from("<I", buf, off)
-    law = bytes(buf[off + 4:off + 3 + llen]).decode()
-    off += 4 + llen
+    law, off = _string(buf, 12 + flen)
     off += _pad(off, 8)
     fields_at = off
     names, off = _strings(buf, off + 8 * len(DIAGNOSTICS_FIELDS))

@@ -206,7 +206,7 @@ def read_tapes(path: str | Path, topics: list[str],
             stamps, cols = stamps[order], [c[order] for c in cols]
         if diag:
             tapes[t] = DiagnosticsTape(stamps, diagnostics_layout(first)[0], names,
-                                       np.hstack(cols) if len(cols) > 1 else cols[0])
+                                       np.hstack(cols))
         else:
             tapes[t] = JointStateTape(stamps, names, *cols)
     return tapes

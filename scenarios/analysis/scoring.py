@@ -152,10 +152,8 @@ def extra_summary(run: Run) -> dict[str, dict[str, float | None]]:
     each, its ``final`` value and its ``min`` and ``max`` (None where it has no finite value)."""
     from puma_sim_node.formats.cdr import DIAGNOSTICS_FIELDS
     out = {}
-    for i, name in enumerate(run.diag_names):
-        if i < len(DIAGNOSTICS_FIELDS):
-            continue
-        v = run.diag[:, i]
+    for i in range(len(DIAGNOSTICS_FIELDS), len(run.diag_names)):
+        name, v = run.diag_names[i], run.diag[:, i]
         ok = v[np.isfinite(v)]
         out[name] = {"final": float(v[-1]) if len(v) and np.isfinite(v[-1]) else None,
                      "min": float(ok.min()) if ok.size else None,

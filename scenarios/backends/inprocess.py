@@ -227,7 +227,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
             jsf(names, a["ref"][:, 0:3], a["ref"][:, 3:6], a["ref"][:, 6:9]),
             cdr.diagnostics_fields(controller, extra, np.column_stack(
                 [a["diag"][:, list(SCALAR_COLUMNS)], np.broadcast_to(bound, (done, 2))]),
-                a["diag"][:, list(EXTRA_COLUMNS[:len(extra)])]),
+                a["diag"][:, EXTRA_COLUMNS][:, :len(extra)]),
             jsf(names, effort=a["u_a"]),
             jsf(FAULT_STATE_NAMES, a["g"])], t_ns)
         # as the plant and the controller publish them: every 20 ms of simulation time

@@ -203,9 +203,13 @@ def python_module(module: str) -> list[str]:
     return [sys.executable, "-P", "-m", "puma_sim_node.process", module]
 
 
+#: The nodes' log level: their start lines and the plant's end line go to /rosout too.
+_LOG_LEVEL = ["--log-level", "info"]
+
+
 def _node_cmd(module: str, params_file: Path) -> list[str]:
     return [*python_module(module), "--ros-args", "--params-file", str(params_file),
-            "--log-level", "info"]
+            *_LOG_LEVEL]
 
 
 BACKENDS = ("processes", "composed", "inprocess")
@@ -286,7 +290,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
                 if backend == "composed" or name == "puma_sim":
                     args += ["--params-file", str(f)]
             name = "composed" if backend == "composed" else "puma_sim"
-            sim = _Proc(name, args + ["--log-level", "info"], env, work / f"{name}.log", lines)
+            sim = _Proc(name, args + _LOG_LEVEL, env, work / f"{name}.log", lines)
             procs.append(sim)
             _wait_for_ready(lines, procs, timeout_s=120.0)
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend], mcap)
