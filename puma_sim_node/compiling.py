@@ -11,9 +11,11 @@ as products (``c * c``) or as ``math.pow(x, 3.0)`` (libm's pow in both).
 
 Cache and edits. numba keys a cached function on its own file only: after an edit of
 ``model.py``, a kernel of ``plant.py`` that calls into it would still load the machine code
-compiled from the old model. So the cache lives in a folder named after a digest of every
-source file of the core packages and of the compiled closed loop (:func:`cache_dir`): any edit
-of any of them starts a fresh cache, and nothing stale is ever loaded.
+compiled from the old model. So the cache lives in a folder named after a digest of the
+kernels' sources (:func:`cache_dir`, :func:`kernel_sources`): every module that compiles a
+kernel and every module of the project those import. An edit of any of them starts a fresh
+cache, and nothing stale is ever loaded; an edit elsewhere (the MCAP writer, the harness)
+compiles nothing.
 
 Importing this module only points numba at that folder (numba creates it as it loads). The
 housekeeping is an explicit call from the entry points, :func:`prepare_cache`: it marks the
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -37,23 +40,64 @@ from numba import njit
 from numba.core import config
 
 _ROOT = Path(__file__).resolve().parents[1]
-#: The source files every compiled kernel may depend on (the digest covers all of them).
+#: Where the kernels may be: the sources read to find them (:func:`kernel_sources`).
 CORE_SOURCES = ("puma_sim_node/*.py", "puma_sim_node/formats/*.py", "ppc_controller_node/*.py",
-                "fault_injector_node/*.py",
-                "scenarios/backends/_loop.py")
+                "fault_injector_node/*.py", "scenarios/backends/_loop.py")
+#: The project's packages, whose modules the kernels' modules may import.
+_PACKAGES = ("puma_sim_node", "ppc_controller_node", "fault_injector_node", "scenarios")
+#: A module that compiles a kernel: it uses a decorator of this module (a mention in prose
+#: counts too: a module too many costs a compilation, never a stale kernel).
+_COMPILES = re.compile(r"@(?:compiling\.)?jit|\bjit(?:_numpy_errors|_nogil|_shared)?\(")
+#: An import of a project module, at a module's top or inside a function.
+_IMPORTS = re.compile(r"^[ \t]*(?:from[ \t]+([\w.]+)[ \t]+import[ \t]+(\([^)]*\)|[^\n#]+)"
+                      r"|import[ \t]+([\w.]+))", re.M)
 #: The file that marks a digest folder as created by this project (only such are pruned).
 MARKER = "puma-ppc-kernel-cache"
 PRUNE_AFTER_S = 7 * 86400
 _KERNELS: list = []
 
 
+def _module_file(root: Path, name: str) -> Path | None:
+    base = os.path.join(root, *name.split("."))
+    for f in (base + ".py", os.path.join(base, "__init__.py")):
+        if os.path.isfile(f):
+            return Path(f)
+    return None
+
+
+def kernel_sources(root: Path = _ROOT) -> list[Path]:
+    """The files a compiled kernel may depend on: every module of :data:`CORE_SOURCES` that
+    compiles one (uses ``jit``, ``jit_numpy_errors``, ``jit_nogil`` or ``jit_shared``; the
+    compiled loop), and every module of the project they import, at the top or in a function,
+    directly or not (the constants, types and functions a kernel reads). Sorted; a module that
+    no kernel reaches (the MCAP writer, the process helpers) is not among them."""
+    texts = {p: p.read_text() for pattern in CORE_SOURCES for p in root.glob(pattern)}
+    found = {p for p, text in texts.items()
+             if p.name != "compiling.py" and "jit" in text and _COMPILES.search(text)}
+    todo = list(found)
+    while todo:
+        p = todo.pop()
+        text = texts[p] if p in texts else p.read_text()
+        for m in _IMPORTS.finditer(text):
+            names = [m.group(3)] if m.group(3) else [
+                m.group(1), *(f"{m.group(1)}.{n.strip()}" for n in
+                              m.group(2).replace("(", "").replace(")", "").split(",") if n.strip())]
+            for name in names:
+                if name.split(".")[0] not in _PACKAGES:
+                    continue
+                f = _module_file(root, name)
+                if f is not None and f not in found:
+                    found.add(f)
+                    todo.append(f)
+    return sorted(found)
+
+
 def source_digest(root: Path = _ROOT) -> str:
-    """sha256 (16 hex digits) over the names and bytes of :data:`CORE_SOURCES` under root."""
+    """sha256 (16 hex digits) over the names and bytes of :func:`kernel_sources` under root."""
     h = hashlib.sha256()
-    for pattern in CORE_SOURCES:
-        for p in sorted(root.glob(pattern)):
-            h.update(f"{p.relative_to(root)}\0".encode())
-            h.update(p.read_bytes())
+    for p in kernel_sources(root):
+        h.update(f"{p.relative_to(root)}\0".encode())
+        h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
 

@@ -118,6 +118,9 @@ def period_ns(rate_hz: float) -> int:
     """Sample period [ns] of ``rate_hz``, which must divide 1 s into whole nanoseconds."""
     if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
         raise ValueError(f"control_rate_hz must be finite and > 0, got {rate_hz!r}")
+    if not 1.0 / (2 ** 63 - 1) <= rate_hz * 1e-9 <= 1.0:      # a period of 1 ns to int64 ns
+        raise ValueError(f"control_rate_hz must be at most 1e9 Hz (a period of one "
+                         f"nanosecond), got {rate_hz!r}")
     p = round(1e9 / rate_hz)
     if abs(p * rate_hz - 1e9) > 1e-3 * rate_hz:
         raise ValueError(f"control_rate_hz={rate_hz} does not give a whole-nanosecond period")

@@ -207,7 +207,7 @@ class PumaSimNode(Node):
         self._state = plant.step(self._state, tau, self._h_s, self._config)
         self._last_effort = tau
         self._k += 1
-        if not _healthy(self._state, self._p["max_speed_rad_s"]):
+        if not plant.healthy(self._state.q, self._state.qd, self._p["max_speed_rad_s"]):
             self._publish_sample()
             self._finish(rc.ExitCode.DIVERGED, f"diverged at t={self._k * self._h_s:.6f} s "
                          f"(q={self._state.q}, qd={self._state.qd})")
@@ -216,13 +216,6 @@ class PumaSimNode(Node):
                          f"t_end={self._k * self._h_s:.6f} s")
         else:
             self._publish_sample()
-
-
-def _healthy(s: plant.PlantState, max_speed: float) -> bool:
-    (q1, q2, q3), (v1, v2, v3) = s.q, s.qd
-    # a NaN fails every comparison; an infinite q makes q - q a NaN
-    return (-max_speed <= v1 <= max_speed and -max_speed <= v2 <= max_speed
-            and -max_speed <= v3 <= max_speed and (q1 - q1) + (q2 - q2) + (q3 - q3) == 0.0)
 
 
 def main(args: list[str] | None = None) -> None:

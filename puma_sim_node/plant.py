@@ -186,6 +186,26 @@ def advance(p: PumaParams, friction: bool, substeps: int, q: Vec3, qd: Vec3, tau
     return q, qd
 
 
+@jit
+def healthy(q, qd, max_speed: float) -> bool:
+    """The one divergence test, which the plant node, the compiled and the Python closed loop
+    and the scoring all call: every q_j and q̇_j finite and every |q̇_j| <= ``max_speed``
+    [rad/s]. ``q``, ``qd``: 3-tuples or 3-arrays."""
+    for j in range(3):
+        if not (math.isfinite(q[j]) and math.isfinite(qd[j])) or abs(qd[j]) > max_speed:
+            return False
+    return True
+
+
+@jit
+def healthy_rows(q: np.ndarray, qd: np.ndarray, max_speed: float) -> np.ndarray:
+    """:func:`healthy` of each row of ``q`` and ``qd`` (n x 3), as n booleans."""
+    out = np.empty(q.shape[0], dtype=np.bool_)
+    for k in range(q.shape[0]):
+        out[k] = healthy(q[k], qd[k], max_speed)
+    return out
+
+
 def warm_up(config: PlantConfig) -> None:
     """Load (or compile) :func:`advance` for ``config``'s argument types (see ``compiling``)."""
     zero = (0.0, 0.0, 0.0)

@@ -48,6 +48,10 @@ MAX_WATCHDOG_S = 3600.0
 MAX_FILE_BYTES = 1 << 20
 
 
+#: The longest run [s] a stamp can tell: the run's clock counts int64 nanoseconds.
+MAX_DURATION_S = schema.INT64_MAX * 1e-9
+
+
 class ScenarioError(schema.SchemaError):
     """A refused scenario file; str() is the complete user-facing message."""
 
@@ -184,7 +188,7 @@ def _check_ranges(s: Scenario) -> None:
         h_ns = period_ns(s.control_rate_hz)
     except ValueError as err:
         raise ScenarioError(f"control_rate_hz: {err}") from None
-    need(round(s.duration_s * 1e9 / h_ns) >= 1, "duration_s",
+    need(s.duration_s * 1e9 / h_ns >= 0.5, "duration_s",
          f"{s.duration_s:g} s at {s.control_rate_hz:g} Hz is no whole sample; a run needs at "
          f"least one sample period ({h_ns * 1e-9:g} s)")
     need(s.plant.substeps >= 1, "plant.substeps", f"must be >= 1, got {s.plant.substeps}")
@@ -259,14 +263,15 @@ def _check_size(s: Scenario, allow_large: bool) -> None:
     """The stated bound on a run's size (its recording and its time), unless allowed."""
     n = s.duration_s * s.control_rate_hz
     steps = n * s.plant.substeps
-    if allow_large:
-        return
-    if n > MAX_SAMPLES:
+    if n > MAX_SAMPLES and not allow_large:
         raise ScenarioError(f"duration_s: {s.duration_s:g} s at {s.control_rate_hz:g} Hz is "
                             f"{n:.3g} samples per run, above the bound of {MAX_SAMPLES:.3g} "
                             f"(about {MAX_SAMPLES * BYTES_PER_SAMPLE / 1e9:.1f} GB of recording "
                             f"per controller); --allow-large runs it anyway")
-    if steps > MAX_STEPS:
+    if s.duration_s >= MAX_DURATION_S:                # with --allow-large too
+        raise ScenarioError(f"duration_s: {s.duration_s:g} s is beyond what the run's clock "
+                            f"can tell (int64 nanoseconds, {MAX_DURATION_S:.3g} s)")
+    if steps > MAX_STEPS and not allow_large:
         raise ScenarioError(f"plant.substeps: {s.plant.substeps} substeps x {n:.3g} samples is "
                             f"{steps:.3g} plant steps per run, above the bound of "
                             f"{MAX_STEPS:.3g}; --allow-large runs it anyway")

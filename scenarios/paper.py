@@ -22,29 +22,33 @@ import argparse
 import json
 import math
 import shutil
+import signal
+import subprocess
 import sys
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
-from puma_sim_node.process import exit_unless_libraries_start
+from scenarios import command
 
-exit_unless_libraries_start()                   # before the imports that start numpy and numba
+command.start()                                 # before the imports that start numpy and numba
 from rich.console import Console
 
 from ppc_controller_node.laws import PC_LAWS, label
 from puma_sim_node import compiling
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
+from scenarios import preflight
 from scenarios.analysis import sections
 from scenarios.analysis.scoring import torque_ratio
+from scenarios.analysis.studies import STUDIES
+from scenarios.analysis.tasks import SCENARIOS
+from scenarios.backends.orchestrator import BACKENDS
+from scenarios.command import Parser, Refused, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from puma_sim_node.formats.mcap_reader import read_tapes
-from scenarios.run import run_all
-from scenarios.score import score_recordings
+from scenarios.jobs import run_all, started_first
+from scenarios.analysis.summary import score_recordings
 
-SCENARIOS = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty",
-             "fault_severe", "fast_normal", "fast_fault", "inertia_uncertainty_fast",
-             "unknown_direction", "polarity_reversal"]
 #: the scenarios the paper's claims are checked on (the two beyond it have their own section)
 CLAIMED = SCENARIOS[:9]
 PAPER_NUMBER = {"normal": 1, "fault": 2, "backlash": 3, "initial_out_of_bound": 4,
@@ -227,36 +231,72 @@ def adaptive_extremes(mcap: Path) -> tuple[float, float]:
     return float(ok.max()) if ok.size else math.nan, float(abs(xi).max())
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
+def _scenario_names(text: str) -> list[str]:
+    """An argparse type: comma-separated scenarios of the report (:data:`SCENARIOS`)."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in SCENARIOS]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(f"not a scenario of the report: "
+                                         f"{', '.join(unknown) or repr(text)} (choose from "
+                                         f"{', '.join(SCENARIOS)})")
+    return names
+
+
+def _arguments(argv: list[str] | None) -> argparse.Namespace:
+    ap = Parser(prog="paper.py", description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("report"))
-    ap.add_argument("--backend", default="inprocess")
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--duration", type=float, help="override every horizon (quick looks only)")
-    ap.add_argument("--cross-check-s", type=float, default=CROSS_CHECK_S,
+    ap.add_argument("--backend", choices=BACKENDS, default="inprocess")
+    ap.add_argument("--jobs", type=whole(1, 64, "a whole number"), default=2)
+    ap.add_argument("--duration", type=number(0.0, 1e7, "a horizon [s]", low_open=True),
+                    help="override every horizon (quick looks only)")
+    ap.add_argument("--cross-check-s", type=number(0.0, 1e4, "a horizon [s]", low_open=True),
+                    default=CROSS_CHECK_S,
                     help="horizon of the process-graph cross-check of scenario 'fault' with "
                          "its faults moved to 2 s and 3 s")
-    ap.add_argument("--only", help="comma-separated scenarios to run; the others' summaries "
-                                   "are read from OUT")
+    ap.add_argument("--only", type=_scenario_names,
+                    help="comma-separated scenarios to run; the others' summaries are read "
+                         "from OUT")
     ap.add_argument("--sweeps", action="store_true",
                     help="also run the sweeps and experiments again, at their full horizons "
                          "(else the report quotes their results in OUT/sweeps)")
     ap.add_argument("--no-sweeps", action="store_true", help=argparse.SUPPRESS)   # the default
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite report.md from the summaries and recordings already in OUT")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def _kept(out: Path, names: list[str], why: str) -> None:
+    """Refused, naming the first missing file, unless ``out`` holds the summary and the PC's
+    recording of each scenario of ``names`` (what the report reads of a scenario not run)."""
+    for name in names:
+        for f in (out / "summaries" / f"{name}.json", out / "runs" / name / "ppc.mcap"):
+            if not f.is_file():
+                raise Refused(f"{why}: {f} is missing (the report reads it of each scenario "
+                              f"it does not run): --out the folder of a whole reproduction")
+
+
+@command.boundary
+def main(argv: list[str] | None = None) -> int:
+    args = _arguments(argv)
     if args.report_only:
+        _kept(args.out, SCENARIOS, "--report-only")
         summaries = {n: json.loads((args.out / "summaries" / f"{n}.json").read_text())
                      for n in SCENARIOS}
         adaptive = {n: adaptive_extremes(args.out / "runs" / n / "ppc.mcap") for n in SCENARIOS}
         write_report(args.out, summaries, adaptive, args)
         return 0
+    only = args.only or SCENARIOS
+    _kept(args.out, [n for n in SCENARIOS if n not in only], f"--only {','.join(only)}")
+    names = [name for name in SCENARIOS if name in only]
+    runs = tuple(resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=args.duration,
+                         output_dir=str(args.out / "runs" / name), controllers=ORDER)
+                 for name in names)
+    preflight.require(preflight.Needs(runs=runs, backend=args.backend))
     console = Console(width=None if sys.stdout.isatty() else 160)
     try:
         lock = lock_folder(args.out)
-    except (FolderBusy, OSError) as err:
-        console.print(f"[bold red]error:[/] {err}", highlight=False)
-        return 2
+    except FolderBusy as err:
+        raise Refused(err) from None
     compiling.prepare_cache()
     summaries, adaptive = {}, {}
     leases = [lease_domain() for _ in range(max(1, args.jobs))]
@@ -267,14 +307,11 @@ def main(argv: list[str] | None = None) -> int:
     pool = (ProcessPoolExecutor(max(1, args.jobs), mp_context=multiprocessing.get_context("spawn"))
             if args.backend == "inprocess" else None)
     try:
-        only = args.only.split(",") if args.only else SCENARIOS
         for name in SCENARIOS:
             if name not in only:
                 summaries[name] = json.loads((args.out / "summaries" / f"{name}.json").read_text())
                 adaptive[name] = adaptive_extremes(args.out / "runs" / name / "ppc.mcap")
-                continue
-            r = resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=args.duration,
-                        output_dir=str(args.out / "runs" / name), controllers=ORDER)
+        for name, r in zip(names, runs):
             out = Path(r.output_dir)
             if pool is not None:
                 outcomes = _completed(_run_in_pool(pool, r, out, console))
@@ -329,7 +366,7 @@ def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
 def _run_in_pool(pool, r, out: Path, console: Console) -> list:
     """Every controller of ``r`` in the run workers; the outcomes in controller order."""
     from scenarios.backends.orchestrator import RunOutcome, recording_path
-    from scenarios.run import started_first
+
     out.mkdir(parents=True, exist_ok=True)
     futures = {c: pool.submit(_record_one, r.only(c), c, str(recording_path(out, c)))
                for c in started_first(r.controllers)}
@@ -371,26 +408,26 @@ def cross_check_scenario():
 def run_sweeps(out: Path, workers: int, console: Console) -> None:
     """Every sweep, study and experiment the report reads, at their default horizons, into
     ``out``; the same-budget tuning (``scenarios/tune.py``) into ``out``/../tuning before the
-    runs with its gains."""
-    from scenarios import sweep, tune
-    from scenarios.analysis import experiments
+    runs with its gains. Each is its own command, run as a user would run it."""
+    here = Path(__file__).resolve().parent
     kinds = ["severity", "montecarlo", "search", "horizon", "sensors", "sensor_montecarlo",
-             *[k for k in sweep.STUDIES if not k.startswith("tuned")]]
-    for kind in kinds:
-        console.print(f"sweep {kind} ...", highlight=False)
-        if sweep.main([kind, "--out", str(out), "--workers", str(workers)]) != 0:
-            raise SystemExit(f"paper.py: sweep {kind} failed")
-    console.print("experiments ...", highlight=False)
-    experiments.main(["--out", str(out), "--workers", str(workers)])
+             *[k for k in STUDIES if not k.startswith("tuned")]]
+    common = ["--out", str(out), "--workers", str(workers)]
     tuning = out.parent / "tuning"
-    console.print("tuning ...", highlight=False)
-    if tune.main(["--out", str(tuning), "--workers", str(workers)]) != 0:
-        raise SystemExit("paper.py: tuning failed")
-    for kind in ("tuned", "tuned_envelope"):
-        console.print(f"sweep {kind} ...", highlight=False)
-        if sweep.main([kind, "--out", str(out), "--workers", str(workers),
-                       "--tuning", str(tuning / "tuned.json")]) != 0:
-            raise SystemExit(f"paper.py: sweep {kind} failed")
+    steps = ([(f"sweep {kind}", [str(here / "sweep.py"), kind, *common]) for kind in kinds]
+             + [("experiments", ["-m", "scenarios.analysis.experiments", *common]),
+                ("tuning", [str(here / "tune.py"), "--out", str(tuning), "--workers",
+                            str(workers)])]
+             + [(f"sweep {kind}", [str(here / "sweep.py"), kind, *common, "--tuning",
+                                   str(tuning / "tuned.json")])
+                for kind in ("tuned", "tuned_envelope")])
+    for what, argv in steps:
+        console.print(f"{what} ...", highlight=False)
+        code = subprocess.run([sys.executable, *argv]).returncode
+        if code == command.INTERRUPTED or code == -signal.SIGINT:
+            raise KeyboardInterrupt
+        if code != 0:
+            raise SystemExit(f"paper.py: {what} failed (exit code {code})")
 
 
 def _completed(outcomes: list) -> list:

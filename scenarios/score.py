@@ -7,142 +7,24 @@ the end of every ``scenarios/run.py``, which writes into the run's folder.
 """
 from __future__ import annotations
 
-import argparse
-import json
-import struct
 import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from puma_sim_node.process import exit_unless_libraries_start
+from scenarios import command
 
-exit_unless_libraries_start()                   # before the imports that start numpy and numba
-from mcap.exceptions import McapError
-from rich.console import Console
-from rich.markup import escape
-from rich.table import Table
-
-from ppc_controller_node.laws import label as law_label
+command.start()                                 # before the imports that start numpy and numba
 from puma_sim_node.conventions import disk_full, disk_full_message
-from scenarios.analysis.scoring import load_run, score_run
+from puma_sim_node.formats.mcap_recover import is_closed, recover
+from puma_sim_node.formats.mcap_writer import MAGIC
+from scenarios import preflight
+from scenarios.analysis.summary import score_recordings
+from scenarios.command import Parser, Refused
+from scenarios.config import folder_problem
 
 
-#: columns of the score table: (header, cell of a scored run); the first five after the
-#: controller are the comparison, the rest describe the run
-_COLUMNS = [
-    ("E1 [rad]", lambda r: _fmt(r["rms_rad"][0])), ("E2 [rad]", lambda r: _fmt(r["rms_rad"][1])),
-    ("E3 [rad]", lambda r: _fmt(r["rms_rad"][2])),
-    ("max‖e1‖ t≥Ts [rad]", lambda r: _fmt(r["max_error_norm_after_settling_rad"], "n/a")),
-    ("PPB", lambda r: _fmt(r["ppb_satisfied"], "n/a")),
-    ("status", lambda r: r["status"]),
-    ("entry [s]", lambda r: _fmt(r["first_entry_s"])),
-    ("max|u| [N m]", lambda r: _fmt(max((x for x in r["max_abs_effort_Nm"] if x is not None),
-                                        default=None))),
-    ("diverged [s]", lambda r: _fmt(r["diverged_at_s"])),
-    ("samples", lambda r: str(r["samples"])), ("wall [s]", lambda r: _fmt(r["wall_s"])),
-]
-#: below this console width the table is printed as two (comparison, then run facts)
-WIDE = 156
-
-
-def _fmt(x: object, none: str = "-") -> str:
-    if x is None:
-        return none
-    if isinstance(x, bool):
-        return "yes" if x else "NO"
-    if isinstance(x, float):
-        return f"{x:.3g}"
-    return str(x)
-
-
-def score_recordings(runs: list, out: Path, plots: bool = True,
-                     wall_s: dict[str, float] | None = None, console: Console | None = None) -> dict:
-    """Score, print, write summary.json (and figures); returns the summary document.
-
-    ``runs`` are recording paths, or the orchestrator's RunOutcomes (their status, message and
-    wall time go into the summary; a run without a readable recording is listed unscored).
-    """
-    console = console or Console(width=None if sys.stdout.isatty() else 160)
-    loaded, rows = {}, []
-    scenario_name = None
-
-    def load(item):
-        p = Path(getattr(item, "mcap", item))
-        try:
-            run = load_run(p)
-            name = getattr(item, "controller", None) or run.scenario.get("controller", p.stem)
-            wall = getattr(item, "wall_s", None)
-            wall = round(wall, 2) if wall else (wall_s or {}).get(name)
-            return (run, name, score_run(run, p, wall)), None
-        except (OSError, ValueError, KeyError, struct.error, McapError) as err:
-            return None, err
-        except Exception as err:        # any other file: not one this command can score
-            return None, ValueError(f"{p}: not a recording scenarios/run.py made "
-                                    f"({type(err).__name__}: {err})")
-    # two at a time: reading a recording back is mostly zstd and numpy, which release the GIL
-    with ThreadPoolExecutor(2) as pool:
-        results = list(pool.map(load, runs))
-    for item, (scored, err) in zip(runs, results):
-        p = Path(getattr(item, "mcap", item))
-        name = getattr(item, "controller", None)
-        if err is not None:
-            rows.append({"controller": name or p.stem, "status": getattr(item, "status", "failed"),
-                         "message": f"{getattr(item, 'message', '')} (no scores: {err})".strip(),
-                         "samples": 0, "mcap": str(p)})
-            continue
-        run, name, row = scored
-        scenario_name = scenario_name or run.scenario.get("name", p.parent.name)
-        row["status"] = getattr(item, "status", None) or run.recording.get("status") or (
-            "completed" if run.recording.get("complete") else "incomplete")
-        row["message"] = getattr(item, "message", "")
-        rows.append(row)
-        loaded[name] = run
-    scenario_name = scenario_name or out.name
-    print_table(console, scenario_name, rows)
-    for r in rows:                 # the record tells what ran: gains changed during a run
-        for c in r.get("parameter_changes") or ():
-            console.print(f"{escape(law_label(r['controller']))}: parameter change at t = "
-                          f"{c['time_s']:.4f} s: {c['node']} {c['name']} = {c['value']}",
-                          highlight=False)
-    statuses = {r["status"] for r in rows}
-    overall = next((s for s in ("failed", "interrupted", "incomplete") if s in statuses),
-                   "completed")
-    summary = {"scenario": scenario_name, "status": overall, "runs": rows}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    if plots and loaded:
-        from scenarios.analysis.plots import scenario_figures
-        figures = scenario_figures(str(scenario_name), loaded, out)
-        console.print(f"figures: {', '.join(str(f) for f in figures)}")
-    console.print(f"summary: {out / 'summary.json'}")
-    return summary
-
-
-def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
-    """The score table; on a console narrower than :data:`WIDE`, as two tables that each fit."""
-    bounds = sorted({(r["bound"]["gamma1"], r["bound"]["settling_time_s"])
-                     for r in rows if "bound" in r})
-    judged = (", ".join(f"‖e1‖ < {g:g} rad for t ≥ {ts:g} s" for g, ts in bounds)
-              or "‖e1‖ < γ1 after Ts")
-    title = (f"{scenario_name}: per-joint RMS tracking error E_i [rad] (paper Table 2), "
-             f"PPB {judged}")
-    parts = [_COLUMNS] if console.width >= WIDE else [_COLUMNS[:6], _COLUMNS[6:]]
-    for i, cols in enumerate(parts):
-        table = Table(title=escape(title if i == 0 else f"{scenario_name}: the runs"))
-        table.add_column("controller", justify="right")
-        for header, _ in cols:
-            table.add_column(escape(header), justify="right")   # "[s]" is not rich markup
-        for r in rows:
-            label = escape(law_label(r["controller"]))     # a plug-in's, never markup
-            if "rms_rad" not in r:      # not scored: its status only
-                table.add_row(label, *[r["status"] if h == "status" else "-" for h, _ in cols])
-            else:
-                table.add_row(label, *[cell(r) for _, cell in cols])
-        console.print(table)
-
-
+@command.boundary
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Score MCAP recordings of scenario runs.")
+    ap = Parser(prog="score.py", description="Score MCAP recordings of scenario runs.")
     ap.add_argument("files", nargs="+", type=Path)
     ap.add_argument("--out", type=Path,
                     help="output folder (default: rescored/ beside the first file)")
@@ -157,43 +39,38 @@ def main(argv: list[str] | None = None) -> int:
         if not f.is_file():
             what = ("a folder" if f.is_dir() else "not a regular file" if f.exists()
                     else "no such file")
-            print(f"error: {f}: {what}: name the recordings (.mcap files) to score",
-                  file=sys.stderr)
-            return 2
-    from puma_sim_node.formats.mcap_recover import is_closed, recover
-    from puma_sim_node.formats.mcap_writer import MAGIC
+            raise Refused(f"{f}: {what}: name the recordings (.mcap files) to score")
+    preflight.require()
     foreign = []
     for f in args.files:
         with open(f, "rb") as fh:
             if fh.read(len(MAGIC)) != MAGIC:
                 foreign.append(str(f))
     if foreign:
-        print(f"error: not an MCAP file (it does not begin with the MCAP magic): "
-              f"{', '.join(foreign)}", file=sys.stderr)
-        return 2
+        raise Refused(f"not an MCAP file (it does not begin with the MCAP magic): "
+                      f"{', '.join(foreign)}")
     cut = [f for f in args.files if not is_closed(f)]
     if cut and not args.recover:
-        print(f"error: not closed (its writer was killed?): {', '.join(map(str, cut))}; "
-              f"--recover rewrites it with every complete chunk", file=sys.stderr)
-        return 2
+        raise Refused(f"not closed (its writer was killed?): {', '.join(map(str, cut))}; "
+                      f"--recover rewrites it with every complete chunk")
+    out = args.out or args.files[0].parent / "rescored"
+    if (out / "summary.json").exists() and not args.overwrite:
+        raise Refused(f"{out / 'summary.json'} exists; --out DIR writes elsewhere, --overwrite "
+                      f"replaces it")
+    problem = folder_problem(out)
+    if problem:                                   # before anything is recovered or written
+        raise Refused(f"{out}: {problem}: --out DIR writes elsewhere")
     for f in cut:
         try:
             kept = recover(f, verify=True)      # a file from anywhere: check every chunk
         except ValueError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
+            raise Refused(err) from None
         except OSError as err:
             if not disk_full(err):
                 raise
-            print(f"error: {disk_full_message(f, err)}: not recovered", file=sys.stderr)
-            return 2
+            raise Refused(f"{disk_full_message(f, err)}: not recovered") from None
         print(f"recovered {f}: {kept.chunks} complete chunks, "
               f"{kept.counts.get('/joint_states', 0)} samples ({kept.reason})")
-    out = args.out or args.files[0].parent / "rescored"
-    if (out / "summary.json").exists() and not args.overwrite:
-        print(f"error: {out / 'summary.json'} exists; --out DIR writes elsewhere, --overwrite "
-              f"replaces it", file=sys.stderr)
-        return 2
     score_recordings(args.files, out, plots=not args.no_plots)
     return 0
 

@@ -37,251 +37,26 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from puma_sim_node.process import exit_unless_libraries_start
+from scenarios import command
+
+command.start()                                 # before the imports that start numpy and numba
+from puma_sim_node import compiling
+from scenarios import preflight
 from scenarios.analysis import studies
+from scenarios.command import Parser, Refused, number, numbers, whole
+from scenarios.config import SCENARIO_DIR, folder_problem
+from scenarios.jobs import controller_list
+from scenarios.analysis.tasks import (NUSSBAUMS, SCENARIOS, SEARCH_RATES, SEARCH_SCENARIOS,
+                                      SEARCH_VARIANTS, SENSOR_CONDITIONS, SENSOR_MONTECARLO, column,
+                                      horizon_tasks, montecarlo_tasks, run_tasks, search_tasks,
+                                      sensor_montecarlo_tasks, sensor_tasks, severity_tasks,
+                                      summarize_search, summarize_severity)
 
 #: the sweeps' default controllers: the report's laws
 CONTROLLERS = studies.LAWS
-#: the kinds of :mod:`scenarios.analysis.studies` (where each law really holds)
-STUDIES = ["limit", "offset_rate", "envelope", "torque", "inertia", "tuned", "tuned_envelope"]
-
-
-def with_torque_limits(s, limits=None):
-    """Scenario ``s`` with every actuator saturating at ``limits`` [N m] (default the PUMA
-    560's, :data:`ppc_controller_node.base.PUMA560_TORQUE_LIMITS_NM`): a ``saturation`` stage
-    on each joint (``fault_injector_node/faults.py``), the arm's limit for every law alike."""
-    import dataclasses
-
-    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
-    from scenarios.config import _stage_section
-    from fault_injector_node.faults import STAGES
-    limits = limits or PUMA560_TORQUE_LIMITS_NM
-    section = _stage_section(STAGES, "saturation")
-    joints = {f"joint_{j}": dataclasses.replace(
-        getattr(s.faults, f"joint_{j}"), saturation=section(limit_Nm=float(limits[j - 1])))
-        for j in (1, 2, 3)}
-    return dataclasses.replace(s, faults=dataclasses.replace(s.faults, **joints))
-
-
-def task_scenario(task: dict):
-    """The scenario of ``task`` (see :func:`run_task`), its overrides applied."""
-    import dataclasses
-
-    from puma_sim_node import schema
-    from scenarios.config import (SCENARIO_DIR, FaultSection, SensorFaultSection,
-                                  load_scenario)
-
-    s = load_scenario(SCENARIO_DIR / f"{task['scenario']}.yaml")
-    if "trajectory" in task:
-        s = dataclasses.replace(s, trajectory=task["trajectory"])
-    if "inertia_scale" in task:              # the inertial draw's scale (x published tolerance)
-        s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
-            s.inertia_uncertainty, scale=float(task["inertia_scale"])))
-    if "seed" in task:                       # Monte Carlo: another draw of the inertial constants
-        s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
-            s.inertia_uncertainty, seed=int(task["seed"])))
-    if "rate_hz" in task:
-        s = dataclasses.replace(s, control_rate_hz=float(task["rate_hz"]))
-    if "initial_offset" in task:             # q(0) moved off the scenario's [rad]
-        s = dataclasses.replace(s, initial=dataclasses.replace(s.initial, position=tuple(
-            float(a + b) for a, b in zip(s.initial.position, task["initial_offset"]))))
-    if "gains" in task:                      # overrides of the task's controller's gains
-        c = task["controller"]
-        s = dataclasses.replace(s, gains={**s.gains, c: {**s.gains.get(c, {}), **task["gains"]}})
-    if "faults" in task:                     # a scenario file's faults section, replacing its
-        s = dataclasses.replace(s, faults=schema.from_dict(FaultSection, task["faults"], "faults"))
-    if "sensors" in task:                    # sensor faults: a scenario file's sensor_faults
-        sensors = {**task["sensors"], **({"seed": task["sensor_seed"]} if "sensor_seed" in task
-                                         else {})}
-        s = dataclasses.replace(s, sensor_faults=schema.from_dict(
-            SensorFaultSection, sensors, "sensor_faults"))
-    if "b2" in task:                         # severity: joint 2's effectiveness loss
-        j2 = s.faults.joint_2
-        s = dataclasses.replace(s, faults=dataclasses.replace(s.faults, joint_2=dataclasses.replace(
-            j2, effectiveness=dataclasses.replace(j2.effectiveness, b=float(task["b2"])))))
-    if task.get("torque_limited"):           # every actuator saturates at the PUMA 560 limits
-        s = with_torque_limits(s)
-    return s
-
-
-def run_task(task: dict) -> dict:
-    """One closed-loop run described by ``task``: ``scenario`` and ``controller``,
-    ``duration_s``, and optional overrides (:func:`task_scenario`): ``trajectory``,
-    ``inertia_scale``, ``seed``, ``rate_hz``, ``initial_offset``, ``gains``, ``faults``,
-    ``sensors`` (+ ``sensor_seed``), ``b2``, ``torque_limited``; ``keep_every`` scores the run
-    on every k-th sample only (a fast rate's run on a slower rate's grid)."""
-    import numpy as np
-
-    from ppc_controller_node.laws import PC_LAWS, make_law
-    from scenarios.config import resolve
-    from scenarios.backends.inprocess import simulate
-    from scenarios.analysis.scoring import score_arrays
-
-    s = task_scenario(task)
-    # refuses b2 outside [0, 1) like a scenario file
-    r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
-                allow_large=True)
-    c = task["controller"]
-    res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q, r.initial.qd,
-                   r.control_rate_hz, r.duration_s, r.faults, r.max_speed_rad_s,
-                   sensors=r.sensors, keep_every=int(task.get("keep_every", 1)))
-    ts, gamma1 = r.bound.settling_time_s, r.bound.gamma1      # the scenario's yardstick
-    x_d = res.q - res.e1
-    n = len(res.t)
-    t = res.t
-    q, qd, u = res.q, res.qd, res.u
-    if res.diverged_at_s is not None:       # the diverged state is the run's last sample
-        t = np.append(t, res.diverged_at_s)
-        q = np.vstack([q, res.final_state.q])
-        qd = np.vstack([qd, res.final_state.qd])
-        x_d = np.vstack([x_d, x_d[-1:]])
-        u = np.vstack([u, u[-1:]])
-    metrics = score_arrays(t, q, qd, x_d, u, ts, gamma1, r.max_speed_rad_s)
-    extra = {}
-    if c in PC_LAWS and n:
-        xi = res.scalar("xi")
-        extra |= {"xi_end": float(xi[-1]), "xi_max": float(np.max(xi)),
-                 "nussbaum_sign_changes": int(res.scalar("nussbaum_sign_changes")[-1])}
-    return {**task, "samples_run": n, **extra, **{k: metrics[k] for k in (
-        "rms_rad", "max_error_norm_after_settling_rad", "ppb_satisfied", "diverged_at_s",
-        "max_abs_effort_Nm", "first_entry_s", "total_variation_Nm")}}
-
-
-def run_tasks(tasks: list[dict], dask_address: str | None = None,
-              workers: int | None = None) -> list[dict]:
-    """Results of ``tasks`` in task order, on a local process pool or a Dask cluster."""
-    if dask_address:
-        from distributed import Client
-        with Client(dask_address) as client:
-            return client.gather(client.map(run_task, tasks, pure=False))
-    with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        return list(pool.map(run_task, tasks))
-
-
-def severity_tasks(b2s: list[float], controllers: list[str], duration_s: float) -> list[dict]:
-    return [{"scenario": "fault", "controller": c, "b2": b, "duration_s": duration_s}
-            for c in controllers for b in b2s]
-
-
-def montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> list[dict]:
-    return [{"scenario": "inertia_uncertainty", "controller": c, "seed": k,
-             "duration_s": duration_s} for c in controllers for k in range(seeds)]
-
-
-#: the two laws the search compares: variant name -> (law, gain overrides)
-SEARCH_VARIANTS = {"literal": ("ppc", {}), "limited": ("ppc_limited", {"sampled_gain_limit": 0.3})}
-SEARCH_SCENARIOS = {"unknown_direction": 20.0, "polarity_reversal": 60.0}
-#: the search's default rates [Hz]
-SEARCH_RATES = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0)
-NUSSBAUMS = ["xi2_sin", "xi2_cos", "exp_cos"]
-
-
-def search_tasks(rates: list[float], xi0s: list[float]) -> list[dict]:
-    return [{"scenario": scen, "controller": law, "duration_s": dur, "rate_hz": rate,
-             "variant": v, "gains": {**gains, "nussbaum": nus, "xi0": xi0}}
-            for scen, dur in SEARCH_SCENARIOS.items() for v, (law, gains) in SEARCH_VARIANTS.items()
-            for nus in NUSSBAUMS for rate in rates for xi0 in xi0s]
-
-
-#: the scenarios of the long-horizon runs, and the laws run there: the paper's PC and
-#: ppc_deadzone everywhere, ppc_limited where the direction is searched (the scenario's gains)
-HORIZON_SCENARIOS = ["normal", "fault", "backlash", "inertia_uncertainty", "fault_severe",
-                     "fast_normal", "fast_fault", "unknown_direction", "polarity_reversal"]
-HORIZON_LAWS = ("ppc", "ppc_deadzone")
-HORIZON_SEARCHING = ("unknown_direction", "polarity_reversal")
-
-
-#: Counts per joint revolution of the PUMA 560's incremental encoders, an assumption (the
-#: reference gives none): 1000 counts per motor revolution (a 250-line encoder read in
-#: quadrature) through the gear ratios 62.61, 107.82, 53.71 of Corke's Robotics Toolbox model;
-#: one count is 1.0e-4, 5.8e-5 and 1.2e-4 rad.
-PUMA560_ENCODER_COUNTS = (62_611.0, 107_815.0, 53_706.0)
-
-
-def _on_every_joint(stages) -> dict:
-    """A scenario file's ``sensor_faults`` section: ``stages(j)`` on joint j = 1, 2, 3."""
-    return {f"joint_{j}": stages(j) for j in (1, 2, 3)}
-
-
-def _encoder(velocity: str, counts=None) -> dict:
-    return _on_every_joint(lambda j: {"quantization": {
-        "counts_per_rev": counts or PUMA560_ENCODER_COUNTS[j - 1], "velocity": velocity}})
-
-
-#: name -> (what it models, the scenario file's sensor_faults section), in the table's order
-SENSOR_CONDITIONS: dict[str, tuple[str, dict]] = {
-    "exact": ("the exact state (the paper)", {}),
-    "encoder": ("PUMA 560 encoders, velocity measured exactly", _encoder("sensor")),
-    "encoder_diff": ("PUMA 560 encoders, velocity differenced", _encoder("difference")),
-    "encoder20_diff": ("20-bit encoders (2^20 counts), velocity differenced",
-                       _encoder("difference", float(2 ** 20))),
-    "noise_low": ("noise σ_q 1e-5 rad, σ_q̇ 1e-3 rad/s",
-                  _on_every_joint(lambda j: {"noise": {"q_std": 1e-5, "qd_std": 1e-3}})),
-    "noise_high": ("noise σ_q 1e-4 rad, σ_q̇ 1e-2 rad/s",
-                   _on_every_joint(lambda j: {"noise": {"q_std": 1e-4, "qd_std": 1e-2}})),
-    "delay_1": ("delay 1 sample (0.2 ms)", _on_every_joint(lambda j: {"delay": {"samples": 1}})),
-    "delay_5": ("delay 5 samples (1 ms)", _on_every_joint(lambda j: {"delay": {"samples": 5}})),
-    "delay_25": ("delay 25 samples (5 ms)",
-                 _on_every_joint(lambda j: {"delay": {"samples": 25}})),
-    "dropout_5": ("5 % of samples dropped, last held",
-                  _on_every_joint(lambda j: {"dropout": {"probability": 0.05}})),
-}
-#: the noise-seed Monte Carlo's condition: the encoders with the low noise on top
-SENSOR_MONTECARLO = ("PUMA 560 encoders (velocity measured) and noise σ_q 1e-5 rad, σ_q̇ 1e-3 "
-                     "rad/s", _on_every_joint(lambda j: {
-                         "quantization": {"counts_per_rev": PUMA560_ENCODER_COUNTS[j - 1]},
-                         "noise": {"q_std": 1e-5, "qd_std": 1e-3}}))
-
-
-def sensor_tasks(controllers: list[str], duration_s: float) -> list[dict]:
-    """Every condition x controller."""
-    return [{"scenario": "normal", "controller": c, "duration_s": duration_s, "condition": name,
-             "sensors": section}
-            for name, (_, section) in SENSOR_CONDITIONS.items() for c in controllers]
-
-
-def column(r: dict) -> str:
-    """A sweep result's column: its controller."""
-    return r["controller"]
-
-
-def sensor_montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> list[dict]:
-    return [{"scenario": "normal", "controller": c, "duration_s": duration_s,
-             "condition": "montecarlo", "sensors": SENSOR_MONTECARLO[1], "sensor_seed": k}
-            for c in controllers for k in range(seeds)]
-
-
-def horizon_tasks(duration_s: float) -> list[dict]:
-    return [{"scenario": scen, "controller": c, "duration_s": duration_s, "variant": c}
-            for scen in HORIZON_SCENARIOS
-            for c in HORIZON_LAWS + (("ppc_limited",) if scen in HORIZON_SEARCHING else ())]
-
-
-def summarize_search(results: list[dict]) -> dict[str, dict[str, int]]:
-    """scenario/variant -> runs that kept the bound, of how many."""
-    out: dict[str, dict[str, int]] = {}
-    for r in results:
-        d = out.setdefault(f"{r['scenario']}/{r['variant']}", {"kept": 0, "runs": 0})
-        d["runs"] += 1
-        d["kept"] += bool(r["ppb_satisfied"])
-    return out
-
-
-def summarize_severity(results: list[dict]) -> dict[str, float | None]:
-    """Largest b2 each controller survives with the bound kept, and all smaller ones too."""
-    out = {}
-    for c in dict.fromkeys(r["controller"] for r in results):
-        ok = sorted((r["b2"], r["ppb_satisfied"]) for r in results if r["controller"] == c)
-        best = None
-        for b, good in ok:
-            if not good:
-                break
-            best = b
-        out[c] = best
-    return out
+STUDIES = studies.STUDIES
 
 
 def _plot(kind: str, results: list[dict], out: Path) -> Path:
@@ -420,82 +195,104 @@ def _kept_fraction(results: list[dict], controllers: list[str]) -> dict[str, flo
             / max(1, sum(1 for r in results if r["controller"] == c)) for c in controllers}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
+def _scenario_list(text: str) -> list[str]:
+    """An argparse type: comma-separated names of scenarios in ``scenarios/``."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    missing = [n for n in names if not (SCENARIO_DIR / f"{n}.yaml").is_file()]
+    if not names or missing:
+        raise argparse.ArgumentTypeError(
+            f"no scenario named {', '.join(missing) or repr(text)} in {SCENARIO_DIR}")
+    return names
+
+
+def _arguments(argv: list[str] | None) -> argparse.Namespace:
+    ap = Parser(prog="sweep.py", description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("kind", choices=["severity", "montecarlo", "search", "horizon", "sensors",
                                      "sensor_montecarlo", *STUDIES])
-    ap.add_argument("--controllers",
+    ap.add_argument("--controllers", type=controller_list,
                     help=f"default: {','.join(CONTROLLERS)}")
-    ap.add_argument("--b2", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95")
-    ap.add_argument("--seeds", type=int, help="Monte Carlo seeds (default 50; sensor_montecarlo: 30)")
-    ap.add_argument("--rates", help="search: rates [Hz] (default "
+    ap.add_argument("--b2", type=numbers(0.0, 1.0, "effectiveness losses in [0, 1)"),
+                    default=[0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95])
+    ap.add_argument("--seeds", type=whole(1, 100_000, "a whole number"),
+                    help="Monte Carlo seeds (default 50; sensor_montecarlo: 30)")
+    ap.add_argument("--rates", type=numbers(1.0, 1e9, "rates [Hz]"),
+                    help="search: rates [Hz] (default "
                     f"{','.join(f'{x:g}' for x in SEARCH_RATES)}); limit: each a multiple of the "
                     "first, on whose grid it is scored (default "
                     f"{','.join(f'{x:g}' for x in studies.LIMIT_RATES)})")
-    ap.add_argument("--xi0", default="0,1,2,3,3.5,4,5,6", help="search: xi(0) values")
-    ap.add_argument("--duration", type=float,
+    ap.add_argument("--xi0", type=numbers(-1e6, 1e6, "xi(0) values"),
+                    default=[0, 1, 2, 3, 3.5, 4, 5, 6], help="search: xi(0) values")
+    ap.add_argument("--duration", type=number(0.0, 1e7, "a horizon [s]", low_open=True),
                     help="horizon [s] (default 60; horizon: 600; search: per scenario; "
                          "offset_rate: 10)")
-    ap.add_argument("--scenarios", help="limit, torque, tuned: comma-separated scenarios")
+    ap.add_argument("--scenarios", type=_scenario_list,
+                    help="limit, torque, tuned: comma-separated scenarios")
     ap.add_argument("--tuning", type=Path, default=Path("report/tuning/tuned.json"),
                     help="tuned, tuned_envelope: the gains scenarios/tune.py wrote")
     ap.add_argument("--dask", metavar="ADDRESS", help="scheduler address of a Dask cluster")
-    ap.add_argument("--workers", type=int, help="local pool size (default: cores)")
+    ap.add_argument("--workers", type=whole(1, 1024, "a whole number"),
+                    help="local pool size (default: cores)")
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
     ap.add_argument("--replot", action="store_true", help="redraw the plot from OUT/KIND.json")
-    args = ap.parse_args(argv)
-    exit_unless_libraries_start()
-    from puma_sim_node import compiling
-    compiling.prepare_cache()
+    return ap.parse_args(argv)
+
+
+def _tasks(args: argparse.Namespace) -> list[dict]:
+    """The tasks of the sweep ``args.kind`` asks for; Refused naming an argument at fault."""
+    ctrls = args.controllers or list(CONTROLLERS)
+    scens = args.scenarios
+    if args.kind == "limit":
+        try:
+            return studies.limit_tasks(args.duration or 60.0, args.rates, scens,
+                                       [c for c in ctrls if c in studies.LIMIT_LAWS])
+        except ValueError as err:
+            raise Refused(err) from None
+    if args.kind == "offset_rate":
+        return studies.offset_rate_tasks(args.duration or 10.0, args.controllers)
+    if args.kind == "envelope":
+        return studies.envelope_tasks(args.duration or 60.0, ctrls)
+    if args.kind == "torque":
+        return studies.torque_tasks(args.duration or 60.0, scens or SCENARIOS, ctrls)
+    if args.kind == "inertia":
+        return studies.inertia_tasks(args.duration or 60.0, ctrls)
+    if args.kind in ("tuned", "tuned_envelope"):
+        try:
+            tuned = json.loads(args.tuning.read_text())["gains"]
+        except (ValueError, KeyError, TypeError) as err:
+            raise Refused(f"--tuning {args.tuning}: not the gains scenarios/tune.py writes "
+                          f"({type(err).__name__}: {err})") from None
+        if args.kind == "tuned":
+            return studies.tuned_tasks(args.duration or 60.0, scens or SCENARIOS, tuned, ctrls)
+        return studies.envelope_tasks(args.duration or 60.0, ctrls, tuned)
+    if args.kind == "severity":
+        if max(args.b2) >= 1.0:
+            raise Refused(f"--b2: an effectiveness loss must be below 1, got {max(args.b2):g}")
+        return severity_tasks(args.b2, ctrls, args.duration or 60.0)
+    if args.kind == "montecarlo":
+        return montecarlo_tasks(args.seeds or 50, ctrls, args.duration or 60.0)
+    if args.kind == "sensors":
+        return sensor_tasks(ctrls, args.duration or 60.0)
+    if args.kind == "sensor_montecarlo":
+        return sensor_montecarlo_tasks(args.seeds or 30, ctrls, args.duration or 60.0)
+    if args.kind == "search":
+        return search_tasks(args.rates or list(SEARCH_RATES), args.xi0)
+    return horizon_tasks(args.duration or 600.0)
+
+
+@command.boundary
+def main(argv: list[str] | None = None) -> int:
+    args = _arguments(argv)
+    preflight.require()
     if args.replot:
         doc = json.loads((args.out / f"{args.kind}.json").read_text())
         print(f"plot: {_plot(args.kind, doc['results'], args.out)}")
         return 0
-    ctrls = [c for c in (args.controllers or ",".join(CONTROLLERS)).split(",") if c]
-    scens = args.scenarios.split(",") if args.scenarios else None
-    if args.kind == "limit":
-        try:
-            try:
-                rates = [float(x) for x in args.rates.split(",")] if args.rates else None
-            except ValueError:
-                raise ValueError(f"--rates: expected comma-separated numbers [Hz], got "
-                                 f"{args.rates!r}") from None
-            tasks = studies.limit_tasks(args.duration or 60.0, rates, scens,
-                                        [c for c in ctrls if c in studies.LIMIT_LAWS])
-        except ValueError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-    elif args.kind == "offset_rate":
-        tasks = studies.offset_rate_tasks(args.duration or 10.0,
-                                          args.controllers and ctrls or None)
-    elif args.kind == "envelope":
-        tasks = studies.envelope_tasks(args.duration or 60.0, ctrls)
-    elif args.kind == "torque":
-        from scenarios.paper import SCENARIOS
-        tasks = studies.torque_tasks(args.duration or 60.0, scens or SCENARIOS, ctrls)
-    elif args.kind == "inertia":
-        tasks = studies.inertia_tasks(args.duration or 60.0, ctrls)
-    elif args.kind in ("tuned", "tuned_envelope"):
-        tuned = json.loads(args.tuning.read_text())["gains"]
-        if args.kind == "tuned":
-            from scenarios.paper import SCENARIOS
-            tasks = studies.tuned_tasks(args.duration or 60.0, scens or SCENARIOS, tuned, ctrls)
-        else:
-            tasks = studies.envelope_tasks(args.duration or 60.0, ctrls, tuned)
-    elif args.kind == "severity":
-        tasks = severity_tasks([float(b) for b in args.b2.split(",")], ctrls, args.duration or 60.0)
-    elif args.kind == "montecarlo":
-        tasks = montecarlo_tasks(args.seeds or 50, ctrls, args.duration or 60.0)
-    elif args.kind == "sensors":
-        tasks = sensor_tasks(ctrls, args.duration or 60.0)
-    elif args.kind == "sensor_montecarlo":
-        tasks = sensor_montecarlo_tasks(args.seeds or 30, ctrls, args.duration or 60.0)
-    elif args.kind == "search":
-        tasks = search_tasks([float(x) for x in args.rates.split(",")] if args.rates
-                             else list(SEARCH_RATES),
-                             [float(x) for x in args.xi0.split(",")])
-    else:
-        tasks = horizon_tasks(args.duration or 600.0)
+    problem = folder_problem(args.out)
+    if problem:                                   # before hours of runs, not after them
+        raise Refused(f"--out {args.out}: {problem}")
+    compiling.prepare_cache()
+    ctrls = args.controllers or list(CONTROLLERS)
+    tasks = _tasks(args)
     t0 = time.monotonic()
     results = run_tasks(tasks, args.dask, args.workers)
     args.out.mkdir(parents=True, exist_ok=True)

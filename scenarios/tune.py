@@ -18,14 +18,19 @@ OUT/tuned.json (law -> best gains as a scenario file's ``gains`` entry), which
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from puma_sim_node.process import exit_unless_libraries_start
+from scenarios import command
+
+command.start()                                 # before the imports that start numpy and numba
+from puma_sim_node import compiling
+from scenarios import preflight
+from scenarios.command import Parser, Refused, whole
+from scenarios.analysis.tasks import pool_map, run_task
+from scenarios.config import folder_problem
 
 #: law -> the gains a study tunes (each by one multiplier)
 TUNED: dict[str, tuple[str, ...]] = {
@@ -59,7 +64,6 @@ def scaled(law: str, multipliers: dict[str, float]) -> dict[str, object]:
 def evaluate(law: str, multipliers: dict[str, float]) -> dict:
     """One trial: scenario 1 with the scaled gains; (objective, constraint, the run's metrics)."""
     from scenarios.analysis.scoring import torque_ratio
-    from scenarios.sweep import run_task
     r = run_task({"scenario": SCENARIO, "controller": law, "duration_s": DURATION_S,
                   "gains": scaled(law, multipliers)})
     torque = None if r["diverged_at_s"] is not None else torque_ratio(r)
@@ -106,26 +110,28 @@ def study(law: str, trials: int, seed: int) -> dict:
             "history": [results[k] for k in sorted(results)]}
 
 
+@command.boundary
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
-    ap.add_argument("--trials", type=int, default=60)
-    ap.add_argument("--seed", type=int, default=0)
+    ap = Parser(prog="tune.py", description=(__doc__ or "").partition("\n")[0])
+    ap.add_argument("--trials", type=whole(1, 100_000, "a whole number"), default=60)
+    ap.add_argument("--seed", type=whole(0, 2 ** 32 - 1, "a seed"), default=0)
     ap.add_argument("--laws", default=",".join(TUNED))
     ap.add_argument("--out", type=Path, default=Path("report/tuning"))
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=whole(1, 1024, "a whole number"), default=2)
     args = ap.parse_args(argv)
-    exit_unless_libraries_start()
     laws = [x for x in args.laws.split(",") if x]
     bad = [x for x in laws if x not in TUNED]
-    if bad or args.trials < 1:
-        print(f"error: --laws: not tunable: {bad} (choose from {', '.join(TUNED)})" if bad
-              else f"error: --trials must be >= 1, got {args.trials}", file=sys.stderr)
-        return 2
-    from puma_sim_node import compiling
+    if bad or not laws:
+        raise Refused(f"--laws: not tunable: {bad or args.laws!r} (choose from "
+                      f"{', '.join(TUNED)})")
+    preflight.require()
+    problem = folder_problem(args.out)
+    if problem:                                   # before the trials, not after them
+        raise Refused(f"--out {args.out}: {problem}")
     compiling.prepare_cache()
     args.out.mkdir(parents=True, exist_ok=True)
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        docs = list(pool.map(study, laws, [args.trials] * len(laws), [args.seed] * len(laws)))
+    docs = pool_map(study, laws, [args.trials] * len(laws), [args.seed] * len(laws),
+                    workers=args.workers)
     tuned = {}
     for doc in docs:
         (args.out / f"{doc['law']}.json").write_text(json.dumps(doc, indent=2))

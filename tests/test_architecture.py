@@ -152,3 +152,132 @@ def test_status_messages_round_trip_and_a_line_that_is_not_one_is_named():
                       ("[1, 2]", "no known status")):
         with pytest.raises(ValueError, match=why):
             st.decode(line)
+
+
+#: The commands: modules a user runs; no module of the tree imports one of them.
+COMMANDS = ("scenarios.run", "scenarios.score", "scenarios.paper", "scenarios.sweep",
+            "scenarios.tune", "scenarios.bench", "scenarios.bench_plant",
+            "scenarios.analysis.experiments")
+
+
+def _module_of(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """module -> the project's modules it imports, at its top or inside a function (each
+    ``from package import module`` counted as the module)."""
+    modules = {_module_of(p): p for p in _sources()}
+    graph = {}
+    for name, path in modules.items():
+        deps = set()
+        for mod, names in _imports(path):
+            deps |= {m for m in (mod, *(f"{mod}.{n}" for n in names)) if m in modules}
+        graph[name] = deps - {name}
+    return graph
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of ``graph`` (a list of modules, the first again at the end), or None."""
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        path.append(m)
+        for d in sorted(graph.get(m, ())):
+            if state.get(d) == 1:
+                return path[path.index(d):] + [d]
+            if d not in state and (found := visit(d)):
+                return found
+        state[m] = 2
+        path.pop()
+        return None
+    for m in sorted(graph):
+        if m not in state and (found := visit(m)):
+            return found
+    return None
+
+
+def test_the_cycle_finder_finds_a_circle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
+
+
+def test_no_import_circle_counting_imports_inside_functions():
+    """Libraries under commands, no module importing back up: a circle hidden by a function's
+    local import is a circle too."""
+    graph = _import_graph()
+    assert len(graph) >= 40 and graph["scenarios.run"], graph.get("scenarios.run")
+    assert _cycle(graph) is None, " -> ".join(_cycle(graph))
+
+
+def test_no_module_imports_a_command():
+    """A command is run (``python scenarios/X.py``, a subprocess of another command), never
+    imported: what two commands share is a library."""
+    graph = _import_graph()
+    assert set(COMMANDS) <= set(graph)
+    for name, deps in graph.items():
+        assert not deps & set(COMMANDS), f"{name} imports the command(s) {deps & set(COMMANDS)}"
+
+
+def _compiles_a_kernel(path: Path) -> bool:
+    """``path`` decorates a function with one of compiling's jit decorators (read by AST)."""
+    jits = {"jit", "jit_numpy_errors", "jit_nogil", "jit_shared"}
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, (ast.FunctionDef, ast.Call)):
+            for d in (node.decorator_list if isinstance(node, ast.FunctionDef) else [node.func]):
+                name = d.attr if isinstance(d, ast.Attribute) else getattr(d, "id", None)
+                if name in jits:
+                    return True
+    return False
+
+
+def test_the_kernel_cache_digest_covers_every_module_a_kernel_reaches_and_no_other():
+    """The digest's files (found by text) hold every module that compiles a kernel and every
+    module those import, directly or not (found here by AST, imports in functions included);
+    the formats but the CDR kernels, the process helpers and the harness are not among them."""
+    from puma_sim_node.compiling import kernel_sources
+    covered = {p.resolve() for p in kernel_sources()}
+    graph = _import_graph()
+    files = {_module_of(p): p.resolve() for p in _sources()}
+    roots = [m for m, p in files.items() if _compiles_a_kernel(p) and m != "puma_sim_node.compiling"]
+    assert {"puma_sim_node.model", "puma_sim_node.plant", "ppc_controller_node.ppc",
+            "fault_injector_node.faults", "scenarios.backends._loop"} <= set(roots)
+    reached, todo = set(roots), list(roots)
+    while todo:
+        for d in graph[todo.pop()] - reached:
+            reached.add(d)
+            todo.append(d)
+    missing = {m for m in reached if files[m] not in covered}
+    assert not missing, f"kernels reach modules the digest misses: {sorted(missing)}"
+    for m in ("puma_sim_node.formats.mcap_writer", "puma_sim_node.formats.mcap_reader",
+              "puma_sim_node.formats.mcap_recover", "puma_sim_node.process",
+              "puma_sim_node.ros_common", "scenarios.run", "scenarios.config"):
+        assert files[m] not in covered, m
+
+
+def test_an_edit_of_a_formats_file_keeps_the_kernel_cache_and_an_edit_of_a_core_file_does_not(
+        tmp_path):
+    """The cache folder is named by the digest: an edit that keeps it loads every kernel from
+    the cache (compiles nothing); one that changes it compiles afresh."""
+    import shutil
+
+    from puma_sim_node.compiling import source_digest
+    for pkg in PACKAGES:
+        shutil.copytree(ROOT / pkg, tmp_path / pkg,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.yaml", "*.json"))
+    before = source_digest(tmp_path)
+    assert before == source_digest(ROOT)
+    for kept in ("puma_sim_node/formats/mcap_writer.py", "puma_sim_node/process.py",
+                 "scenarios/run.py", "scenarios/backends/inprocess.py"):
+        with open(tmp_path / kept, "a") as f:
+            f.write("\n# an edit\n")
+        assert source_digest(tmp_path) == before, kept
+    for changed in ("puma_sim_node/model.py", "puma_sim_node/conventions.py",
+                    "ppc_controller_node/ppc.py", "scenarios/backends/_loop.py"):
+        with open(tmp_path / changed, "a") as f:
+            f.write("\n# an edit\n")
+        assert source_digest(tmp_path) != before, changed
+        before = source_digest(tmp_path)

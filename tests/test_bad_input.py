@@ -128,7 +128,7 @@ def _nothing_may_start(monkeypatch):
     def started(*_, **__):
         raise AssertionError("the input was accepted and a run was started")
     monkeypatch.setattr(run, "run_all", started)
-    monkeypatch.setattr(run, "lease_domain", started)
+    monkeypatch.setattr(run, "domains", started)
 
 
 def _exists(path: Path) -> bool:
@@ -364,3 +364,45 @@ def test_the_real_command_refuses_in_one_line(tmp_path, content):
     assert p.returncode == 2 and p.stdout == "", p.stdout + p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr, p.stderr
     assert not out.exists()
+
+
+def _number_keys(cls, prefix: str = ""):
+    """The dotted key of every float field of a scenario file (sections, joints, stages)."""
+    import dataclasses
+    import typing
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        inner = [a for a in typing.get_args(kind) if a is not type(None)]
+        if kind is float:
+            yield prefix + f.name
+        elif dataclasses.is_dataclass(kind) or (inner and dataclasses.is_dataclass(inner[0])):
+            yield from _number_keys(kind if dataclasses.is_dataclass(kind) else inner[0],
+                                    f"{prefix}{f.name}.")
+
+
+def test_every_number_of_a_scenario_at_the_float_extremes_is_resolved_or_refused(tmp_path):
+    """Each float key of a scenario file (found from the schema, not listed), set to a huge,
+    a tiny or a huge negative value, either resolves into a run with a whole sample count or
+    is refused naming its key: never another exception (an overflow in the sample count)."""
+    import yaml
+
+    from scenarios.config import Scenario, ScenarioError, load_scenario, resolve
+    keys = list(_number_keys(Scenario))
+    assert {"duration_s", "control_rate_hz", "bound.gamma1",
+            "faults.joint_2.effectiveness.b"} <= set(keys) and len(keys) > 30
+    f = tmp_path / "s.yaml"
+    for key in keys:
+        for value in (1e300, -1e300, 1e-300, 1e19):
+            doc = {"name": "x", "duration_s": 0.01}
+            section = doc
+            for part in key.split(".")[:-1]:
+                section = section.setdefault(part, {})
+            section[key.split(".")[-1]] = value
+            f.write_text(yaml.safe_dump(doc))
+            try:
+                r = resolve(load_scenario(f))
+            except ScenarioError as err:
+                assert key.split(".")[0] in str(err), (key, value, str(err))  # its section
+                continue
+            assert isinstance(r.samples, int) and r.samples >= 1, (key, value)

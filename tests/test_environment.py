@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from puma_sim_node import compiling
-from scenarios import run
+from scenarios import preflight, run
 from test_bad_input import GOOD, _nothing_may_start, _refused  # noqa: F401 (the fixture)
 from test_e2e import RUN
 
@@ -135,8 +135,8 @@ def test_a_kernel_cache_that_cannot_take_a_compiled_kernel_is_one_line(procs, tm
     aside here to reach the compilation.)"""
     f = _scenario(tmp_path)
     code = ("import sys; sys.path.insert(0, %r)\n"
-            "from scenarios import run\n"
-            "run._disk_problem = lambda r: None\n"
+            "from scenarios import preflight, run\n"
+            "preflight.CHECKS = tuple(c for c in preflight.CHECKS if c.name != 'disk')\n"
             "sys.exit(run.main([%r, '--backend', %r, '--out', %r, '--no-plots']))\n"
             % (str(ROOT), str(f), backend, str(tmp_path / "out")))
     env = {**procs.env, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
@@ -536,6 +536,6 @@ def test_warning_filters_the_ros_wheels_cannot_import_under_are_one_line(
                     tmp_path / "out")
     assert line.startswith("error: PYTHONWARNINGS=error: the ROS 2 wheels' own imports fail")
     assert "DeprecationWarning" in line and "--backend inprocess" in line, line
-    assert run._ros_problem("inprocess") is None
+    assert preflight.ros_problem("inprocess") is None
     monkeypatch.setenv("PYTHONWARNINGS", "error,ignore::DeprecationWarning")
-    assert run._ros_problem(backend) is None
+    assert preflight.ros_problem(backend) is None

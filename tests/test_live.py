@@ -139,7 +139,7 @@ def test_a_port_a_live_run_just_served_on_is_free_for_the_next_live_run():
     """Right after a live run (its connections closing, TIME_WAIT on the server's side), the
     check before a run finds the port free and the live server listens on it again."""
     from scenarios.recording.live import LiveServer
-    from scenarios.run import _port_free
+    from scenarios.preflight import port_free as _port_free
     port = _closed_by_the_listener()
     _port_free(port)
     server = LiveServer(port, {rc.TOPIC_JOINT_STATES: ("sensor_msgs/msg/JointState",

@@ -333,7 +333,7 @@ def test_the_score_table_fits_80_columns_and_keeps_every_digit():
 
     from rich.console import Console
 
-    from scenarios.score import print_table
+    from scenarios.analysis.summary import print_table
     row = {"controller": "logblf", "rms_rad": [1.23e-05, 0.000456, 7.89e-07],
            "max_error_norm_after_settling_rad": 0.000891, "ppb_satisfied": True,
            "first_entry_s": 0.0176, "max_abs_effort_Nm": [39_800.0, 1.5, None],
@@ -381,7 +381,7 @@ def test_score_py_writes_beside_a_run_and_replaces_nothing_unless_asked(tmp_path
 def test_a_damaged_recording_is_listed_unscored_not_a_traceback(tmp_path, damage):
     """Whatever is wrong inside a file (a scribbled footer or chunk, a cut), scoring names it
     and goes on with the other runs."""
-    from scenarios.score import score_recordings
+    from scenarios.analysis.summary import score_recordings
     good, bad = tmp_path / "pid.mcap", tmp_path / "ppc.mcap"
     _synthetic(good, np.zeros((200, 3)), n=200)
     _synthetic(bad, np.zeros((200, 3)), n=200, scenario=_record("ppc"))

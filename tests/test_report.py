@@ -85,7 +85,7 @@ def test_paper_table2_is_quoted_as_printed():
 def test_the_sensor_robustness_table_is_read_from_the_sweep_results():
     """Each cell of the committed sensor table is its run in report/sweeps/sensors.json, and
     every condition x controller (the six laws and the PC's variants) is there."""
-    from scenarios.sweep import SENSOR_CONDITIONS, column
+    from scenarios.analysis.tasks import SENSOR_CONDITIONS, column
     text = (REPORT / "report.md").read_text()
     part = text[text.index("## Sensor faults"):]
     part = part[:part.index("**Chattering**")]

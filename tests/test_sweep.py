@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from scenarios.sweep import (montecarlo_tasks, run_tasks, sensor_montecarlo_tasks, severity_tasks,
+from scenarios.analysis.tasks import (montecarlo_tasks, run_tasks, sensor_montecarlo_tasks, severity_tasks,
                              summarize_severity)
 
 
@@ -33,7 +33,7 @@ def test_sweep_gives_the_same_answers_on_the_local_pool_and_on_dask(local_cluste
 def test_a_sensor_task_reads_through_its_condition_and_its_seed():
     """Each sensor condition changes what the law reads, so E moves off the exact state's;
     the noise seed changes E in the Monte Carlo, and a rerun does not."""
-    from scenarios.sweep import SENSOR_CONDITIONS, sensor_tasks
+    from scenarios.analysis.tasks import SENSOR_CONDITIONS, sensor_tasks
     tasks = sensor_tasks(["smpid"], 0.3)
     assert [t["condition"] for t in tasks] == list(SENSOR_CONDITIONS)
     res = run_tasks(tasks, workers=2)
@@ -58,7 +58,7 @@ def test_a_bad_severity_is_refused():
 def test_a_search_task_runs_at_its_rate_with_its_gains():
     """The task's rate and gain overrides are what runs: from xi(0) = 0 the literal law
     diverges within a few hundredths of a second, the gain-limited one does not (1 s)."""
-    from scenarios.sweep import SEARCH_VARIANTS, run_task, search_tasks
+    from scenarios.analysis.tasks import SEARCH_VARIANTS, run_task, search_tasks
     tasks = [t for t in search_tasks([2000.0], [0.0]) if t["scenario"] == "unknown_direction"
              and t["gains"]["nussbaum"] == "xi2_cos"]
     assert [t["variant"] for t in tasks] == list(SEARCH_VARIANTS)
@@ -131,6 +131,11 @@ def test_every_envelope_cell_is_a_valid_scenario_fault_section_and_the_limits_bi
 
 def test_the_limit_study_refuses_rates_it_cannot_score_on_one_grid(capsys):
     from scenarios import sweep
-    for bad in ("5000,7500", "5000,abc", "5000,-10000"):
-        assert sweep.main(["limit", "--rates", bad, "--out", "/tmp/unused"]) == 2
-        assert "error: --rates: " in capsys.readouterr().err
+    for bad in ("5000,7500", "5000,abc", "5000,-10000", "", "5000,inf"):
+        try:
+            code = sweep.main(["limit", "--rates", bad, "--out", "/tmp/unused"])
+        except SystemExit as exit_:                 # refused by the parser
+            code = exit_.code
+        err = capsys.readouterr().err
+        assert code == 2 and err.startswith("error: ") and "--rates" in err, (bad, err)
+        assert err.count("\n") == 1, err

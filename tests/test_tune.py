@@ -30,7 +30,7 @@ def test_a_seeded_study_is_reproducible_and_its_best_is_feasible_and_no_worse(sh
 
 def test_the_tuned_gains_are_what_the_tuned_sweep_runs(tmp_path, short):
     from scenarios.analysis.studies import tuned_tasks
-    from scenarios.sweep import run_task
+    from scenarios.analysis.tasks import run_task
     doc = tune.study("ppc", 3, seed=0)
     path = tmp_path / "tuned.json"
     path.write_text(json.dumps({"trials": 3, "seed": 0, "gains": {"ppc": doc["best_gains"]}}))

@@ -12,16 +12,20 @@ faults make them diverge (the paper reports both unstable there). Results: OUT/e
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
-from puma_sim_node.process import exit_unless_libraries_start
+from scenarios import command
 
-exit_unless_libraries_start()                   # before numpy and numba start
+command.start()                                 # before numpy and numba start
 import numpy as np
+
+from puma_sim_node import compiling
+from scenarios import preflight
+from scenarios.command import Parser, Refused, number, whole
+from scenarios.config import folder_problem
 
 #: the paper's Table 2 PC row of scenario 1 [rad]
 PAPER_PC_NORMAL = (3.58e-4, 3.73e-4, 3.77e-4)
@@ -110,7 +114,7 @@ def differ(duration_s: float = 60.0) -> dict:
 def instability(duration_s: float = 60.0, workers: int | None = None) -> dict:
     """Scenario 2 with PID's and SMPID's gains scaled by c: where each diverges."""
     from ppc_controller_node.laws import gain_defaults
-    from scenarios.sweep import run_tasks
+    from scenarios.analysis.tasks import run_tasks
     tasks = []
     for c in ("pid", "smpid"):
         d = gain_defaults(c)
@@ -123,13 +127,18 @@ def instability(duration_s: float = 60.0, workers: int | None = None) -> dict:
     return {"scales": list(GAIN_SCALES), "results": results}
 
 
+@command.boundary
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
+    ap = Parser(prog="experiments", description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
-    ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--workers", type=int)
+    ap.add_argument("--duration", type=number(0.0, 1e7, "a horizon [s]", low_open=True),
+                    default=60.0)
+    ap.add_argument("--workers", type=whole(1, 1024, "a whole number"))
     args = ap.parse_args(argv)
-    from puma_sim_node import compiling
+    preflight.require()
+    problem = folder_problem(args.out)
+    if problem:                                   # before the runs, not after them
+        raise Refused(f"--out {args.out}: {problem}")
     compiling.prepare_cache()
     t0 = time.monotonic()
     doc = {"differ": differ(args.duration), "instability": instability(args.duration,

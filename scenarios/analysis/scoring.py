@@ -27,6 +27,7 @@ import numpy as np
 from puma_sim_node import conventions as rc
 from scenarios.config import Bound, Resolved, ScenarioError
 from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
+from puma_sim_node.plant import healthy_rows
 
 TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
           rc.TOPIC_APPLIED_EFFORT]
@@ -99,7 +100,8 @@ def load_run(path: str | Path) -> Run:
 def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, u: np.ndarray,
                  settling_time_s: float, gamma1: float, max_speed_rad_s: float = 1000.0) -> dict:
     """The metrics of the module docstring from aligned arrays."""
-    bad = ~np.isfinite(q).all(1) | ~np.isfinite(qd).all(1) | (np.abs(qd) > max_speed_rad_s).any(1)
+    bad = ~healthy_rows(np.ascontiguousarray(q, dtype=np.float64),
+                        np.ascontiguousarray(qd, dtype=np.float64), float(max_speed_rad_s))
     diverged = float(t[np.argmax(bad)]) if bad.any() else None
     good = ~bad & np.isfinite(x_d).all(1)     # a last sample the controller never answered
     e1 = (q - x_d)[good]                        # (failed run) has no reference: not scored

@@ -346,7 +346,7 @@ def _from_zero(results: list[dict], scenario: str) -> dict[str, list[float]]:
 
 def sensors(sweeps: Path) -> list[str]:
     """The sensor-fault robustness table and the noise-seed Monte Carlo (beyond the paper)."""
-    from scenarios.sweep import column
+    from scenarios.analysis.tasks import column
     doc = _load(sweeps / "sensors.json")
     if doc is None:
         return []

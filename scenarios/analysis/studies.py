@@ -17,6 +17,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+#: the kinds of study (where each law really holds), each a kind of ``scenarios/sweep.py``
+STUDIES = ["limit", "offset_rate", "envelope", "torque", "inertia", "tuned", "tuned_envelope"]
+
 #: the laws of the studies, the sweeps and the report's tables: the paper's five, the PC's
 #: named variants (ppc_no_feedforward is an experiment, not a row), computed torque
 LAWS = ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone", "ppc_limited", "ppc_shaped",

@@ -27,6 +27,11 @@ BEYOND_LOCALHOST = ("ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER", "ROS_SUPER_CLIEN
                     "ROS_LOCALHOST_ONLY")
 
 
+class DomainBusy(RuntimeError):
+    """The domain asked for is held by another run of this machine, every domain of
+    :data:`DOMAIN_RANGE` is, or the folder of the leases cannot be used; one line."""
+
+
 class DomainLease:
     """An exclusively held ROS domain id; release with :meth:`close` (or use as a context)."""
 
@@ -57,13 +62,26 @@ class DomainLease:
 
 
 def _folder() -> Path:
+    """The folder of the leases; DomainBusy naming it when it cannot be made or written."""
     folder = Path(tempfile.gettempdir()) / "puma_ppc_domains"
-    folder.mkdir(exist_ok=True)
+    try:
+        folder.mkdir(exist_ok=True)
+    except OSError as err:
+        raise DomainBusy(f"{folder}: the folder of the ROS domain leases cannot be made "
+                         f"({err.strerror or err}): point TMPDIR at a writable folder") from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise DomainBusy(f"{folder}: the folder of the ROS domain leases is not writable: "
+                         f"point TMPDIR at a writable folder")
     return folder
 
 
 def _try_hold(folder: Path, domain_id: int) -> DomainLease | None:
-    fd = os.open(folder / f"{domain_id}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    """The lease of ``domain_id``, or None while another process holds it (or its lock file,
+    another user's, cannot be opened)."""
+    try:
+        fd = os.open(folder / f"{domain_id}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    except PermissionError:
+        return None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -83,11 +101,9 @@ def lease_domain(start: int | None = None) -> DomainLease:
         lease = _try_hold(folder, domain_id)
         if lease is not None:
             return lease
-    raise RuntimeError(f"every ROS domain in {DOMAIN_RANGE} is in use on this machine")
-
-
-class DomainBusy(RuntimeError):
-    """The domain asked for is held by another run of this machine."""
+    raise DomainBusy(f"every ROS domain from {DOMAIN_RANGE.start} to {DOMAIN_RANGE.stop - 1} "
+                     f"is held by another run on this machine: wait for one to end, or "
+                     f"export ROS_DOMAIN_ID with a free domain")
 
 
 def hold_domain(domain_id: int, what: str = "") -> DomainLease:

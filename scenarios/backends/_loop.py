@@ -33,7 +33,7 @@ from ppc_controller_node.smpid import smpid_kernel
 from ppc_controller_node.base import sample_inputs
 from ppc_controller_node.plugin import LawError, PluginShell
 from puma_sim_node.compiling import floats3, jit_nogil
-from puma_sim_node.plant import advance
+from puma_sim_node.plant import advance, healthy
 
 COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED = 0, 1, 2, 3
 
@@ -109,15 +109,6 @@ def _store(a: LoopArgs, i: int, q, qd, u, ua, g1, g2, ref, qm, qdm, d) -> None:
 
 
 @njit(inline="always")
-def _healthy(q, qd, max_speed: float) -> bool:
-    ok = True
-    for j in range(3):
-        if not (math.isfinite(q[j]) and math.isfinite(qd[j])) or abs(qd[j]) > max_speed:
-            ok = False
-    return ok
-
-
-@njit(inline="always")
 def _closed_loop(law, a: LoopArgs):
     """Run ``law`` in the loop described by ``a`` (see :func:`run_loop`).
 
@@ -140,7 +131,7 @@ def _closed_loop(law, a: LoopArgs):
         p = a.p_unc if t_plant >= a.t_unc else a.p_nom
         q, qd = advance(p, a.friction, a.substeps, q, qd, ua, h)
         t_plant += h
-        if not _healthy(q, qd, a.max_speed):
+        if not healthy(q, qd, a.max_speed):
             done, status = i + 1, DIVERGED
             break
     return done, status, failed, q, qd, t_plant, u, mem, fmem
@@ -148,10 +139,11 @@ def _closed_loop(law, a: LoopArgs):
 
 def _as_python(loop):
     """``loop`` (an inlined loop of this module) as plain Python: its own code, with the
-    per-sample stages it inlines (:func:`closed_loop_sample`, ``_store``, ``_healthy``) run
-    from their Python sources; the plant's ``advance`` stays the compiled function, called."""
+    per-sample stages it inlines (:func:`closed_loop_sample`, ``_store``) and the plant's
+    divergence test (``healthy``) run from their Python sources; the plant's ``advance`` stays
+    the compiled function, called."""
     py = getattr(loop, "py_func", loop)
-    stages = {f.__name__: getattr(f, "py_func", f) for f in (closed_loop_sample, _store, _healthy)}
+    stages = {f.__name__: getattr(f, "py_func", f) for f in (closed_loop_sample, _store, healthy)}
     return types.FunctionType(py.__code__, {**py.__globals__, **stages}, py.__name__,
                               py.__defaults__, py.__closure__)
 

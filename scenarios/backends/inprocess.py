@@ -6,7 +6,6 @@ injector, and the applied effort is held over [t_k, t_{k+1}] by the RK4 plant. U
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,7 +88,7 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
         if k % keep_every == 0:
             rows.append((t_ns * 1e-9, *s.q, *s.qd, *u, *u_a, *qm, *qdm, *d.e1, *d.scalars()))
         s = plant.step(s, u_a, h, plant_config)
-        if not all(math.isfinite(x) for x in s.q + s.qd) or max(map(abs, s.qd)) > max_speed_rad_s:
+        if not plant.healthy(s.q, s.qd, max_speed_rad_s):
             diverged = (k + 1) * h
             break
     a = np.array(rows)
@@ -161,7 +160,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
 
     from fault_injector_node.faults import FAULT_STATE_NAMES
     from ppc_controller_node.laws import make_law
-    from ppc_controller_node.plugin import LawError, PluginShell
+    from ppc_controller_node.plugin import PluginShell
     from puma_sim_node import visualization
     from puma_sim_node.formats import cdr
     from puma_sim_node import conventions as rc

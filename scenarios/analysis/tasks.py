@@ -1,0 +1,293 @@
+"""The sweeps' runs as data: a task is a dict naming one closed-loop run on the in-process
+cores (a scenario, a controller, a horizon and overrides); :func:`run_task` runs and scores
+it, :func:`run_tasks` runs many on a local process pool or a Dask cluster, and the ``*_tasks``
+functions make the task lists of ``scenarios/sweep.py``, ``scenarios/tune.py`` and the
+experiments; :data:`SCENARIOS` are the report's scenarios.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from concurrent.futures import ProcessPoolExecutor
+
+from scenarios.command import Refused
+
+#: the report's scenarios, in the table's order: the paper's five, then beyond it
+SCENARIOS = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty",
+             "fault_severe", "fast_normal", "fast_fault", "inertia_uncertainty_fast",
+             "unknown_direction", "polarity_reversal"]
+
+
+def with_torque_limits(s, limits=None):
+    """Scenario ``s`` with every actuator saturating at ``limits`` [N m] (default the PUMA
+    560's, :data:`ppc_controller_node.base.PUMA560_TORQUE_LIMITS_NM`): a ``saturation`` stage
+    on each joint (``fault_injector_node/faults.py``), the arm's limit for every law alike."""
+    import dataclasses
+
+    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+    from scenarios.config import _stage_section
+    from fault_injector_node.faults import STAGES
+    limits = limits or PUMA560_TORQUE_LIMITS_NM
+    section = _stage_section(STAGES, "saturation")
+    joints = {f"joint_{j}": dataclasses.replace(
+        getattr(s.faults, f"joint_{j}"), saturation=section(limit_Nm=float(limits[j - 1])))
+        for j in (1, 2, 3)}
+    return dataclasses.replace(s, faults=dataclasses.replace(s.faults, **joints))
+
+
+def task_scenario(task: dict):
+    """The scenario of ``task`` (see :func:`run_task`), its overrides applied."""
+    import dataclasses
+
+    from puma_sim_node import schema
+    from scenarios.config import (SCENARIO_DIR, FaultSection, SensorFaultSection,
+                                  load_scenario)
+
+    s = load_scenario(SCENARIO_DIR / f"{task['scenario']}.yaml")
+    if "trajectory" in task:
+        s = dataclasses.replace(s, trajectory=task["trajectory"])
+    if "inertia_scale" in task:              # the inertial draw's scale (x published tolerance)
+        s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
+            s.inertia_uncertainty, scale=float(task["inertia_scale"])))
+    if "seed" in task:                       # Monte Carlo: another draw of the inertial constants
+        s = dataclasses.replace(s, inertia_uncertainty=dataclasses.replace(
+            s.inertia_uncertainty, seed=int(task["seed"])))
+    if "rate_hz" in task:
+        s = dataclasses.replace(s, control_rate_hz=float(task["rate_hz"]))
+    if "initial_offset" in task:             # q(0) moved off the scenario's [rad]
+        s = dataclasses.replace(s, initial=dataclasses.replace(s.initial, position=tuple(
+            float(a + b) for a, b in zip(s.initial.position, task["initial_offset"]))))
+    if "gains" in task:                      # overrides of the task's controller's gains
+        c = task["controller"]
+        s = dataclasses.replace(s, gains={**s.gains, c: {**s.gains.get(c, {}), **task["gains"]}})
+    if "faults" in task:                     # a scenario file's faults section, replacing its
+        s = dataclasses.replace(s, faults=schema.from_dict(FaultSection, task["faults"], "faults"))
+    if "sensors" in task:                    # sensor faults: a scenario file's sensor_faults
+        sensors = {**task["sensors"], **({"seed": task["sensor_seed"]} if "sensor_seed" in task
+                                         else {})}
+        s = dataclasses.replace(s, sensor_faults=schema.from_dict(
+            SensorFaultSection, sensors, "sensor_faults"))
+    if "b2" in task:                         # severity: joint 2's effectiveness loss
+        j2 = s.faults.joint_2
+        s = dataclasses.replace(s, faults=dataclasses.replace(s.faults, joint_2=dataclasses.replace(
+            j2, effectiveness=dataclasses.replace(j2.effectiveness, b=float(task["b2"])))))
+    if task.get("torque_limited"):           # every actuator saturates at the PUMA 560 limits
+        s = with_torque_limits(s)
+    return s
+
+
+def run_task(task: dict) -> dict:
+    """One closed-loop run described by ``task``: ``scenario`` and ``controller``,
+    ``duration_s``, and optional overrides (:func:`task_scenario`): ``trajectory``,
+    ``inertia_scale``, ``seed``, ``rate_hz``, ``initial_offset``, ``gains``, ``faults``,
+    ``sensors`` (+ ``sensor_seed``), ``b2``, ``torque_limited``; ``keep_every`` scores the run
+    on every k-th sample only (a fast rate's run on a slower rate's grid)."""
+    import numpy as np
+
+    from ppc_controller_node.laws import PC_LAWS, make_law
+    from scenarios.config import resolve
+    from scenarios.backends.inprocess import simulate
+    from scenarios.analysis.scoring import score_arrays
+
+    s = task_scenario(task)
+    # refuses b2 outside [0, 1) like a scenario file
+    r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
+                allow_large=True)
+    c = task["controller"]
+    res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q, r.initial.qd,
+                   r.control_rate_hz, r.duration_s, r.faults, r.max_speed_rad_s,
+                   sensors=r.sensors, keep_every=int(task.get("keep_every", 1)))
+    ts, gamma1 = r.bound.settling_time_s, r.bound.gamma1      # the scenario's yardstick
+    x_d = res.q - res.e1
+    n = len(res.t)
+    t = res.t
+    q, qd, u = res.q, res.qd, res.u
+    if res.diverged_at_s is not None:       # the diverged state is the run's last sample
+        t = np.append(t, res.diverged_at_s)
+        q = np.vstack([q, res.final_state.q])
+        qd = np.vstack([qd, res.final_state.qd])
+        x_d = np.vstack([x_d, x_d[-1:]])
+        u = np.vstack([u, u[-1:]])
+    metrics = score_arrays(t, q, qd, x_d, u, ts, gamma1, r.max_speed_rad_s)
+    extra = {}
+    if c in PC_LAWS and n:
+        xi = res.scalar("xi")
+        extra |= {"xi_end": float(xi[-1]), "xi_max": float(np.max(xi)),
+                 "nussbaum_sign_changes": int(res.scalar("nussbaum_sign_changes")[-1])}
+    return {**task, "samples_run": n, **extra, **{k: metrics[k] for k in (
+        "rms_rad", "max_error_norm_after_settling_rad", "ppb_satisfied", "diverged_at_s",
+        "max_abs_effort_Nm", "first_entry_s", "total_variation_Nm")}}
+
+
+def _quiet_worker() -> None:
+    """A pool worker ignores Ctrl-C: the terminal sends it to the whole process group, and the
+    parent stops its pool (:func:`run_tasks`), so no worker prints a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_tasks(tasks: list[dict], dask_address: str | None = None,
+              workers: int | None = None) -> list[dict]:
+    """Results of ``tasks`` in task order, on a local process pool (:func:`pool_map`) or a
+    Dask cluster; a scheduler that cannot be reached is :class:`~scenarios.command.Refused`,
+    naming it."""
+    if dask_address:
+        return _on_dask(tasks, dask_address)
+    return pool_map(run_task, tasks, workers=workers)
+
+
+def pool_map(fn, *iterables, workers: int | None = None) -> list:
+    """``list(map(fn, *iterables))`` on a local pool of ``workers`` processes (default: the
+    cores). Stopped (Ctrl-C, any exception), the queued calls are cancelled and the workers
+    ended before the exception goes on; a worker ignores Ctrl-C (:func:`_quiet_worker`)."""
+    pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
+                               initializer=_quiet_worker)
+    try:
+        return list(pool.map(fn, *iterables))
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for child in multiprocessing.active_children():     # the pool's workers: ours only
+            child.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True)
+
+
+#: Seconds to reach a Dask scheduler before it is called unreachable.
+DASK_CONNECT_S = 10.0
+
+
+def _on_dask(tasks: list[dict], address: str) -> list[dict]:
+    # distributed is imported here: a local sweep never loads it (seconds of start-up)
+    from distributed import Client
+    try:
+        client = Client(address, timeout=DASK_CONNECT_S)
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        raise Refused(f"--dask {address}: cannot reach the Dask scheduler there within "
+                      f"{DASK_CONNECT_S:g} s ({type(err).__name__}: "
+                      f"{' '.join(str(err).split())[:200]})") from None
+    with client:
+        return client.gather(client.map(run_task, tasks, pure=False))
+
+
+def severity_tasks(b2s: list[float], controllers: list[str], duration_s: float) -> list[dict]:
+    return [{"scenario": "fault", "controller": c, "b2": b, "duration_s": duration_s}
+            for c in controllers for b in b2s]
+
+
+def montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> list[dict]:
+    return [{"scenario": "inertia_uncertainty", "controller": c, "seed": k,
+             "duration_s": duration_s} for c in controllers for k in range(seeds)]
+
+
+#: the two laws the search compares: variant name -> (law, gain overrides)
+SEARCH_VARIANTS = {"literal": ("ppc", {}), "limited": ("ppc_limited", {"sampled_gain_limit": 0.3})}
+SEARCH_SCENARIOS = {"unknown_direction": 20.0, "polarity_reversal": 60.0}
+#: the search's default rates [Hz]
+SEARCH_RATES = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0)
+NUSSBAUMS = ["xi2_sin", "xi2_cos", "exp_cos"]
+
+
+def search_tasks(rates: list[float], xi0s: list[float]) -> list[dict]:
+    return [{"scenario": scen, "controller": law, "duration_s": dur, "rate_hz": rate,
+             "variant": v, "gains": {**gains, "nussbaum": nus, "xi0": xi0}}
+            for scen, dur in SEARCH_SCENARIOS.items() for v, (law, gains) in SEARCH_VARIANTS.items()
+            for nus in NUSSBAUMS for rate in rates for xi0 in xi0s]
+
+
+#: the scenarios of the long-horizon runs, and the laws run there: the paper's PC and
+#: ppc_deadzone everywhere, ppc_limited where the direction is searched (the scenario's gains)
+HORIZON_SCENARIOS = ["normal", "fault", "backlash", "inertia_uncertainty", "fault_severe",
+                     "fast_normal", "fast_fault", "unknown_direction", "polarity_reversal"]
+HORIZON_LAWS = ("ppc", "ppc_deadzone")
+HORIZON_SEARCHING = ("unknown_direction", "polarity_reversal")
+
+
+#: Counts per joint revolution of the PUMA 560's incremental encoders, an assumption (the
+#: reference gives none): 1000 counts per motor revolution (a 250-line encoder read in
+#: quadrature) through the gear ratios 62.61, 107.82, 53.71 of Corke's Robotics Toolbox model;
+#: one count is 1.0e-4, 5.8e-5 and 1.2e-4 rad.
+PUMA560_ENCODER_COUNTS = (62_611.0, 107_815.0, 53_706.0)
+
+
+def _on_every_joint(stages) -> dict:
+    """A scenario file's ``sensor_faults`` section: ``stages(j)`` on joint j = 1, 2, 3."""
+    return {f"joint_{j}": stages(j) for j in (1, 2, 3)}
+
+
+def _encoder(velocity: str, counts=None) -> dict:
+    return _on_every_joint(lambda j: {"quantization": {
+        "counts_per_rev": counts or PUMA560_ENCODER_COUNTS[j - 1], "velocity": velocity}})
+
+
+#: name -> (what it models, the scenario file's sensor_faults section), in the table's order
+SENSOR_CONDITIONS: dict[str, tuple[str, dict]] = {
+    "exact": ("the exact state (the paper)", {}),
+    "encoder": ("PUMA 560 encoders, velocity measured exactly", _encoder("sensor")),
+    "encoder_diff": ("PUMA 560 encoders, velocity differenced", _encoder("difference")),
+    "encoder20_diff": ("20-bit encoders (2^20 counts), velocity differenced",
+                       _encoder("difference", float(2 ** 20))),
+    "noise_low": ("noise σ_q 1e-5 rad, σ_q̇ 1e-3 rad/s",
+                  _on_every_joint(lambda j: {"noise": {"q_std": 1e-5, "qd_std": 1e-3}})),
+    "noise_high": ("noise σ_q 1e-4 rad, σ_q̇ 1e-2 rad/s",
+                   _on_every_joint(lambda j: {"noise": {"q_std": 1e-4, "qd_std": 1e-2}})),
+    "delay_1": ("delay 1 sample (0.2 ms)", _on_every_joint(lambda j: {"delay": {"samples": 1}})),
+    "delay_5": ("delay 5 samples (1 ms)", _on_every_joint(lambda j: {"delay": {"samples": 5}})),
+    "delay_25": ("delay 25 samples (5 ms)",
+                 _on_every_joint(lambda j: {"delay": {"samples": 25}})),
+    "dropout_5": ("5 % of samples dropped, last held",
+                  _on_every_joint(lambda j: {"dropout": {"probability": 0.05}})),
+}
+#: the noise-seed Monte Carlo's condition: the encoders with the low noise on top
+SENSOR_MONTECARLO = ("PUMA 560 encoders (velocity measured) and noise σ_q 1e-5 rad, σ_q̇ 1e-3 "
+                     "rad/s", _on_every_joint(lambda j: {
+                         "quantization": {"counts_per_rev": PUMA560_ENCODER_COUNTS[j - 1]},
+                         "noise": {"q_std": 1e-5, "qd_std": 1e-3}}))
+
+
+def sensor_tasks(controllers: list[str], duration_s: float) -> list[dict]:
+    """Every condition x controller."""
+    return [{"scenario": "normal", "controller": c, "duration_s": duration_s, "condition": name,
+             "sensors": section}
+            for name, (_, section) in SENSOR_CONDITIONS.items() for c in controllers]
+
+
+def column(r: dict) -> str:
+    """A sweep result's column: its controller."""
+    return r["controller"]
+
+
+def sensor_montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> list[dict]:
+    return [{"scenario": "normal", "controller": c, "duration_s": duration_s,
+             "condition": "montecarlo", "sensors": SENSOR_MONTECARLO[1], "sensor_seed": k}
+            for c in controllers for k in range(seeds)]
+
+
+def horizon_tasks(duration_s: float) -> list[dict]:
+    return [{"scenario": scen, "controller": c, "duration_s": duration_s, "variant": c}
+            for scen in HORIZON_SCENARIOS
+            for c in HORIZON_LAWS + (("ppc_limited",) if scen in HORIZON_SEARCHING else ())]
+
+
+def summarize_search(results: list[dict]) -> dict[str, dict[str, int]]:
+    """scenario/variant -> runs that kept the bound, of how many."""
+    out: dict[str, dict[str, int]] = {}
+    for r in results:
+        d = out.setdefault(f"{r['scenario']}/{r['variant']}", {"kept": 0, "runs": 0})
+        d["runs"] += 1
+        d["kept"] += bool(r["ppb_satisfied"])
+    return out
+
+
+def summarize_severity(results: list[dict]) -> dict[str, float | None]:
+    """Largest b2 each controller survives with the bound kept, and all smaller ones too."""
+    out = {}
+    for c in dict.fromkeys(r["controller"] for r in results):
+        ok = sorted((r["b2"], r["ppb_satisfied"]) for r in results if r["controller"] == c)
+        best = None
+        for b, good in ok:
+            if not good:
+                break
+            best = b
+        out[c] = best
+    return out

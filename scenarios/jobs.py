@@ -1,0 +1,207 @@
+"""Running a scenario's controllers: the library ``run.py`` and ``paper.py`` share.
+
+:func:`run_all` runs every controller of a resolved scenario, a few at a time, each on a ROS
+domain of its own (or in-process), with a progress display, and gives the outcomes in the
+scenario's order; :func:`warm_up` loads (or the first time compiles) every kernel before.
+:func:`domains` holds the domains: the user's choice alone, or free ones.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import time
+from concurrent.futures import ThreadPoolExecutor, wait
+from pathlib import Path
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from ppc_controller_node.laws import LAWS, check_law, label
+from puma_sim_node import compiling
+from scenarios.backends._domain import chosen_domain, hold_domain, lease_domain
+from scenarios.backends._warm import warm_up as load_kernels
+from scenarios.backends.orchestrator import CANCEL, RunFailed, RunOutcome, recording_path, run_one
+from scenarios.config import Resolved
+
+
+def controller_list(text: str) -> list[str]:
+    """An argparse type: comma-separated controllers, each a shipped law or a plug-in law's
+    ``module:Class`` that can be made (:func:`~ppc_controller_node.laws.check_law`)."""
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"no controller named; choose from {','.join(LAWS)}, "
+                                         "or name a plug-in law as module:Class")
+    for c in names:
+        try:
+            check_law(c)
+        except ValueError as err:         # why, as the law's own module says it
+            raise argparse.ArgumentTypeError(str(err)) from None
+    return names
+
+
+#: What stops every run: Ctrl-C, SIGTERM, and a terminal that closes.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def stop_once(*_) -> None:
+    """A stop signal: every run is stopped (a KeyboardInterrupt in the main thread), once; a
+    second one while they stop (Ctrl-C pressed twice) is ignored, so that no stop is cut
+    short inside the thread pool's wait."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
+def domains(backend: str, flag: int | None, jobs: int):
+    """The domains of the graph runs, held, how many run at a time, and a note of where the
+    domain came from: the user's choice (``--domain`` as ``flag``, an exported ROS_DOMAIN_ID:
+    :func:`chosen_domain`) alone, so one run at a time, or ``jobs`` free ones (no note).
+    ValueError or DomainBusy naming the value at fault."""
+    chosen = None if backend == "inprocess" else chosen_domain(dict(os.environ), flag)
+    if chosen is None:
+        leases = []
+        try:
+            for _ in range(jobs):
+                leases.append(lease_domain())
+        except BaseException:
+            for lease in leases:
+                lease.close()
+            raise
+        return leases, jobs, ""
+    return [hold_domain(*chosen)], 1, f" (as {chosen[1]} asks)"
+
+
+def warm_up(r: Resolved, backend: str, console: Console) -> None:
+    """Load, or the first time compile, every kernel the runs need, before any run starts; a
+    damaged entry of the kernel cache is compiled again, with a note; a cache that cannot take
+    a compiled kernel for want of space raises :class:`compiling.CacheFull`."""
+
+    def load():
+        try:
+            return load_kernels(r, r.controllers, loops=backend == "inprocess")
+        except Exception as err:
+            full = compiling.cache_full(err)
+            if full is not None:
+                raise full from None
+            raise
+    if not compiling.has_compiled_code():
+        console.print("compiling the kernels (first run after installation or a change of a "
+                      "kernel's source; cached for the runs after it) ...", highlight=False)
+    try:
+        w = load()
+    except Exception as err:
+        if isinstance(err, compiling.CacheFull) or not compiling.is_cache_damage(err):
+            raise
+        console.print(f"the kernel cache has a damaged entry ({type(err).__name__}: {err}): "
+                      f"compiling the kernels again ...", highlight=False)
+        compiling.clear_cache()
+        w = load()
+    if w.compiled:
+        console.print(f"compiled {w.compiled} kernels in {w.seconds:.1f} s (cache: {w.cache})",
+                      highlight=False)
+
+
+def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console,
+            live_port: int | None = None, rtf: float = 0.0) -> list[RunOutcome]:
+    """Every controller of ``r``, ``len(leases)`` at a time (each job on its own domain); the
+    outcomes in controller order. A failed run stops the others ("interrupted"); Ctrl-C
+    (KeyboardInterrupt) stops every run, and :class:`Interrupted` is raised once all of them
+    are stopped, with their outcomes."""
+    warm_up(r, backend, console)
+    free = list(leases)
+    outcomes: dict[str, RunOutcome] = {}
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
+               TimeElapsedColumn())
+    plain = not console.is_terminal     # a log file or a pipe: plain progress lines instead
+    with Progress(*columns, console=console, transient=False, disable=plain) as bar:
+        tasks = {c: bar.add_task(f"{escape(label(c)):>6}", total=r.duration_s, start=False,
+                                 info="queued") for c in r.controllers}
+
+        def one(c: str) -> None:
+            lease = free.pop()
+            t0 = time.monotonic()
+            where = ("in-process" if backend == "inprocess"
+                     else f"ROS_DOMAIN_ID={lease.domain_id}")
+            bar.start_task(tasks[c])         # elapsed counts from here, not from the command
+            bar.update(tasks[c], description=f"{escape(label(c)):>6} ({where})", info="starting")
+            console.print(f"{escape(label(c))}: started ({where})", highlight=False)
+            shown = [0.0]
+
+            def progress(t_s: float, k: int, n: int) -> None:
+                rtf_now = t_s / max(1e-9, time.monotonic() - t0)
+                bar.update(tasks[c], completed=t_s,
+                           info=f"t={t_s:.2f}/{r.duration_s:g} s  RTF {rtf_now:.3f}")
+                if plain and (t_s - shown[0] >= 0.1 * r.duration_s or k == n):
+                    shown[0] = t_s
+                    print(f"{label(c)}: t={t_s:.2f}/{r.duration_s:g} s ({k}/{n} samples), "
+                          f"RTF {rtf_now:.3f}, {time.monotonic() - t0:.1f} s", flush=True)
+            try:
+                outcomes[c] = run_one(r, c, out, lease.env(), backend, progress, live_port, rtf)
+            except RunFailed as err:
+                outcomes[c] = err.outcome
+                bar.update(tasks[c], info=err.outcome.status)
+                bar.stop_task(tasks[c])
+                if err.outcome.status == "failed":
+                    CANCEL.set()          # a failed job stops the others too
+                return
+            except Exception as err:      # the orchestrator's own failure: said, never lost
+                outcomes[c] = RunOutcome(c, recording_path(out, c), "failed",
+                                         time.monotonic() - t0,
+                                         f"not run: {type(err).__name__}: {err}")
+                bar.stop_task(tasks[c])
+                CANCEL.set()
+                return
+            finally:
+                free.append(lease)
+            ended = f"{outcomes[c].status} in {time.monotonic() - t0:.1f} s"
+            bar.update(tasks[c], completed=r.duration_s, info=ended)
+            bar.stop_task(tasks[c])
+            console.print(f"{escape(label(c))}: {ended}", highlight=False)
+            if outcomes[c].status == "diverged":
+                console.print(f"  {escape(label(c))}: {escape(outcomes[c].message)}",
+                              highlight=False)
+
+        with ThreadPoolExecutor(max_workers=len(leases)) as pool:
+            futures = [pool.submit(one, c) for c in started_first(r.controllers)]
+            try:
+                wait(futures)
+            except KeyboardInterrupt:          # Ctrl-C / SIGTERM: stop every run, then report
+                CANCEL.set()
+                pool.shutdown(wait=True)
+                raise Interrupted(in_order(r, out, outcomes)) from None
+            except BaseException:
+                CANCEL.set()
+                pool.shutdown(wait=True)
+                raise
+    return in_order(r, out, outcomes)
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during :func:`run_all`, raised once every run is stopped;
+    ``outcomes``: every run's, in controller order."""
+
+    def __init__(self, outcomes: list[RunOutcome]) -> None:
+        super().__init__("interrupted")
+        self.outcomes = outcomes
+
+
+def default_jobs() -> int:
+    """Runs at a time by default: one more than the cores, at most 3. A run of the graph keeps
+    one core busy and waits on DDS between samples; a third job on two cores fills those waits,
+    and five controllers then run in two rounds, not three."""
+    return max(1, min(3, (os.cpu_count() or 1) + 1))
+
+
+def started_first(controllers) -> list[str]:
+    """The order runs start in: the PC first (its runs are the longest in the graph, so it
+    must not be the one left alone in a last round), then the rest as given.
+    Only the order of starting; results and tables keep the scenario's order."""
+    return sorted(controllers, key=lambda c: c != "ppc")
+
+
+def in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[RunOutcome]:
+    """Outcomes in controller order; a run never started counts as interrupted."""
+    return [outcomes.get(c) or RunOutcome(c, recording_path(out, c), "interrupted", 0.0, "not started")
+            for c in r.controllers]
