@@ -66,11 +66,12 @@ def _module_file(root: Path, name: str) -> Path | None:
 
 
 def kernel_sources(root: Path = _ROOT) -> list[Path]:
-    """The files a compiled kernel may depend on: every module of :data:`CORE_SOURCES` that
-    compiles one (uses ``jit``, ``jit_numpy_errors``, ``jit_nogil`` or ``jit_shared``; the
-    compiled loop), and every module of the project they import, at the top or in a function,
-    directly or not (the constants, types and functions a kernel reads). Sorted; a module that
-    no kernel reaches (the MCAP writer, the process helpers) is not among them."""
+    """The files a compiled kernel may depend on, under the checkout ``root``: every module of
+    :data:`CORE_SOURCES` that compiles one (uses ``jit``, ``jit_numpy_errors``, ``jit_nogil``
+    or ``jit_shared``; the compiled loop), and every module of the project they import, at the
+    top or in a function, directly or not (the constants, types and functions a kernel reads).
+    Sorted; a module that no kernel reaches (the MCAP writer, the process helpers) is not
+    among them."""
     texts = {p: p.read_text() for pattern in CORE_SOURCES for p in root.glob(pattern)}
     found = {p for p, text in texts.items()
              if p.name != "compiling.py" and "jit" in text and _COMPILES.search(text)}

@@ -91,6 +91,53 @@ class ExitCode(enum.IntEnum):
     LAW_ERROR = 6        # a plug-in law raised, exited, hung or returned what it must not
     DISK_FULL = 7        # the recording's disk filled up
 
+    @property
+    def reason(self) -> str:
+        """The name a status message (``Ended.reason``) gives it: ``ok``, ``law_error``."""
+        return self.name.lower()
+
+    @classmethod
+    def reason_of(cls, code: int) -> str:
+        """:attr:`reason` of ``code``, or the number as text when it is none of these (a
+        signal, a library's own exit)."""
+        return cls(code).reason if code in cls._value2member_map_ else str(code)
+
+    @classmethod
+    def of_reason(cls, reason: str) -> "ExitCode | None":
+        """The code whose :attr:`reason` ``reason`` is, or None."""
+        return next((c for c in cls if c.reason == reason), None)
+
+
+class Outcome(enum.StrEnum):
+    """How a run ended, in the one vocabulary of the recording's status, the orchestrator's
+    outcome, the score table and ``summary.json``: a :class:`str`, so it is written as its
+    value. The nodes' exit codes map onto it (:meth:`of_exit`)."""
+
+    COMPLETED = "completed"      # every sample, closed complete
+    DIVERGED = "diverged"        # the plant's state left the divergence bound (plant.healthy)
+    FAILED = "failed"            # a node, a law, the disk or the host failed
+    INTERRUPTED = "interrupted"  # stopped by a signal (Ctrl-C, SIGTERM) before its end
+    INCOMPLETE = "incomplete"    # a recording read back that was not closed complete
+
+    @classmethod
+    def of_exit(cls, code: int) -> "Outcome":
+        """The outcome of a run whose deciding node exited with ``code``."""
+        return {ExitCode.OK: cls.COMPLETED, ExitCode.DIVERGED: cls.DIVERGED}.get(code,
+                                                                                 cls.FAILED)
+
+    @property
+    def ended_by_itself(self) -> bool:
+        """The run reached an end of its own (every sample, or the divergence bound)."""
+        return self in (Outcome.COMPLETED, Outcome.DIVERGED)
+
+    @classmethod
+    def overall(cls, outcomes) -> "Outcome":
+        """The outcome of several runs: the worst of failed, interrupted, incomplete among
+        ``outcomes``, else completed (a diverged run is a finished run)."""
+        present = set(outcomes)
+        return next((o for o in (cls.FAILED, cls.INTERRUPTED, cls.INCOMPLETE) if o in present),
+                    cls.COMPLETED)
+
 
 #: The signal the orchestrator sends the process that holds a run's recording when it stops the
 #: run because the run failed in another of its processes (one died, or ended with a failure):

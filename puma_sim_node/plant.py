@@ -199,7 +199,8 @@ def healthy(q, qd, max_speed: float) -> bool:
 
 @jit
 def healthy_rows(q: np.ndarray, qd: np.ndarray, max_speed: float) -> np.ndarray:
-    """:func:`healthy` of each row of ``q`` and ``qd`` (n x 3), as n booleans."""
+    """:func:`healthy` of each row of ``q`` and ``qd`` (n x 3) under ``max_speed``, as n
+    booleans."""
     out = np.empty(q.shape[0], dtype=np.bool_)
     for k in range(q.shape[0]):
         out[k] = healthy(q[k], qd[k], max_speed)

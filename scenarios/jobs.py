@@ -20,6 +20,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ppc_controller_node.laws import LAWS, check_law, label
 from puma_sim_node import compiling
+from puma_sim_node.conventions import Outcome
 from scenarios.backends._domain import chosen_domain, hold_domain, lease_domain
 from scenarios.backends._warm import warm_up as load_kernels
 from scenarios.backends.orchestrator import CANCEL, RunFailed, RunOutcome, recording_path, run_one
@@ -143,11 +144,11 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                 outcomes[c] = err.outcome
                 bar.update(tasks[c], info=err.outcome.status)
                 bar.stop_task(tasks[c])
-                if err.outcome.status == "failed":
+                if err.outcome.status == Outcome.FAILED:
                     CANCEL.set()          # a failed job stops the others too
                 return
             except Exception as err:      # the orchestrator's own failure: said, never lost
-                outcomes[c] = RunOutcome(c, recording_path(out, c), "failed",
+                outcomes[c] = RunOutcome(c, recording_path(out, c), Outcome.FAILED,
                                          time.monotonic() - t0,
                                          f"not run: {type(err).__name__}: {err}")
                 bar.stop_task(tasks[c])
@@ -159,7 +160,7 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
             bar.update(tasks[c], completed=r.duration_s, info=ended)
             bar.stop_task(tasks[c])
             console.print(f"{escape(label(c))}: {ended}", highlight=False)
-            if outcomes[c].status == "diverged":
+            if outcomes[c].status == Outcome.DIVERGED:
                 console.print(f"  {escape(label(c))}: {escape(outcomes[c].message)}",
                               highlight=False)
 
@@ -183,7 +184,7 @@ class Interrupted(KeyboardInterrupt):
     ``outcomes``: every run's, in controller order."""
 
     def __init__(self, outcomes: list[RunOutcome]) -> None:
-        super().__init__("interrupted")
+        super().__init__(Outcome.INTERRUPTED)
         self.outcomes = outcomes
 
 
@@ -203,5 +204,6 @@ def started_first(controllers) -> list[str]:
 
 def in_order(r: Resolved, out: Path, outcomes: dict[str, RunOutcome]) -> list[RunOutcome]:
     """Outcomes in controller order; a run never started counts as interrupted."""
-    return [outcomes.get(c) or RunOutcome(c, recording_path(out, c), "interrupted", 0.0, "not started")
+    return [outcomes.get(c) or RunOutcome(c, recording_path(out, c), Outcome.INTERRUPTED, 0.0,
+                                          "not started")
             for c in r.controllers]

@@ -36,6 +36,7 @@ from rich.console import Console
 
 from ppc_controller_node.laws import PC_LAWS, label
 from puma_sim_node import compiling
+from puma_sim_node.conventions import Outcome
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios import preflight
 from scenarios.analysis import sections
@@ -358,9 +359,9 @@ def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
     try:
         status, wall = record(r, controller, Path(mcap))
     except ValueError as err:            # the fault model failed: the recording is closed
-        return "failed", 0.0, str(err)
+        return Outcome.FAILED, 0.0, str(err)
     # the messages the inprocess backend's process ends with (its Ended status)
-    return status, wall, "done" if status == "completed" else f"{status} (see {mcap})"
+    return status, wall, "done" if status == Outcome.COMPLETED else f"{status} (see {mcap})"
 
 
 def _run_in_pool(pool, r, out: Path, console: Console) -> list:
@@ -432,7 +433,7 @@ def run_sweeps(out: Path, workers: int, console: Console) -> None:
 
 def _completed(outcomes: list) -> list:
     """The outcomes, if every run ended by itself (completed or diverged); else SystemExit."""
-    bad = [o for o in outcomes if o.status not in ("completed", "diverged")]
+    bad = [o for o in outcomes if not Outcome(o.status).ended_by_itself]
     if bad:
         raise SystemExit(f"paper.py: {bad[0].controller} {bad[0].status}: {bad[0].message}")
     return outcomes

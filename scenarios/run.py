@@ -24,6 +24,7 @@ from rich.markup import escape
 from ppc_controller_node.laws import LAWS
 from ppc_controller_node.plugin import ON_START_HANG
 from puma_sim_node import compiling
+from puma_sim_node.conventions import Outcome
 from scenarios import preflight
 from scenarios.backends._domain import VALID_DOMAINS, DomainBusy, FolderBusy, lock_folder
 from scenarios.backends.orchestrator import BACKENDS
@@ -142,10 +143,10 @@ def _announce(console: Console, r, path: Path, backend: str, leases: list, jobs:
 def _ended(console: Console, outcomes: list, code: int) -> int:
     """The failures and stops of ``outcomes`` said; the exit code (130 stays, 1 for a failed
     or stopped run, else ``code``)."""
-    failed = [o for o in outcomes if o.status == "failed"]
+    failed = [o for o in outcomes if o.status == Outcome.FAILED]
     for o in failed:
         console.print(f"[bold red]run failed:[/] {escape(o.message)}", highlight=False)
-    stopped = [o for o in outcomes if o.status == "interrupted"]
+    stopped = [o for o in outcomes if o.status == Outcome.INTERRUPTED]
     if code == INTERRUPTED:
         console.print("[bold red]interrupted[/]: every node was stopped")
     elif failed or stopped:          # stopped: a node's process got a signal from elsewhere

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import ast
+import json
 import os
 import subprocess
 import sys
@@ -281,3 +282,42 @@ def test_an_edit_of_a_formats_file_keeps_the_kernel_cache_and_an_edit_of_a_core_
             f.write("\n# an edit\n")
         assert source_digest(tmp_path) != before, changed
         before = source_digest(tmp_path)
+
+
+#: Modules with a vocabulary of their own that shares a word with Outcome: the studies' cell
+#: outcomes (kept, lost, diverged) and the report's prose built from them.
+_OWN_VOCABULARY = ("scenarios/analysis/studies.py", "scenarios/analysis/sections.py")
+
+
+def test_how_a_run_ended_is_spelled_in_one_place():
+    """Every status word (completed, diverged, failed, interrupted, incomplete) is written once,
+    in conventions.Outcome; elsewhere the code names a member, so no two modules can disagree
+    on a spelling or a mapping."""
+    from puma_sim_node.conventions import Outcome
+    words = {o.value for o in Outcome}
+    found = []
+    for path in _sources():
+        rel = str(path.relative_to(ROOT))
+        if rel == "puma_sim_node/conventions.py" or rel in _OWN_VOCABULARY:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and node.value in words:
+                found.append(f"{rel}:{node.lineno} {node.value!r}")
+    assert not found, found
+
+
+def test_the_outcome_of_an_exit_code_and_of_several_runs():
+    from puma_sim_node.conventions import ExitCode, Outcome
+    assert Outcome.of_exit(ExitCode.OK) is Outcome.COMPLETED
+    assert Outcome.of_exit(ExitCode.DIVERGED) is Outcome.DIVERGED
+    assert {Outcome.of_exit(c) for c in ExitCode if c not in (ExitCode.OK, ExitCode.DIVERGED)} \
+        == {Outcome.FAILED}
+    assert Outcome.of_exit(-9) is Outcome.FAILED and Outcome.of_exit(1) is Outcome.FAILED
+    assert [o for o in Outcome if o.ended_by_itself] == [Outcome.COMPLETED, Outcome.DIVERGED]
+    assert Outcome.overall(["completed", "diverged"]) is Outcome.COMPLETED
+    assert Outcome.overall(["completed", "incomplete", "interrupted"]) is Outcome.INTERRUPTED
+    assert Outcome.overall(["interrupted", "failed"]) is Outcome.FAILED
+    assert f"{Outcome.FAILED}" == "failed" and json.dumps(Outcome.FAILED) == '"failed"'
+    for code in ExitCode:
+        assert ExitCode.of_reason(code.reason) is code
+    assert ExitCode.reason_of(-15) == "-15" and ExitCode.of_reason("nope") is None

@@ -179,7 +179,13 @@ def test_tf_is_on_dds_as_robot_state_publisher_would_publish_it(rclpy_ctx, ros_e
     assert {(t.header.frame_id, t.child_frame_id) for t in static[0].transforms} == {
         ("world", "base_link"), ("link3", "wrist")}
     moving = [deserialize_message(m, TFMessage) for m in got[rc.TOPIC_TF]]
-    assert len(moving) >= 50, len(moving)                         # 50 Hz of simulation time
+    # a reader that joins late (discovery under load) misses the first ones, never one after
+    # the first it got: 50 Hz of simulation time, one every 20 ms, to the run's end
+    stamps = [m.transforms[0].header.stamp.sec * 10**9 + m.transforms[0].header.stamp.nanosec
+              for m in moving]
+    assert len(moving) >= 20, len(moving)
+    assert all(b - a == 20_000_000 for a, b in zip(stamps, stamps[1:])), stamps
+    assert stamps[-1] >= 2_980_000_000 - 20_000_000, stamps[-1]
     assert all([(t.header.frame_id, t.child_frame_id) for t in m.transforms] == [
         ("base_link", "link1"), ("link1", "link2"), ("link2", "link3")] for m in moving)
     with open(outcome[0].mcap, "rb") as f:

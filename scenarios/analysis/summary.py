@@ -16,6 +16,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from ppc_controller_node.laws import label as law_label
+from puma_sim_node.conventions import Outcome
 from scenarios.analysis.scoring import load_run, score_run
 
 
@@ -78,14 +79,14 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
         p = Path(getattr(item, "mcap", item))
         name = getattr(item, "controller", None)
         if err is not None:
-            rows.append({"controller": name or p.stem, "status": getattr(item, "status", "failed"),
+            rows.append({"controller": name or p.stem, "status": getattr(item, "status", Outcome.FAILED),
                          "message": f"{getattr(item, 'message', '')} (no scores: {err})".strip(),
                          "samples": 0, "mcap": str(p)})
             continue
         run, name, row = scored
         scenario_name = scenario_name or run.scenario.get("name", p.parent.name)
         row["status"] = getattr(item, "status", None) or run.recording.get("status") or (
-            "completed" if run.recording.get("complete") else "incomplete")
+            Outcome.COMPLETED if run.recording.get("complete") else Outcome.INCOMPLETE)
         row["message"] = getattr(item, "message", "")
         rows.append(row)
         loaded[name] = run
@@ -97,8 +98,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
                           f"{c['time_s']:.4f} s: {c['node']} {c['name']} = {c['value']}",
                           highlight=False)
     statuses = {r["status"] for r in rows}
-    overall = next((s for s in ("failed", "interrupted", "incomplete") if s in statuses),
-                   "completed")
+    overall = Outcome.overall(statuses)
     summary = {"scenario": scenario_name, "status": overall, "runs": rows}
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

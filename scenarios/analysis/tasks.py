@@ -145,7 +145,8 @@ def pool_map(fn, *iterables, workers: int | None = None) -> list:
     try:
         return list(pool.map(fn, *iterables))
     except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
+        # the workers ended, the pool is broken and fails every call not done (cancelling
+        # them as well races the pool's own thread, which then raises on a cancelled call)
         for child in multiprocessing.active_children():     # the pool's workers: ours only
             child.terminate()
         raise

@@ -81,8 +81,7 @@ def late_node(recorder: RecorderNode, sample: int) -> str:
 
 def ended(status: StatusWriter, node: str, code: int, message: str) -> None:
     """The last status of this process: the node whose ending ended the run, and why."""
-    name = rc.ExitCode(code).name.lower() if code in rc.ExitCode._value2member_map_ else str(code)
-    status.send(Ended(node, name, message))
+    status.send(Ended(node, rc.ExitCode.reason_of(code), message))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         sink.live = LiveServer(args.live, recorded_topics(measured))
     rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
-    code, status = 130, "interrupted"
+    code, status = 130, rc.Outcome.INTERRUPTED
     recorder = None
     tapped = set().union(*(NODES[h][1] for h in host))
     ON_START_HANG.append(lambda message: ended(status_out, "ppc_controller",
@@ -139,17 +138,17 @@ def main(argv: list[str] | None = None) -> int:
             law = next((n.law for n in nodes if isinstance(n, ControllerNode)), None)
             if isinstance(law, PluginShell):   # a hung law ends the process: the file first
                 law.interrupt_is_the_laws = True    # SIGINT here raises none (halt.signal)
-                law.on_hang += [lambda message: recorder.close("failed"),
+                law.on_hang += [lambda message: recorder.close(rc.Outcome.FAILED),
                                 lambda message: ended(status_out, "ppc_controller",
                                                       rc.ExitCode.LAW_ERROR, message)]
         except LawError as err:         # a plug-in law's constructor: its traceback to the log
             print(f"{err.details}{err}", file=sys.stderr, flush=True)
             ended(status_out, "ppc_controller", rc.ExitCode.LAW_ERROR, str(err))
-            code, status = int(rc.ExitCode.LAW_ERROR), "failed"
+            code, status = int(rc.ExitCode.LAW_ERROR), rc.Outcome.FAILED
             return code
         except ValueError as err:
             ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
-            code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
+            code, status = int(rc.ExitCode.BAD_PARAMETER), rc.Outcome.FAILED
             return code
         started()                       # made: the orchestrator's death is now SIGTERM
         ex = rc.make_executor()
@@ -160,17 +159,17 @@ def main(argv: list[str] | None = None) -> int:
                            60.0, halt):
             if not halt.signalled:
                 ended(status_out, "recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s")
-                code, status = int(rc.ExitCode.WATCHDOG), "failed"
+                code, status = int(rc.ExitCode.WATCHDOG), rc.Outcome.FAILED
             return code
         if recorder.ending.finished.done():
             ended(status_out, "recorder", recorder.ending.exit_code, recorder.ending.message)
-            code, status = int(recorder.ending.exit_code), "failed"
+            code, status = int(recorder.ending.exit_code), rc.Outcome.FAILED
             return code
         try:
             sim = PumaSimNode()
         except ValueError as err:
             ended(status_out, "puma_sim", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
-            code, status = int(rc.ExitCode.BAD_PARAMETER), "failed"
+            code, status = int(rc.ExitCode.BAD_PARAMETER), rc.Outcome.FAILED
             return code
         sim.blame = lambda k: late_node(recorder, k)
         _hosted(recorder, sim)
@@ -186,11 +185,11 @@ def main(argv: list[str] | None = None) -> int:
             return code
         first = next(n for n in watched if n.ending.finished.done())
         code = int(first.ending.exit_code)
-        status = {rc.ExitCode.OK: "completed", rc.ExitCode.DIVERGED: "diverged"}.get(code, "failed")
+        status = rc.Outcome.of_exit(code)
         if code == rc.ExitCode.OK:
             halt.watch(recorder.finished)
             _spin_while(ex, lambda: not recorder.finished.done(), 30.0, halt)
-        if status != "failed":          # closed before it says so: a full disk is found here
+        if status != rc.Outcome.FAILED:      # closed before it says so: a full disk is found here
             recorder.close(status)
         ended(status_out, first.get_name(), code, first.ending.message)
     except OSError as err:
@@ -198,10 +197,10 @@ def main(argv: list[str] | None = None) -> int:
             raise
         ended(status_out, "recorder", rc.ExitCode.DISK_FULL,
               rc.disk_full_message(args.output, err))
-        code, status = int(rc.ExitCode.DISK_FULL), "failed"
+        code, status = int(rc.ExitCode.DISK_FULL), rc.Outcome.FAILED
     finally:
-        if halt.failed and status == "interrupted":
-            status = "failed"
+        if halt.failed and status == rc.Outcome.INTERRUPTED:
+            status = rc.Outcome.FAILED
         try:
             if recorder is not None:
                 recorder.close(status)

@@ -144,10 +144,10 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     > 0 paces the run to that real-time factor. Either makes the blocks 20 ms of simulation
     time; neither changes a sample.
 
-    Returns ("completed" | "diverged" | "interrupted", wall seconds); "interrupted" when the
-    event ``stop`` is set (checked between blocks; ``stop_status()``, if given, is then the
-    status instead, e.g. "failed" when the run failed elsewhere) or an exception ends the
-    run. A failed bias
+    Returns (the run's :class:`~puma_sim_node.conventions.Outcome`: completed, diverged or
+    interrupted; wall seconds); interrupted when the event ``stop`` is set (checked between
+    blocks; ``stop_status()``, if given, is then the outcome instead, e.g. failed when the run
+    failed elsewhere) or an exception ends the run. A failed bias
     expression raises ValueError after the samples before it are recorded and the file is
     closed; a plug-in law's failure raises its LawError after the file is closed as
     ``failed``. A plug-in law that hangs ends the process (:class:`PluginShell`): the samples
@@ -180,13 +180,13 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     sink.live = live
     closing = threading.Lock()
 
-    def close(status: str) -> float:
+    def close(status: rc.Outcome) -> float:
         """Close the recording as ended with ``status`` (once); the wall seconds so far."""
         wall = time.monotonic() - t0
         with closing:
             if not sink.closed:
                 sink.metadata("parameter_changes", {"changes": []})   # no ROS parameters here
-                sink.metadata("recording", {"complete": status == "completed", "status": status,
+                sink.metadata("recording", {"complete": status == rc.Outcome.COMPLETED, "status": status,
                                             "counts": sink.recorded_counts(),
                                             "wall_s": round(wall, 3)})
                 sink.finish()
@@ -245,15 +245,15 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
             k = round(law.calling_t_s * 1e9 / h_ns)
             if held["arrays"] is not None:
                 write_samples(held["first"], k - held["first"], held["arrays"])
-            close("failed")
+            close(rc.Outcome.FAILED)
         law.hang_after_s = min(law.hang_after_s, r.watchdog_timeout_s / 2)   # as the watchdog
         law.interrupt_is_the_laws = stop is not None    # main's SIGINT handler raises none
         law.on_hang[:0] = [hung] + ([on_hang] if on_hang else [])
-    status, error, law_error = "interrupted", None, None
+    status, error, law_error = rc.Outcome.INTERRUPTED, None, None
     try:
         for first in range(0, n, block_samples):
             if stop is not None and stop.is_set():
-                status = "interrupted" if stop_status is None else stop_status()
+                status = rc.Outcome.INTERRUPTED if stop_status is None else stop_status()
                 break
             held["first"] = first
             held["arrays"] = block_arrays(min(block_samples, n - first))
@@ -269,15 +269,15 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
             if progress is not None:
                 progress((first + b.done) * h_ns * 1e-9, first + b.done, n)
             if b.status == FAULT_FAILED:
-                status = "failed"
+                status = rc.Outcome.FAILED
                 error = bias_failure(injector.config, b.failed_joint,
                                      (first + b.done) * h_ns * 1e-9, b.q, b.qd, b.u_last)
                 break
             if b.status == LAW_FAILED:          # the samples before it are recorded
-                status, law_error = "failed", b.law_error
+                status, law_error = rc.Outcome.FAILED, b.law_error
                 break
             if b.status == DIVERGED:            # as the plant node: publish the diverged state
-                status = "diverged"
+                status = rc.Outcome.DIVERGED
                 t_end = (first + b.done) * h_ns
                 clock, state = sample_messages(t_end, plant.PlantState(t_plant, q, qd),
                                                tuple(held["effort"][0]))
@@ -285,7 +285,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                 sink.write(rc.TOPIC_JOINT_STATES, state, t_end)
                 break
         else:
-            status = "completed"
+            status = rc.Outcome.COMPLETED
     finally:
         wall = close(status)
     if law_error is not None:
@@ -314,7 +314,8 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     from puma_sim_node import compiling
-    from puma_sim_node.conventions import STOP_FAILED, ExitCode, disk_full, disk_full_message
+    from puma_sim_node.conventions import (STOP_FAILED, ExitCode, Outcome, disk_full,
+                                          disk_full_message)
     from puma_sim_node.process import adopt_parent, started
     from scenarios.backends.status import Ended, Progress, StatusWriter
 
@@ -353,35 +354,35 @@ def main(argv: list[str] | None = None) -> int:
         live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
     from ppc_controller_node.plugin import ON_START_HANG, LawError
     ON_START_HANG.append(lambda message: status_out.send(
-        Ended("ppc_controller", "law_error", message)))
+        Ended("ppc_controller", ExitCode.LAW_ERROR.reason, message)))
     try:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
                            live=live, rtf=args.rtf,
-                           stop_status=lambda: "failed" if failed else "interrupted",
+                           stop_status=lambda: Outcome.FAILED if failed else Outcome.INTERRUPTED,
                            on_hang=lambda message: status_out.send(
-                               Ended("ppc_controller", "law_error", message)))
+                               Ended("ppc_controller", ExitCode.LAW_ERROR.reason, message)))
     except OSError as err:
         if not disk_full(err):
             raise
-        status_out.send(Ended("recorder", "disk_full", disk_full_message(args.output, err)))
+        status_out.send(Ended("recorder", ExitCode.DISK_FULL.reason,
+                              disk_full_message(args.output, err)))
         return int(ExitCode.DISK_FULL)
     except LawError as err:                  # as the controller node: its traceback to the log
         print(f"{err.details}{err}", file=sys.stderr, flush=True)
-        status_out.send(Ended("ppc_controller", "law_error", str(err)))
+        status_out.send(Ended("ppc_controller", ExitCode.LAW_ERROR.reason, str(err)))
         return int(ExitCode.LAW_ERROR)
     except ValueError as err:
-        status_out.send(Ended("fault_injector", "protocol", str(err)))
+        status_out.send(Ended("fault_injector", ExitCode.PROTOCOL.reason, str(err)))
         return int(ExitCode.PROTOCOL)          # as the fault injector node
     finally:
         if live is not None:
             live.close()
-    if status in ("interrupted", "failed"):          # stopped (the file says which)
+    if not status.ended_by_itself:                   # stopped (the file says which)
         return 130
-    if status == "diverged":
-        status_out.send(Ended("puma_sim", "diverged", f"diverged (see {args.output})"))
-        return int(ExitCode.DIVERGED)
-    status_out.send(Ended("puma_sim", "ok", "done"))
-    return 0
+    code = ExitCode.DIVERGED if status == Outcome.DIVERGED else ExitCode.OK
+    status_out.send(Ended("puma_sim", code.reason, f"diverged (see {args.output})"
+                          if code == ExitCode.DIVERGED else "done"))
+    return int(code)
 
 
 if __name__ == "__main__":

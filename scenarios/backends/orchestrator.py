@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from puma_sim_node.conventions import STOP_FAILED, ExitCode, disk_full
+from puma_sim_node.conventions import STOP_FAILED, ExitCode, Outcome, disk_full
 from puma_sim_node.process import PARENT_PID
 from scenarios import build
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
@@ -56,7 +56,7 @@ class RunOutcome:
 
     controller: str
     mcap: Path
-    status: str                  # "completed" | "diverged" | "failed" | "interrupted"
+    status: Outcome              # completed, diverged, failed or interrupted
     wall_s: float
     message: str = ""
     recovered: bool = False      # the recording was not closed and was recovered
@@ -252,8 +252,8 @@ def _prepare(r: Resolved, controller: str, out: Path, backend: str,
 def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
             progress=None, live_port: int | None = None, rtf: float = 0.0) -> RunOutcome:
     """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome
-    ("completed" or "diverged"), else raises :class:`RunFailed` (with the outcome: "failed" or
-    "interrupted") once every process is gone and the recording is closed or recovered.
+    (completed or diverged), else raises :class:`RunFailed` (with the outcome: failed or
+    interrupted) once every process is gone and the recording is closed or recovered.
     ``live_port``: serve the run to Foxglove on that port (:mod:`scenarios.recording.live`);
     ``rtf`` > 0: pace it to that real-time factor (the samples do not change)."""
     if backend not in BACKENDS:
@@ -294,24 +294,25 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
             procs.append(sim)
             _wait_for_ready(lines, procs, timeout_s=120.0)
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend], mcap)
-        if status == "completed" and not _closed_and_complete(mcap):
+        if status == Outcome.COMPLETED and not _closed_and_complete(mcap):
             raise RunFailed(f"node {_HOLDS[backend]} ended (exit 0) but its recording "
                             f"{mcap.name} is not closed and complete: the run did not finish")
     except RunFailed as err:
-        status = "interrupted" if str(err) in ("interrupted", "cancelled") else "failed"
+        status = (Outcome.INTERRUPTED if str(err) in (Outcome.INTERRUPTED, "cancelled")
+                  else Outcome.FAILED)
         message = str(err) + _stopped_note(procs)
-        stop_all(procs, failed=sim if status == "failed" else None)
+        stop_all(procs, failed=sim if status == Outcome.FAILED else None)
         raise RunFailed(message, _closed_outcome(controller, mcap, status, message, t0)) \
             from None
     except BaseException:
         stop_all(procs)
-        _closed_outcome(controller, mcap, "interrupted", "interrupted", t0)
+        _closed_outcome(controller, mcap, Outcome.INTERRUPTED, Outcome.INTERRUPTED, t0)
         raise
     stop_all(procs)
     return RunOutcome(controller, mcap, status, time.monotonic() - t0, message)
 
 
-def _closed_outcome(controller: str, mcap: Path, status: str, message: str,
+def _closed_outcome(controller: str, mcap: Path, status: Outcome, message: str,
                     t0: float) -> RunOutcome:
     """The outcome of a run that did not end by itself; a recording left unclosed (its writer
     was killed) is recovered in place, every complete chunk kept (left as it is, and said so,
@@ -381,7 +382,7 @@ def _how(code: int) -> str:
     if code == 0:
         return "exited (0) before the end of the run"
     if code in ExitCode._value2member_map_:
-        return f"failed ({ExitCode(code).name.lower()})"
+        return f"failed ({ExitCode(code).reason})"
     return f"died (exit {code})"
 
 
@@ -417,9 +418,9 @@ def _wait_for_ready(lines: queue.Queue, procs: list[_Proc], timeout_s: float) ->
 
 
 def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress,
-               holds: str, mcap: Path) -> tuple[str, str]:
+               holds: str, mcap: Path) -> tuple[Outcome, str]:
     """Wait until the process that ends the run (the plant's; it closes the recording ``mcap``
-    first) has exited; returns ("completed" | "diverged", message), else raises RunFailed
+    first) has exited; returns (completed or diverged, message), else raises RunFailed
     naming the node from its :class:`Ended` status, or the process if it died without one.
     A process that has sent its end status and closed its recording but not exited
     :data:`EXIT_GRACE_S` later (4 times that with its recording not closed) is held by a
@@ -455,18 +456,19 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
     code = sim.p.returncode
     message = ended.message if ended else ""
     if held:
-        code = {"ok": ExitCode.OK, "diverged": ExitCode.DIVERGED}.get(ended.reason, code)
+        said = ExitCode.of_reason(ended.reason)
+        code = said if said in (ExitCode.OK, ExitCode.DIVERGED) else code
         message += (f" (its process had not exited {EXIT_GRACE_S:g} s after its end, held by "
                     "a thread of its own, a plug-in law's?, and was stopped)")
     if code == ExitCode.OK:
-        if ended is None or ended.reason != "ok":
+        if ended is None or ended.reason != ExitCode.OK.reason:
             raise RunFailed(f"node {holds} exited (0) before the end of the run, without its "
                             f"end status: {sim.tail(1) or 'nothing in its log'}")
-        return "completed", message
+        return Outcome.COMPLETED, message
     if code == ExitCode.DIVERGED:
-        return "diverged", message or sim.tail(1)
+        return Outcome.DIVERGED, message or sim.tail(1)
     if code == 130:
-        raise RunFailed("interrupted")
+        raise RunFailed(Outcome.INTERRUPTED)
     if ended:
         raise _failed_by(ended)
     raise RunFailed(f"node {holds} {_how(code)}: {sim.tail()}")

@@ -199,7 +199,8 @@ class RecorderNode(Node):
         complete = self._complete()
         self._sink.metadata("parameter_changes", {"changes": self.parameter_changes})
         self._sink.metadata("recording", {
-            "complete": complete, "status": status or ("completed" if complete else "unknown"),
+            "complete": complete,
+            "status": status or (rc.Outcome.COMPLETED if complete else "unknown"),
             "counts": self._sink.recorded_counts(),
             "wall_s": round(time.monotonic() - self._t0, 3)})
         self._sink.finish()
@@ -292,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)     # a second signal must not cut the close
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         try:
-            node.close("failed" if node.ending.finished.done() or full else None)
+            node.close(rc.Outcome.FAILED if node.ending.finished.done() or full else None)
         except OSError as err:
             keep_full(err)
         node.destroy_node()
