@@ -2,11 +2,11 @@
 of the model (:class:`puma_sim_node.model.PumaParams`), so that a rigid-body library built
 from the published ``/robot_description`` has the simulated robot's dynamics.
 
-Frames are the URDF's (Craig's modified DH, :mod:`puma_sim_node.visualization`): link i's
+Frames are the URDF's (Craig's modified DH, :mod:`puma_sim_node.robot`): link i's
 frame at joint i, z along its axis. For link i, m_i is its mass, h_i = m_i c_i its first moment
 and J_i its inertia about its frame's origin. Writing the kinetic and potential energy of the
 three links in these frames and matching them, term by term, with M(q) and G(q) of the closed
-form gives (D = d2 + d3, a2, d2 the lengths of :mod:`.visualization`, g = 9.81 m/s^2):
+form gives (D = d2 + d3, a2, d2 the lengths of :mod:`.robot`, g = 9.81 m/s^2):
 
 ==============================  ==================================================
 closed-form term                rigid-body terms
@@ -52,11 +52,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from puma_sim_node.model import NOMINAL, PumaParams
+from puma_sim_node.robot import A2, A3, D2, D3, D4, GRAVITY
 
-#: Standard gravity [m/s^2] behind the model's gravity constants g1..g5.
-GRAVITY = 9.81
-#: Modified-DH lengths [m] (the URDF's; as :mod:`puma_sim_node.visualization`).
-A2, D2, D3, A3, D4 = 0.4318, 0.2435, -0.0934, -0.0203, 0.4331
 
 #: The free choices (see the module docstring): masses [kg], link 2's centre of mass along z2
 #: [m], link 3's first moment along z3 [kg m], link 2's inertia about its centre along x2 and

@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from puma_sim_node.compiling import jit
+from puma_sim_node.robot import TORQUE_LIMITS_NM
 
 __all__ = [
     "PumaParams", "NOMINAL", "TOLERANCE", "INERTIAL_FIELDS", "GRAVITY_FIELDS", "POTENTIAL_OFFSET_J",
@@ -90,11 +91,8 @@ class PumaParams(NamedTuple):
 
 NOMINAL = PumaParams()
 
-#: PUMA 560 maximum joint torques, joints 1-3 [N m]: Armstrong, Khatib & Burdick, ICRA 1986,
-#: Table 7 "Maximum Torque" (97.6, 186.4, 89.4, 24.2, 20.1, 21.3 N m for joints 1-6), as quoted
-#: in secondary sources (the primary table was not legible here). The URDF's effort limits, and
-#: the laws' and the injector's saturation where it is on.
-PUMA560_TORQUE_LIMITS_NM = (97.6, 186.4, 89.4)
+#: PUMA 560 maximum joint torques, joints 1-3 [N m] (:data:`puma_sim_node.robot.TORQUE_LIMITS_NM`)
+PUMA560_TORQUE_LIMITS_NM = TORQUE_LIMITS_NM
 
 # Published tolerances (same source). I21 is published without one: 0 means "not perturbed".
 TOLERANCE = PumaParams(

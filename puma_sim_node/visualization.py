@@ -1,12 +1,8 @@
 """The arm for a 3D viewer, without rclpy: forward kinematics, a URDF robot description, and
 ``visualization_msgs/MarkerArray`` messages encoded as CDR.
 
-Kinematics: Armstrong, Khatib & Burdick's frames (Craig's modified DH), as in
-``shared/reference/puma560_3dof.md``: a2 = 0.4318 m, d2 + d3 = 0.2435 - 0.0934 = 0.1501 m
-(shoulder offset towards +y0), a3 = -0.0203 m, d4 = 0.4331 m; q = 0 is the "L" pose (upper arm
-along +x0, forearm up). The base frame of the dynamics is at the shoulder; the viewer's
-``world`` frame is the floor under the pedestal, :data:`PEDESTAL_M` below it (visual only: the
-pedestal height changes nothing in M, C or G).
+Kinematics, frames, joints and limits are the robot's one description
+(:mod:`puma_sim_node.robot`); q = 0 is the "L" pose (upper arm along +x0, forearm up).
 
 Markers (frame ``world``, stamped with simulation time): the arm as a line strip base ->
 shoulder -> shoulder offset -> elbow -> forearm -> wrist centre plus spheres at the joints
@@ -19,20 +15,16 @@ from __future__ import annotations
 
 import functools
 import math
-import struct
 from collections.abc import Sequence
 
 import numpy as np
 
 from puma_sim_node.compiling import jit
-from puma_sim_node.formats.cdr import stamp_fields
+from puma_sim_node.formats.cdr import CdrWriter, stamped_rows
+from puma_sim_node.robot import (A2, A3, D2, D3, D4, JOINT_LIMITS, JOINTS, PEDESTAL_M,
+                                  PEDESTAL_MASS, PEDESTAL_RADIUS, TORQUE_LIMITS_NM)
 
-#: Modified-DH lengths [m] (AKB).
-A2, D2, D3, A3, D4 = 0.4318, 0.2435, -0.0934, -0.0203, 0.4331
-#: Height of the shoulder above the floor [m] (visual only).
-PEDESTAL_M = 0.6604
 
-_ENCAPSULATION = b"\x00\x01\x00\x00"
 #: visualization_msgs/Marker types used here
 LINE_STRIP, SPHERE_LIST, CYLINDER = 4, 7, 3
 
@@ -64,25 +56,6 @@ def forward_kinematics(q: Sequence[float]) -> np.ndarray:
     return np.array(_fk(float(q[0]), float(q[1]), float(q[2]))).reshape(6, 3)
 
 
-#: The pedestal (base_link) as a solid cylinder: mass [kg], radius [m] (visual and inertial
-#: only: it is fixed to the world and enters no term of the dynamics).
-PEDESTAL_MASS, PEDESTAL_RADIUS = 30.0, 0.1
-#: The URDF's joints: name -> (type, parent link, child link, origin xyz [m], origin rpy [rad]);
-#: the revolute ones turn about their z axis. The one table behind the URDF and /tf.
-JOINTS = {
-    "world_base": ("fixed", "world", "base_link", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-    "joint_1": ("revolute", "base_link", "link1", (0.0, 0.0, PEDESTAL_M), (0.0, 0.0, 0.0)),
-    "joint_2": ("revolute", "link1", "link2", (0.0, D2, 0.0), (-math.pi / 2, 0.0, 0.0)),
-    "joint_3": ("revolute", "link2", "link3", (A2, 0.0, D3), (0.0, 0.0, 0.0)),
-    "wrist_centre": ("fixed", "link3", "wrist", (A3, -D4, 0.0), (math.pi / 2, 0.0, 0.0)),
-}
-#: Joint limits [deg] of the PUMA 560 in these frames (joints 1 to 3): Unimation's ranges
-#: -160..160, -225..45 and -45..225 degrees. The paper's trajectory leaves joint 3's
-#: (x_d,3 = cos wt - 1 spans -2..0 rad); the simulated plant, as the paper's model, has no
-#: stops, so the limits are the URDF's statement of the real arm, not enforced.
-JOINT_LIMITS = ((-160.0, 160.0), (-225.0, 45.0), (-45.0, 225.0))
-
-
 def inertial_xml(i) -> str:
     """The URDF ``<inertial>`` element of ``i``, an :class:`puma_sim_node.inertials.Inertial`,
     to full double precision."""
@@ -102,7 +75,7 @@ def urdf() -> str:
     and torque limits, and simple cylinders as visuals. Numbers are written to full double
     precision."""
     from puma_sim_node.inertials import Inertial, link_inertials
-    from puma_sim_node.model import PUMA560_TORQUE_LIMITS_NM as tau_max
+    tau_max = TORQUE_LIMITS_NM
     inertials = link_inertials()
     h = PEDESTAL_M
     ip = PEDESTAL_MASS * (3 * PEDESTAL_RADIUS ** 2 + h * h) / 12
@@ -146,33 +119,7 @@ def urdf() -> str:
 """
 
 
-class _Cdr:
-    """Little-endian CDR (XCDR1, as rclpy writes it): alignment counted after the 4-byte
-    encapsulation header."""
-
-    def __init__(self) -> None:
-        self.buf = bytearray(_ENCAPSULATION)
-
-    def _align(self, n: int) -> None:
-        self.buf += b"\x00" * (-(len(self.buf) - 4) % n)
-
-    def put(self, fmt: str, *values) -> int:
-        """Append ``values`` packed by ``fmt`` after aligning; returns their offset."""
-        self._align(struct.calcsize(fmt[0]))
-        at = len(self.buf)
-        self.buf += struct.pack("<" + fmt, *values)
-        return at
-
-    def string(self, s: str) -> None:
-        data = s.encode() + b"\x00"
-        self.put("I", len(data))
-        self.buf += data
-
-    def seq_header(self, n: int) -> None:
-        self.put("I", n)
-
-
-def _marker(w: _Cdr, t_ns: int, ns: str, mid: int, kind: int, points: np.ndarray,
+def _marker(w: CdrWriter, t_ns: int, ns: str, mid: int, kind: int, points: np.ndarray,
             scale: tuple, rgba: tuple) -> tuple[int, int]:
     """Append one Marker; returns the offsets of its stamp and of its first point."""
     stamp = w.put("iI", t_ns // 1_000_000_000, t_ns % 1_000_000_000)      # header.stamp
@@ -213,7 +160,7 @@ def _layout(ns: str, rgba: tuple) -> tuple[bytes, tuple[int, ...], np.ndarray]:
     markers' stamps, and the (offset, FK point) of every point it carries: every message of
     that namespace is this template with those fields set (the layout does not change)."""
     pts = forward_kinematics((0.0, 0.0, 0.0))
-    w = _Cdr()
+    w = CdrWriter()
     markers = [(0, LINE_STRIP, (0.06, 0.0, 0.0), rgba),
                (1, SPHERE_LIST, (0.1, 0.1, 0.1), rgba)]
     if ns == "arm":
@@ -236,22 +183,12 @@ def arm_markers(t_ns: int, q: Sequence[float], ns: str = "arm",
     return bytes(arm_markers_block(np.array([t_ns]), np.array([q], dtype=float), ns, rgba)[0])
 
 
-def _stamped_rows(template: bytes, stamp_offsets: tuple[int, ...], t_ns) -> np.ndarray:
-    """``template`` once per stamp of ``t_ns`` [ns] (uint8 (N, size)), every stamp field of
-    it (at the byte offsets ``stamp_offsets``) set to its row's stamp."""
-    sec, nsec = stamp_fields(t_ns)
-    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(sec), 1))
-    for at in stamp_offsets:
-        rows[:, at:at + 4], rows[:, at + 4:at + 8] = sec, nsec
-    return rows
-
-
 def arm_markers_block(t_ns: np.ndarray, q: np.ndarray, ns: str = "arm",
                       rgba: tuple = (1.0, 0.55, 0.1, 1.0)) -> np.ndarray:
     """:func:`arm_markers` of many samples at once (namespace ``ns``, colour ``rgba``): (M,
     size) uint8, row k the message of stamp t_ns[k] and joint angles q[k] (M, 3)."""
     template, stamps, points = _layout(ns, tuple(rgba))
-    rows = _stamped_rows(template, stamps, t_ns)
+    rows = stamped_rows(template, stamps, t_ns)
     fk = np.array([_fk(float(a), float(b), float(c)) for a, b, c in q]).reshape(-1, 6, 3)
     for at, p in points:
         rows[:, at:at + 24] = np.ascontiguousarray(fk[:, p, :], dtype="<f8").view(np.uint8)
@@ -271,12 +208,6 @@ def reference_markers(t_ns: int, x_d: Sequence[float]) -> bytes:
 def reference_markers_block(t_ns: np.ndarray, x_d: np.ndarray) -> np.ndarray:
     """:func:`reference_markers` of many samples at once: row k for stamp t_ns[k] and x_d[k]."""
     return arm_markers_block(t_ns, x_d, ns="reference", rgba=REFERENCE_RGBA)
-
-
-def marker_array_stamp_ns(cdr: bytes) -> int:
-    """The stamp [ns] of ``cdr``, a MarkerArray from :func:`arm_markers` (its first marker's)."""
-    sec, nsec = struct.unpack_from("<iI", cdr, 8)
-    return sec * 1_000_000_000 + nsec
 
 
 #: Marker messages are published on the first sample at or after each multiple of this [ns]
@@ -307,12 +238,11 @@ TF_STATIC_JOINTS = ("world_base", "wrist_centre")
 
 
 def quaternion_of_rpy(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of the URDF rotation Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    """(x, y, z, w) of the URDF rotation Rz(yaw) Ry(pitch) Rx(roll) (fixed axes x, y, z)."""
+    # scipy imported here: only the /tf templates, made once, need it (the nodes' start-up)
+    from scipy.spatial.transform import Rotation
+    x, y, z, w = Rotation.from_euler("xyz", (roll, pitch, yaw)).as_quat()
+    return float(x), float(y), float(z), float(w)
 
 
 @functools.cache
@@ -320,7 +250,7 @@ def _tf_layout(joints: tuple[str, ...]) -> tuple[bytes, tuple[int, ...], tuple[i
     """A tf2_msgs/TFMessage of ``joints``' transforms (parent -> child, at angle 0, stamp 0)
     encoded once, with the offsets of each transform's stamp and rotation: every message is
     this template with those fields set (frame names, hence the layout, never change)."""
-    w = _Cdr()
+    w = CdrWriter()
     w.seq_header(len(joints))
     stamps, rotations = [], []
     for name in joints:
@@ -339,7 +269,7 @@ def tf_block(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
     robot_state_publisher publishes them) at joint angles q[k] (M, 3) [rad], each stamped
     t_ns[k] [ns]. A joint's rotation is its origin's rotation times Rz(q_i)."""
     template, stamps, rotations = _tf_layout(TF_JOINTS)
-    rows = _stamped_rows(template, stamps, t_ns)
+    rows = stamped_rows(template, stamps, t_ns)
     q = np.asarray(q, dtype=float).reshape(len(rows), 3)
     for i, (name, rot) in enumerate(zip(TF_JOINTS, rotations)):
         x, y, z, w = quaternion_of_rpy(*JOINTS[name][4])

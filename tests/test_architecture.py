@@ -321,3 +321,20 @@ def test_the_outcome_of_an_exit_code_and_of_several_runs():
     for code in ExitCode:
         assert ExitCode.of_reason(code.reason) is code
     assert ExitCode.reason_of(-15) == "-15" and ExitCode.of_reason("nope") is None
+
+
+def test_the_robot_is_described_in_one_module():
+    """The arm's lengths, pedestal and torque limits are numbers of puma_sim_node/robot.py
+    only: the model, the inertials, the URDF, the markers and /tf import them."""
+    from puma_sim_node import robot
+    numbers = {abs(x) for x in (robot.A2, robot.D2, robot.D3, robot.A3, robot.D4,
+                                robot.PEDESTAL_M, *robot.TORQUE_LIMITS_NM)}
+    found = []
+    for path in _sources():
+        if path.name == "robot.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, float) \
+                    and abs(node.value) in numbers:
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.value}")
+    assert not found, found

@@ -13,6 +13,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import conventions as rc
+from puma_sim_node.formats import cdr as cdr_format
 from puma_sim_node import visualization as viz
 
 RNG = np.random.default_rng(14)
@@ -68,7 +69,7 @@ def test_markers_decode_with_rclpy_to_the_forward_kinematics(q):
     for cdr, ns in ((viz.arm_markers(t_ns, q), "arm"), (viz.reference_markers(t_ns, q),
                                                         "reference")):
         msg = deserialize_message(cdr, MarkerArray)
-        assert viz.marker_array_stamp_ns(cdr) == t_ns
+        assert cdr_format.marker_array_stamp_ns(cdr) == t_ns
         strip = msg.markers[0]
         assert strip.header.frame_id == "world" and strip.ns == ns and strip.type == viz.LINE_STRIP
         assert strip.header.stamp.sec == 12 and strip.header.stamp.nanosec == 340_000_000

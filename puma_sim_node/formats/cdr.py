@@ -250,6 +250,23 @@ def stamp_fields(t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             (t_ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(-1, 4))
 
 
+def stamped_rows(template: bytes, stamp_offsets: tuple[int, ...], t_ns) -> np.ndarray:
+    """``template`` once per stamp of ``t_ns`` [ns] (uint8 (N, size)), every stamp field of
+    it (at the byte offsets ``stamp_offsets``) set to its row's stamp."""
+    sec, nsec = stamp_fields(t_ns)
+    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (len(sec), 1))
+    for at in stamp_offsets:
+        rows[:, at:at + 4], rows[:, at + 4:at + 8] = sec, nsec
+    return rows
+
+
+def marker_array_stamp_ns(cdr: bytes) -> int:
+    """The stamp [ns] of ``cdr``, a visualization_msgs/MarkerArray (its first marker's: after
+    the encapsulation header and the markers' count)."""
+    sec, nsec = struct.unpack_from("<iI", cdr, 8)
+    return sec * 1_000_000_000 + nsec
+
+
 def row_stamps(rows: np.ndarray) -> np.ndarray:
     """The stamps [ns] (int64) of message rows ``rows`` (uint8 (N, size), each a message whose
     stamp is its first field, bytes 4..12): the inverse of :func:`stamp_fields`."""
@@ -413,3 +430,32 @@ def diagnostics_fields(law: str, extra_names: Sequence[str], fields, extras=None
     if names:
         out.append((extras_at, np.asarray(extras, dtype=np.float64)))
     return template, out
+
+
+class CdrWriter:
+    """A message built field by field (the templates of the markers and of /tf): little-endian
+    CDR (XCDR1, as rclpy writes it), alignment counted after the 4-byte encapsulation header;
+    the bytes are :attr:`buf`."""
+
+    def __init__(self) -> None:
+        self.buf = bytearray(ENCAPSULATION)
+
+    def _align(self, n: int) -> None:
+        self.buf += b"\x00" * (-(len(self.buf) - 4) % n)
+
+    def put(self, fmt: str, *values) -> int:
+        """Append ``values`` packed by ``fmt`` after aligning; returns their offset."""
+        self._align(struct.calcsize(fmt[0]))
+        at = len(self.buf)
+        self.buf += struct.pack("<" + fmt, *values)
+        return at
+
+    def string(self, s: str) -> None:
+        """Append the string ``s`` (length with its NUL, bytes, NUL)."""
+        data = s.encode() + b"\x00"
+        self.put("I", len(data))
+        self.buf += data
+
+    def seq_header(self, n: int) -> None:
+        """Append the count ``n`` of a sequence that follows."""
+        self.put("I", n)

@@ -25,6 +25,7 @@ import json
 import signal
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import rclpy
@@ -32,13 +33,13 @@ from rclpy.signals import SignalHandlerOptions
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
-from ppc_controller_node.plugin import ON_START_HANG, LawError, PluginShell
+from ppc_controller_node.plugin import LawError, PluginShell
 from puma_sim_node import compiling
 from puma_sim_node import ros_common as rc
 from puma_sim_node.node import PumaSimNode
-from puma_sim_node.process import adopt_parent, started
+from puma_sim_node.process import started
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
-from scenarios.backends.status import Ended, StatusWriter
+from scenarios.backends.host import RunHost
 from scenarios.recording.mcap_io import recorded_topics, run_topics
 from scenarios.recording.recorder import RecorderNode, measured_run, open_recording
 
@@ -79,12 +80,8 @@ def late_node(recorder: RecorderNode, sample: int) -> str:
     return "every answer was recorded (the plant did not receive it)"
 
 
-def ended(status: StatusWriter, node: str, code: int, message: str) -> None:
-    """The last status of this process: the node whose ending ended the run, and why."""
-    status.send(Ended(node, rc.ExitCode.reason_of(code), message))
-
-
-def main(argv: list[str] | None = None) -> int:
+def _arguments(argv: list[str] | None):
+    """The options, the hosted nodes and the ROS arguments of the command line."""
     argv = sys.argv[1:] if argv is None else argv
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
     ap = argparse.ArgumentParser(prog="composed", description=(__doc__ or "").partition("\n")[0])
@@ -99,9 +96,119 @@ def main(argv: list[str] | None = None) -> int:
     host = [h for h in args.host.split(",") if h]
     if not set(host) <= set(NODES) or "plant" not in host:
         ap.error(f"--host must name plant and any of {sorted(NODES)}, got {args.host!r}")
-    adopt_parent()
+    return args, host, ros_args
+
+
+@dataclass
+class _Graph:
+    """What a composed run holds: its nodes, the recorder, and its ending so far (the exit
+    code and the recording's outcome; interrupted until it ends otherwise)."""
+
+    nodes: list = field(default_factory=list)
+    recorder: RecorderNode | None = None
+    code: int = 130
+    outcome: rc.Outcome = rc.Outcome.INTERRUPTED
+
+    def failed(self, code: int) -> bool:
+        """The run failed with ``code`` (its ending already said); False, to return."""
+        self.code, self.outcome = int(code), rc.Outcome.FAILED
+        return False
+
+
+def _make_nodes(g: _Graph, run: RunHost, host: list[str], sink, samples: int,
+                measured: bool) -> bool:
+    """The hosted nodes but the plant, and the recorder tapping them; False (the ending said)
+    when one cannot be made."""
+    tapped = set().union(*(NODES[h][1] for h in host))
+    try:
+        g.nodes += [NODES[h][0]() for h in host if h != "plant"]
+        g.recorder = RecorderNode(sink, samples, set(run_topics(measured)) - tapped, measured,
+                                  run.status)
+        g.nodes.append(g.recorder)
+        for n in g.nodes[:-1]:
+            _hosted(g.recorder, n)
+        law = next((n.law for n in g.nodes if isinstance(n, ControllerNode)), None)
+        if isinstance(law, PluginShell):   # a hung law ends the process: the file first
+            law.interrupt_is_the_laws = True    # SIGINT here raises none (halt.signal)
+            law.on_hang += [lambda message: g.recorder.close(rc.Outcome.FAILED),
+                            lambda message: run.ended("ppc_controller", rc.ExitCode.LAW_ERROR,
+                                                      message)]
+    except LawError as err:         # a plug-in law's constructor: its traceback to the log
+        run.law_error(err)
+        return g.failed(run.ended("ppc_controller", rc.ExitCode.LAW_ERROR, str(err)))
+    except ValueError as err:
+        return g.failed(run.ended("composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}"))
+    return True
+
+
+def _start_plant(g: _Graph, run: RunHost, ex, halt: rc.Halt) -> bool:
+    """Once the recorder is matched with every node, the plant made and joined; False (the
+    ending said, unless a signal came) when the run ended before."""
+    if not _spin_while(ex, lambda: not (g.recorder.ready or g.recorder.ending.finished.done()),
+                       60.0, halt):
+        if not halt.signalled:
+            g.failed(run.ended("recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s"))
+        return False
+    if g.recorder.ending.finished.done():
+        return g.failed(run.ended("recorder", g.recorder.ending.exit_code,
+                                  g.recorder.ending.message))
+    try:
+        sim = PumaSimNode()
+    except ValueError as err:
+        return g.failed(run.ended("puma_sim", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}"))
+    sim.blame = lambda k: late_node(g.recorder, k)
+    _hosted(g.recorder, sim)
+    drive_sim_clocks(sim.clock_publisher, [n for n in g.nodes if n is not g.recorder])
+    g.nodes.append(sim)
+    ex.add_node(sim)
+    return True
+
+
+def _until_the_end(g: _Graph, run: RunHost, ex, halt: rc.Halt) -> None:
+    """Spin until a node ends the run (or a signal comes); then the ending of the node that
+    ended it, the recording closed first unless it failed."""
+    watched = [n for n in g.nodes if hasattr(n, "ending")]
+    for n in watched:
+        halt.watch(n.ending.finished)
+    while not halt.signalled and not any(n.ending.finished.done() for n in watched):
+        halt.spin(ex, 0.2)
+    if halt.signalled:
+        return
+    first = next(n for n in watched if n.ending.finished.done())
+    g.code = int(first.ending.exit_code)
+    g.outcome = rc.Outcome.of_exit(g.code)
+    if g.code == rc.ExitCode.OK:
+        halt.watch(g.recorder.finished)
+        _spin_while(ex, lambda: not g.recorder.finished.done(), 30.0, halt)
+    if g.outcome != rc.Outcome.FAILED:     # closed before it says so: a full disk is found here
+        g.recorder.close(g.outcome)
+    run.ended(first.get_name(), g.code, first.ending.message)
+
+
+def _close(g: _Graph, sink, halt: rc.Halt) -> None:
+    """The recording closed with the run's outcome (failed if the orchestrator said the run
+    failed elsewhere), the live view and the nodes ended."""
+    if halt.failed and g.outcome == rc.Outcome.INTERRUPTED:
+        g.outcome = rc.Outcome.FAILED
+    try:
+        if g.recorder is not None:
+            g.recorder.close(g.outcome)
+        else:
+            sink.finish()
+    except OSError as err:          # a full disk: what is on it is recovered
+        if not rc.disk_full(err):
+            raise
+    if sink.live is not None:
+        sink.live.close()
+    for n in g.nodes:
+        n.destroy_node()
+    rclpy.try_shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, host, ros_args = _arguments(argv)
+    run = RunHost(args.output)
     compiling.prepare_cache()
-    status_out = StatusWriter()
     halt = rc.Halt()                # SIGINT / SIGTERM: end between callbacks, never inside one
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, halt.signal)
@@ -112,109 +219,27 @@ def main(argv: list[str] | None = None) -> int:
         sink = open_recording(args.output, meta, measured,
                               "puma-ppc composed backend (rclpy, publisher taps)")
     except OSError as err:
-        if not rc.disk_full(err):
-            raise
-        ended(status_out, "recorder", rc.ExitCode.DISK_FULL,
-              rc.disk_full_message(args.output, err))
-        return int(rc.ExitCode.DISK_FULL)
+        return run.disk_full(err)
     if args.live is not None:
         from scenarios.recording.live import LiveServer
         sink.live = LiveServer(args.live, recorded_topics(measured))
     rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    nodes = []
-    code, status = 130, rc.Outcome.INTERRUPTED
-    recorder = None
-    tapped = set().union(*(NODES[h][1] for h in host))
-    ON_START_HANG.append(lambda message: ended(status_out, "ppc_controller",
-                                               rc.ExitCode.LAW_ERROR, message))
+    g = _Graph()
+    run.law_hang_ends_the_run()
     try:
-        try:
-            nodes += [NODES[h][0]() for h in host if h != "plant"]
-            recorder = RecorderNode(sink, args.samples, set(run_topics(measured)) - tapped,
-                                    measured, status_out)
-            nodes.append(recorder)
-            for n in nodes[:-1]:
-                _hosted(recorder, n)
-            law = next((n.law for n in nodes if isinstance(n, ControllerNode)), None)
-            if isinstance(law, PluginShell):   # a hung law ends the process: the file first
-                law.interrupt_is_the_laws = True    # SIGINT here raises none (halt.signal)
-                law.on_hang += [lambda message: recorder.close(rc.Outcome.FAILED),
-                                lambda message: ended(status_out, "ppc_controller",
-                                                      rc.ExitCode.LAW_ERROR, message)]
-        except LawError as err:         # a plug-in law's constructor: its traceback to the log
-            print(f"{err.details}{err}", file=sys.stderr, flush=True)
-            ended(status_out, "ppc_controller", rc.ExitCode.LAW_ERROR, str(err))
-            code, status = int(rc.ExitCode.LAW_ERROR), rc.Outcome.FAILED
-            return code
-        except ValueError as err:
-            ended(status_out, "composed", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
-            code, status = int(rc.ExitCode.BAD_PARAMETER), rc.Outcome.FAILED
-            return code
-        started()                       # made: the orchestrator's death is now SIGTERM
-        ex = rc.make_executor()
-        for n in nodes:
-            ex.add_node(n)
-        halt.watch(recorder.ending.finished)
-        if not _spin_while(ex, lambda: not (recorder.ready or recorder.ending.finished.done()),
-                           60.0, halt):
-            if not halt.signalled:
-                ended(status_out, "recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s")
-                code, status = int(rc.ExitCode.WATCHDOG), rc.Outcome.FAILED
-            return code
-        if recorder.ending.finished.done():
-            ended(status_out, "recorder", recorder.ending.exit_code, recorder.ending.message)
-            code, status = int(recorder.ending.exit_code), rc.Outcome.FAILED
-            return code
-        try:
-            sim = PumaSimNode()
-        except ValueError as err:
-            ended(status_out, "puma_sim", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}")
-            code, status = int(rc.ExitCode.BAD_PARAMETER), rc.Outcome.FAILED
-            return code
-        sim.blame = lambda k: late_node(recorder, k)
-        _hosted(recorder, sim)
-        drive_sim_clocks(sim.clock_publisher, [n for n in nodes if n is not recorder])
-        nodes.append(sim)
-        ex.add_node(sim)
-        watched = [n for n in nodes if hasattr(n, "ending")]
-        for n in watched:
-            halt.watch(n.ending.finished)
-        while not halt.signalled and not any(n.ending.finished.done() for n in watched):
-            halt.spin(ex, 0.2)
-        if halt.signalled:
-            return code
-        first = next(n for n in watched if n.ending.finished.done())
-        code = int(first.ending.exit_code)
-        status = rc.Outcome.of_exit(code)
-        if code == rc.ExitCode.OK:
-            halt.watch(recorder.finished)
-            _spin_while(ex, lambda: not recorder.finished.done(), 30.0, halt)
-        if status != rc.Outcome.FAILED:      # closed before it says so: a full disk is found here
-            recorder.close(status)
-        ended(status_out, first.get_name(), code, first.ending.message)
+        if _make_nodes(g, run, host, sink, args.samples, measured):
+            started()                   # made: the orchestrator's death is now SIGTERM
+            ex = rc.make_executor()
+            for n in g.nodes:
+                ex.add_node(n)
+            halt.watch(g.recorder.ending.finished)
+            if _start_plant(g, run, ex, halt):
+                _until_the_end(g, run, ex, halt)
     except OSError as err:
-        if not rc.disk_full(err):
-            raise
-        ended(status_out, "recorder", rc.ExitCode.DISK_FULL,
-              rc.disk_full_message(args.output, err))
-        code, status = int(rc.ExitCode.DISK_FULL), rc.Outcome.FAILED
+        g.code, g.outcome = run.disk_full(err), rc.Outcome.FAILED
     finally:
-        if halt.failed and status == rc.Outcome.INTERRUPTED:
-            status = rc.Outcome.FAILED
-        try:
-            if recorder is not None:
-                recorder.close(status)
-            else:
-                sink.finish()
-        except OSError as err:          # a full disk: what is on it is recovered
-            if not rc.disk_full(err):
-                raise
-        if sink.live is not None:
-            sink.live.close()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-    return code
+        _close(g, sink, halt)
+    return g.code
 
 
 if __name__ == "__main__":

@@ -132,6 +132,162 @@ def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
                       final_state=plant.PlantState(b.t_plant, b.q, b.qd))
 
 
+class _Recording:
+    """The MCAP of one in-process run of ``controller`` in ``r`` while it is written: opened
+    with the run's metadata and latched messages, then whole blocks of samples
+    (:meth:`write_samples`) as the node graph publishes them, closed once with the run's
+    outcome (:meth:`close`)."""
+
+    def __init__(self, r: Resolved, controller: str, mcap: Path, extra: tuple, live,
+                 t0: float) -> None:
+        import threading
+
+        from puma_sim_node import conventions as rc
+        from puma_sim_node import visualization
+        from puma_sim_node.formats import cdr
+        from puma_sim_node.messages import parameters_message
+        from scenarios.backends.orchestrator import versions
+        from scenarios.recording.mcap_io import McapSink, recorded_topics
+
+        self.t0 = t0                   # the run's start (wall seconds count from it)
+        self.controller, self.extra, self.h_ns = controller, extra, r.period_ns
+        self.bound = np.array([r.bound.gamma1, r.bound.settling_time_s], dtype=np.float64)
+        self.measured = not r.sensors.is_pass_through()
+        self.sink = McapSink(mcap, recorded_topics(self.measured),
+                             library="puma-ppc in-process backend")
+        self.sink.live = live
+        self._closing = threading.Lock()
+        self.sink.metadata("scenario", r.only(controller).record())
+        self.sink.metadata("versions", versions())
+        self.sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(r.plant), 0)
+        self.sink.write(rc.TOPIC_ROBOT_DESCRIPTION, cdr.encode_string(visualization.urdf()), 0)
+        self.sink.write(rc.TOPIC_TF_STATIC, visualization.tf_static(), 0)
+        self.topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES,
+                       *[rc.TOPIC_MEASURED_STATES] * self.measured, rc.TOPIC_EFFORT_COMMAND,
+                       rc.TOPIC_REFERENCE, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
+                       rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE]
+        #: what the blocks written so far leave for the next: the held u_a, the last marker's
+        #: time (so that sample 0 carries markers), and the block being run (its first
+        #: sample, its arrays)
+        self.held = {"effort": np.zeros((1, 3)), "t_marker": -visualization.MARKER_PERIOD_NS,
+                     "first": 0, "arrays": None}
+
+    def close(self, status) -> float:
+        """Close the recording as ended with ``status`` (once); the wall seconds so far."""
+        import time
+
+        from puma_sim_node.conventions import Outcome
+        wall = time.monotonic() - self.t0
+        with self._closing:
+            if not self.sink.closed:
+                self.sink.metadata("parameter_changes", {"changes": []})   # no ROS parameters
+                self.sink.metadata("recording", {
+                    "complete": status == Outcome.COMPLETED, "status": status,
+                    "counts": self.sink.recorded_counts(), "wall_s": round(wall, 3)})
+                self.sink.finish()
+        return wall
+
+    def write_samples(self, first: int, done: int, a: dict) -> None:
+        """Samples first .. first + done - 1 of the run, rows 0 .. done - 1 of ``a``."""
+        from fault_injector_node.faults import FAULT_STATE_NAMES
+        from puma_sim_node import conventions as rc
+        from puma_sim_node import visualization
+        from puma_sim_node.formats import cdr
+        if done == 0:
+            return
+        held = self.held
+        a = {k: v[:done] for k, v in a.items()}
+        t_ns = (first + np.arange(done, dtype=np.int64)) * self.h_ns
+        effort = np.concatenate([held["effort"], a["u_a"]])[:done]   # the held u_a
+        names = rc.JOINT_NAMES
+        jsf = cdr.joint_state_fields
+        self.sink.write_fields(self.topics, [
+            (cdr.encode_clock(0), []),
+            jsf(names, a["q"], a["qd"], effort),
+            *[jsf(names, a["measured"][:, :3], a["measured"][:, 3:])] * self.measured,
+            jsf(names, effort=a["u"]),
+            jsf(names, a["ref"][:, 0:3], a["ref"][:, 3:6], a["ref"][:, 6:9]),
+            cdr.diagnostics_fields(self.controller, self.extra, np.column_stack(
+                [a["diag"][:, list(SCALAR_COLUMNS)], np.broadcast_to(self.bound, (done, 2))]),
+                a["diag"][:, EXTRA_COLUMNS][:, :len(self.extra)]),
+            jsf(names, effort=a["u_a"]),
+            jsf(FAULT_STATE_NAMES, a["g"])], t_ns)
+        # as the plant and the controller publish them: every 20 ms of simulation time
+        marked = visualization.marker_samples(np.concatenate([[held["t_marker"]], t_ns]))[1:] - 1
+        if len(marked):
+            self.sink.write_block(
+                [rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS, rc.TOPIC_TF], [
+                    visualization.arm_markers_block(t_ns[marked], a["q"][marked]),
+                    visualization.reference_markers_block(t_ns[marked], a["ref"][marked, 0:3]),
+                    visualization.tf_block(t_ns[marked], a["q"][marked])], t_ns[marked])
+        held["t_marker"] = int(t_ns[-1])
+        held["effort"] = a["u_a"][-1:]
+
+    def write_diverged(self, t_end: int, state: plant.PlantState) -> None:
+        """The diverged state at ``t_end`` [ns], as the plant node publishes it."""
+        from puma_sim_node import conventions as rc
+        from puma_sim_node.messages import sample_messages
+        clock, joints = sample_messages(t_end, state, tuple(self.held["effort"][0]))
+        self.sink.write(rc.TOPIC_CLOCK, clock, t_end)
+        self.sink.write(rc.TOPIC_JOINT_STATES, joints, t_end)
+
+    def on_hang(self, law) -> None:
+        """A plug-in law that hangs: the running block's samples before the hung one, then
+        the file closed as failed."""
+        from puma_sim_node.conventions import Outcome
+        k = round(law.calling_t_s * 1e9 / self.h_ns)
+        if self.held["arrays"] is not None:
+            self.write_samples(self.held["first"], k - self.held["first"], self.held["arrays"])
+        self.close(Outcome.FAILED)
+
+
+def _run_blocks(rec: _Recording, r: Resolved, law, injector, path, block_samples: int, progress,
+                stop, stop_status, rtf: float):
+    """The run's samples, block after block of the compiled closed loop, each written as it
+    is done; (the run's outcome, a fault model's failure or None, a plug-in law's LawError or
+    None). See :func:`record` for ``stop``, ``stop_status``, ``progress`` and ``rtf``."""
+    import time
+
+    from puma_sim_node.conventions import Outcome
+    h_ns, n = r.period_ns, r.samples
+    q, qd = r.initial.q, r.initial.qd
+    t_plant = 0.0
+    status, error, law_error = Outcome.INTERRUPTED, None, None
+    for first in range(0, n, block_samples):
+        if stop is not None and stop.is_set():
+            status = Outcome.INTERRUPTED if stop_status is None else stop_status()
+            break
+        rec.held["first"] = first
+        rec.held["arrays"] = block_arrays(min(block_samples, n - first))
+        b = run_loop(law, injector, r.plant, q, qd, t_plant, first,
+                     min(block_samples, n - first), h_ns, r.max_speed_rad_s, path,
+                     arrays=rec.held["arrays"])
+        if rtf > 0.0:                   # the block is shown when its last sample is due
+            wait = rec.t0 + (first + b.done) * h_ns * 1e-9 / rtf - time.monotonic()
+            if wait > 0.0:
+                time.sleep(wait)
+        rec.held["arrays"] = None
+        rec.write_samples(first, b.done, b.arrays)
+        q, qd, t_plant = b.q, b.qd, b.t_plant
+        if progress is not None:
+            progress((first + b.done) * h_ns * 1e-9, first + b.done, n)
+        if b.status == FAULT_FAILED:
+            status = Outcome.FAILED
+            error = bias_failure(injector.config, b.failed_joint,
+                                 (first + b.done) * h_ns * 1e-9, b.q, b.qd, b.u_last)
+            break
+        if b.status == LAW_FAILED:          # the samples before it are recorded
+            status, law_error = Outcome.FAILED, b.law_error
+            break
+        if b.status == DIVERGED:            # as the plant node: publish the diverged state
+            status = Outcome.DIVERGED
+            rec.write_diverged((first + b.done) * h_ns, plant.PlantState(t_plant, q, qd))
+            break
+    else:
+        status = Outcome.COMPLETED
+    return status, error, law_error
+
+
 def record(r: Resolved, controller: str, mcap: Path, progress=None,
            block_samples: int = 20_000, stop=None, live=None, rtf: float = 0.0,
            on_hang=None, stop_status=None) -> tuple[str, float]:
@@ -155,139 +311,30 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     ``on_hang`` (if given) is called with the message. The
     file's ``recording`` metadata says whether it is complete and counts what is in it.
     """
-    import threading
     import time
 
-    from fault_injector_node.faults import FAULT_STATE_NAMES
     from ppc_controller_node.laws import make_law
     from ppc_controller_node.plugin import PluginShell
     from puma_sim_node import visualization
-    from puma_sim_node.formats import cdr
-    from puma_sim_node import conventions as rc
-    from puma_sim_node.messages import parameters_message, sample_messages
-    from scenarios.backends.orchestrator import versions
-    from scenarios.recording.mcap_io import McapSink, recorded_topics
+    from puma_sim_node.conventions import Outcome
 
     t0 = time.monotonic()
     law = make_law(controller, r.gains[controller], r.trajectory)
-    extra = tuple(law.EXTRA)           # the law's own diagnostics, in its message by name
-    bound = np.array([r.bound.gamma1, r.bound.settling_time_s], dtype=np.float64)
-    cfg = r.plant
     injector = FaultInjector(r.faults)
     path = SensorPath(r.sensors)
-    measured = not r.sensors.is_pass_through()
-    sink = McapSink(mcap, recorded_topics(measured), library="puma-ppc in-process backend")
-    sink.live = live
-    closing = threading.Lock()
-
-    def close(status: rc.Outcome) -> float:
-        """Close the recording as ended with ``status`` (once); the wall seconds so far."""
-        wall = time.monotonic() - t0
-        with closing:
-            if not sink.closed:
-                sink.metadata("parameter_changes", {"changes": []})   # no ROS parameters here
-                sink.metadata("recording", {"complete": status == rc.Outcome.COMPLETED, "status": status,
-                                            "counts": sink.recorded_counts(),
-                                            "wall_s": round(wall, 3)})
-                sink.finish()
-        return wall
-    sink.metadata("scenario", r.only(controller).record())
-    sink.metadata("versions", versions())
-    sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(cfg), 0)
-    sink.write(rc.TOPIC_ROBOT_DESCRIPTION, cdr.encode_string(visualization.urdf()), 0)
-    sink.write(rc.TOPIC_TF_STATIC, visualization.tf_static(), 0)
-    topics = [rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES, *[rc.TOPIC_MEASURED_STATES] * measured,
-              rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_REFERENCE, rc.TOPIC_CONTROLLER_DIAGNOSTICS,
-              rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_FAULT_STATE]
-    h_ns, n = r.period_ns, r.samples
+    rec = _Recording(r, controller, mcap, tuple(law.EXTRA), live, t0)   # extras by name
     if live is not None or rtf > 0.0:
-        block_samples = max(1, min(block_samples, visualization.MARKER_PERIOD_NS // h_ns))
-    q, qd = r.initial.q, r.initial.qd
-    t_plant = 0.0
-    #: what the blocks written so far leave for the next: the held u_a, the last marker's time
-    #: (so that sample 0 carries markers), and the block being run (first sample, its arrays)
-    held = {"effort": np.zeros((1, 3)), "t_marker": -visualization.MARKER_PERIOD_NS,
-            "first": 0, "arrays": None}
-
-    def write_samples(first: int, done: int, a: dict) -> None:
-        """Samples first .. first + done - 1 of the run, rows 0 .. done - 1 of ``a``."""
-        if done == 0:
-            return
-        a = {k: v[:done] for k, v in a.items()}
-        t_ns = (first + np.arange(done, dtype=np.int64)) * h_ns
-        effort = np.concatenate([held["effort"], a["u_a"]])[:done]   # the held u_a
-        names = rc.JOINT_NAMES
-        jsf = cdr.joint_state_fields
-        sink.write_fields(topics, [
-            (cdr.encode_clock(0), []),
-            jsf(names, a["q"], a["qd"], effort),
-            *[jsf(names, a["measured"][:, :3], a["measured"][:, 3:])] * measured,
-            jsf(names, effort=a["u"]),
-            jsf(names, a["ref"][:, 0:3], a["ref"][:, 3:6], a["ref"][:, 6:9]),
-            cdr.diagnostics_fields(controller, extra, np.column_stack(
-                [a["diag"][:, list(SCALAR_COLUMNS)], np.broadcast_to(bound, (done, 2))]),
-                a["diag"][:, EXTRA_COLUMNS][:, :len(extra)]),
-            jsf(names, effort=a["u_a"]),
-            jsf(FAULT_STATE_NAMES, a["g"])], t_ns)
-        # as the plant and the controller publish them: every 20 ms of simulation time
-        marked = visualization.marker_samples(np.concatenate([[held["t_marker"]], t_ns]))[1:] - 1
-        if len(marked):
-            sink.write_block([rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS, rc.TOPIC_TF], [
-                visualization.arm_markers_block(t_ns[marked], a["q"][marked]),
-                visualization.reference_markers_block(t_ns[marked], a["ref"][marked, 0:3]),
-                visualization.tf_block(t_ns[marked], a["q"][marked])], t_ns[marked])
-        held["t_marker"] = int(t_ns[-1])
-        held["effort"] = a["u_a"][-1:]
-
+        block_samples = max(1, min(block_samples, visualization.MARKER_PERIOD_NS // r.period_ns))
     if isinstance(law, PluginShell):       # a hung law ends the process: the file first
-        def hung(message: str) -> None:
-            """The running block's samples before the hung one, then the file closed."""
-            k = round(law.calling_t_s * 1e9 / h_ns)
-            if held["arrays"] is not None:
-                write_samples(held["first"], k - held["first"], held["arrays"])
-            close(rc.Outcome.FAILED)
         law.hang_after_s = min(law.hang_after_s, r.watchdog_timeout_s / 2)   # as the watchdog
         law.interrupt_is_the_laws = stop is not None    # main's SIGINT handler raises none
-        law.on_hang[:0] = [hung] + ([on_hang] if on_hang else [])
-    status, error, law_error = rc.Outcome.INTERRUPTED, None, None
+        law.on_hang[:0] = [lambda message: rec.on_hang(law)] + ([on_hang] if on_hang else [])
+    status = Outcome.INTERRUPTED
     try:
-        for first in range(0, n, block_samples):
-            if stop is not None and stop.is_set():
-                status = rc.Outcome.INTERRUPTED if stop_status is None else stop_status()
-                break
-            held["first"] = first
-            held["arrays"] = block_arrays(min(block_samples, n - first))
-            b = run_loop(law, injector, cfg, q, qd, t_plant, first, min(block_samples, n - first),
-                         h_ns, r.max_speed_rad_s, path, arrays=held["arrays"])
-            if rtf > 0.0:                   # the block is shown when its last sample is due
-                wait = t0 + (first + b.done) * h_ns * 1e-9 / rtf - time.monotonic()
-                if wait > 0.0:
-                    time.sleep(wait)
-            held["arrays"] = None
-            write_samples(first, b.done, b.arrays)
-            q, qd, t_plant = b.q, b.qd, b.t_plant
-            if progress is not None:
-                progress((first + b.done) * h_ns * 1e-9, first + b.done, n)
-            if b.status == FAULT_FAILED:
-                status = rc.Outcome.FAILED
-                error = bias_failure(injector.config, b.failed_joint,
-                                     (first + b.done) * h_ns * 1e-9, b.q, b.qd, b.u_last)
-                break
-            if b.status == LAW_FAILED:          # the samples before it are recorded
-                status, law_error = rc.Outcome.FAILED, b.law_error
-                break
-            if b.status == DIVERGED:            # as the plant node: publish the diverged state
-                status = rc.Outcome.DIVERGED
-                t_end = (first + b.done) * h_ns
-                clock, state = sample_messages(t_end, plant.PlantState(t_plant, q, qd),
-                                               tuple(held["effort"][0]))
-                sink.write(rc.TOPIC_CLOCK, clock, t_end)
-                sink.write(rc.TOPIC_JOINT_STATES, state, t_end)
-                break
-        else:
-            status = rc.Outcome.COMPLETED
+        status, error, law_error = _run_blocks(rec, r, law, injector, path, block_samples,
+                                               progress, stop, stop_status, rtf)
     finally:
-        wall = close(status)
+        wall = rec.close(status)
     if law_error is not None:
         raise law_error
     if error is not None:
@@ -310,14 +357,14 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import json
     import signal
-    import sys
     import threading
 
     from puma_sim_node import compiling
-    from puma_sim_node.conventions import (STOP_FAILED, ExitCode, Outcome, disk_full,
-                                          disk_full_message)
-    from puma_sim_node.process import adopt_parent, started
-    from scenarios.backends.status import Ended, Progress, StatusWriter
+    from puma_sim_node.conventions import STOP_FAILED, ExitCode, Outcome
+    from puma_sim_node.process import started
+    from ppc_controller_node.plugin import LawError
+    from scenarios.backends.host import RunHost
+    from scenarios.backends.status import Progress
 
     ap = argparse.ArgumentParser(prog="inprocess",
                                  description=(main.__doc__ or "").partition("\n")[0])
@@ -327,8 +374,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--live", type=int, metavar="PORT", help="serve to Foxglove on this port")
     ap.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0: unpaced)")
     args = ap.parse_args(argv)
-    adopt_parent()
-    status_out = StatusWriter()
+    run = RunHost(args.output)
     compiling.prepare_cache()
     r = Resolved.from_record(json.loads(Path(args.metadata).read_text())["resolved"],
                              args.metadata)
@@ -345,44 +391,35 @@ def main(argv: list[str] | None = None) -> int:
             started()
         if time.monotonic() - last[0] > 0.2:
             last[0] = time.monotonic()
-            status_out.send(Progress(round(t_s * 1e9), k))
+            run.status.send(Progress(round(t_s * 1e9), k))
 
     live = None
     if args.live is not None:
         from scenarios.recording.live import LiveServer
         from scenarios.recording.mcap_io import recorded_topics
         live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
-    from ppc_controller_node.plugin import ON_START_HANG, LawError
-    ON_START_HANG.append(lambda message: status_out.send(
-        Ended("ppc_controller", ExitCode.LAW_ERROR.reason, message)))
+    run.law_hang_ends_the_run()
     try:
         status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
                            live=live, rtf=args.rtf,
                            stop_status=lambda: Outcome.FAILED if failed else Outcome.INTERRUPTED,
-                           on_hang=lambda message: status_out.send(
-                               Ended("ppc_controller", ExitCode.LAW_ERROR.reason, message)))
+                           on_hang=lambda message: run.ended("ppc_controller",
+                                                             ExitCode.LAW_ERROR, message))
     except OSError as err:
-        if not disk_full(err):
-            raise
-        status_out.send(Ended("recorder", ExitCode.DISK_FULL.reason,
-                              disk_full_message(args.output, err)))
-        return int(ExitCode.DISK_FULL)
+        return run.disk_full(err)
     except LawError as err:                  # as the controller node: its traceback to the log
-        print(f"{err.details}{err}", file=sys.stderr, flush=True)
-        status_out.send(Ended("ppc_controller", ExitCode.LAW_ERROR.reason, str(err)))
-        return int(ExitCode.LAW_ERROR)
-    except ValueError as err:
-        status_out.send(Ended("fault_injector", ExitCode.PROTOCOL.reason, str(err)))
-        return int(ExitCode.PROTOCOL)          # as the fault injector node
+        run.law_error(err)
+        return run.ended("ppc_controller", ExitCode.LAW_ERROR, str(err))
+    except ValueError as err:                # as the fault injector node
+        return run.ended("fault_injector", ExitCode.PROTOCOL, str(err))
     finally:
         if live is not None:
             live.close()
     if not status.ended_by_itself:                   # stopped (the file says which)
         return 130
-    code = ExitCode.DIVERGED if status == Outcome.DIVERGED else ExitCode.OK
-    status_out.send(Ended("puma_sim", code.reason, f"diverged (see {args.output})"
-                          if code == ExitCode.DIVERGED else "done"))
-    return int(code)
+    if status == Outcome.DIVERGED:
+        return run.ended("puma_sim", ExitCode.DIVERGED, f"diverged (see {args.output})")
+    return run.ended("puma_sim", ExitCode.OK, "done")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import time
 from pathlib import Path
@@ -32,7 +31,8 @@ from visualization_msgs.msg import MarkerArray
 from puma_sim_node import ros_common as rc
 from puma_sim_node.process import adopt_parent, started
 from puma_sim_node.formats.cdr import stamp_ns
-from puma_sim_node.visualization import marker_array_stamp_ns
+from puma_sim_node.formats.cdr import marker_array_stamp_ns
+from scenarios.backends.host import RunHost
 from scenarios.backends.status import Done, Progress, Ready, StatusWriter
 from scenarios.recording.mcap_io import (PROJECT_TOPICS, McapSink, TfWriter, per_sample_topics,
                                          recorded_topics, run_topics)
@@ -290,8 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         keep_full(err)
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)     # a second signal must not cut the close
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        RunHost.hold_signals()                            # a second signal must not cut the close
         try:
             node.close(rc.Outcome.FAILED if node.ending.finished.done() or full else None)
         except OSError as err:
