@@ -184,7 +184,7 @@ def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]],
         f"that (α1(0) = −{_e(lam1)}·e1(0), ξ̇(0) = {_e(xi_dot)} s⁻¹ from the first sample).",
         f"5. *κ̂ and u stay bounded* — {mark(math.isfinite(kmax) and umax < 1e4)} in the runs "
         f"that did not diverge: max κ̂ {_e(kmax)}, max |u| {_e(umax)} N·m (PUMA 560 limits "
-        f"97.6 / 186.4 / 89.4 N·m).",
+        f"{sections.TORQUE_LIMITS} N·m).",
         "",
         "What each named variant changes (each a law of its own, `ppc_controller_node/ppc.py`):",
         "",

@@ -338,3 +338,18 @@ def test_the_robot_is_described_in_one_module():
                     and abs(node.value) in numbers:
                 found.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.value}")
     assert not found, found
+
+
+#: The modules that host a run or start one: each function short enough to read at once.
+RUN_HOSTS = ("scenarios/run.py", "scenarios/jobs.py", "scenarios/backends/host.py",
+             "scenarios/backends/composed.py", "scenarios/backends/inprocess.py",
+             "scenarios/recording/recorder.py")
+
+
+@pytest.mark.parametrize("rel", RUN_HOSTS)
+def test_no_function_of_a_run_host_is_over_80_lines(rel):
+    long = [f"{node.name} ({node.end_lineno - node.lineno + 1} lines)"
+            for node in ast.walk(ast.parse((ROOT / rel).read_text()))
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and node.end_lineno - node.lineno + 1 > 80]
+    assert not long, f"{rel}: {long}"

@@ -7,8 +7,12 @@ import math
 from pathlib import Path
 
 from ppc_controller_node.laws import label
+from puma_sim_node.robot import TORQUE_LIMITS_NM
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import LAWS
+
+#: the PUMA 560's torque limits as the report writes them
+TORQUE_LIMITS = " / ".join(f"{x:g}" for x in TORQUE_LIMITS_NM)
 
 #: the report's controllers: the paper's five, the PC's named variants, computed torque
 ORDER = LAWS
@@ -55,7 +59,7 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
             f"L = 0.3 kg·m², `ppc.py`): bound after Ts "
             f"{'**kept**' if pc['ppb_satisfied'] else '**lost**'}, max ‖e1‖ after Ts "
             f"{e(pc['max_error_norm_after_settling_rad'])} rad, max |u| "
-            f"{e(max(pc['max_abs_effort_Nm']))} N·m (PUMA 560 limits 97.6 / 186.4 / 89.4 N·m: "
+            f"{e(max(pc['max_abs_effort_Nm']))} N·m (PUMA 560 limits {TORQUE_LIMITS} N·m: "
             f"{'within' if (torque_ratio(pc) or 0.0) <= 1.0 else 'above'}"
             f"). Benchmarks that lose the bound: "
             f"{', '.join(label(c) for c in others) or 'none'}.")
@@ -297,7 +301,7 @@ def benchmarks(summaries: dict, sweeps: Path) -> list[str]:
         return "—" if x is None else (f"**{e(x)}**" if x > 1 else e(x))
 
     lines += _controller_table(
-        summaries, "**Torque used against the PUMA 560 limits** (97.6 / 186.4 / 89.4 N·m): "
+        summaries, f"**Torque used against the PUMA 560 limits** ({TORQUE_LIMITS} N·m): "
         "max |u_i| / limit_i, worst joint; > 1 marked.", torque)
     lines += _controller_table(
         summaries, "**Settling: first time ‖e1‖ < γ1** [s] (Ts = 5 s; 0: the run starts inside "
@@ -451,7 +455,7 @@ def torque_limited(summaries: dict, sweeps: Path) -> tuple[list[str], dict]:
     lines = ["## Table 2 under the PUMA 560 torque limits", "",
              f"`python scenarios/sweep.py torque` ({doc['tasks']} runs of {h:g} s, "
              f"{doc.get('wall_s', '?')} s on {doc.get('workers', '?')} workers): the same runs "
-             "with every actuator saturating at 97.6 / 186.4 / 89.4 N·m (a `saturation` stage on "
+             f"with every actuator saturating at {TORQUE_LIMITS} N·m (a `saturation` stage on "
              "each joint, `fault_injector_node/faults.py`: the command is clipped before the "
              "faults act, for every law alike). Beside them, the unlimited run's E and how much "
              "torque it used (max_i |u_i| / limit_i; > 1: more than the arm has).", "",

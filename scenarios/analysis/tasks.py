@@ -9,7 +9,6 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
-from concurrent.futures import ProcessPoolExecutor
 
 from scenarios.command import Refused
 
@@ -138,20 +137,11 @@ def run_tasks(tasks: list[dict], dask_address: str | None = None,
 
 def pool_map(fn, *iterables, workers: int | None = None) -> list:
     """``list(map(fn, *iterables))`` on a local pool of ``workers`` processes (default: the
-    cores). Stopped (Ctrl-C, any exception), the queued calls are cancelled and the workers
-    ended before the exception goes on; a worker ignores Ctrl-C (:func:`_quiet_worker`)."""
-    pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
-                               initializer=_quiet_worker)
-    try:
-        return list(pool.map(fn, *iterables))
-    except BaseException:
-        # the workers ended, the pool is broken and fails every call not done (cancelling
-        # them as well races the pool's own thread, which then raises on a cancelled call)
-        for child in multiprocessing.active_children():     # the pool's workers: ours only
-            child.terminate()
-        raise
-    finally:
-        pool.shutdown(wait=True)
+    cores). Stopped (Ctrl-C, any exception), the pool's workers are ended at once
+    (``multiprocessing.Pool.terminate``) before the exception goes on; a worker ignores
+    Ctrl-C (:func:`_quiet_worker`), which its parent handles."""
+    with multiprocessing.Pool(workers or os.cpu_count() or 1, initializer=_quiet_worker) as pool:
+        return pool.starmap(fn, zip(*iterables))
 
 
 #: Seconds to reach a Dask scheduler before it is called unreachable.
