@@ -28,6 +28,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import psutil
+
 from puma_sim_node.conventions import STOP_FAILED, ExitCode, Outcome, disk_full
 from puma_sim_node.process import PARENT_PID
 from scenarios import build
@@ -139,13 +141,12 @@ def end_leftovers(pr: _Proc) -> None:
     daemon a plug-in law started), with a line in its log naming each. Safe after the group's
     leader is reaped: Linux gives no new process the id of a group that still has members."""
     left = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
+    for p in psutil.process_iter(["cmdline", "name"]):
         try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
+            if os.getpgid(p.pid) == pr.p.pid:
+                left.append(_command(p))
+        except (OSError, psutil.Error):
             continue                                  # gone meanwhile
-        if int(fields[2]) == pr.p.pid:                # pgrp
-            left.append(_command(stat.parent.name))
     try:
         os.killpg(pr.p.pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
@@ -155,14 +156,10 @@ def end_leftovers(pr: _Proc) -> None:
               file=pr._log_f, flush=True)
 
 
-def _command(pid: str) -> str:
-    """``pid (its command line)``, as /proc had it (its name where it has none: a zombie)."""
-    try:
-        cmd = (Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
-               or Path(f"/proc/{pid}/comm").read_text().strip())
-    except OSError:
-        return pid
-    return f"{pid} ({cmd})"
+def _command(p: psutil.Process) -> str:
+    """``pid (its command line)`` (its name where it has none: a zombie)."""
+    cmd = " ".join(p.info.get("cmdline") or ()) or p.info.get("name") or ""
+    return f"{p.pid} ({cmd})" if cmd else str(p.pid)
 
 
 def stop_all(procs: list[_Proc], failed: _Proc | None = None) -> None:
@@ -353,10 +350,10 @@ def _stopped_note(procs: list[_Proc]) -> str:
     stopped = []
     for pr in procs:
         try:
-            state = Path(f"/proc/{pr.p.pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except (OSError, IndexError):
+            state = psutil.Process(pr.p.pid).status()
+        except psutil.Error:
             continue
-        if state in ("T", "t"):
+        if state in (psutil.STATUS_STOPPED, psutil.STATUS_TRACING_STOP):
             stopped.append(pr.name)
     return "".join(f"; node {name}'s process is stopped (SIGSTOP or a debugger)"
                    for name in stopped)
