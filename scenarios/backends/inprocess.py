@@ -6,20 +6,37 @@ injector, and the applied effort is held over [t_k, t_{k+1}] by the RK4 plant. U
 """
 from __future__ import annotations
 
+import argparse
+import json
+import signal
+import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fault_injector_node.faults import FaultConfig, FaultInjector, bias_failure
+from fault_injector_node.faults import (FAULT_STATE_NAMES, FaultConfig, FaultInjector,
+                                        bias_failure)
 from fault_injector_node.sensors import SensorConfig, SensorPath
 from ppc_controller_node.base import (EXTRA_COLUMNS, SCALAR_COLUMNS, ControlLaw, Diagnostics,
                                       KernelLaw)
-from puma_sim_node import plant
+from ppc_controller_node.laws import make_law
+from ppc_controller_node.plugin import LawError, PluginShell
+from puma_sim_node import compiling, plant, visualization
+from puma_sim_node import conventions as rc
+from puma_sim_node.conventions import STOP_FAILED, ExitCode, Outcome
+from puma_sim_node.formats import cdr
+from puma_sim_node.messages import parameters_message, sample_messages
+from puma_sim_node.process import started
 from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
                                      run_loop)
+from scenarios.backends.host import RunHost
+from scenarios.backends.orchestrator import versions
+from scenarios.backends.status import Progress
 from scenarios.config import Resolved
+from scenarios.recording.mcap_io import McapSink, recorded_topics
 
 Vec3 = tuple[float, float, float]
 SampleHook = Callable[[int, int, plant.PlantState, Vec3, Diagnostics, Vec3, tuple], None]
@@ -29,7 +46,6 @@ SampleHook = Callable[[int, int, plant.PlantState, Vec3, Diagnostics, Vec3, tupl
 class LoopResult:
     """Per-sample arrays (N samples): t [s], q, qd [rad, rad/s] (true), u, u_a [N m], diag
     scalars, measured (N, 6): the q | qd the law got."""
-
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -137,17 +153,9 @@ class _Recording:
     with the run's metadata and latched messages, then whole blocks of samples
     (:meth:`write_samples`) as the node graph publishes them, closed once with the run's
     outcome (:meth:`close`)."""
-
     def __init__(self, r: Resolved, controller: str, mcap: Path, extra: tuple, live,
                  t0: float) -> None:
-        import threading
 
-        from puma_sim_node import conventions as rc
-        from puma_sim_node import visualization
-        from puma_sim_node.formats import cdr
-        from puma_sim_node.messages import parameters_message
-        from scenarios.backends.orchestrator import versions
-        from scenarios.recording.mcap_io import McapSink, recorded_topics
 
         self.t0 = t0                   # the run's start (wall seconds count from it)
         self.controller, self.extra, self.h_ns = controller, extra, r.period_ns
@@ -174,9 +182,6 @@ class _Recording:
 
     def close(self, status) -> float:
         """Close the recording as ended with ``status`` (once); the wall seconds so far."""
-        import time
-
-        from puma_sim_node.conventions import Outcome
         wall = time.monotonic() - self.t0
         with self._closing:
             if not self.sink.closed:
@@ -189,10 +194,6 @@ class _Recording:
 
     def write_samples(self, first: int, done: int, a: dict) -> None:
         """Samples first .. first + done - 1 of the run, rows 0 .. done - 1 of ``a``."""
-        from fault_injector_node.faults import FAULT_STATE_NAMES
-        from puma_sim_node import conventions as rc
-        from puma_sim_node import visualization
-        from puma_sim_node.formats import cdr
         if done == 0:
             return
         held = self.held
@@ -225,8 +226,6 @@ class _Recording:
 
     def write_diverged(self, t_end: int, state: plant.PlantState) -> None:
         """The diverged state at ``t_end`` [ns], as the plant node publishes it."""
-        from puma_sim_node import conventions as rc
-        from puma_sim_node.messages import sample_messages
         clock, joints = sample_messages(t_end, state, tuple(self.held["effort"][0]))
         self.sink.write(rc.TOPIC_CLOCK, clock, t_end)
         self.sink.write(rc.TOPIC_JOINT_STATES, joints, t_end)
@@ -234,7 +233,6 @@ class _Recording:
     def on_hang(self, law) -> None:
         """A plug-in law that hangs: the running block's samples before the hung one, then
         the file closed as failed."""
-        from puma_sim_node.conventions import Outcome
         k = round(law.calling_t_s * 1e9 / self.h_ns)
         if self.held["arrays"] is not None:
             self.write_samples(self.held["first"], k - self.held["first"], self.held["arrays"])
@@ -246,9 +244,6 @@ def _run_blocks(rec: _Recording, r: Resolved, law, injector, path, block_samples
     """The run's samples, block after block of the compiled closed loop, each written as it
     is done; (the run's outcome, a fault model's failure or None, a plug-in law's LawError or
     None). See :func:`record` for ``stop``, ``stop_status``, ``progress`` and ``rtf``."""
-    import time
-
-    from puma_sim_node.conventions import Outcome
     h_ns, n = r.period_ns, r.samples
     q, qd = r.initial.q, r.initial.qd
     t_plant = 0.0
@@ -311,12 +306,6 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     ``on_hang`` (if given) is called with the message. The
     file's ``recording`` metadata says whether it is complete and counts what is in it.
     """
-    import time
-
-    from ppc_controller_node.laws import make_law
-    from ppc_controller_node.plugin import PluginShell
-    from puma_sim_node import visualization
-    from puma_sim_node.conventions import Outcome
 
     t0 = time.monotonic()
     law = make_law(controller, r.gains[controller], r.trajectory)
@@ -354,17 +343,6 @@ def main(argv: list[str] | None = None) -> int:
     or SIGTERM (the recording is closed first, marked incomplete), or on
     :data:`~puma_sim_node.conventions.STOP_FAILED` (closed the same way, as ``failed``).
     """
-    import argparse
-    import json
-    import signal
-    import threading
-
-    from puma_sim_node import compiling
-    from puma_sim_node.conventions import STOP_FAILED, ExitCode, Outcome
-    from puma_sim_node.process import started
-    from ppc_controller_node.plugin import LawError
-    from scenarios.backends.host import RunHost
-    from scenarios.backends.status import Progress
 
     ap = argparse.ArgumentParser(prog="inprocess",
                                  description=(main.__doc__ or "").partition("\n")[0])
@@ -386,7 +364,6 @@ def main(argv: list[str] | None = None) -> int:
     last = [0.0]
 
     def progress(t_s: float, k: int, n: int) -> None:
-        import time
         if not last[0]:                 # the loop runs: the orchestrator's death is SIGTERM
             started()
         if time.monotonic() - last[0] > 0.2:
@@ -395,8 +372,8 @@ def main(argv: list[str] | None = None) -> int:
 
     live = None
     if args.live is not None:
+        # the live server (websockets) is loaded only for a live run
         from scenarios.recording.live import LiveServer
-        from scenarios.recording.mcap_io import recorded_topics
         live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
     run.law_hang_ends_the_run()
     try:
