@@ -231,3 +231,31 @@ def test_each_small_kernel_gives_the_bits_of_its_python_source_over_many_inputs(
         for _ in range(2000):
             args = draw()
             assert kernel(*args) == kernel.py_func(*args), (kernel.py_func.__name__, args)
+
+
+def test_a_blocks_signals_read_by_name_are_what_the_loop_computed():
+    """The named columns of a block (BLOCK_COLUMNS) are the signals the loop stored: x_d and
+    its derivatives the trajectory's at each sample, e1 = q - x_d, the measured state the true
+    one without sensor faults, Gamma the fault state; an unknown signal is refused by name."""
+    from ppc_controller_node.trajectory import by_name
+    from scenarios.backends._loop import BLOCK_COLUMNS, block_signal
+    law, inj = make_law("pid"), FaultInjector(ALL_FAULTS)
+    b = run_loop(law, inj, _plant_with_switch(), (0.01,) * 3, (0.0,) * 3, 0.0, 0, 400, 200_000,
+                 1000.0)
+    assert b.status == COMPLETED and b.done == 400
+    a = b.arrays
+    assert {k: v.shape[1] for k, v in a.items()} == {k: len(c) for k, c in BLOCK_COLUMNS.items()}
+    traj = by_name("slow")
+    for k in (0, 199, 399):
+        x, xd, xdd = traj(k * 200_000 * 1e-9)
+        assert np.allclose(block_signal(a, "ref", "x_d")[k], x, rtol=0, atol=1e-12)
+        assert np.allclose(block_signal(a, "ref", "xd_d")[k], xd, rtol=0, atol=1e-12)
+        assert np.allclose(block_signal(a, "ref", "xdd_d")[k], xdd, rtol=0, atol=1e-12)
+    assert np.array_equal(block_signal(a, "diag", "e1"), a["q"] - block_signal(a, "ref", "x_d"))
+    assert np.array_equal(block_signal(a, "measured", "q"), a["q"])
+    assert np.array_equal(block_signal(a, "measured", "qd"), a["qd"])
+    assert block_signal(a, "diag", "xi").shape == (400, 1)
+    assert np.all(block_signal(a, "g", "gamma1") <= 1.0)
+    assert block_signal(a, "g", "gamma2").shape == (400, 3)
+    with pytest.raises(ValueError, match="no signal 'x_dd'"):
+        block_signal(a, "ref", "x_dd")

@@ -23,14 +23,14 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fault_injector_node.faults import fault_kernel
+from fault_injector_node.faults import FAULT_STATE_NAMES, fault_kernel
 from fault_injector_node.sensors import SensorPath, sensor_kernel
 from ppc_controller_node.backstepping import blf_kernel
 from ppc_controller_node.ctc import ctc_kernel
 from ppc_controller_node.pid import pid_kernel
 from ppc_controller_node.ppc import ppc_kernel
 from ppc_controller_node.smpid import smpid_kernel
-from ppc_controller_node.base import sample_inputs
+from ppc_controller_node.base import DIAG_FIELDS, sample_inputs
 from ppc_controller_node.plugin import LawError, PluginShell
 from puma_sim_node.compiling import floats3, jit_nogil
 from puma_sim_node.plant import advance, healthy
@@ -64,10 +64,10 @@ class LoopArgs(NamedTuple):
     out_qd: np.ndarray
     out_u: np.ndarray
     out_ua: np.ndarray
-    out_g: np.ndarray         # (n, 6): Gamma1 | Gamma2
-    out_ref: np.ndarray       # (n, 9): x_d | xd_d | xdd_d
-    out_diag: np.ndarray      # (n, 18): the DIAG_FIELDS layout
-    out_m: np.ndarray         # (n, 6): the measured q | qd the law got
+    out_g: np.ndarray         # the columns of BLOCK_COLUMNS["g"]: Gamma1 | Gamma2
+    out_ref: np.ndarray       # BLOCK_COLUMNS["ref"]: x_d | xd_d | xdd_d
+    out_diag: np.ndarray      # BLOCK_COLUMNS["diag"]: the DIAG_FIELDS layout
+    out_m: np.ndarray         # BLOCK_COLUMNS["measured"]: the measured q | qd the law got
 
 
 @njit(inline="always")
@@ -232,11 +232,36 @@ class Block:
     law_error: Exception | None = None     # status LAW_FAILED: the plug-in law's LawError
 
 
+def _joint(*signals: str) -> tuple[str, ...]:
+    return tuple(f"{sig}_{j}" for sig in signals for j in (1, 2, 3))
+
+
+#: The columns of each per-sample array of a block, by name (python-control's habit of named
+#: signals): array ``name`` of :func:`block_arrays` holds these, in this order, and
+#: :func:`block_signal` reads one signal of it by name. Gamma1 and Gamma2 are the fault state's
+#: (``FAULT_STATE_NAMES``), the diagnostics the kernels' (``DIAG_FIELDS``).
+BLOCK_COLUMNS: dict[str, tuple[str, ...]] = {
+    "q": _joint("q"), "qd": _joint("qd"), "u": _joint("u"), "u_a": _joint("u_a"),
+    "g": FAULT_STATE_NAMES, "ref": _joint("x_d", "xd_d", "xdd_d"), "diag": DIAG_FIELDS,
+    "measured": _joint("q", "qd"),
+}
+
+
+def block_signal(arrays: dict[str, np.ndarray], name: str, sig: str) -> np.ndarray:
+    """The columns of ``arrays[name]`` (:data:`BLOCK_COLUMNS`) of the signal ``sig``: its
+    joints ``sig_1`` .. ``sig_3`` (``signal(a, "ref", "xd_d")``), or the one column ``sig``
+    (``block_signal(a, "diag", "xi")``, (n, 1)); a view. ValueError naming what there is."""
+    cols = BLOCK_COLUMNS[name]
+    at = [i for i, c in enumerate(cols) if c == sig or c.rsplit("_", 1)[0] == sig]
+    if not at or at != list(range(at[0], at[-1] + 1)):
+        raise ValueError(f"block array {name!r} has no signal {sig!r}: its columns are {cols}")
+    return arrays[name][:, at[0]:at[-1] + 1]
+
+
 def block_arrays(n: int) -> dict[str, np.ndarray]:
-    """The per-sample arrays :func:`run_loop` fills for ``n`` samples (:class:`Block`'s, whole)."""
-    return {name: np.empty((n, width)) for name, width in
-            (("q", 3), ("qd", 3), ("u", 3), ("u_a", 3), ("g", 6), ("ref", 9), ("diag", 18),
-             ("measured", 6))}
+    """The per-sample arrays :func:`run_loop` fills for ``n`` samples (:class:`Block`'s, whole):
+    one for each name of :data:`BLOCK_COLUMNS`, (n, its columns)."""
+    return {name: np.empty((n, len(cols))) for name, cols in BLOCK_COLUMNS.items()}
 
 
 def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: int, h_ns: int,

@@ -31,7 +31,7 @@ from puma_sim_node.formats import cdr
 from puma_sim_node.messages import parameters_message, sample_messages
 from puma_sim_node.process import started
 from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
-                                     run_loop)
+                                     block_signal, run_loop)
 from scenarios.backends.host import RunHost
 from scenarios.backends.orchestrator import versions
 from scenarios.backends.status import Progress
@@ -142,7 +142,8 @@ def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
     a = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts])
                                           for k in parts[0]}
     t = np.arange(0, done, keep_every)[:len(a["q"])] * h_ns * 1e-9
-    return LoopResult(t=t, q=a["q"], qd=a["qd"], u=a["u"], u_a=a["u_a"], e1=a["diag"][:, 0:3],
+    return LoopResult(t=t, q=a["q"], qd=a["qd"], u=a["u"], u_a=a["u_a"],
+                      e1=block_signal(a, "diag", "e1"),
                       diag=a["diag"][:, list(SCALAR_COLUMNS)], measured=a["measured"],
                       diverged_at_s=done * (h_ns * 1e-9) if b.status == DIVERGED else None,
                       final_state=plant.PlantState(b.t_plant, b.q, b.qd))
@@ -205,9 +206,11 @@ class _Recording:
         self.sink.write_fields(self.topics, [
             (cdr.encode_clock(0), []),
             jsf(names, a["q"], a["qd"], effort),
-            *[jsf(names, a["measured"][:, :3], a["measured"][:, 3:])] * self.measured,
+            *[jsf(names, block_signal(a, "measured", "q"),
+                  block_signal(a, "measured", "qd"))] * self.measured,
             jsf(names, effort=a["u"]),
-            jsf(names, a["ref"][:, 0:3], a["ref"][:, 3:6], a["ref"][:, 6:9]),
+            jsf(names, block_signal(a, "ref", "x_d"), block_signal(a, "ref", "xd_d"),
+                block_signal(a, "ref", "xdd_d")),
             cdr.diagnostics_fields(self.controller, self.extra, np.column_stack(
                 [a["diag"][:, list(SCALAR_COLUMNS)], np.broadcast_to(self.bound, (done, 2))]),
                 a["diag"][:, EXTRA_COLUMNS][:, :len(self.extra)]),
@@ -219,7 +222,8 @@ class _Recording:
             self.sink.write_block(
                 [rc.TOPIC_ARM_MARKERS, rc.TOPIC_REFERENCE_MARKERS, rc.TOPIC_TF], [
                     visualization.arm_markers_block(t_ns[marked], a["q"][marked]),
-                    visualization.reference_markers_block(t_ns[marked], a["ref"][marked, 0:3]),
+                    visualization.reference_markers_block(t_ns[marked],
+                                                          block_signal(a, "ref", "x_d")[marked]),
                     visualization.tf_block(t_ns[marked], a["q"][marked])], t_ns[marked])
         held["t_marker"] = int(t_ns[-1])
         held["effort"] = a["u_a"][-1:]
