@@ -6,11 +6,22 @@ experiments; :data:`SCENARIOS` are the report's scenarios.
 """
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
 import signal
 
+import numpy as np
+
+from fault_injector_node.faults import STAGES
+from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+from ppc_controller_node.laws import PC_LAWS, make_law
+from puma_sim_node import schema
+from scenarios.analysis.scoring import score_arrays
+from scenarios.backends.inprocess import simulate
 from scenarios.command import Refused
+from scenarios.config import (SCENARIO_DIR, FaultSection, SensorFaultSection, _stage_section,
+                              load_scenario, resolve)
 
 #: the report's scenarios, in the table's order: the paper's five, then beyond it
 SCENARIOS = ["normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty",
@@ -22,11 +33,6 @@ def with_torque_limits(s, limits=None):
     """Scenario ``s`` with every actuator saturating at ``limits`` [N m] (default the PUMA
     560's, :data:`ppc_controller_node.base.PUMA560_TORQUE_LIMITS_NM`): a ``saturation`` stage
     on each joint (``fault_injector_node/faults.py``), the arm's limit for every law alike."""
-    import dataclasses
-
-    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
-    from scenarios.config import _stage_section
-    from fault_injector_node.faults import STAGES
     limits = limits or PUMA560_TORQUE_LIMITS_NM
     section = _stage_section(STAGES, "saturation")
     joints = {f"joint_{j}": dataclasses.replace(
@@ -37,11 +43,6 @@ def with_torque_limits(s, limits=None):
 
 def task_scenario(task: dict):
     """The scenario of ``task`` (see :func:`run_task`), its overrides applied."""
-    import dataclasses
-
-    from puma_sim_node import schema
-    from scenarios.config import (SCENARIO_DIR, FaultSection, SensorFaultSection,
-                                  load_scenario)
 
     s = load_scenario(SCENARIO_DIR / f"{task['scenario']}.yaml")
     if "trajectory" in task:
@@ -82,12 +83,6 @@ def run_task(task: dict) -> dict:
     ``inertia_scale``, ``seed``, ``rate_hz``, ``initial_offset``, ``gains``, ``faults``,
     ``sensors`` (+ ``sensor_seed``), ``b2``, ``torque_limited``; ``keep_every`` scores the run
     on every k-th sample only (a fast rate's run on a slower rate's grid)."""
-    import numpy as np
-
-    from ppc_controller_node.laws import PC_LAWS, make_law
-    from scenarios.config import resolve
-    from scenarios.backends.inprocess import simulate
-    from scenarios.analysis.scoring import score_arrays
 
     s = task_scenario(task)
     # refuses b2 outside [0, 1) like a scenario file
