@@ -22,7 +22,7 @@ from typing import Callable
 from puma_sim_node import compiling
 from puma_sim_node.process import environment_settings, libraries_problem
 from scenarios.backends._domain import lease_domain
-from scenarios.command import Refused, shadowed_module
+from scenarios.command import REFUSED, Refused, shadowed_module
 from scenarios.config import BYTES_PER_SAMPLE, Resolved, folder_problem
 
 #: Address space [bytes] a run's processes need at the least (numba's compiler, rclpy, Fast
@@ -230,3 +230,18 @@ def require(n: Needs = Needs()) -> None:
 def answers(n: Needs = Needs()) -> list[tuple[Check, str | None, bool]]:
     """Each check of :data:`CHECKS` with its answer (None: fine) and whether it applied."""
     return [(c, c.problem(n) if _applies(c, n) else None, _applies(c, n)) for c in CHECKS]
+
+
+def show(n: Needs = Needs()) -> int:
+    """Every check of :data:`CHECKS` printed with its answer, one a line (``ok``,
+    ``skipped``: it needs what ``n`` lacks, ``PROBLEM`` and the problem on the next line);
+    exit code 2 if one found a problem, else 0."""
+    failed = 0
+    for check, problem, applied in answers(n):
+        state = "skipped" if not applied else "ok" if problem is None else "PROBLEM"
+        failed += problem is not None
+        print(f"{check.name:<13} {state:<8} {check.asks}")
+        if problem:
+            print(f"  {' '.join(problem.split())}")
+    return REFUSED if failed else 0
+

@@ -106,16 +106,8 @@ def _needs(args: argparse.Namespace, runs: tuple) -> preflight.Needs:
 
 
 def _show_checks(args: argparse.Namespace) -> int:
-    """``--check``: every start-up check with its answer, one a line; exit 2 if one failed."""
-    runs = (_resolved(args)[1],) if args.scenario else ()
-    failed = 0
-    for check, problem, applied in preflight.answers(_needs(args, runs)):
-        state = "skipped" if not applied else "ok" if problem is None else "PROBLEM"
-        failed += problem is not None
-        print(f"{check.name:<13} {state:<8} {check.asks}")
-        if problem:
-            print(f"  {' '.join(problem.split())}")
-    return REFUSED if failed else 0
+    """``--check``: every start-up check with its answer (:func:`preflight.show`)."""
+    return preflight.show(_needs(args, (_resolved(args)[1],) if args.scenario else ()))
 
 
 def _announce(console: Console, r, path: Path, backend: str, leases: list, jobs: int,

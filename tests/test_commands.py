@@ -144,6 +144,12 @@ def test_every_check_is_listed_by_run_check(tmp_path):
     assert names == [c.name for c in CHECKS]
     assert all(ln.split()[1] in ("ok", "skipped") for ln in p.stdout.splitlines()
                if not ln.startswith(" ")), p.stdout
+    bad = _run([str(ROOT / "scenarios/run.py"), "--check"], tmp_path,
+               {"NUMBA_CACHE_DIR": "/proc/self/no_cache"})
+    assert bad.returncode == 2, bad.stdout + bad.stderr
+    lines = bad.stdout.splitlines()
+    at = next(i for i, ln in enumerate(lines) if ln.startswith("kernel-cache"))
+    assert lines[at].split()[1] == "PROBLEM" and "/proc/self/no_cache" in lines[at + 1], lines
 
 
 def test_ctrl_c_during_a_sweep_is_one_line_and_exit_130_with_no_worker_left(procs, tmp_path):
