@@ -132,10 +132,13 @@ def run_tasks(tasks: list[dict], dask_address: str | None = None,
 
 def pool_map(fn, *iterables, workers: int | None = None) -> list:
     """``list(map(fn, *iterables))`` on a local pool of ``workers`` processes (default: the
-    cores). Stopped (Ctrl-C, any exception), the pool's workers are ended at once
+    cores), started fresh (``spawn``: a fork of a process that runs threads, a Dask client's
+    or a test runner's, can deadlock in the child on a lock one of them held). Stopped
+    (Ctrl-C, any exception), the pool's workers are ended at once
     (``multiprocessing.Pool.terminate``) before the exception goes on; a worker ignores
     Ctrl-C (:func:`_quiet_worker`), which its parent handles."""
-    with multiprocessing.Pool(workers or os.cpu_count() or 1, initializer=_quiet_worker) as pool:
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(workers or os.cpu_count() or 1, initializer=_quiet_worker) as pool:
         return pool.starmap(fn, zip(*iterables))
 
 
