@@ -207,7 +207,7 @@ class PumaSimNode(Node):
         self._state = plant.step(self._state, tau, self._h_s, self._config)
         self._last_effort = tau
         self._k += 1
-        if not plant.healthy(self._state.q, self._state.qd, self._p["max_speed_rad_s"]):
+        if not plant.state_healthy(self._state, self._p["max_speed_rad_s"]):
             self._publish_sample()
             self._finish(rc.ExitCode.DIVERGED, f"diverged at t={self._k * self._h_s:.6f} s "
                          f"(q={self._state.q}, qd={self._state.qd})")

@@ -36,7 +36,8 @@ from puma_sim_node.model import (GRAVITY_FIELDS, INERTIAL_FIELDS, NOMINAL, TOLER
                                  mass_kernel)
 
 __all__ = ["PlantState", "PlantConfig", "friction_disturbance", "draw_uncertain_params",
-           "min_mass_eigenvalue", "step", "advance", "Vec3"]
+           "min_mass_eigenvalue", "step", "advance", "healthy", "healthy_rows", "state_healthy",
+           "Vec3"]
 
 Vec3 = tuple[float, float, float]
 
@@ -208,12 +209,21 @@ def healthy_rows(q: np.ndarray, qd: np.ndarray, max_speed: float) -> np.ndarray:
 
 
 def warm_up(config: PlantConfig) -> None:
-    """Load (or compile) :func:`advance` for ``config``'s argument types (see ``compiling``)."""
+    """Load (or compile) :func:`advance` for ``config``'s argument types and :func:`healthy`
+    for a state's (see ``compiling``)."""
     zero = (0.0, 0.0, 0.0)
     advance(config.params, bool(config.friction), int(config.substeps), zero, zero, zero, 1e-3)
+    state_healthy(PlantState(0.0, zero, zero), 1.0)
 
 
 _ADVANCE = Direct(advance)           # per sample from the plant node: no dispatch
+_HEALTHY = Direct(healthy)
+
+
+def state_healthy(state: PlantState, max_speed: float) -> bool:
+    """:func:`healthy` of ``state`` under ``max_speed`` [rad/s], called per sample from Python
+    (the plant node, the stepped closed loop) without numba's dispatch."""
+    return _HEALTHY(state.q, state.qd, max_speed)
 
 
 def step(state: PlantState, tau: Vec3, dt_s: float, config: PlantConfig) -> PlantState:

@@ -104,7 +104,7 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
         if k % keep_every == 0:
             rows.append((t_ns * 1e-9, *s.q, *s.qd, *u, *u_a, *qm, *qdm, *d.e1, *d.scalars()))
         s = plant.step(s, u_a, h, plant_config)
-        if not plant.healthy(s.q, s.qd, max_speed_rad_s):
+        if not plant.state_healthy(s, max_speed_rad_s):
             diverged = (k + 1) * h
             break
     a = np.array(rows)
@@ -154,10 +154,9 @@ class _Recording:
     with the run's metadata and latched messages, then whole blocks of samples
     (:meth:`write_samples`) as the node graph publishes them, closed once with the run's
     outcome (:meth:`close`)."""
+
     def __init__(self, r: Resolved, controller: str, mcap: Path, extra: tuple, live,
                  t0: float) -> None:
-
-
         self.t0 = t0                   # the run's start (wall seconds count from it)
         self.controller, self.extra, self.h_ns = controller, extra, r.period_ns
         self.bound = np.array([r.bound.gamma1, r.bound.settling_time_s], dtype=np.float64)
@@ -347,7 +346,6 @@ def main(argv: list[str] | None = None) -> int:
     or SIGTERM (the recording is closed first, marked incomplete), or on
     :data:`~puma_sim_node.conventions.STOP_FAILED` (closed the same way, as ``failed``).
     """
-
     ap = argparse.ArgumentParser(prog="inprocess",
                                  description=(main.__doc__ or "").partition("\n")[0])
     ap.add_argument("--metadata", required=True)
