@@ -100,7 +100,10 @@ class ExitCode(enum.IntEnum):
     def reason_of(cls, code: int) -> str:
         """:attr:`reason` of ``code``, or the number as text when it is none of these (a
         signal, a library's own exit)."""
-        return cls(code).reason if code in cls._value2member_map_ else str(code)
+        try:
+            return cls(code).reason
+        except ValueError:
+            return str(code)
 
     @classmethod
     def of_reason(cls, reason: str) -> "ExitCode | None":

@@ -13,7 +13,8 @@ during its imports (numba, rclpy take seconds on a loaded machine) ends it as th
 default does, never with a traceback.
 
 Before any of that, a command makes sure the libraries that read their configuration from the
-environment when they are imported can start (:func:`exit_unless_libraries_start`).
+environment when they are imported can start (:func:`libraries_problem`, asked by
+``scenarios.command.start``).
 """
 from __future__ import annotations
 
@@ -89,15 +90,6 @@ def libraries_problem() -> str | None:
                 f" with {' '.join(set_)}: unset or correct it" if set_
                 else ": reinstall it (bash .ci/setup)")
     return None
-
-
-def exit_unless_libraries_start() -> None:
-    """A command's first step: :func:`libraries_problem` as ``error: …`` on stderr and exit
-    code 2, before anything is made."""
-    problem = libraries_problem()
-    if problem:
-        print(f"error: {problem}", file=sys.stderr)
-        sys.exit(2)
 
 
 def launch(argv: list[str]) -> None:

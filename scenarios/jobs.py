@@ -21,7 +21,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from ppc_controller_node.laws import LAWS, check_law, label
 from puma_sim_node import compiling
 from puma_sim_node.conventions import Outcome
-from scenarios.backends._domain import chosen_domain, hold_domain, lease_domain
+from scenarios.backends._domain import hold_domain, lease_domain
 from scenarios.backends._warm import warm_up as load_kernels
 from scenarios.backends.orchestrator import CANCEL, RunFailed, RunOutcome, recording_path, run_one
 from scenarios.config import Resolved
@@ -55,12 +55,11 @@ def stop_once(*_) -> None:
     raise KeyboardInterrupt
 
 
-def domains(backend: str, flag: int | None, jobs: int):
+def domains(chosen: tuple[int, str] | None, jobs: int):
     """The domains of the graph runs, held, how many run at a time, and a note of where the
-    domain came from: the user's choice (``--domain`` as ``flag``, an exported ROS_DOMAIN_ID:
-    :func:`chosen_domain`) alone, so one run at a time, or ``jobs`` free ones (no note).
-    ValueError or DomainBusy naming the value at fault."""
-    chosen = None if backend == "inprocess" else chosen_domain(dict(os.environ), flag)
+    domain came from: the user's choice (``chosen``, from
+    :func:`~scenarios.backends._domain.chosen_domain`) alone, so one run at a time, or
+    ``jobs`` free ones (no note). DomainBusy naming the domain, or that every one is held."""
     if chosen is None:
         leases = []
         try:

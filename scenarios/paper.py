@@ -367,7 +367,6 @@ def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
 def _run_in_pool(pool, r, out: Path, console: Console) -> list:
     """Every controller of ``r`` in the run workers; the outcomes in controller order."""
     from scenarios.backends.orchestrator import RunOutcome, recording_path
-
     out.mkdir(parents=True, exist_ok=True)
     futures = {c: pool.submit(_record_one, r.only(c), c, str(recording_path(out, c)))
                for c in started_first(r.controllers)}

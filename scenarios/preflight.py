@@ -50,11 +50,14 @@ class Needs:
 @dataclasses.dataclass(frozen=True)
 class Check:
     """One start-up check: its name, what it asks, the :class:`Needs` fields it needs (skipped
-    where one is empty) and the question itself (one line with what to do, or None)."""
+    where one is empty) and the question itself (one line with what to do, or None);
+    ``at_start``: :func:`scenarios.command.start`, every command's first step, asks it
+    already (before the imports it is about), so :func:`require` does not ask it again."""
     name: str
     asks: str
     needs: tuple[str, ...]
     problem: Callable[[Needs], str | None]
+    at_start: bool = False
 
 
 def _disk(n: Needs) -> str | None:
@@ -198,9 +201,9 @@ def _pace(n: Needs) -> str | None:
 #: Every start-up check, in the order they run.
 CHECKS: tuple[Check, ...] = (
     Check("modules", "no file shadows an installed library (a yaml.py on PYTHONPATH)", (),
-          lambda n: shadowed_module()),
+          lambda n: shadowed_module(), at_start=True),
     Check("libraries", "numpy and numba start under this environment", (),
-          lambda n: libraries_problem()),
+          lambda n: libraries_problem(), at_start=True),
     Check("kernel-cache", "the kernel cache folder can be made and written, with room", (),
           lambda n: compiling.cache_problem()),
     Check("limits", "the shell's limits (ulimit -v, -n) leave a run room", (), _limits),
@@ -220,16 +223,17 @@ def _applies(check: Check, n: Needs) -> bool:
 
 
 def require(n: Needs = Needs()) -> None:
-    """Every check of :data:`CHECKS` that applies to ``n``, in order; :class:`Refused` with the
-    first problem."""
+    """Every check of :data:`CHECKS` that applies to ``n``, in order, but those the command's
+    start asked already; :class:`Refused` with the first problem."""
     for check in CHECKS:
-        if _applies(check, n) and (problem := check.problem(n)) is not None:
+        if not check.at_start and _applies(check, n) and (problem := check.problem(n)):
             raise Refused(problem)
 
 
 def answers(n: Needs = Needs()) -> list[tuple[Check, str | None, bool]]:
     """Each check of :data:`CHECKS` with its answer (None: fine) and whether it applied."""
-    return [(c, c.problem(n) if _applies(c, n) else None, _applies(c, n)) for c in CHECKS]
+    return [(c, c.problem(n) if applied else None, applied)
+            for c in CHECKS for applied in [_applies(c, n)]]
 
 
 def show(n: Needs = Needs()) -> int:

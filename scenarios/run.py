@@ -26,10 +26,11 @@ from ppc_controller_node.plugin import ON_START_HANG
 from puma_sim_node import compiling
 from puma_sim_node.conventions import Outcome
 from scenarios import preflight
-from scenarios.backends._domain import VALID_DOMAINS, DomainBusy, FolderBusy, lock_folder
+from scenarios.backends._domain import (VALID_DOMAINS, DomainBusy, FolderBusy, chosen_domain,
+                                        lock_folder)
 from scenarios.backends.orchestrator import BACKENDS
 from scenarios.command import REFUSED, INTERRUPTED, Parser, PipeSafe, Refused, refuse, whole
-from scenarios.config import find_scenario, load_scenario, resolve
+from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
 from scenarios.jobs import (STOP_SIGNALS, Interrupted, controller_list, default_jobs, domains,
                             in_order, run_all, stop_once)
 from scenarios.analysis.summary import score_recordings
@@ -93,21 +94,31 @@ def _resolved(args: argparse.Namespace):
     try:
         return path, resolve(s, controllers=args.controllers, duration_s=args.duration,
                              output_dir=args.out, seed=args.seed, allow_large=args.allow_large)
-    except Refused as err:
-        raise Refused(f"{path}: {err}") from None
-    except ValueError as err:                  # ScenarioError: a key of the file
+    except ScenarioError as err:                   # a key of the file, or an override
         raise Refused(f"{path}: {err}") from None
 
 
-def _needs(args: argparse.Namespace, runs: tuple) -> preflight.Needs:
-    chosen = args.domain is not None or bool(os.environ.get("ROS_DOMAIN_ID", "").strip())
+def _chosen(args: argparse.Namespace) -> tuple[int, str] | None:
+    """The domain the user chose for the graph and where from (``--domain``, an exported
+    ROS_DOMAIN_ID), None when one is leased (and for ``inprocess``, which has no graph);
+    Refused naming a ROS_DOMAIN_ID that is no domain id."""
+    if args.backend == "inprocess":
+        return None
+    try:
+        return chosen_domain(dict(os.environ), args.domain)
+    except ValueError as err:
+        raise Refused(err) from None
+
+
+def _needs(args: argparse.Namespace, runs: tuple, chosen) -> preflight.Needs:
     return preflight.Needs(runs=runs, backend=args.backend, live_port=args.live, rtf=args.rtf,
-                           chosen_domain=chosen)
+                           chosen_domain=chosen is not None)
 
 
 def _show_checks(args: argparse.Namespace) -> int:
     """``--check``: every start-up check with its answer (:func:`preflight.show`)."""
-    return preflight.show(_needs(args, (_resolved(args)[1],) if args.scenario else ()))
+    runs = (_resolved(args)[1],) if args.scenario else ()
+    return preflight.show(_needs(args, runs, _chosen(args)))
 
 
 def _announce(console: Console, r, path: Path, backend: str, leases: list, jobs: int,
@@ -182,11 +193,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         return _show_checks(args)
     path, r = _resolved(args)
-    preflight.require(_needs(args, (r,)))            # before anything is made
+    chosen = _chosen(args)
+    preflight.require(_needs(args, (r,), chosen))    # before anything is made
     jobs = 1 if args.live is not None else max(1, min(args.jobs, len(r.controllers)))
     try:
-        leases, jobs, whose = domains(args.backend, args.domain, jobs)
-    except (ValueError, DomainBusy) as err:        # not a domain id; held by another run
+        leases, jobs, whose = domains(chosen, jobs)
+    except DomainBusy as err:                      # held by another run, or every one is
         raise Refused(err) from None
     out = Path(r.output_dir)
     made = not out.exists()

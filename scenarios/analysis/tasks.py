@@ -43,7 +43,6 @@ def with_torque_limits(s, limits=None):
 
 def task_scenario(task: dict):
     """The scenario of ``task`` (see :func:`run_task`), its overrides applied."""
-
     s = load_scenario(SCENARIO_DIR / f"{task['scenario']}.yaml")
     if "trajectory" in task:
         s = dataclasses.replace(s, trajectory=task["trajectory"])
@@ -83,7 +82,6 @@ def run_task(task: dict) -> dict:
     ``inertia_scale``, ``seed``, ``rate_hz``, ``initial_offset``, ``gains``, ``faults``,
     ``sensors`` (+ ``sensor_seed``), ``b2``, ``torque_limited``; ``keep_every`` scores the run
     on every k-th sample only (a fast rate's run on a slower rate's grid)."""
-
     s = task_scenario(task)
     # refuses b2 outside [0, 1) like a scenario file
     r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
@@ -116,7 +114,7 @@ def run_task(task: dict) -> dict:
 
 def _quiet_worker() -> None:
     """A pool worker ignores Ctrl-C: the terminal sends it to the whole process group, and the
-    parent stops its pool (:func:`run_tasks`), so no worker prints a traceback."""
+    parent stops its pool (:func:`pool_map`), so no worker prints a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
