@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from puma_sim_node.compiling import jit_numpy_errors
+from graph_common.compiling import jit_numpy_errors
 
 VARIABLES: tuple[str, ...] = ("t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "u1", "u2", "u3")
 CONSTANTS: dict[str, float] = {"pi": math.pi}

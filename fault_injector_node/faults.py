@@ -56,7 +56,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fault_injector_node.expressions import VARIABLES, Expression, evaluate
-from puma_sim_node.compiling import Direct, floats3, jit_numpy_errors
+from graph_common.compiling import Direct, floats3, jit_numpy_errors
 
 __all__ = ["EffectivenessLoss", "Bias", "Backlash", "Reversal", "Saturation", "JointFaults",
            "FaultConfig", "FaultInjector",

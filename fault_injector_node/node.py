@@ -16,8 +16,8 @@ from sensor_msgs.msg import JointState
 
 from fault_injector_node import sensors
 from fault_injector_node.faults import FAULT_STATE_NAMES, FaultInjector, config_from_parameters
-from puma_sim_node.formats import cdr
-from puma_sim_node import ros_common as rc
+from graph_common.formats import cdr
+from graph_common import ros_common as rc
 
 
 

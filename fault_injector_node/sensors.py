@@ -57,7 +57,7 @@ import numpy as np
 
 from fault_injector_node import faults
 from fault_injector_node.faults import _finite, stage_parameters, stage_spec, stages_from_parameters
-from puma_sim_node.compiling import Direct, floats3, jit_numpy_errors
+from graph_common.compiling import Direct, floats3, jit_numpy_errors
 
 __all__ = ["Noise", "Quantization", "Stuck", "Delay", "Dropout", "JointSensor", "SensorConfig",
            "SENSOR_STAGES", "SensorPath", "parameter_spec", "node_parameter_spec", "sensor_parameters",

@@ -22,7 +22,7 @@ from typing import NamedTuple
 from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, dot, limits_or_inf,
                                       nominal_inverse_dynamics, require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory
-from puma_sim_node.compiling import jit
+from graph_common.compiling import jit
 
 LOG, TAN = 0, 1     # BlfConstants.barrier
 

@@ -4,7 +4,7 @@ Every law is pure (no rclpy, no clock, no I/O) and is given, for each sample, it
 time since the previous sample and the reference sample, as control_toolbox's
 ``compute_command(error, dt)`` is: it never evaluates the trajectory or keeps the time itself.
 
-Each law's arithmetic is one compiled kernel (:mod:`puma_sim_node.compiling`)
+Each law's arithmetic is one compiled kernel (:mod:`graph_common.compiling`)
 
     kernel(k, mem, t_s, dt_s, q, qd, ref) -> (u, mem', diag)
 
@@ -27,10 +27,10 @@ from typing import NamedTuple, Protocol
 from numba.extending import overload
 
 from ppc_controller_node.trajectory import trajectory_at
-from puma_sim_node.compiling import Direct, floats3, jit, jit_shared
+from graph_common.compiling import Direct, floats3, jit, jit_shared
 from puma_sim_node.model import (NOMINAL, PUMA560_TORQUE_LIMITS_NM, coriolis_kernel,  # noqa: F401
                                  gravity_kernel, mass_kernel, sym_mul)
-from puma_sim_node import schema
+from graph_common import schema
 
 Vec3 = tuple[float, float, float]
 INF3: Vec3 = (math.inf, math.inf, math.inf)
@@ -235,7 +235,7 @@ def require_positive(obj: object, *names: str) -> None:
 
 def gains_from_dict(cls: type, values: dict[str, object], path: str = "") -> object:
     """Build the gain dataclass ``cls`` from a dict, typed by its fields
-    (:func:`puma_sim_node.schema.from_dict`): unknown keys, wrong types or lengths and values
+    (:func:`graph_common.schema.from_dict`): unknown keys, wrong types or lengths and values
     out of range are a SchemaError (a ValueError) naming the key path."""
     return schema.from_dict(cls, values, path)
 

@@ -28,7 +28,7 @@ from ppc_controller_node.base import (KernelLaw, Vec3, diag_tuple, nominal_inver
                                       require_positive)
 from ppc_controller_node.plugin import PluginLaw
 from ppc_controller_node.trajectory import SLOW, Trajectory
-from puma_sim_node.compiling import jit
+from graph_common.compiling import jit
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from ppc_controller_node.ppc import (Ppc, PpcDeadZone, PpcDeadZoneGains, PpcGain
 from ppc_controller_node.smpid import Smpid, SmpidGains
 from ppc_controller_node.tanblf import TanBlf
 from ppc_controller_node.trajectory import Trajectory, by_name
-from puma_sim_node.conventions import TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES
+from graph_common.conventions import TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES
 
 #: name -> (law class, gains dataclass); the paper's five in its table's order, PC last, then
 #: the PC's variants, each a modification of the paper's law under its own name

@@ -23,8 +23,8 @@ from ppc_controller_node.plugin import LawError
 from ppc_controller_node.laws import (FIXED_PARAMETERS, LAWS, check_law, gain_overrides,
                                       make_gains, make_law, parameter_spec)
 from puma_sim_node import visualization
-from puma_sim_node.formats import cdr
-from puma_sim_node import ros_common as rc
+from graph_common.formats import cdr
+from graph_common import ros_common as rc
 
 
 

@@ -30,7 +30,7 @@ from ppc_controller_node.base import (NO_INTEGRAL, IntegralMemory, KernelLaw, Ve
                                       diag_tuple, dot, held_rate_integral, limits_or_inf,
                                       require_positive, saturate, sub)
 from ppc_controller_node.trajectory import SLOW, Trajectory
-from puma_sim_node.compiling import jit
+from graph_common.compiling import jit
 
 
 @dataclass(frozen=True)

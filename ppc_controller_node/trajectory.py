@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from puma_sim_node.compiling import jit
+from graph_common.compiling import jit
 
 __all__ = ["Trajectory", "SLOW", "FAST", "by_name", "trajectory_at"]
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import json
 
-from puma_sim_node.formats import cdr
-from puma_sim_node.conventions import JOINT_NAMES
+from graph_common.formats import cdr
+from graph_common.conventions import JOINT_NAMES
 from puma_sim_node.plant import PlantConfig, PlantState
 
 

@@ -21,7 +21,7 @@ correction in ``m22``). C is built from the Christoffel symbols of M, so that
 :math:`E = \tfrac12 \dot q^T M \dot q + V`.
 
 The hot path works on plain floats (3x3 numpy arithmetic is 10-30x slower than scalar code at
-this size), compiled by numba (:mod:`puma_sim_node.compiling`); the public functions wrap it in numpy
+this size), compiled by numba (:mod:`graph_common.compiling`); the public functions wrap it in numpy
 arrays. No rclpy, no I/O.
 
 References
@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from puma_sim_node.compiling import jit
+from graph_common.compiling import jit
 from puma_sim_node.robot import TORQUE_LIMITS_NM
 
 __all__ = [

@@ -22,8 +22,8 @@ from visualization_msgs.msg import MarkerArray
 
 from puma_sim_node import plant
 
-from puma_sim_node.formats import cdr
-from puma_sim_node import ros_common as rc
+from graph_common.formats import cdr
+from graph_common import ros_common as rc
 from puma_sim_node import visualization
 from puma_sim_node.messages import parameters_json, sample_messages
 from puma_sim_node.parameters import constants_from_json, parameter_spec

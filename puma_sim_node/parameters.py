@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from puma_sim_node import schema
-from puma_sim_node.conventions import TOPIC_APPLIED_EFFORT
+from graph_common import schema
+from graph_common.conventions import TOPIC_APPLIED_EFFORT
 from puma_sim_node.model import PumaParams
 
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from puma_sim_node.compiling import Direct, floats3, jit
+from graph_common.compiling import Direct, floats3, jit
 from puma_sim_node.model import (GRAVITY_FIELDS, INERTIAL_FIELDS, NOMINAL, TOLERANCE, PumaParams, accel_kernel,
                                  mass_kernel)
 

@@ -19,8 +19,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from puma_sim_node.compiling import jit
-from puma_sim_node.formats.cdr import CdrWriter, stamped_rows
+from graph_common.compiling import jit
+from graph_common.formats.cdr import CdrWriter, stamped_rows
 from puma_sim_node.robot import (A2, A3, D2, D3, D4, JOINT_LIMITS, JOINTS, PEDESTAL_M,
                                   PEDESTAL_MASS, PEDESTAL_RADIUS, TORQUE_LIMITS_NM)
 

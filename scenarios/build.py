@@ -12,8 +12,9 @@ import json
 
 from fault_injector_node import faults, sensors
 from ppc_controller_node import laws
-from puma_sim_node import conventions as rc
-from puma_sim_node import parameters, schema
+from graph_common import conventions as rc
+from graph_common import schema
+from puma_sim_node import parameters
 from scenarios.config import Resolved
 
 

@@ -7,8 +7,8 @@ one line on stderr naming it (``error: …``), exit code :data:`REFUSED` (2), an
 half-made; Ctrl-C (or SIGTERM, a closed terminal) is one line, exit code :data:`INTERRUPTED`
 (130); anything else is a bug of the project's and keeps its traceback.
 
-This module imports the standard library and :mod:`puma_sim_node.process` and
-:mod:`puma_sim_node.schema` only (no numpy, numba or rclpy): :func:`start` runs before the
+This module imports the standard library and :mod:`graph_common.process` and
+:mod:`graph_common.schema` only (no numpy, numba or rclpy): :func:`start` runs before the
 imports that start them.
 """
 from __future__ import annotations
@@ -24,8 +24,8 @@ import sys
 import typing
 from pathlib import Path
 
-from puma_sim_node.process import libraries_problem
-from puma_sim_node.schema import SchemaError
+from graph_common.process import libraries_problem
+from graph_common.schema import SchemaError
 
 #: A refused input or environment.
 REFUSED = 2
@@ -199,7 +199,7 @@ def start() -> None:
     """A command's first step, before its heavy imports: standard streams open, Ctrl-C and a
     failed import quiet (:func:`_uncaught`), then exit :data:`REFUSED` with one line if a
     module would be shadowed or a library cannot start under this environment
-    (:func:`puma_sim_node.process.libraries_problem`), or the current folder is gone."""
+    (:func:`graph_common.process.libraries_problem`), or the current folder is gone."""
     sys.excepthook = _uncaught
     _standard_streams()
     try:
@@ -214,7 +214,7 @@ def start() -> None:
 
 def boundary(main):
     """``main(argv) -> int`` with the commands' one error boundary: :class:`Refused`, a
-    refused scenario or parameter (:class:`~puma_sim_node.schema.SchemaError`) and an OSError
+    refused scenario or parameter (:class:`~graph_common.schema.SchemaError`) and an OSError
     (a folder that cannot be written, a full disk) are one line and :data:`REFUSED`;
     KeyboardInterrupt is one line and :data:`INTERRUPTED`; ``SystemExit`` passes."""
     @functools.wraps(main)

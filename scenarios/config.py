@@ -21,9 +21,10 @@ from fault_injector_node.sensors import SENSOR_STAGES, JointSensor, SensorConfig
 from ppc_controller_node.laws import PAPER_LAWS, check_law, gains_class, make_gains
 from ppc_controller_node.ppc import PpcGains
 from ppc_controller_node.trajectory import by_name
-from puma_sim_node import plant, schema
-from puma_sim_node import conventions
-from puma_sim_node.conventions import period_ns
+from graph_common import schema
+from puma_sim_node import plant
+from graph_common import conventions
+from graph_common.conventions import period_ns
 from puma_sim_node.parameters import constants_from_mapping
 
 SCENARIO_DIR = Path(__file__).resolve().parent

@@ -19,8 +19,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ppc_controller_node.laws import LAWS, check_law, label
-from puma_sim_node import compiling
-from puma_sim_node.conventions import Outcome
+from graph_common import compiling
+from graph_common.conventions import Outcome
 from scenarios.backends._domain import hold_domain, lease_domain
 from scenarios.backends._warm import warm_up as load_kernels
 from scenarios.backends.orchestrator import CANCEL, RunFailed, RunOutcome, recording_path, run_one

@@ -35,8 +35,8 @@ command.start()                                 # before the imports that start 
 from rich.console import Console
 
 from ppc_controller_node.laws import PC_LAWS, label
-from puma_sim_node import compiling
-from puma_sim_node.conventions import Outcome
+from graph_common import compiling
+from graph_common.conventions import Outcome
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios import preflight
 from scenarios.analysis import sections
@@ -46,7 +46,7 @@ from scenarios.analysis.tasks import SCENARIOS
 from scenarios.backends.orchestrator import BACKENDS
 from scenarios.command import Parser, Refused, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
-from puma_sim_node.formats.mcap_reader import read_tapes
+from graph_common.formats.mcap_reader import read_tapes
 from scenarios.jobs import run_all, started_first
 from scenarios.analysis.summary import score_recordings
 

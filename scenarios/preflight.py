@@ -19,8 +19,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from puma_sim_node import compiling
-from puma_sim_node.process import environment_settings, libraries_problem
+from graph_common import compiling
+from graph_common.process import environment_settings, libraries_problem
 from scenarios.backends._domain import lease_domain
 from scenarios.command import REFUSED, Refused, shadowed_module
 from scenarios.config import BYTES_PER_SAMPLE, Resolved, folder_problem

@@ -23,8 +23,8 @@ from rich.markup import escape
 
 from ppc_controller_node.laws import LAWS
 from ppc_controller_node.plugin import ON_START_HANG
-from puma_sim_node import compiling
-from puma_sim_node.conventions import Outcome
+from graph_common import compiling
+from graph_common.conventions import Outcome
 from scenarios import preflight
 from scenarios.backends._domain import (VALID_DOMAINS, DomainBusy, FolderBusy, chosen_domain,
                                         lock_folder)

@@ -13,9 +13,9 @@ from pathlib import Path
 from scenarios import command
 
 command.start()                                 # before the imports that start numpy and numba
-from puma_sim_node.conventions import disk_full, disk_full_message
-from puma_sim_node.formats.mcap_recover import is_closed, recover
-from puma_sim_node.formats.mcap_writer import MAGIC
+from graph_common.conventions import disk_full, disk_full_message
+from graph_common.formats.mcap_recover import is_closed, recover
+from graph_common.formats.mcap_writer import MAGIC
 from scenarios import preflight
 from scenarios.analysis.summary import score_recordings
 from scenarios.command import Parser, Refused

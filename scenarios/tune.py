@@ -26,7 +26,7 @@ from pathlib import Path
 from scenarios import command
 
 command.start()                                 # before the imports that start numpy and numba
-from puma_sim_node import compiling
+from graph_common import compiling
 from scenarios import preflight
 from scenarios.command import Parser, Refused, whole
 from scenarios.analysis.tasks import pool_map, run_task

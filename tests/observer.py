@@ -31,7 +31,7 @@ from puma_ppc_msgs.msg import ControllerDiagnostics
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from puma_sim_node.formats.cdr import stamp_ns
+from graph_common.formats.cdr import stamp_ns
 
 PROFILES = {
     "echo": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,

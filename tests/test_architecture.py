@@ -1,6 +1,7 @@
 """The import graph and the one parameter contract: properties of the tree, read from its source.
 
-- a node package never imports ``scenarios`` (the harness sits on top of the nodes);
+- a node package never imports ``scenarios`` (the harness sits on top of the nodes), and
+  ``graph_common`` (what they all share) imports none of them;
 - no module imports another package's private name (``pkg._module`` or ``from pkg.m import _x``);
 - what the nodes declare is what the orchestrator writes (``schema.check_parameters``);
 - the in-process backend and the offline scoring run without rclpy.
@@ -16,10 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from puma_sim_node import schema
+from graph_common import schema
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("puma_sim_node", "ppc_controller_node", "fault_injector_node", "scenarios")
+PACKAGES = ("graph_common", "puma_sim_node", "ppc_controller_node", "fault_injector_node", "scenarios")
 
 
 def _imports(path: Path) -> list[tuple[str, list[str]]]:
@@ -54,6 +55,7 @@ def test_no_private_cross_package_import_and_no_arrow_up_to_scenarios(path):
         if top not in PACKAGES:
             continue
         assert not (own != "scenarios" and top == "scenarios"), f"{path}: imports {mod}"
+        assert not (own == "graph_common" and top != own), f"{path}: imports {mod}"
         if top == own:
             continue
         private = [p for p in mod.split(".")[1:] if p.startswith("_") and p != "__init__"]
@@ -239,11 +241,11 @@ def test_the_kernel_cache_digest_covers_every_module_a_kernel_reaches_and_no_oth
     """The digest's files (found by text) hold every module that compiles a kernel and every
     module those import, directly or not (found here by AST, imports in functions included);
     the formats but the CDR kernels, the process helpers and the harness are not among them."""
-    from puma_sim_node.compiling import kernel_sources
+    from graph_common.compiling import kernel_sources
     covered = {p.resolve() for p in kernel_sources()}
     graph = _import_graph()
     files = {_module_of(p): p.resolve() for p in _sources()}
-    roots = [m for m, p in files.items() if _compiles_a_kernel(p) and m != "puma_sim_node.compiling"]
+    roots = [m for m, p in files.items() if _compiles_a_kernel(p) and m != "graph_common.compiling"]
     assert {"puma_sim_node.model", "puma_sim_node.plant", "ppc_controller_node.ppc",
             "fault_injector_node.faults", "scenarios.backends._loop"} <= set(roots)
     reached, todo = set(roots), list(roots)
@@ -253,9 +255,9 @@ def test_the_kernel_cache_digest_covers_every_module_a_kernel_reaches_and_no_oth
             todo.append(d)
     missing = {m for m in reached if files[m] not in covered}
     assert not missing, f"kernels reach modules the digest misses: {sorted(missing)}"
-    for m in ("puma_sim_node.formats.mcap_writer", "puma_sim_node.formats.mcap_reader",
-              "puma_sim_node.formats.mcap_recover", "puma_sim_node.process",
-              "puma_sim_node.ros_common", "scenarios.run", "scenarios.config"):
+    for m in ("graph_common.formats.mcap_writer", "graph_common.formats.mcap_reader",
+              "graph_common.formats.mcap_recover", "graph_common.process",
+              "graph_common.ros_common", "scenarios.run", "scenarios.config"):
         assert files[m] not in covered, m
 
 
@@ -265,18 +267,18 @@ def test_an_edit_of_a_formats_file_keeps_the_kernel_cache_and_an_edit_of_a_core_
     the cache (compiles nothing); one that changes it compiles afresh."""
     import shutil
 
-    from puma_sim_node.compiling import source_digest
+    from graph_common.compiling import source_digest
     for pkg in PACKAGES:
         shutil.copytree(ROOT / pkg, tmp_path / pkg,
                         ignore=shutil.ignore_patterns("__pycache__", "*.yaml", "*.json"))
     before = source_digest(tmp_path)
     assert before == source_digest(ROOT)
-    for kept in ("puma_sim_node/formats/mcap_writer.py", "puma_sim_node/process.py",
+    for kept in ("graph_common/formats/mcap_writer.py", "graph_common/process.py",
                  "scenarios/run.py", "scenarios/backends/inprocess.py"):
         with open(tmp_path / kept, "a") as f:
             f.write("\n# an edit\n")
         assert source_digest(tmp_path) == before, kept
-    for changed in ("puma_sim_node/model.py", "puma_sim_node/conventions.py",
+    for changed in ("puma_sim_node/model.py", "graph_common/conventions.py",
                     "ppc_controller_node/ppc.py", "scenarios/backends/_loop.py"):
         with open(tmp_path / changed, "a") as f:
             f.write("\n# an edit\n")
@@ -293,12 +295,12 @@ def test_how_a_run_ended_is_spelled_in_one_place():
     """Every status word (completed, diverged, failed, interrupted, incomplete) is written once,
     in conventions.Outcome; elsewhere the code names a member, so no two modules can disagree
     on a spelling or a mapping."""
-    from puma_sim_node.conventions import Outcome
+    from graph_common.conventions import Outcome
     words = {o.value for o in Outcome}
     found = []
     for path in _sources():
         rel = str(path.relative_to(ROOT))
-        if rel == "puma_sim_node/conventions.py" or rel in _OWN_VOCABULARY:
+        if rel == "graph_common/conventions.py" or rel in _OWN_VOCABULARY:
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Constant) and node.value in words:
@@ -307,7 +309,7 @@ def test_how_a_run_ended_is_spelled_in_one_place():
 
 
 def test_the_outcome_of_an_exit_code_and_of_several_runs():
-    from puma_sim_node.conventions import ExitCode, Outcome
+    from graph_common.conventions import ExitCode, Outcome
     assert Outcome.of_exit(ExitCode.OK) is Outcome.COMPLETED
     assert Outcome.of_exit(ExitCode.DIVERGED) is Outcome.DIVERGED
     assert {Outcome.of_exit(c) for c in ExitCode if c not in (ExitCode.OK, ExitCode.DIVERGED)} \

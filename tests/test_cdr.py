@@ -9,8 +9,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from puma_sim_node.formats import cdr
-from puma_sim_node import ros_common as rc
+from graph_common.formats import cdr
+from graph_common import ros_common as rc
 
 CASES = [(rc.JOINT_NAMES, 3, 3, 3), (rc.JOINT_NAMES, 0, 0, 3), (("kappa_hat", "xi"), 2, 0, 0),
          ((), 0, 0, 0), (("a",) * 11, 11, 0, 0), (("joint_with_a_longer_name", "x"), 1, 2, 1)]

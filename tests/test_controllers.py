@@ -250,7 +250,7 @@ def test_trajectories_derivatives_are_analytic():
 
 def test_cores_do_not_import_rclpy_and_the_pc_never_reads_the_model():
     root = Path(__file__).resolve().parents[1]
-    cores = [*root.glob("puma_sim_node/[!n_]*.py"), *root.glob("ppc_controller_node/*.py"),
+    cores = [*root.glob("graph_common/*.py"), *root.glob("puma_sim_node/[!n_]*.py"), *root.glob("ppc_controller_node/*.py"),
              *root.glob("fault_injector_node/*.py")]
     cores = [p for p in cores if p.name not in ("node.py", "ros_common.py")]
     assert len(cores) >= 10
@@ -340,7 +340,7 @@ def test_every_law_names_each_of_its_own_diagnostics_and_leaves_the_rest_unset(n
 
 def test_pad_extra_is_the_same_compiled_and_as_python_and_refuses_a_fifth_value():
     from ppc_controller_node.base import pad_extra
-    from puma_sim_node.compiling import jit
+    from graph_common.compiling import jit
 
     @jit
     def compiled(a, b):

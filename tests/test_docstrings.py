@@ -9,9 +9,9 @@ import pytest
 from fault_injector_node import expressions, faults, sensors
 from ppc_controller_node import backstepping, base, laws, logblf, pid, ppc, smpid, tanblf
 from ppc_controller_node import trajectory
-from puma_sim_node import (compiling, conventions, messages, model, parameters, plant, schema,
-                           visualization)
-from puma_sim_node.formats import cdr
+from graph_common import compiling, conventions, schema
+from graph_common.formats import cdr
+from puma_sim_node import messages, model, parameters, plant, visualization
 
 #: every law and every core module (the ROS glue and the harness are documented elsewhere)
 MODULES = [model, plant, cdr, compiling, schema, conventions, messages, parameters, base, laws,

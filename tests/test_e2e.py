@@ -16,10 +16,10 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from puma_sim_node import ros_common as rc
+from graph_common import ros_common as rc
 from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
-from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes, topic_counts
-from puma_sim_node.formats.cdr import decode_diagnostics, decode_joint_state
+from graph_common.formats.mcap_reader import read_metadata, read_tapes, topic_counts
+from graph_common.formats.cdr import decode_diagnostics, decode_joint_state
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = [sys.executable, str(ROOT / "scenarios/run.py")]

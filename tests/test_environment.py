@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from puma_sim_node import compiling
+from graph_common import compiling
 from scenarios import preflight, run
 from test_bad_input import GOOD, _nothing_may_start, _refused  # noqa: F401 (the fixture)
 from test_e2e import RUN
@@ -200,8 +200,8 @@ def test_a_stdout_that_cannot_be_written_never_stops_a_run_or_spoils_its_files(p
     inherit them): the run completes, its summary is written and its recording is valid (no
     file of the run takes a closed stream's number and a child's lines with it)."""
     from scenarios.analysis.scoring import score_file
-    from puma_sim_node.formats.mcap_reader import read_metadata
-    from puma_sim_node.formats.mcap_recover import is_closed
+    from graph_common.formats.mcap_reader import read_metadata
+    from graph_common.formats.mcap_recover import is_closed
     out = tmp_path / "out"
     p = procs.start(["bash", "-c", f'exec "$@" {redirect}', "run", *RUN,
                      str(_scenario(tmp_path)), "--backend", "composed", "--out", str(out),

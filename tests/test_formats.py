@@ -17,10 +17,10 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from puma_sim_node.formats import cdr
-from puma_sim_node import conventions as rc
+from graph_common.formats import cdr
+from graph_common import conventions as rc
 from scenarios.recording.mcap_io import McapSink, run_topics
-from puma_sim_node.formats.mcap_reader import read_tapes
+from graph_common.formats.mcap_reader import read_tapes
 
 rosbags_rosbag2 = pytest.importorskip("rosbags.rosbag2")
 rosbags_typesys = pytest.importorskip("rosbags.typesys")
@@ -64,7 +64,7 @@ def _in_process(path) -> None:
 
 def _recovered(path) -> None:
     """A file cut in the middle of its chunks (its writer killed), recovered in place."""
-    from puma_sim_node.formats.mcap_recover import recover
+    from graph_common.formats.mcap_recover import recover
     _one_by_one(path, appended=True)
     data = path.read_bytes()
     path.write_bytes(data[: int(len(data) * 0.7)])

@@ -16,7 +16,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from puma_sim_node import ros_common as rc
+from graph_common import ros_common as rc
 
 PY = sys.executable
 LOCKSTEP_TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_APPLIED_EFFORT,
@@ -81,7 +81,7 @@ def _wait_for_status(p, kind: type, timeout_s: float) -> bool:
 
 def test_three_process_lock_step_graph(procs, rclpy_ctx, tmp_path):
     from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
-    from puma_sim_node.formats.mcap_reader import topic_counts
+    from graph_common.formats.mcap_reader import topic_counts
     probe = Probe()
     ex = SingleThreadedExecutor()
     ex.add_node(probe)
@@ -175,7 +175,7 @@ def test_a_composed_plant_sets_the_sim_clocks_of_the_nodes_beside_it(rclpy_ctx):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from puma_sim_node.formats import cdr
+    from graph_common.formats import cdr
     from scenarios.backends import _rclpy_internals
     plant_node, a, b = Node("clock_owner"), Node("sim_a"), Node("sim_b")
     for n in (a, b):
@@ -209,8 +209,8 @@ def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(
     composed host's direct path (``_rclpy_internals.go_direct``)."""
     from rclpy.node import Node
 
-    from puma_sim_node.formats import cdr
-    from puma_sim_node import ros_common as rc
+    from graph_common.formats import cdr
+    from graph_common import ros_common as rc
     writer, reader = Node("writer_node"), Node("reader_node")
     ex = SingleThreadedExecutor()
     for n in (writer, reader):
@@ -269,7 +269,7 @@ def test_composed_topics_serve_a_subscriber_that_joins_mid_run_every_sample_from
     from scenarios.backends.orchestrator import run_one
     from scenarios.config import Scenario, resolve
     from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
-    from puma_sim_node.formats.mcap_reader import topic_counts
+    from graph_common.formats.mcap_reader import topic_counts
     # ppc_deadzone: the paper's PC at 1 kHz loses its sampled loop after ~2 s (docs/findings.md)
     r = resolve(Scenario(name="late", duration_s=4.0, control_rate_hz=1000.0,
                          controllers=("ppc_deadzone",)), output_dir=str(tmp_path))
@@ -363,7 +363,7 @@ def test_a_parameter_change_mid_run_is_in_the_record_and_lock_step_ones_are_refu
 
     from scenarios.analysis.scoring import score_file
     from scenarios.config import Scenario, resolve
-    from puma_sim_node.formats.mcap_reader import read_metadata
+    from graph_common.formats.mcap_reader import read_metadata
     r = resolve(Scenario(name="live_gain", duration_s=3.0, control_rate_hz=1000.0,
                          controllers=("ppc_deadzone",)), output_dir=str(tmp_path))
     run, progress, outcome = _run_in_thread(r, "composed", tmp_path, ros_env, rtf=0.5)
@@ -489,7 +489,7 @@ def test_the_fault_injector_refuses_a_state_or_command_out_of_turn(rclpy_ctx, mo
     the last answered sample, or while another of its kind waits, ends the run (protocol)
     naming the topic; every message in turn is answered."""
     from fault_injector_node.node import FaultInjectorNode
-    from puma_sim_node.formats import cdr
+    from graph_common.formats import cdr
     monkeypatch.setattr(rc, "NAMING_WAIT_S", 0.0)
     node = FaultInjectorNode()
     try:
@@ -549,7 +549,7 @@ def test_a_foreign_publisher_on_any_graph_topic_stops_the_run_naming_it_and_is_n
     from rclpy.serialization import serialize_message
 
     from scenarios.config import Scenario, load_scenario, resolve
-    from puma_sim_node.formats.mcap_reader import read_metadata
+    from graph_common.formats.mcap_reader import read_metadata
     if topic == rc.TOPIC_MEASURED_STATES:       # only a run with sensor faults has it
         sensor_noise = Path(__file__).parents[1] / "scenarios" / "sensor_noise.yaml"
         sc = dataclasses.replace(load_scenario(sensor_noise), name="foreign", duration_s=3.0,

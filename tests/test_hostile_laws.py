@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from ppc_controller_node.plugin import LawError, PluginLaw, PluginShell
-from puma_sim_node.conventions import TOPIC_JOINT_STATES as JS
-from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
-from puma_sim_node.formats.mcap_recover import is_closed
+from graph_common.conventions import TOPIC_JOINT_STATES as JS
+from graph_common.formats.mcap_reader import read_metadata, read_tapes
+from graph_common.formats.mcap_recover import is_closed
 from test_e2e import RUN
 
 LAWS = '''

@@ -1,4 +1,4 @@
-"""The interface packages the wheels lack, built at set-up (puma_sim_node/interfaces/build.py)."""
+"""The interface packages the wheels lack, built at set-up (graph_common/interfaces/build.py)."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from puma_sim_node.interfaces import build
+from graph_common.interfaces import build
 
 #: The type hash of ROS 2 Jazzy's tf2_msgs/msg/TFMessage (its interface description, RIHS01).
 JAZZY_TFMESSAGE = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
@@ -55,7 +55,7 @@ def test_a_machine_without_the_build_tools_is_told_what_to_install(tmp_path):
     env = {**os.environ, "PATH": str(bare)}
     env.pop("CC", None)
     env.pop("CXX", None)
-    out = subprocess.run([sys.executable, "-m", "puma_sim_node.interfaces.build", "--prefix",
+    out = subprocess.run([sys.executable, "-m", "graph_common.interfaces.build", "--prefix",
                           str(tmp_path / "prefix"), "--force"], env=env, capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 1 and out.stdout == "", out

@@ -163,7 +163,7 @@ def test_inprocess_recording_of_a_failing_bias_keeps_what_came_before(tmp_path):
     from scenarios.config import load_scenario, resolve
     from scenarios.backends.inprocess import record
     from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
-    from puma_sim_node.formats.mcap_reader import read_metadata, topic_counts
+    from graph_common.formats.mcap_reader import read_metadata, topic_counts
     f = tmp_path / "bad.yaml"
     f.write_text("name: bad\nduration_s: 1.0\ncontrol_rate_hz: 1000\ncontrollers: [pid]\n"
                  "faults:\n  joint_1:\n    bias: {start_s: 0.0, expression: \"log(0.3 - t)\"}\n")
@@ -177,9 +177,9 @@ def test_inprocess_recording_of_a_failing_bias_keeps_what_came_before(tmp_path):
 
 def test_an_edit_of_a_called_kernel_is_never_served_stale_from_the_cache(tmp_path):
     """numba keys a cached function on its own file; the project keys the whole cache on every
-    core file (puma_sim_node.compiling), so plant.advance follows an edit of model.py at once."""
+    core file (graph_common.compiling), so plant.advance follows an edit of model.py at once."""
     import shutil
-    for pkg in ("puma_sim_node", "ppc_controller_node", "fault_injector_node"):
+    for pkg in ("graph_common", "puma_sim_node", "ppc_controller_node", "fault_injector_node"):
         shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     probe = ("import sys; sys.path.insert(0, %r)\n"
              "from puma_sim_node.plant import advance\nfrom puma_sim_node.model import NOMINAL\n"
@@ -208,7 +208,7 @@ def test_an_edit_of_a_called_kernel_is_never_served_stale_from_the_cache(tmp_pat
 def test_each_small_kernel_gives_the_bits_of_its_python_source_over_many_inputs():
     """Compiled against ``py_func`` (the same source run by CPython; callees stay compiled), on
     2000 random inputs each: catches an operation numba rounds differently (x ** 3 is x*x*x
-    compiled but pow(x, 3) in Python: the reason for the rule in puma_sim_node.compiling)."""
+    compiled but pow(x, 3) in Python: the reason for the rule in graph_common.compiling)."""
     from ppc_controller_node import ppc
     from ppc_controller_node.backstepping import LOG, TAN, coupling
     from ppc_controller_node.trajectory import trajectory_at

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from websockets.sync.client import connect
 
-from puma_sim_node import conventions as rc
-from puma_sim_node.formats.cdr import decode_joint_state
-from puma_sim_node.formats.mcap_reader import read_metadata
+from graph_common import conventions as rc
+from graph_common.formats.cdr import decode_joint_state
+from graph_common.formats.mcap_reader import read_metadata
 from test_e2e import RUN, joint_state_payloads
 
 SCENARIO = "name: watch\nduration_s: {duration}\ncontrol_rate_hz: {rate}\ncontrollers: [ppc]\n"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from puma_sim_node import ros_common as rc
+from graph_common import ros_common as rc
 from test_e2e import joint_state_payloads
 
 OBSERVER = [sys.executable, str(Path(__file__).with_name("observer.py"))]
@@ -66,7 +66,7 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
     from scenarios.backends.orchestrator import run_one
     from scenarios.config import find_scenario, load_scenario, resolve
     from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
-    from puma_sim_node.formats.mcap_reader import topic_counts
+    from graph_common.formats.mcap_reader import topic_counts
     r = resolve(load_scenario(find_scenario("fault")), controllers=["ppc"], duration_s=10.0,
                 output_dir=str(tmp_path))
     base = run_one(r, "ppc", tmp_path / "inprocess", ros_env, "inprocess")

@@ -69,8 +69,8 @@ def test_a_law_from_outside_the_tree_runs_on_every_backend_with_the_same_samples
         payloads[backend] = [joint_state_payloads(out / f"{c}.mcap") for c in ("mylaws.Pd", "ctc")]
         # no colon in a file name; the recording says which law it holds
         assert not [f for f in out.rglob("*") if ":" in f.name], list(out.rglob("*:*"))
-        from puma_sim_node import conventions as rc
-        from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
+        from graph_common import conventions as rc
+        from graph_common.formats.mcap_reader import read_metadata, read_tapes
         assert read_metadata(out / "mylaws.Pd.mcap")["scenario"]["controller"] == "mylaws:Pd"
         # its EXTRA under its own name: in every diagnostics message, and in summary.json
         diag = read_tapes(out / "mylaws.Pd.mcap", [], diagnostics=(
@@ -181,7 +181,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from ppc_controller_node.base import KernelLaw, diag_tuple
-from puma_sim_node.compiling import jit
+from graph_common.compiling import jit
 
 @dataclass(frozen=True)
 class PdGains:

@@ -12,11 +12,11 @@ from mcap_ros2.decoder import DecoderFactory
 from ppc_controller_node.base import Diagnostics
 from ppc_controller_node.node import ControllerMessages
 from ppc_controller_node.trajectory import SLOW
-from puma_sim_node import ros_common as rc
+from graph_common import ros_common as rc
 from puma_sim_node.messages import sample_messages
 from puma_sim_node.plant import PlantState
 from scenarios.recording.mcap_io import PROJECT_TOPICS, McapSink
-from puma_sim_node.formats.mcap_reader import read_metadata, topic_counts
+from graph_common.formats.mcap_reader import read_metadata, topic_counts
 from scenarios.analysis.scoring import score_file
 
 
@@ -153,7 +153,7 @@ def test_topic_counts_refuse_a_file_that_was_not_closed(tmp_path):
 def _mixed_file(path, chunk_size: int = 4096, close: bool = True):
     """Messages one by one, then blocks, then one by one again, in small chunks; returns what
     was written as (topic, sequence, log_time, data) in write order."""
-    from puma_sim_node.formats import cdr
+    from graph_common.formats import cdr
     sink = McapSink(path)
     sink._writer._chunk_size = chunk_size                    # many chunks from few messages
     written = []
@@ -210,7 +210,7 @@ def test_lean_writer_reads_back_with_the_mcap_library_message_for_message(tmp_pa
 
 
 def test_a_file_left_open_keeps_every_flushed_chunk_readable(tmp_path):
-    from puma_sim_node.formats.mcap_reader import _message_payloads
+    from graph_common.formats.mcap_reader import _message_payloads
     path = tmp_path / "open.mcap"
     written = _mixed_file(path, close=False)
     got = _message_payloads(path, [rc.TOPIC_JOINT_STATES])[rc.TOPIC_JOINT_STATES]
@@ -254,7 +254,7 @@ def test_a_file_that_cannot_take_its_header_schemas_and_channels_fails_the_sink_
     sink.finish()
 
 def test_bulk_encoders_give_the_bytes_of_the_one_message_encoders():
-    from puma_sim_node.formats import cdr
+    from graph_common.formats import cdr
     rng = np.random.default_rng(2)
     t_ns = np.array([0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234], dtype=np.int64)
     vals = rng.normal(size=(5, 6))
@@ -276,8 +276,8 @@ def test_tapes_read_back_every_message_whatever_wrote_the_file(tmp_path, writer)
     this project's writer and from the mcap library with and without message indexes."""
     from mcap.writer import IndexType, Writer
 
-    from puma_sim_node.formats import cdr
-    from puma_sim_node.formats.mcap_reader import read_tapes
+    from graph_common.formats import cdr
+    from graph_common.formats.mcap_reader import read_tapes
     rng = np.random.default_rng(11)
     messages = []
     for k in range(3000):
@@ -408,8 +408,8 @@ def test_blocks_packed_into_the_chunks_are_the_messages_of_the_one_message_encod
     encode_joint_state / encode_clock with their stamps and sequence numbers, in order."""
     from mcap.reader import make_reader
 
-    from puma_sim_node.formats import cdr
-    from puma_sim_node.formats.mcap_writer import McapWriter
+    from graph_common.formats import cdr
+    from graph_common.formats.mcap_writer import McapWriter
     rng = np.random.default_rng(5)
     path = tmp_path / f"blocks_{background}.mcap"
     with open(path, "wb") as f:
@@ -448,7 +448,7 @@ def test_appended_messages_are_stored_as_if_written_one_by_one(tmp_path, monkeyp
     topic reads back with the messages, stamps and sequence numbers of one-by-one writes,
     whether a block is whole, has a message of another size, or a topic is a sample ahead;
     counts include what waits, and closing writes it."""
-    from puma_sim_node.formats import cdr
+    from graph_common.formats import cdr
     from scenarios.recording import mcap_io
     monkeypatch.setattr(mcap_io, "APPEND_BLOCK", 50)
     topics = {t: PROJECT_TOPICS[t] for t in (rc.TOPIC_CLOCK, rc.TOPIC_JOINT_STATES,

@@ -15,14 +15,14 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from puma_sim_node import compiling
-from puma_sim_node.conventions import STOP_FAILED
-from puma_sim_node.formats import cdr
-from puma_sim_node import ros_common as rc
+from graph_common import compiling
+from graph_common.conventions import STOP_FAILED
+from graph_common.formats import cdr
+from graph_common import ros_common as rc
 from scenarios.backends._domain import FolderBusy, lock_folder
-from puma_sim_node.formats.mcap_recover import is_closed, recover
+from graph_common.formats.mcap_recover import is_closed, recover
 from scenarios.recording.mcap_io import McapSink
-from puma_sim_node.formats.mcap_reader import read_metadata, topic_counts
+from graph_common.formats.mcap_reader import read_metadata, topic_counts
 from test_e2e import _alive, _cmdline, _descendants
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +45,7 @@ def test_importing_the_kernels_deletes_nothing_beside_a_user_cache(tmp_path):
     """The reported case: NUMBA_CACHE_DIR=/x/shared with an unrelated 10-day-old folder in it."""
     shared = tmp_path / "shared"
     stranger = _old_folder(shared / "someone_elses", marked=False)
-    code = ("import puma_sim_node.compiling as j, ppc_controller_node.ppc, scenarios.backends._loop; "
+    code = ("import graph_common.compiling as j, ppc_controller_node.ppc, scenarios.backends._loop; "
             "print(j.prepare_cache())")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(shared)}
     out = subprocess.run([sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True,
@@ -426,7 +426,7 @@ def test_a_stop_signal_while_a_node_is_being_built_ends_its_process_quietly(proc
     the signal shut down): the process ends without a traceback."""
     code = ("import os, signal, sys, time\n"
             "from rclpy.node import Node\n"
-            "from puma_sim_node import ros_common as rc\n"
+            "from graph_common import ros_common as rc\n"
             "def make():\n"
             f"    os.kill(os.getpid(), {int(sig)})\n"
             "    time.sleep(0.2)\n"
@@ -447,7 +447,7 @@ def test_a_child_never_outlives_its_orchestrator_even_stuck_in_its_start(procs, 
     closing its recording."""
     mark = tmp_path / "got SIGTERM"
     child = ("import os, signal, sys, time\n"
-             "from puma_sim_node.process import adopt_parent, started\n"
+             "from graph_common.process import adopt_parent, started\n"
              "adopt_parent()\n"
              f"signal.signal(signal.SIGTERM, lambda *_: open({str(mark)!r}, 'w').close())\n"
              + ("started()\n" if phase == "started" else "")

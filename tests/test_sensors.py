@@ -259,9 +259,9 @@ output_dir: {out}
 def test_a_sensor_fault_scenario_is_bit_identical_across_backends_and_reruns(procs, tmp_path):
     from test_e2e import RUN, joint_state_payloads
 
-    from puma_sim_node import conventions as rc
+    from graph_common import conventions as rc
     from scenarios.recording.mcap_io import per_sample_topics
-    from puma_sim_node.formats.mcap_reader import read_tapes, topic_counts
+    from graph_common.formats.mcap_reader import read_tapes, topic_counts
     topics = [rc.TOPIC_JOINT_STATES, rc.TOPIC_MEASURED_STATES, rc.TOPIC_EFFORT_COMMAND,
               rc.TOPIC_APPLIED_EFFORT, rc.TOPIC_CONTROLLER_DIAGNOSTICS]
     payloads = {}

@@ -10,7 +10,7 @@ from rcl_interfaces.srv import GetParameters
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from puma_sim_node import ros_common as rc
+from graph_common import ros_common as rc
 
 PY = sys.executable
 

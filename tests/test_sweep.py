@@ -108,7 +108,7 @@ def test_every_envelope_cell_is_a_valid_scenario_fault_section_and_the_limits_bi
     """Each cell's faults load as a scenario file's ``faults`` would, the harsher levels are
     harsher (larger bias, deeper loss, more joints), and the torque-limited run never
     applies more than the PUMA 560 limits (faults aside: no bias at zero effort)."""
-    from puma_sim_node import schema
+    from graph_common import schema
     from scenarios.analysis.studies import LAYOUTS, LEVELS, ONSETS, envelope_faults
     from scenarios.config import FaultSection
     for lv in LEVELS:

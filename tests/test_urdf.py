@@ -139,7 +139,7 @@ def test_pinocchio_from_a_recorded_robot_description_has_the_models_dynamics(tmp
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    from puma_sim_node import conventions as rc
+    from graph_common import conventions as rc
     from scenarios.backends.inprocess import record
     from scenarios.config import find_scenario, load_scenario, resolve
     r = resolve(load_scenario(find_scenario("fault")), controllers=["pid"], duration_s=0.1,

@@ -12,8 +12,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import MarkerArray
 
-from puma_sim_node import conventions as rc
-from puma_sim_node.formats import cdr as cdr_format
+from graph_common import conventions as rc
+from graph_common.formats import cdr as cdr_format
 from puma_sim_node import visualization as viz
 
 RNG = np.random.default_rng(14)
@@ -164,7 +164,7 @@ def test_tf_is_what_pinocchio_places_each_link_of_the_urdf_at(q):
     kinematics of the URDF does (robot_state_publisher's semantics: parent -> child per joint)."""
     pin = pytest.importorskip("pinocchio")
     from mcap.records import Schema
-    from puma_sim_node.formats.msg_definitions import message_definition
+    from graph_common.formats.msg_definitions import message_definition
     name = "tf2_msgs/msg/TFMessage"
     decode = DecoderFactory().decoder_for("cdr", Schema(
         id=1, name=name, encoding="ros2msg", data=message_definition(name).encode()))
@@ -187,7 +187,7 @@ def test_the_shipped_foxglove_layout_plots_what_its_titles_say():
     import re
     from pathlib import Path
 
-    from puma_sim_node.formats.cdr import DIAGNOSTICS_FIELDS
+    from graph_common.formats.cdr import DIAGNOSTICS_FIELDS
     from scenarios.recording.mcap_io import PROJECT_TOPICS
     layout = json.loads((Path(__file__).resolve().parents[1] / "scenarios"
                          / "foxglove_layout.json").read_text())

@@ -22,7 +22,7 @@ from scenarios import command
 command.start()                                 # before numpy and numba start
 import numpy as np
 
-from puma_sim_node import compiling
+from graph_common import compiling
 from scenarios import preflight
 from scenarios.command import Parser, Refused, number, whole
 from scenarios.config import folder_problem

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from puma_sim_node import conventions as rc
+from graph_common import conventions as rc
 from scenarios.config import Bound, Resolved, ScenarioError
-from puma_sim_node.formats.mcap_reader import read_metadata, read_tapes
+from graph_common.formats.mcap_reader import read_metadata, read_tapes
 from puma_sim_node.plant import healthy_rows
 
 TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
@@ -152,7 +152,7 @@ def score_run(run: Run, path: str | Path, wall_s: float | None = None) -> dict:
 def extra_summary(run: Run) -> dict[str, dict[str, float | None]]:
     """The law's own diagnostics (its EXTRA, recorded under their names) over the run: for
     each, its ``final`` value and its ``min`` and ``max`` (None where it has no finite value)."""
-    from puma_sim_node.formats.cdr import DIAGNOSTICS_FIELDS
+    from graph_common.formats.cdr import DIAGNOSTICS_FIELDS
     out = {}
     for i in range(len(DIAGNOSTICS_FIELDS), len(run.diag_names)):
         name, v = run.diag_names[i], run.diag[:, i]

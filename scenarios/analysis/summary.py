@@ -16,7 +16,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from ppc_controller_node.laws import label as law_label
-from puma_sim_node.conventions import Outcome
+from graph_common.conventions import Outcome
 from scenarios.analysis.scoring import load_run, score_run
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from fault_injector_node.faults import STAGES
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from ppc_controller_node.laws import PC_LAWS, make_law
-from puma_sim_node import schema
+from graph_common import schema
 from scenarios.analysis.scoring import score_arrays
 from scenarios.backends.inprocess import simulate
 from scenarios.command import Refused

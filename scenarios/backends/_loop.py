@@ -32,7 +32,7 @@ from ppc_controller_node.ppc import ppc_kernel
 from ppc_controller_node.smpid import smpid_kernel
 from ppc_controller_node.base import DIAG_FIELDS, sample_inputs
 from ppc_controller_node.plugin import LawError, PluginShell
-from puma_sim_node.compiling import floats3, jit_nogil
+from graph_common.compiling import floats3, jit_nogil
 from puma_sim_node.plant import advance, healthy
 
 COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED = 0, 1, 2, 3

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import importlib.metadata
 
-from puma_sim_node import ros_common as rc
-from puma_sim_node.formats.cdr import stamp_ns
+from graph_common import ros_common as rc
+from graph_common.formats.cdr import stamp_ns
 
 #: The rclpy release whose internals this module uses (``ros-jazzy-rclpy`` on PyPI).
 WRITTEN_FOR = "7.1.6"

@@ -15,7 +15,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-from puma_sim_node import ros_common as rc
+from graph_common import ros_common as rc
 
 STALL_S = 20.0
 HOPS = {"plant": ("/ring/a", "/ring/c"), "controller": ("/ring/b", "/ring/a"),

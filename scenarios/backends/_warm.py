@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from puma_sim_node import compiling
+from graph_common import compiling
 from scenarios.config import Resolved
 
 

@@ -16,7 +16,7 @@ the ``processes`` backend. Reports its status like the recorder
 ended the run (the plant when it completes or diverges, else the node that failed,
 at once), and exits with that node's exit code; SIGINT or SIGTERM end it between callbacks,
 with the recording closed and marked incomplete (exit 130), as does
-:data:`~puma_sim_node.conventions.STOP_FAILED`, with the recording closed as ``failed``.
+:data:`~graph_common.conventions.STOP_FAILED`, with the recording closed as ``failed``.
 """
 from __future__ import annotations
 
@@ -34,10 +34,10 @@ from rclpy.signals import SignalHandlerOptions
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
 from ppc_controller_node.plugin import LawError, PluginShell
-from puma_sim_node import compiling
-from puma_sim_node import ros_common as rc
+from graph_common import compiling
+from graph_common import ros_common as rc
 from puma_sim_node.node import PumaSimNode
-from puma_sim_node.process import started
+from graph_common.process import started
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
 from scenarios.backends.host import RunHost
 from scenarios.recording.mcap_io import recorded_topics, run_topics

@@ -4,9 +4,9 @@ orchestrator, the status pipe, the last status and the exit code of an ending, a
 as an ending, a plug-in law that hangs while it is made, and the signals during the close.
 
 Each host's ``main`` opens its recording, runs, and ends through one :class:`RunHost`: the
-ending's vocabulary is :class:`~puma_sim_node.conventions.ExitCode` (the exit code and the
+ending's vocabulary is :class:`~graph_common.conventions.ExitCode` (the exit code and the
 reason of the :class:`~scenarios.backends.status.Ended` status) and
-:class:`~puma_sim_node.conventions.Outcome` (the recording's status), nothing else.
+:class:`~graph_common.conventions.Outcome` (the recording's status), nothing else.
 """
 from __future__ import annotations
 
@@ -14,15 +14,15 @@ import signal
 import sys
 
 from ppc_controller_node.plugin import ON_START_HANG
-from puma_sim_node.conventions import ExitCode, disk_full, disk_full_message
-from puma_sim_node.process import adopt_parent
+from graph_common.conventions import ExitCode, disk_full, disk_full_message
+from graph_common.process import adopt_parent
 from scenarios.backends.status import Ended, StatusWriter
 
 
 class RunHost:
     """One run process's ending: :meth:`ended` says it once on the status pipe and gives the
     exit code. Made first thing in a host's ``main`` (it adopts the orchestrator as parent:
-    :func:`~puma_sim_node.process.adopt_parent`)."""
+    :func:`~graph_common.process.adopt_parent`)."""
 
     def __init__(self, output: str, status: StatusWriter | None = None) -> None:
         adopt_parent()

@@ -24,12 +24,13 @@ from ppc_controller_node.base import (EXTRA_COLUMNS, SCALAR_COLUMNS, ControlLaw,
                                       KernelLaw)
 from ppc_controller_node.laws import make_law
 from ppc_controller_node.plugin import LawError, PluginShell
-from puma_sim_node import compiling, plant, visualization
-from puma_sim_node import conventions as rc
-from puma_sim_node.conventions import STOP_FAILED, ExitCode, Outcome
-from puma_sim_node.formats import cdr
+from graph_common import compiling
+from puma_sim_node import plant, visualization
+from graph_common import conventions as rc
+from graph_common.conventions import STOP_FAILED, ExitCode, Outcome
+from graph_common.formats import cdr
 from puma_sim_node.messages import parameters_message, sample_messages
-from puma_sim_node.process import started
+from graph_common.process import started
 from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
                                      block_signal, run_loop)
 from scenarios.backends.host import RunHost
@@ -298,7 +299,7 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     > 0 paces the run to that real-time factor. Either makes the blocks 20 ms of simulation
     time; neither changes a sample.
 
-    Returns (the run's :class:`~puma_sim_node.conventions.Outcome`: completed, diverged or
+    Returns (the run's :class:`~graph_common.conventions.Outcome`: completed, diverged or
     interrupted; wall seconds); interrupted when the event ``stop`` is set (checked between
     blocks; ``stop_status()``, if given, is then the outcome instead, e.g. failed when the run
     failed elsewhere) or an exception ends the run. A failed bias
@@ -344,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
     law failed or hung (``Ended`` names ``ppc_controller``; the law's traceback or stack on
     stderr), 7 if the recording's disk filled up (``Ended`` names ``recorder``), 130 on SIGINT
     or SIGTERM (the recording is closed first, marked incomplete), or on
-    :data:`~puma_sim_node.conventions.STOP_FAILED` (closed the same way, as ``failed``).
+    :data:`~graph_common.conventions.STOP_FAILED` (closed the same way, as ``failed``).
     """
     ap = argparse.ArgumentParser(prog="inprocess",
                                  description=(main.__doc__ or "").partition("\n")[0])

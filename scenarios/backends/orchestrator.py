@@ -30,8 +30,8 @@ from pathlib import Path
 
 import psutil
 
-from puma_sim_node.conventions import STOP_FAILED, ExitCode, Outcome, disk_full
-from puma_sim_node.process import PARENT_PID
+from graph_common.conventions import STOP_FAILED, ExitCode, Outcome, disk_full
+from graph_common.process import PARENT_PID
 from scenarios import build
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
 from scenarios.config import Resolved
@@ -166,7 +166,7 @@ def stop_all(procs: list[_Proc], failed: _Proc | None = None) -> None:
     """SIGINT every live process group, SIGKILL what is left after STOP_GRACE_S; reap all,
     and end what each left in its group (:func:`end_leftovers`). ``failed``: the process that
     holds the recording of a run that failed elsewhere, which is sent
-    :data:`~puma_sim_node.conventions.STOP_FAILED` (first) instead (it closes the recording
+    :data:`~graph_common.conventions.STOP_FAILED` (first) instead (it closes the recording
     with status ``failed``)."""
     for pr in ([failed] if failed is not None else []) + [p for p in procs if p is not failed]:
         if pr.alive():
@@ -196,8 +196,8 @@ def python_module(module: str) -> list[str]:
     relative path of the caller (its arguments, PYTHONPATH, NUMBA_CACHE_DIR, ROS_LOG_DIR, ...)
     means the same in the child; ``-P`` keeps that folder off ``sys.path`` (a user's own
     ``scenarios/`` folder never shadows the project's). The child attaches itself to this
-    process before it imports anything (:func:`puma_sim_node.process.launch`)."""
-    return [sys.executable, "-P", "-m", "puma_sim_node.process", module]
+    process before it imports anything (:func:`graph_common.process.launch`)."""
+    return [sys.executable, "-P", "-m", "graph_common.process", module]
 
 
 #: The nodes' log level: their start lines and the plant's end line go to /rosout too.
@@ -314,7 +314,7 @@ def _closed_outcome(controller: str, mcap: Path, status: Outcome, message: str,
     """The outcome of a run that did not end by itself; a recording left unclosed (its writer
     was killed) is recovered in place, every complete chunk kept (left as it is, and said so,
     where there is no room for the recovered copy)."""
-    from puma_sim_node.formats.mcap_recover import is_closed, recover
+    from graph_common.formats.mcap_recover import is_closed, recover
     recovered = False
     if mcap.is_file() and not is_closed(mcap):
         try:
@@ -335,8 +335,8 @@ def _closed_outcome(controller: str, mcap: Path, status: Outcome, message: str,
 
 def _closed_and_complete(mcap: Path) -> bool:
     """Whether the recording was closed (footer and summary) and says it is complete."""
-    from puma_sim_node.formats.mcap_recover import is_closed
-    from puma_sim_node.formats.mcap_reader import read_metadata
+    from graph_common.formats.mcap_recover import is_closed
+    from graph_common.formats.mcap_reader import read_metadata
     try:
         return is_closed(mcap) and bool(read_metadata(mcap)["recording"]["complete"])
     except (OSError, ValueError, KeyError, TypeError):
@@ -422,7 +422,7 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
     A process that has sent its end status and closed its recording but not exited
     :data:`EXIT_GRACE_S` later (4 times that with its recording not closed) is held by a
     thread of its own: it is stopped, and the run keeps the status it ended with."""
-    from puma_sim_node.formats.mcap_recover import is_closed
+    from graph_common.formats.mcap_recover import is_closed
     ended: Ended | None = None
     ended_at = 0.0
     exited = held = False

@@ -28,7 +28,7 @@ import sys
 from dataclasses import dataclass
 from typing import IO, Union
 
-from puma_sim_node import schema
+from graph_common import schema
 
 #: The environment variable that names the status pipe's write end in a run's process.
 STATUS_FD = "PUMA_PPC_STATUS_FD"

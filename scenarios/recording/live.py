@@ -31,8 +31,8 @@ from collections import deque
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.server import ServerConnection, serve
 
-from puma_sim_node import conventions as rc
-from puma_sim_node.formats.msg_definitions import message_definition
+from graph_common import conventions as rc
+from graph_common.formats.msg_definitions import message_definition
 from scenarios.recording.mcap_io import PROJECT_TOPICS
 
 #: The subprotocols the server accepts, in its order of preference.

@@ -4,7 +4,7 @@ profile the way rosbag2 writes it (:class:`McapSink`).
 Writing takes already-serialized CDR payloads (from a raw rclpy subscription or a tapped
 publisher), so every backend stores byte-identical messages. The formats themselves (the CDR
 codec, the MCAP writer, reader and recovery, the schemas) are in
-:mod:`puma_sim_node.formats`.
+:mod:`graph_common.formats`.
 """
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ from typing import IO
 
 import numpy as np
 
-from puma_sim_node import conventions as rc
+from graph_common import conventions as rc
 from puma_sim_node import visualization
-from puma_sim_node.formats.cdr import decode_joint_state, row_stamps, stamp_ns, template_rows
-from puma_sim_node.formats.mcap_writer import McapWriter
-from puma_sim_node.formats.msg_definitions import message_definition
+from graph_common.formats.cdr import decode_joint_state, row_stamps, stamp_ns, template_rows
+from graph_common.formats.mcap_writer import McapWriter
+from graph_common.formats.msg_definitions import message_definition
 
 #: Samples an :meth:`McapSink.appender` group keeps in memory before it writes them (0.4 s of
 #: simulation at 5 kHz; a process killed outright loses at most these and the writer's queue).
@@ -198,7 +198,7 @@ class McapSink:
     def write_fields(self, topics: list[str], messages: list[tuple[bytes, list]],
                      t_ns: np.ndarray) -> None:
         """As :meth:`write_block`, with each topic's messages described by
-        :func:`puma_sim_node.formats.cdr.joint_state_fields` (encoded straight into the chunks)."""
+        :func:`graph_common.formats.cdr.joint_state_fields` (encoded straight into the chunks)."""
         t_ns = np.asarray(t_ns, dtype=np.int64)
         if self.live is not None:               # the live view wants each message's bytes
             self.write_block(topics, [template_rows(t, t_ns, f) for t, f in messages], t_ns)

@@ -28,10 +28,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from puma_sim_node import ros_common as rc
-from puma_sim_node.process import adopt_parent, started
-from puma_sim_node.formats.cdr import stamp_ns
-from puma_sim_node.formats.cdr import marker_array_stamp_ns
+from graph_common import ros_common as rc
+from graph_common.process import adopt_parent, started
+from graph_common.formats.cdr import stamp_ns
+from graph_common.formats.cdr import marker_array_stamp_ns
 from scenarios.backends.host import RunHost
 from scenarios.backends.status import Done, Progress, Ready, StatusWriter
 from scenarios.recording.mcap_io import (PROJECT_TOPICS, McapSink, TfWriter, per_sample_topics,

@@ -1,7 +1,7 @@
 """Build the ROS interface packages the wheels lack into the environment, with the wheels' own
-rosidl toolchain: ``python -m puma_sim_node.interfaces.build`` (``.ci/setup`` runs it).
+rosidl toolchain: ``python -m graph_common.interfaces.build`` (``.ci/setup`` runs it).
 
-    python -m puma_sim_node.interfaces.build [--prefix PREFIX] [--force]
+    python -m graph_common.interfaces.build [--prefix PREFIX] [--force]
 
 Each package of :data:`PACKAGES`, a folder beside this module (``tf2_msgs`` of ROS 2 Jazzy, its
 files as geometry2 ships them; ``puma_ppc_msgs``, the project's own messages) is configured
@@ -109,7 +109,7 @@ def build(prefix: Path, log) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m puma_sim_node.interfaces.build",
+    ap = argparse.ArgumentParser(prog="python -m graph_common.interfaces.build",
                                  description=(__doc__ or "").partition("\n")[0])
     ap.add_argument("--prefix", type=Path, default=Path(sys.prefix),
                     help="install prefix (default: this Python's environment)")

@@ -2,7 +2,7 @@
 its installed ``.msg`` file, then each dependency once, depth first.
 
 A type whose package the wheels lack (``tf2_msgs/msg/TFMessage``) is read from the package's
-sources the project keeps (:data:`OWN_SHARE`, :mod:`puma_sim_node.interfaces`, laid out as a
+sources the project keeps (:data:`OWN_SHARE`, :mod:`graph_common.interfaces`, laid out as a
 ``share/``: ``<package>/msg/<Type>.msg``), searched last, so a recording's schema never depends
 on whether set-up has built it.
 """

@@ -8,7 +8,7 @@ Channel records, Chunk + MessageIndex records, Metadata, DataEnd, then the summa
 Channel, Statistics, MetadataIndex, ChunkIndex groups, each with a SummaryOffset) and the Footer
 with the summary CRC. Chunks are written as they fill, so a file that is never closed still holds
 every completed chunk, readable record by record (the stream is flushed after each chunk), and
-:func:`puma_sim_node.formats.mcap_recover.recover` turns such a file into a valid, indexed one.
+:func:`graph_common.formats.mcap_recover.recover` turns such a file into a valid, indexed one.
 
 Compression and file writes run on one background thread (``background=True``, the default),
 in the order they were asked for, so the file is the same byte for byte as without it. A block
@@ -33,7 +33,7 @@ from typing import IO, NamedTuple
 import numpy as np
 import zstandard
 
-from puma_sim_node.formats.cdr import pack_rows
+from graph_common.formats.cdr import pack_rows
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL = 0x01, 0x02, 0x03, 0x04
@@ -325,7 +325,7 @@ class McapWriter:
     def add_fields_block(self, channels: list[int], messages: list[tuple[bytes, list]],
                          t_ns: np.ndarray, sequences: list[int]) -> None:
         """As :meth:`add_block`, with each channel's messages described as
-        :func:`puma_sim_node.formats.cdr.joint_state_fields` does (a template and its fields; the
+        :func:`graph_common.formats.cdr.joint_state_fields` does (a template and its fields; the
         stamp, bytes 4..12 of each message, is t_ns[k]): encoded straight into the chunk."""
         def fill(raw: np.ndarray, at: list[int], slots: _Slots) -> None:
             sec = slots.int_column(t_ns // 1_000_000_000)
@@ -345,7 +345,7 @@ class McapWriter:
         header fields and the payload ``templates``; a reused buffer of the same layout has
         them already); the sequence numbers and times, and what ``fill(raw, payload_columns,
         slots)`` adds to ``slots``, are packed into the rows by one compiled pass
-        (:func:`puma_sim_node.formats.cdr.pack_rows`)."""
+        (:func:`graph_common.formats.cdr.pack_rows`)."""
         n = len(t_ns)
         if n == 0:
             return

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from puma_sim_node.formats.mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END,
+from graph_common.formats.mcap_writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END,
                                               OP_FOOTER, OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX,
                                               OP_METADATA, OP_SCHEMA, McapWriter, chunk_body,
                                               parse_chunk)

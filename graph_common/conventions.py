@@ -1,6 +1,6 @@
 """The graph's conventions that need no rclpy: joint and topic names, exit codes, the sample
 period, the check of an incoming 3-vector. The contract is ``msgs_conventions.md``; change both
-together. :mod:`puma_sim_node.ros_common` re-exports these for the nodes.
+together. :mod:`graph_common.ros_common` re-exports these for the nodes.
 """
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ children with SIGINT) and asks Linux for a signal when the parent dies, so that 
 outlives its orchestrator: SIGKILL while the process starts, SIGTERM once it has
 (:func:`started`), which lets a host close its recording. The parent's pid comes in the
 environment variable :data:`PARENT_PID`; a process started by hand, without it, is left as it
-is. The orchestrator starts each child through this module (``python -m puma_sim_node.process
+is. The orchestrator starts each child through this module (``python -m graph_common.process
 MODULE ARGS…``, :func:`launch`), so that this is done before the child imports anything: a stop
 during its imports (numba, rclpy take seconds on a loaded machine) ends it as the signal's
 default does, never with a traceback.
@@ -94,9 +94,9 @@ def libraries_problem() -> str | None:
 
 def launch(argv: list[str]) -> None:
     """Run the module ``argv[0]`` as ``__main__`` with the arguments ``argv[1:]``, after
-    :func:`adopt_parent`: what ``python -m puma_sim_node.process MODULE ARGS…`` does."""
+    :func:`adopt_parent`: what ``python -m graph_common.process MODULE ARGS…`` does."""
     if not argv:
-        sys.exit("usage: python -m puma_sim_node.process MODULE [ARGS...]")
+        sys.exit("usage: python -m graph_common.process MODULE [ARGS...]")
     adopt_parent()
     sys.argv = list(argv)
     runpy.run_module(argv[0], run_name="__main__", alter_sys=True)

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 
-from puma_sim_node.formats.cdr import (DIAGNOSTICS_FIELDS, decode_diagnostics, decode_joint_state,
+from graph_common.formats.cdr import (DIAGNOSTICS_FIELDS, decode_diagnostics, decode_joint_state,
                                        diagnostics_layout, joint_state_layout, row_stamps)
-from puma_sim_node.formats.mcap_writer import MESSAGE_HEADER_SIZE, chunk_body, parse_chunk
+from graph_common.formats.mcap_writer import MESSAGE_HEADER_SIZE, chunk_body, parse_chunk
 
 
 @dataclass
@@ -36,7 +36,7 @@ class JointStateTape:
 @dataclass
 class DiagnosticsTape:
     """One ``puma_ppc_msgs/msg/ControllerDiagnostics`` topic as arrays: t_ns (N,), the law,
-    names (:data:`~puma_sim_node.formats.cdr.DIAGNOSTICS_FIELDS`, then the law's extra names)
+    names (:data:`~graph_common.formats.cdr.DIAGNOSTICS_FIELDS`, then the law's extra names)
     and values (N, len(names))."""
 
     t_ns: np.ndarray

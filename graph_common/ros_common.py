@@ -1,7 +1,7 @@
 """ROS 2 glue shared by the three nodes: QoS, stamps, parameters, endings, ``main``.
 
 This is plumbing, not a core: it imports rclpy. The names, exit codes and checks that need no
-rclpy are in :mod:`puma_sim_node.conventions` (re-exported here). The contract both implement is
+rclpy are in :mod:`graph_common.conventions` (re-exported here). The contract both implement is
 ``msgs_conventions.md``; change them together.
 """
 from __future__ import annotations
@@ -23,7 +23,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
 
-from puma_sim_node.conventions import (  # noqa: F401 (re-exported: the nodes' one import)
+from graph_common.conventions import (  # noqa: F401 (re-exported: the nodes' one import)
     JOINT_NAMES, LOOP_TOPICS, TOPIC_APPLIED_EFFORT, TOPIC_CLOCK, TOPIC_CONTROLLER_DIAGNOSTICS,
     TOPIC_EFFORT_COMMAND, TOPIC_FAULT_STATE, TOPIC_INERTIAL_PARAMETERS, TOPIC_JOINT_STATES,
     TOPIC_REFERENCE, QOS, TOPIC_ARM_MARKERS, TOPIC_MEASURED_STATES, TOPIC_REFERENCE_MARKERS,
@@ -37,7 +37,7 @@ def _profile(spec: dict) -> QoSProfile:
                       durability=DurabilityPolicy[spec["durability"].upper()])
 
 
-#: The two profiles of :data:`puma_sim_node.conventions.QOS` (why each: there).
+#: The two profiles of :data:`graph_common.conventions.QOS` (why each: there).
 QOS_LOCKSTEP = _profile(QOS["lockstep"])
 QOS_LATCHED = _profile(QOS["latched"])
 QOS_EVENTS = _profile(QOS["events"])
@@ -345,8 +345,8 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     (or compiled) in its constructor, before it joins the graph; a stop signal (SIGINT,
     SIGTERM) during the construction ends the process quietly, as it does during the spin.
     """
-    from puma_sim_node import compiling
-    from puma_sim_node.process import adopt_parent, started
+    from graph_common import compiling
+    from graph_common.process import adopt_parent, started
     adopt_parent()
     compiling.prepare_cache()
     rclpy.init(args=args)

@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from puma_sim_node.compiling import jit_nogil
+from graph_common.compiling import jit_nogil
 
 ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR_LE, no options
 _SEC_NSEC = struct.Struct("<iI")
@@ -176,7 +176,7 @@ def decode_state(cdr: bytes, topic: str) -> tuple[int, tuple, tuple]:
         v = _JS333.unpack(cdr)
         if v[4] == 3 and v[8] == 3 and _finite3(v[5:8]) and _finite3(v[9:12]):
             return v[1] * 1_000_000_000 + v[2], v[5:8], v[9:12]
-    from puma_sim_node.conventions import read_vec3
+    from graph_common.conventions import read_vec3
     t_ns, _, position, velocity, _ = decode_joint_state(cdr)
     return (t_ns, read_vec3(position, f"{topic}.position"),
             read_vec3(velocity, f"{topic}.velocity"))
@@ -189,7 +189,7 @@ def decode_effort(cdr: bytes, topic: str) -> tuple[int, tuple]:
         v = _JS003.unpack(cdr)
         if v[4] == 0 and v[5] == 0 and v[6] == 3 and _finite3(v[7:10]):
             return v[1] * 1_000_000_000 + v[2], v[7:10]
-    from puma_sim_node.conventions import read_vec3
+    from graph_common.conventions import read_vec3
     t_ns, _, _, _, effort = decode_joint_state(cdr)
     return t_ns, read_vec3(effort, f"{topic}.effort")
 
@@ -338,7 +338,7 @@ def pack_rows(raw: np.ndarray, floats: np.ndarray, f_at: np.ndarray, ints: np.nd
 
 # ----------------------------------------------------------------------------- diagnostics
 #: The float64 fields of ``puma_ppc_msgs/msg/ControllerDiagnostics`` after ``header`` and
-#: ``law``, in their order (``puma_sim_node/interfaces/puma_ppc_msgs``).
+#: ``law``, in their order (``graph_common/interfaces/puma_ppc_msgs``).
 DIAGNOSTICS_FIELDS = ("kappa_hat", "xi", "n_xi", "phi", "norm_z1", "norm_e1", "gamma1",
                       "barrier_violation", "barrier_violations", "nussbaum_sign_changes",
                       "saturated", "bound_gamma1", "bound_settling_time_s")

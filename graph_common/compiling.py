@@ -41,10 +41,10 @@ from numba.core import config
 
 _ROOT = Path(__file__).resolve().parents[1]
 #: Where the kernels may be: the sources read to find them (:func:`kernel_sources`).
-CORE_SOURCES = ("puma_sim_node/*.py", "puma_sim_node/formats/*.py", "ppc_controller_node/*.py",
-                "fault_injector_node/*.py", "scenarios/backends/_loop.py")
+CORE_SOURCES = ("graph_common/*.py", "graph_common/formats/*.py", "puma_sim_node/*.py",
+                "ppc_controller_node/*.py", "fault_injector_node/*.py", "scenarios/backends/_loop.py")
 #: The project's packages, whose modules the kernels' modules may import.
-_PACKAGES = ("puma_sim_node", "ppc_controller_node", "fault_injector_node", "scenarios")
+_PACKAGES = ("graph_common", "puma_sim_node", "ppc_controller_node", "fault_injector_node", "scenarios")
 #: A module that compiles a kernel: it uses a decorator of this module (a mention in prose
 #: counts too: a module too many costs a compilation, never a stale kernel).
 _COMPILES = re.compile(r"@(?:compiling\.)?jit|\bjit(?:_numpy_errors|_nogil|_shared)?\(")
@@ -168,9 +168,9 @@ class CacheFull(Exception):
 
 def cache_full(err: BaseException, folder: Path | None = None) -> CacheFull | None:
     """``err``, raised while kernels were loaded or compiled, as the :class:`CacheFull` of a
-    cache write that failed for want of space (:func:`puma_sim_node.conventions.disk_full`),
+    cache write that failed for want of space (:func:`graph_common.conventions.disk_full`),
     or None; ``folder``: the cache it names (default: the one in use)."""
-    from puma_sim_node.conventions import disk_full
+    from graph_common.conventions import disk_full
     if not disk_full(err):
         return None
     folder = Path(config.CACHE_DIR) if folder is None else folder
