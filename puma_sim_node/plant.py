@@ -36,8 +36,8 @@ from puma_sim_node.model import (GRAVITY_FIELDS, INERTIAL_FIELDS, NOMINAL, TOLER
                                  mass_kernel)
 
 __all__ = ["PlantState", "PlantConfig", "friction_disturbance", "draw_uncertain_params",
-           "min_mass_eigenvalue", "step", "advance", "healthy", "healthy_rows", "state_healthy",
-           "Vec3"]
+           "min_mass_eigenvalue", "step", "advance", "params_in_force", "healthy", "healthy_rows",
+           "state_healthy", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 
@@ -66,10 +66,20 @@ class PlantConfig:
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
 
     def params_at(self, t_s: float) -> PumaParams:
-        """The constants in force at time t_s."""
-        if self.uncertain_params is not None and t_s >= self.uncertainty_time_s:
-            return self.uncertain_params
-        return self.params
+        """The constants in force at time t_s (:func:`params_in_force`)."""
+        unc = self.uncertain_params
+        return params_in_force.py_func(self.params, self.params if unc is None else unc,
+                                       math.inf if unc is None else self.uncertainty_time_s,
+                                       t_s)
+
+
+@jit
+def params_in_force(p_nom: PumaParams, p_unc: PumaParams, t_unc: float,
+                    t_s: float) -> PumaParams:
+    """The inertia-uncertainty switch, the one spelling the plant node and the closed loop
+    use: the constants in force at time ``t_s`` [s] are ``p_unc`` from ``t_unc`` [s] on
+    (inf: never), ``p_nom`` before."""
+    return p_unc if t_s >= t_unc else p_nom
 
 
 @jit
@@ -222,7 +232,7 @@ _HEALTHY = Direct(healthy)
 
 def state_healthy(state: PlantState, max_speed: float) -> bool:
     """:func:`healthy` of ``state`` under ``max_speed`` [rad/s], called per sample from Python
-    (the plant node, the stepped closed loop) without numba's dispatch."""
+    (the plant node) without numba's dispatch."""
     return _HEALTHY(state.q, state.qd, max_speed)
 
 

@@ -355,3 +355,55 @@ def test_no_function_of_a_run_host_is_over_80_lines(rel):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
             and node.end_lineno - node.lineno + 1 > 80]
     assert not long, f"{rel}: {long}"
+
+
+@pytest.mark.parametrize("law", ["pid", "smpid", "logblf", "tanblf", "ppc", "ppc_deadzone",
+                                 "ppc_limited", "ppc_shaped", "ppc_no_feedforward", "ctc"])
+def test_a_gain_reaches_the_kernel_unchanged_by_the_graph_and_by_the_in_process_path(
+        tmp_path, law):
+    """A gain has four forms from the scenario file to the kernel: the YAML number, the gains
+    dataclass's field, the ROS parameter ``<law>.<field>`` (the graph's path, through its
+    params file) and the kernel constants' field of the same name. Every float gain, set to
+    an odd value in a scenario file, arrives in the kernel's constants bit for bit and under
+    its own name on both paths."""
+    import dataclasses
+
+    import yaml
+
+    from ppc_controller_node.laws import gain_overrides, gains_class, make_gains, make_law
+    from scenarios import build
+    from scenarios.config import load_scenario, resolve
+    defaults = gains_class(law)()
+
+    def odd_of(name, v):   # a positive float (or tuple of them) moved to a value of many
+        for s in (1.0123456789, 0.987654321):         # digits that its range allows
+            if type(v) is float and v > 0:
+                w = v * s
+            elif type(v) is tuple and v and all(type(x) is float and x > 0 for x in v):
+                w = tuple(x * s for x in v)
+            else:
+                return None
+            try:
+                make_gains(law, {name: w})
+                return w
+            except ValueError:
+                continue
+        return None
+    odd = {f.name: odd_of(f.name, getattr(defaults, f.name)) for f in dataclasses.fields(defaults)}
+    odd = {k: v for k, v in odd.items() if v is not None}
+    assert odd, law
+    scenario = tmp_path / "odd.yaml"
+    scenario.write_text(yaml.safe_dump({"name": "odd", "duration_s": 0.1, "controllers": [law],
+                                        "gains": {law: {k: list(v) if isinstance(v, tuple)
+                                                        else v for k, v in odd.items()}}}))
+    r = resolve(load_scenario(scenario), output_dir=str(tmp_path))
+    in_process = make_law(law, r.gains[law]).constants
+    text = build.params_file_text("ppc_controller",
+                                  build.node_parameters(r, law)["ppc_controller"])
+    params = yaml.safe_load(text)["ppc_controller"]["ros__parameters"]
+    graph = make_law(law, make_gains(law, gain_overrides(law, params), law)).constants
+    assert graph == in_process
+    named = [k for k in odd if k in in_process._fields]
+    assert named, f"{law}: no gain is a kernel constant of its own name"
+    for k in named:
+        assert getattr(in_process, k) == odd[k], k

@@ -64,7 +64,7 @@ def test_a_law_from_outside_the_tree_runs_on_every_backend_with_the_same_samples
         assert [r["controller"] for r in summary["runs"]] == ["mylaws:Pd", "ctc"]
         assert all(r["status"] == "completed" and r["samples"] == 800 for r in summary["runs"])
         assert (out / "plug_norm.png").stat().st_size > 10_000           # the figures
-        meta = json.loads((out / "logs" / "mylaws.Pd" / "metadata.json").read_text())
+        meta = json.loads((out / "logs" / "mylaws.Pd" / "run.json").read_text())["metadata"]
         assert meta["scenario"]["gains"]["mylaws:Pd"]["kp"] == [1000.0, 1700.0, 650.0]
         payloads[backend] = [joint_state_payloads(out / f"{c}.mcap") for c in ("mylaws.Pd", "ctc")]
         # no colon in a file name; the recording says which law it holds

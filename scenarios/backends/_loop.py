@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import types
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -33,7 +33,7 @@ from ppc_controller_node.smpid import smpid_kernel
 from ppc_controller_node.base import DIAG_FIELDS, sample_inputs
 from ppc_controller_node.plugin import LawError, PluginShell
 from graph_common.compiling import floats3, jit_nogil
-from puma_sim_node.plant import advance, healthy
+from puma_sim_node.plant import advance, healthy, params_in_force
 
 COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED = 0, 1, 2, 3
 
@@ -128,7 +128,7 @@ def _closed_loop(law, a: LoopArgs):
             done, status = i, FAULT_FAILED
             break
         _store(a, i, q, qd, u, ua, g1, g2, ref, qm, qdm, d)
-        p = a.p_unc if t_plant >= a.t_unc else a.p_nom
+        p = params_in_force(a.p_nom, a.p_unc, a.t_unc, t_plant)
         q, qd = advance(p, a.friction, a.substeps, q, qd, ua, h)
         t_plant += h
         if not healthy(q, qd, a.max_speed):
@@ -137,35 +137,51 @@ def _closed_loop(law, a: LoopArgs):
     return done, status, failed, q, qd, t_plant, u, mem, fmem
 
 
-def _as_python(loop):
+def _as_python(loop, store=getattr(_store, "py_func", _store)):
     """``loop`` (an inlined loop of this module) as plain Python: its own code, with the
-    per-sample stages it inlines (:func:`closed_loop_sample`, ``_store``) and the plant's
-    divergence test (``healthy``) run from their Python sources; the plant's ``advance`` stays
-    the compiled function, called."""
+    per-sample stages it inlines (:func:`closed_loop_sample`, ``_store``: ``store``, called as
+    it is), the plant's uncertainty switch and divergence test (``params_in_force``,
+    ``healthy``) run from their Python sources; the plant's ``advance`` stays the compiled
+    function, called."""
     py = getattr(loop, "py_func", loop)
-    stages = {f.__name__: getattr(f, "py_func", f) for f in (closed_loop_sample, _store, healthy)}
-    return types.FunctionType(py.__code__, {**py.__globals__, **stages}, py.__name__,
-                              py.__defaults__, py.__closure__)
+    stages = {f.__name__: getattr(f, "py_func", f)
+              for f in (closed_loop_sample, params_in_force, healthy)}
+    return types.FunctionType(py.__code__, {**py.__globals__, **stages, "_store": store},
+                              py.__name__, py.__defaults__, py.__closure__)
 
 
 _closed_loop_in_python = _as_python(_closed_loop)
 
+#: What :func:`_python_loop` calls after each sample's row is stored:
+#: ``hook(k, q, qd, u, u_a, Gamma1, Gamma2, d)``, k the sample's index, (q, qd) the plant state
+#: the sample read (before the period), d the law's diagnostics tuple (``DIAG_FIELDS``).
+LoopHook = Callable[[int, tuple, tuple, tuple, tuple, tuple, tuple, tuple], None]
 
-def _python_loop(law, a: LoopArgs):
-    """:func:`_closed_loop` in Python for a plug-in law (``PluginShell``), the same code with
-    the law's ``update_raw`` as the controller node calls it, so the samples are those of the
-    node graph (``a.k`` and ``a.mem`` are unused: the shell keeps the law's memory). Returns
-    the loop's outcome and the law's LawError, or None: after a LawError the outcome is
-    LAW_FAILED with the samples before the failed one done (their rows are stored), the plant
-    state that of the block's start."""
+
+def _python_loop(law, a: LoopArgs, hook: LoopHook | None = None):
+    """:func:`_closed_loop` in Python, the same code with the law's ``update_raw`` (any
+    ``SampledLaw``: a plug-in law's shell, or a kernel law's, which keeps its memory in
+    place) as the controller node calls it, so the samples are those of the node graph
+    (``a.k`` and ``a.mem`` are unused), and ``hook`` (None: none) after every stored sample.
+    Returns the loop's outcome and the law's LawError, or None: after a LawError the outcome
+    is LAW_FAILED with the samples before the failed one done (their rows are stored), the
+    plant state that of the block's start."""
     calls = [0]
 
     def step(k, mem, t, dt, qm, qdm, ref):
         calls[0] += 1
         u, d = law.update_raw(t, dt, qm, qdm, ref)
         return u, mem, d
+    loop = _closed_loop_in_python
+    if hook is not None:
+        store = getattr(_store, "py_func", _store)
+
+        def stored(a, i, q, qd, u, ua, g1, g2, ref, qm, qdm, d):
+            store(a, i, q, qd, u, ua, g1, g2, ref, qm, qdm, d)
+            hook(a.i0 + i, q, qd, u, ua, g1, g2, d)
+        loop = _as_python(_closed_loop, stored)
     try:
-        return (*_closed_loop_in_python(step, a), None)
+        return (*loop(step, a), None)
     except LawError as err:
         return calls[0] - 1, LAW_FAILED, 0, a.q, a.qd, a.t_plant, (0.0, 0.0, 0.0), None, \
             a.fmem, err
@@ -265,13 +281,15 @@ def block_arrays(n: int) -> dict[str, np.ndarray]:
 
 
 def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: int, h_ns: int,
-             max_speed: float, sensors=None, arrays=None) -> Block:
+             max_speed: float, sensors=None, arrays=None, hook: LoopHook | None = None) -> Block:
     """Run samples first .. first + n - 1 of ``law`` (a KernelLaw) through ``faults`` (a
     FaultInjector) into the plant of ``plant_config`` from state (q, qd) at plant time t_plant,
     the law reading the state through ``sensors`` (a SensorPath; None: the exact state).
     ``arrays`` (:func:`block_arrays` of at least ``n``; None: new ones) receive the samples,
     row i as soon as sample first + i is done, so a host can read the rows of a block that
-    has not returned (a hung plug-in law).
+    has not returned (a hung plug-in law). A plug-in law, or any law with a ``hook``
+    (:data:`LoopHook`), is stepped in Python (:func:`_python_loop`), the others by their
+    compiled loop: the two give the same bits (tested).
 
     The law's, the injector's and the sensor path's memories are advanced in place, so
     consecutive calls continue one run exactly.
@@ -293,9 +311,9 @@ def run_loop(law, faults, plant_config, q, qd, t_plant: float, first: int, n: in
         out_qd=arrays["qd"], out_u=arrays["u"], out_ua=arrays["u_a"], out_g=arrays["g"],
         out_ref=arrays["ref"], out_diag=arrays["diag"], out_m=arrays["measured"])
     law_error = None
-    if isinstance(law, PluginShell):          # a plug-in law: the same loop, stepped in Python
+    if isinstance(law, PluginShell) or hook is not None:     # the same loop, in Python
         done, status, failed, q, qd, t_plant, u, _, faults.memory, law_error = \
-            _python_loop(law, a)
+            _python_loop(law, a, hook)
     else:
         done, status, failed, q, qd, t_plant, u, law.memory, faults.memory = \
             _loop_of(type(law).kernel)(a)

@@ -1,7 +1,6 @@
 """Nodes of the graph and the recorder in one process and one executor, over real DDS topics.
 
-    python -m scenarios.backends.composed --output FILE.mcap --samples N --metadata FILE.json \
-        [--host plant,controller,injector] \
+    python -m scenarios.backends.composed --spec run.json [--host plant,controller,injector] \
         --ros-args --params-file puma_sim.yaml --params-file ppc_controller.yaml ...
 
 Same node classes, same topics, same lock-step protocol as the process graph (the ros2 CLI sees
@@ -21,12 +20,10 @@ with the recording closed and marked incomplete (exit 130), as does
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -39,9 +36,9 @@ from graph_common import ros_common as rc
 from puma_sim_node.node import PumaSimNode
 from graph_common.process import started
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
-from scenarios.backends.host import RunHost
+from scenarios.backends.host import RunHost, RunSpec
 from scenarios.recording.mcap_io import recorded_topics, run_topics
-from scenarios.recording.recorder import RecorderNode, measured_run, open_recording
+from scenarios.recording.recorder import RecorderNode, open_recording
 
 #: hostable node -> (class, the recorded topics it publishes, tapped when it is hosted here)
 NODES = {
@@ -85,11 +82,7 @@ def _arguments(argv: list[str] | None):
     argv = sys.argv[1:] if argv is None else argv
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
     ap = argparse.ArgumentParser(prog="composed", description=(__doc__ or "").partition("\n")[0])
-    ap.add_argument("--output", required=True)
-    ap.add_argument("--samples", type=int, required=True)
-    ap.add_argument("--metadata", required=True)
-    ap.add_argument("--live", type=int, metavar="PORT",
-                    help="also serve every recorded message to Foxglove on this port")
+    ap.add_argument("--spec", required=True, help="the run's spec (RunSpec's JSON file)")
     ap.add_argument("--host", default="plant,controller,injector",
                     help="nodes of this process (comma-separated; default all three)")
     args = ap.parse_args(argv[:len(argv) - len(ros_args)])
@@ -207,27 +200,26 @@ def _close(g: _Graph, sink, halt: rc.Halt) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args, host, ros_args = _arguments(argv)
-    run = RunHost(args.output)
+    spec = RunSpec.read(args.spec)
+    run = RunHost(spec.output)
     compiling.prepare_cache()
     halt = rc.Halt()                # SIGINT / SIGTERM: end between callbacks, never inside one
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, halt.signal)
     signal.signal(rc.STOP_FAILED, halt.fail)    # the orchestrator: the run failed elsewhere
-    meta = json.loads(Path(args.metadata).read_text())
-    measured = measured_run(meta)
     try:
-        sink = open_recording(args.output, meta, measured,
+        sink = open_recording(spec.output, spec.metadata, spec.measured,
                               "puma-ppc composed backend (rclpy, publisher taps)")
     except OSError as err:
         return run.disk_full(err)
-    if args.live is not None:
+    if spec.live is not None:
         from scenarios.recording.live import LiveServer
-        sink.live = LiveServer(args.live, recorded_topics(measured))
+        sink.live = LiveServer(spec.live, recorded_topics(spec.measured))
     rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     g = _Graph()
     run.law_hang_ends_the_run()
     try:
-        if _make_nodes(g, run, host, sink, args.samples, measured):
+        if _make_nodes(g, run, host, sink, spec.samples, spec.measured):
             started()                   # made: the orchestrator's death is now SIGTERM
             ex = rc.make_executor()
             for n in g.nodes:

@@ -3,20 +3,57 @@ process of ``processes``, the in-process run, the stand-alone recorder): attachi
 orchestrator, the status pipe, the last status and the exit code of an ending, a full disk
 as an ending, a plug-in law that hangs while it is made, and the signals during the close.
 
-Each host's ``main`` opens its recording, runs, and ends through one :class:`RunHost`: the
-ending's vocabulary is :class:`~graph_common.conventions.ExitCode` (the exit code and the
+Each host's ``main`` reads its :class:`RunSpec` (what the orchestrator wrote for the run, read
+once), opens its recording, runs, and ends through one :class:`RunHost`: the ending's
+vocabulary is :class:`~graph_common.conventions.ExitCode` (the exit code and the
 reason of the :class:`~scenarios.backends.status.Ended` status) and
 :class:`~graph_common.conventions.Outcome` (the recording's status), nothing else.
 """
 from __future__ import annotations
 
+import dataclasses
+import json
 import signal
 import sys
+from pathlib import Path
 
-from ppc_controller_node.plugin import ON_START_HANG
+from graph_common import schema
 from graph_common.conventions import ExitCode, disk_full, disk_full_message
 from graph_common.process import adopt_parent
+from ppc_controller_node.plugin import ON_START_HANG
 from scenarios.backends.status import Ended, StatusWriter
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of one controller as the orchestrator hands it to the process that holds the
+    run's recording (``logs/<law>/run.json``): written once by :meth:`write`, read once by
+    :meth:`read`, every value typed (:mod:`graph_common.schema`)."""
+
+    controller: str              # the law, as the scenario names it
+    output: str                  # the recording's path
+    samples: int                 # samples of the run
+    measured: bool               # the run has sensor faults: /measured_joint_states is recorded
+    metadata: dict[str, dict]    # the recording's metadata documents: scenario (the one
+    #                              controller's Resolved.record()), versions
+    live: int | None = None      # serve the run to Foxglove on this port
+    rtf: float = 0.0             # pace to this real-time factor (0: unpaced)
+
+    def write(self, path: Path) -> Path:
+        """The spec as JSON at ``path``; returns it."""
+        path.write_text(json.dumps(dataclasses.asdict(self)))
+        return path
+
+    @classmethod
+    def read(cls, path: str | Path) -> RunSpec:
+        """The spec of ``path``; SchemaError naming the field of one that is not one."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except ValueError as err:
+            raise schema.SchemaError(f"{path}: not a run spec ({err})") from None
+        if not isinstance(data, dict):
+            raise schema.SchemaError(f"{path}: not a run spec (a mapping expected)")
+        return schema.from_dict(cls, data, str(path))  # type: ignore[return-value]
 
 
 class RunHost:

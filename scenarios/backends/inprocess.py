@@ -7,7 +7,6 @@ injector, and the applied effort is held over [t_k, t_{k+1}] by the RK4 plant. U
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import threading
 import time
@@ -20,8 +19,7 @@ import numpy as np
 from fault_injector_node.faults import (FAULT_STATE_NAMES, FaultConfig, FaultInjector,
                                         bias_failure)
 from fault_injector_node.sensors import SensorConfig, SensorPath
-from ppc_controller_node.base import (EXTRA_COLUMNS, SCALAR_COLUMNS, ControlLaw, Diagnostics,
-                                      KernelLaw)
+from ppc_controller_node.base import EXTRA_COLUMNS, SCALAR_COLUMNS, ControlLaw, Diagnostics
 from ppc_controller_node.laws import make_law
 from ppc_controller_node.plugin import LawError, PluginShell
 from graph_common import compiling
@@ -33,7 +31,7 @@ from puma_sim_node.messages import parameters_message, sample_messages
 from graph_common.process import started
 from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
                                      block_signal, run_loop)
-from scenarios.backends.host import RunHost
+from scenarios.backends.host import RunHost, RunSpec
 from scenarios.backends.orchestrator import versions
 from scenarios.backends.status import Progress
 from scenarios.config import Resolved
@@ -72,55 +70,47 @@ def simulate(law: ControlLaw, plant_config: plant.PlantConfig, q0: Vec3, qd0: Ve
     0, ``keep_every``, 2 ``keep_every``, ... (every sample runs; a fast rate's run is kept on
     a slower rate's grid, in bounded memory).
 
-    ``on_sample(k, t_ns, state, u, diag, u_a, (gamma1, gamma2))`` is called for every sample;
-    with it (or a plug-in law) the samples are stepped through the nodes' own stage calls
-    (``SensorPath.measure``, ``law.step``, ``FaultInjector.apply``, ``plant.step``, in the
-    graph's order, without DDS), otherwise by the compiled closed loop: the two agree bit for
-    bit (tested).
+    ``on_sample(k, t_ns, state, u, diag, u_a, (gamma1, gamma2))`` is called for every sample,
+    ``state`` the plant's at the sample, ``diag`` named (:class:`Diagnostics`); with it (or a
+    plug-in law) the one closed loop is stepped in Python with the law's ``update_raw`` as the
+    controller node calls it (:func:`~scenarios.backends._loop.run_loop`), otherwise it is
+    compiled: the two agree bit for bit (tested).
     Stops early, with ``diverged_at_s`` set, when the state stops being finite or a speed
-    exceeds ``max_speed_rad_s``.
+    exceeds ``max_speed_rad_s`` (``plant.healthy``).
     """
     h_ns = round(1e9 / rate_hz)
-    h = h_ns * 1e-9
     n = int(round(duration_s * 1e9 / h_ns))
     injector = FaultInjector(faults)
     path = SensorPath(sensors)
     law.reset()
     if not (isinstance(keep_every, int) and keep_every >= 1):
         raise ValueError(f"keep_every must be a whole number >= 1, got {keep_every!r}")
-    if on_sample is None and isinstance(law, KernelLaw):
-        return _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed_rad_s,
-                         keep_every)
-    s = plant.PlantState(0.0, q0, qd0)
-    rows: list[tuple] = []
-    diverged = None
-    for k in range(n):
-        t_ns = k * h_ns
-        qm, qdm = path.measure(t_ns, s.q, s.qd)
-        u, raw, _ = law.step(t_ns, qm, qdm)
-        d = Diagnostics.from_kernel(raw, law.EXTRA)
-        u_a, g1, g2 = injector.apply(t_ns * 1e-9, s.q, s.qd, u)
-        if on_sample is not None:
-            on_sample(k, t_ns, s, u, d, u_a, (g1, g2))
-        if k % keep_every == 0:
-            rows.append((t_ns * 1e-9, *s.q, *s.qd, *u, *u_a, *qm, *qdm, *d.e1, *d.scalars()))
-        s = plant.step(s, u_a, h, plant_config)
-        if not plant.state_healthy(s, max_speed_rad_s):
-            diverged = (k + 1) * h
-            break
-    a = np.array(rows)
-    return LoopResult(t=a[:, 0], q=a[:, 1:4], qd=a[:, 4:7], u=a[:, 7:10], u_a=a[:, 10:13],
-                      measured=a[:, 13:19], e1=a[:, 19:22], diag=a[:, 22:],
-                      diverged_at_s=diverged, final_state=s)
+    hook = None if on_sample is None else _named_hook(on_sample, law.EXTRA, h_ns)
+    return _blocks(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed_rad_s,
+                   keep_every, hook)
+
+
+def _named_hook(on_sample: SampleHook, extra: tuple[str, ...], h_ns: int):
+    """The loop's hook (:data:`~scenarios.backends._loop.LoopHook`) that calls ``on_sample``
+    with the plant state at the sample (its clock accumulated as the plant's, t += h) and the
+    diagnostics named."""
+    h = h_ns * 1e-9
+    clock = [0.0]
+
+    def hook(k, q, qd, u, ua, g1, g2, d):
+        on_sample(k, k * h_ns, plant.PlantState(clock[0], q, qd), u,
+                  Diagnostics.from_kernel(d, extra), ua, (g1, g2))
+        clock[0] += h
+    return hook
 
 
 #: Samples per block of the compiled loop when a run keeps every k-th sample only.
 _BLOCK = 100_000
 
 
-def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
-              keep_every: int = 1) -> LoopResult:
-    """:func:`simulate` by the compiled closed loop (:mod:`scenarios.backends._loop`), in one
+def _blocks(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
+            keep_every: int = 1, hook=None) -> LoopResult:
+    """:func:`simulate` by the closed loop (:func:`~scenarios.backends._loop.run_loop`), in one
     block, or in blocks of about :data:`_BLOCK` samples when only every ``keep_every``-th is
     kept."""
     block = n if keep_every == 1 else max(keep_every, _BLOCK // keep_every * keep_every)
@@ -128,7 +118,7 @@ def _compiled(law, injector, path, plant_config, q0, qd0, h_ns, n, max_speed,
     q, qd, t_plant, done = q0, qd0, 0.0, 0
     while True:
         b = run_loop(law, injector, plant_config, q, qd, t_plant, done, min(block, n - done),
-                     h_ns, max_speed, path)
+                     h_ns, max_speed, path, hook=hook)
         # blocks start on multiples of keep_every, so [::keep_every] is the global grid
         parts.append({k: v[::keep_every] for k, v in b.arrays.items()})
         done += b.done
@@ -336,9 +326,9 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m scenarios.backends.inprocess --metadata FILE.json --controller NAME --output FILE.mcap``
+    """``python -m scenarios.backends.inprocess --spec run.json``
 
-    Runs one controller of the resolved scenario stored in FILE.json (as the orchestrator
+    Runs the run of the spec (:class:`~scenarios.backends.host.RunSpec`, as the orchestrator
     writes it), reporting :class:`Progress` and, at its end, :class:`Ended`
     (:mod:`scenarios.backends.status`); exit code 0 when it completed, 4 if the plant
     diverged, 5 if the fault model failed (``Ended`` names ``fault_injector``), 6 if a plug-in
@@ -349,16 +339,11 @@ def main(argv: list[str] | None = None) -> int:
     """
     ap = argparse.ArgumentParser(prog="inprocess",
                                  description=(main.__doc__ or "").partition("\n")[0])
-    ap.add_argument("--metadata", required=True)
-    ap.add_argument("--controller", required=True)
-    ap.add_argument("--output", required=True)
-    ap.add_argument("--live", type=int, metavar="PORT", help="serve to Foxglove on this port")
-    ap.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0: unpaced)")
-    args = ap.parse_args(argv)
-    run = RunHost(args.output)
+    ap.add_argument("--spec", required=True, help="the run's spec (RunSpec's JSON file)")
+    spec = RunSpec.read(ap.parse_args(argv).spec)
+    run = RunHost(spec.output)
     compiling.prepare_cache()
-    r = Resolved.from_record(json.loads(Path(args.metadata).read_text())["resolved"],
-                             args.metadata)
+    r = Resolved.from_record(spec.metadata["scenario"], f"{spec.output}: scenario")
     stop = threading.Event()
     failed: list[int] = []                            # STOP_FAILED: the run failed elsewhere
     for sig in (signal.SIGINT, signal.SIGTERM):      # no exception in the middle of a write
@@ -374,14 +359,14 @@ def main(argv: list[str] | None = None) -> int:
             run.status.send(Progress(round(t_s * 1e9), k))
 
     live = None
-    if args.live is not None:
+    if spec.live is not None:
         # the live server (websockets) is loaded only for a live run
         from scenarios.recording.live import LiveServer
-        live = LiveServer(args.live, recorded_topics(not r.sensors.is_pass_through()))
+        live = LiveServer(spec.live, recorded_topics(spec.measured))
     run.law_hang_ends_the_run()
     try:
-        status, _ = record(r, args.controller, Path(args.output), progress, stop=stop,
-                           live=live, rtf=args.rtf,
+        status, _ = record(r, spec.controller, Path(spec.output), progress, stop=stop,
+                           live=live, rtf=spec.rtf,
                            stop_status=lambda: Outcome.FAILED if failed else Outcome.INTERRUPTED,
                            on_hang=lambda message: run.ended("ppc_controller",
                                                              ExitCode.LAW_ERROR, message))
@@ -398,7 +383,7 @@ def main(argv: list[str] | None = None) -> int:
     if not status.ended_by_itself:                   # stopped (the file says which)
         return 130
     if status == Outcome.DIVERGED:
-        return run.ended("puma_sim", ExitCode.DIVERGED, f"diverged (see {args.output})")
+        return run.ended("puma_sim", ExitCode.DIVERGED, f"diverged (see {spec.output})")
     return run.ended("puma_sim", ExitCode.OK, "done")
 
 

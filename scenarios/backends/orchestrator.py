@@ -15,7 +15,6 @@ result, not a failure.
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
 import queue
@@ -33,6 +32,7 @@ import psutil
 from graph_common.conventions import STOP_FAILED, ExitCode, Outcome, disk_full
 from graph_common.process import PARENT_PID
 from scenarios import build
+from scenarios.backends.host import RunSpec
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
 from scenarios.config import Resolved
 
@@ -228,9 +228,10 @@ def recording_path(out: Path, controller: str) -> Path:
     return Path(out) / f"{file_stem(controller)}.mcap"
 
 
-def _prepare(r: Resolved, controller: str, out: Path, backend: str,
-             rtf: float = 0.0) -> tuple[Path, Path, dict[str, Path], Path]:
-    """Folder, MCAP path, params files and metadata file of one run."""
+def _prepare(r: Resolved, controller: str, out: Path, backend: str, rtf: float = 0.0,
+             live_port: int | None = None) -> tuple[Path, Path, dict[str, Path], Path]:
+    """Folder, MCAP path, params files and the run spec's file (:class:`RunSpec`) of one
+    run."""
     work = out / "logs" / file_stem(controller)
     work.mkdir(parents=True, exist_ok=True)
     files = {}
@@ -239,11 +240,12 @@ def _prepare(r: Resolved, controller: str, out: Path, backend: str,
                                               real_time_factor=rtf).items():
         files[node] = work / f"{node}.params.yaml"
         files[node].write_text(build.params_file_text(node, params))
-    meta = work / "metadata.json"
-    meta.write_text(json.dumps({"scenario": r.only(controller).record(),
-                                "versions": versions()}))
-    (work / "resolved.json").write_text(json.dumps({"resolved": r.record()}))
-    return work, recording_path(out, controller), files, meta
+    mcap = recording_path(out, controller)
+    spec = RunSpec(controller=controller, output=str(mcap), samples=r.samples,
+                   measured=not r.sensors.is_pass_through(),
+                   metadata={"scenario": r.only(controller).record(), "versions": versions()},
+                   live=live_port, rtf=float(rtf))
+    return work, mcap, files, spec.write(work / "run.json")
 
 
 def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
@@ -256,21 +258,16 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     out = Path(out).absolute()
-    work, mcap, files, meta = _prepare(r, controller, out, backend, rtf)
-    view = ([] if live_port is None else ["--live", str(live_port)])
+    work, mcap, files, spec = _prepare(r, controller, out, backend, rtf, live_port)
     n = r.samples
     lines: queue.Queue = queue.Queue()
     procs: list[_Proc] = []
     sim: _Proc | None = None        # the process that holds the recording
     t0 = time.monotonic()
-    rec_args = ["--output", str(mcap), "--samples", str(n), "--metadata", str(meta)]
     try:
         if backend == "inprocess":
             sim = _Proc("inprocess", [*python_module("scenarios.backends.inprocess"),
-                                      "--metadata", str(work / "resolved.json"), "--controller",
-                                      controller, "--output", str(mcap), *view,
-                                      "--rtf", repr(float(rtf))], env,
-                        work / "inprocess.log", lines)
+                                      "--spec", str(spec)], env, work / "inprocess.log", lines)
             procs.append(sim)
         else:
             # composed: everything in one process; processes: controller and injector in their
@@ -281,7 +278,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
                                      ("fault_injector", "fault_injector_node.node")):
                     procs.append(_Proc(name, _node_cmd(module, files[name]), env,
                                        work / f"{name}.log"))
-            args = [*python_module("scenarios.backends.composed"), *rec_args, *view,
+            args = [*python_module("scenarios.backends.composed"), "--spec", str(spec),
                     "--host", host, "--ros-args"]
             for name, f in files.items():
                 if backend == "composed" or name == "puma_sim":
