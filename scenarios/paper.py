@@ -40,6 +40,7 @@ from graph_common.conventions import Outcome
 from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
 from scenarios import preflight
 from scenarios.analysis import sections
+from scenarios.analysis.claims import EFFORT_BOUND_NM, paper_claims, render, write_claims
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
@@ -128,88 +129,31 @@ VARIANTS = [c for c in ORDER if c in PC_LAWS and c != "ppc"]
 
 
 def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]],
-           limited: dict | None = None) -> list[str]:
-    """The paper's claims, judged on the paper's law (``ppc``), each marked holds / does not
-    hold here with its deciding number; then what each named variant changes. ``limited``:
-    the torque-limited runs (scenario -> law -> result), where they were run."""
+           limited: dict | None = None) -> tuple[dict, list[str]]:
+    """The paper's claims judged on its law (``ppc``) and, claims 1 and 4, on each named
+    variant (:func:`scenarios.analysis.claims.paper_claims`), by key, and the report's lines
+    of them (``templates/claims.md.j2``). ``limited``: the torque-limited runs (scenario -> law
+    -> result), where they were run."""
+    judged = paper_claims(summaries, CLAIMED, adaptive, set2_start(), VARIANTS)
     runs = {s: {r["controller"]: r for r in summaries[s]["runs"]} for s in CLAIMED}
+    worst_kept = {v: max((runs[s][v]["max_error_norm_after_settling_rad"] or 0.0
+                          for s in CLAIMED if f"{s}/{v}" not in
+                          judged[f"{v}_keeps_the_bound"].counter_examples), default=None)
+                  for v in VARIANTS}
+    e_ratio = {v: [a / b for a, b in zip(runs["normal"][v]["rms_rad"],
+                                         runs["normal"]["ppc"]["rms_rad"])] for v in VARIANTS}
+    text = render("claims.md.j2", claims=judged, variants=VARIANTS, what=VARIANT_CHANGES,
+                  worst_kept=worst_kept, e_ratio=e_ratio, effort_bound=EFFORT_BOUND_NM,
+                  torque_limits=sections.TORQUE_LIMITS,
+                  shaped_limited=(limited or {}).get("initial_out_of_bound", {}).get(
+                      "ppc_shaped"))
+    return judged, text.rstrip("\n").split("\n")
 
-    def mark(ok: bool) -> str:
-        return "**holds**" if ok else "**does not hold here**"
 
-    def failing(law: str) -> list[str]:
-        return [s for s in CLAIMED if not runs[s][law]["ppb_satisfied"]]
-
-    pc_fail = failing("ppc")
-    pc_worst = {s: runs[s]["ppc"]["max_error_norm_after_settling_rad"] for s in CLAIMED}
-    f2 = runs["fault"]
-    unstable = [c for c in ("pid", "smpid") if f2[c]["diverged_at_s"] is not None]
-    sev = runs["fault_severe"]
-    paper_five = ORDER[:5]
-    keep = [c for c in paper_five if sev[c]["ppb_satisfied"]]
-    s4 = runs["initial_out_of_bound"]["ppc"]
-    v4 = runs["initial_out_of_bound"]["ppc_shaped"]
-    v4l = (limited or {}).get("initial_out_of_bound", {}).get("ppc_shaped")
-    alive = [s for s in CLAIMED if runs[s]["ppc"]["diverged_at_s"] is None]
-    lam1, xi_dot = set2_start()
-    kmax = max(adaptive[s][0] for s in alive)
-    umax = max(max(runs[s]["ppc"]["max_abs_effort_Nm"]) for s in alive)
-    shaped_limited = ("" if v4l is None else
-                      f" With the actuators saturating at the PUMA 560 limits it "
-                      f"{'keeps' if v4l['ppb_satisfied'] else 'loses'} the bound (max ‖e1‖ "
-                      f"after Ts {_e(v4l['max_error_norm_after_settling_rad'])} rad, diverged: "
-                      f"{_e(v4l['diverged_at_s'])}).")
-    lines = [
-        "Judged on the paper's law (`ppc`, eqs. (9)–(20) as printed):",
-        "",
-        f"1. *The PC keeps ‖e1‖ < γ1 = 0.1 rad after Ts in every scenario* — {mark(not pc_fail)}."
-        f" Max ‖e1‖ after Ts per scenario [rad]: "
-        + ", ".join(f"{s} {_e(pc_worst[s])}" for s in CLAIMED)
-        + (f". Fails in: {', '.join(pc_fail)}." if pc_fail else "."),
-        f"2. *PID and SMPID go unstable under the scenario 2 fault* — "
-        f"{mark(len(unstable) == 2)}. Divergence time: PID {_e(f2['pid']['diverged_at_s'])}, "
-        f"SMPID {_e(f2['smpid']['diverged_at_s'])}; max ‖e1‖ after Ts: PID "
-        f"{_e(f2['pid']['max_error_norm_after_settling_rad'])}, SMPID "
-        f"{_e(f2['smpid']['max_error_norm_after_settling_rad'])} rad (with the benchmark gains "
-        f"documented in `ppc_controller_node/`; no scaling of them from 1/16 to 32 makes "
-        f"either diverge: see \"The benchmarks beside the PC\").",
-        f"3. *Only the PC keeps the bound with b2 = 0.8* — {mark(keep == ['ppc'])}. Of the "
-        f"paper's five, these keep it here: {', '.join(label(c) for c in keep) or 'none'}; "
-        "max ‖e1‖ after Ts: "
-        + ", ".join(f"{label(c)} {_e(sev[c]['max_error_norm_after_settling_rad'])}"
-                    for c in paper_five) + ".",
-        f"4. *Ts = 5 s is met from Set2 without control overshoot* — "
-        f"{mark(s4['ppb_satisfied'])}. The paper's PC from Set2: diverged at "
-        f"{_e(s4['diverged_at_s'])} s, max |u| {_e(max(s4['max_abs_effort_Nm']))} N·m before "
-        f"that (α1(0) = −{_e(lam1)}·e1(0), ξ̇(0) = {_e(xi_dot)} s⁻¹ from the first sample).",
-        f"5. *κ̂ and u stay bounded* — {mark(math.isfinite(kmax) and umax < 1e4)} in the runs "
-        f"that did not diverge: max κ̂ {_e(kmax)}, max |u| {_e(umax)} N·m (PUMA 560 limits "
-        f"{sections.TORQUE_LIMITS} N·m).",
-        "",
-        "What each named variant changes (each a law of its own, `ppc_controller_node/ppc.py`):",
-        "",
-    ]
-    what = {"ppc_deadzone": "ξ held while |e2| ≤ 0.05 rad/s",
-            "ppc_limited": "u and ξ̇ scaled so that |N|Λ2h ≤ 0.3 kg·m²",
-            "ppc_shaped": "the reference blended from q(0) to x_d over Ts"}
-    for v in VARIANTS:
-        fail = failing(v)
-        worst = max((runs[s][v]["max_error_norm_after_settling_rad"] or 0.0) for s in CLAIMED
-                    if s not in fail) if len(fail) < len(CLAIMED) else None
-        e_ratio = [a / b for a, b in zip(runs["normal"][v]["rms_rad"],
-                                         runs["normal"]["ppc"]["rms_rad"])]
-        lines.append(
-            f"- {label(v)} ({what[v]}): claim 1 {mark(not fail)}"
-            + (f" (fails in {', '.join(fail)})" if fail else "")
-            + f"; worst max ‖e1‖ after Ts where kept {_e(worst)} rad; its E in scenario 1 is "
-            + ", ".join(_e(x) for x in e_ratio) + "× the paper's law's."
-            + (f" From Set2 (claim 4): {mark(v4['ppb_satisfied'])}, max ‖e1‖ after Ts "
-               f"{_e(v4['max_error_norm_after_settling_rad'])} rad, max |u| "
-               f"{_e(max(v4['max_abs_effort_Nm']))} N·m, first inside the bound at "
-               f"{_e(v4['first_entry_s'])} s." + shaped_limited
-               + " Where q(0) = x_d(0) it is the paper's law sample for sample."
-               if v == "ppc_shaped" else ""))
-    return lines
+#: what each of the PC's named variants changes, as the report says it
+VARIANT_CHANGES = {"ppc_deadzone": "ξ held while |e2| ≤ 0.05 rad/s",
+                   "ppc_limited": "u and ξ̇ scaled so that |N|Λ2h ≤ 0.3 kg·m²",
+                   "ppc_shaped": "the reference blended from q(0) to x_d over Ts"}
 
 
 def set2_start() -> tuple[float, float]:
@@ -470,66 +414,31 @@ def _sweep_section(out: Path) -> list[str]:
 
 
 def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
-    """OUT/report.md from the summaries of this run (the cross-check's from
-    OUT/summaries/cross_check.json)."""
+    """OUT/report.md (``templates/report.md.j2``) and OUT/claims.json from the summaries of
+    this run (the cross-check's from OUT/summaries/cross_check.json)."""
     cross = json.loads((out / "summaries" / "cross_check.json").read_text())
-    onsets = cross.get("fault_onsets_s")
-    moved = (f" with its faults moved to {onsets['bias']:g} s (bias) and "
-             f"{onsets['effectiveness']:g} s (effectiveness loss)," if onsets else "")
-    horizon = args.duration or 60.0
-    lines = [
-        "# Reproduction of the paper's Table 2 and claims",
-        "",
-        f"Generated by `python scenarios/paper.py` (backend `{args.backend}`, {horizon:g} s per "
-        "run at 5 kHz; every number below is read from `summaries/<scenario>.json`, which "
-        "`scenarios/score.py` wrote from the recordings). Paper values are quoted from its "
-        "Table 2 as printed (its scenario 5 rows repeat scenario 1 digit for digit). "
-        "**PC is the paper's law as printed** (eqs. (9)–(20), `ppc`); below it each named "
-        "variant, a law of its own (`ppc_controller_node/ppc.py` says what each changes and "
-        "why): PC+deadzone (ξ held while |e2| ≤ 0.05 rad/s), PC+limit (the sampled gain "
-        "limit), PC+shaped (the reference blended from q(0) to x_d over Ts; where q(0) = "
-        "x_d(0) it is the paper's law sample for sample). Scenarios beyond the paper's table: "
-        "`fault_severe` (b2 = 0.8), the appendix's fast trajectory (`fast_normal`, "
-        "`fast_fault`), `inertia_uncertainty_fast` (scenario 5 where the draw can show "
-        "something, see below), and the unknown control direction.",
-        "",
-        f"Cross-check: scenario `fault`{moved} with the PC over {cross['duration_s']:g} s "
-        f"through the process graph (4 OS processes, DDS) gives /joint_states "
-        f"{'bit-identical to' if cross['joint_states_identical'] else 'DIFFERENT from'} the "
-        f"`{cross['backends'][1]}` run.",
-        "",
-        "## Table 2: per-joint RMS tracking error E_i [rad] over the whole run",
-        "",
-        *table2(summaries),
-        "",
-    ]
     sweeps = out / "sweeps"
     limited_table, limited = sections.torque_limited(summaries, sweeps)
-    lines += ["## The paper's claims", "", *claims(summaries, adaptive, limited), "",
-              *limited_table]
-    lines += sections.continuous_limit(sweeps)
-    lines += sections.envelope(sweeps)
-    lines += sections.inertia_sensitivity(summaries, sweeps)
-    lines += sections.tuned(summaries, sweeps, out / "tuning")
-    lines += sections.benchmarks(summaries, sweeps)
-    lines += sections.why_differ(sweeps)
-    lines += sections.unknown_direction(summaries, sweeps)
-    lines += sections.long_horizon(summaries, sweeps, adaptive)
-    lines += _sweep_section(out)
-    lines += sections.sensors(sweeps)
-    lines += ["## Figures", "",
-              "Per scenario: tracking; |e1,i| on a log scale against γ1; ‖e1‖ against the "
-              "funnel γ1/Φ(t); commanded u and applied u_a; the PC's Φ, ξ, N(ξ) and κ̂. Ts "
-              "(dotted) and the fault onsets (dash-dot) are marked; the paper's figure number "
-              "is in the title where one matches.", ""]
-    for name in SCENARIOS:
-        lines.append(f"### {name}")
-        lines.append("")
-        for kind in FIGURE_KINDS:
-            if (out / "figures" / f"{name}_{kind}.png").exists():
-                lines.append(f"![{name} {kind}](figures/{name}_{kind}.png)")
-        lines.append("")
-    (out / "report.md").write_text("\n".join(lines) + "\n")
+    judged, claim_lines = claims(summaries, adaptive, limited)
+    write_claims(out / "claims.json", judged)
+    parts = [*limited_table]
+    parts += sections.continuous_limit(sweeps)
+    parts += sections.envelope(sweeps)
+    parts += sections.inertia_sensitivity(summaries, sweeps)
+    parts += sections.tuned(summaries, sweeps, out / "tuning")
+    parts += sections.benchmarks(summaries, sweeps)
+    parts += sections.why_differ(sweeps)
+    parts += sections.unknown_direction(summaries, sweeps)
+    parts += sections.long_horizon(summaries, sweeps, adaptive)
+    parts += _sweep_section(out)
+    parts += sections.sensors(sweeps)
+    figures = {name: [k for k in FIGURE_KINDS
+                      if (out / "figures" / f"{name}_{k}.png").exists()] for name in SCENARIOS}
+    text = render("report.md.j2", backend=args.backend, horizon=args.duration or 60.0,
+                  cross=cross, onsets=cross.get("fault_onsets_s"),
+                  table2="\n".join(table2(summaries)), claims="\n".join(claim_lines),
+                  sections="\n".join(parts), figures=figures)
+    (out / "report.md").write_text(text)
 
 
 if __name__ == "__main__":
