@@ -3,7 +3,8 @@
 :func:`run_all` runs every controller of a resolved scenario, a few at a time, each on a ROS
 domain of its own (or in-process), with a progress display, and gives the outcomes in the
 scenario's order; :func:`warm_up` loads (or the first time compiles) every kernel before.
-:func:`domains` holds the domains: the user's choice alone, or free ones.
+:func:`domains` holds the domains: the user's choice alone, or free ones;
+:class:`OutputFolder` holds the output folder.
 """
 from __future__ import annotations
 
@@ -21,9 +22,10 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from ppc_controller_node.laws import LAWS, check_law, label
 from graph_common import compiling
 from graph_common.conventions import Outcome
-from scenarios.backends._domain import hold_domain, lease_domain
+from scenarios.backends._domain import FolderBusy, hold_domain, lease_domain, lock_folder
 from scenarios.backends._warm import warm_up as load_kernels
 from scenarios.backends.orchestrator import CANCEL, RunFailed, RunOutcome, recording_path, run_one
+from scenarios.command import Refused, os_error_line
 from scenarios.config import Resolved
 
 
@@ -71,6 +73,43 @@ def domains(chosen: tuple[int, str] | None, jobs: int):
             raise
         return leases, jobs, ""
     return [hold_domain(*chosen)], 1, f" (as {chosen[1]} asks)"
+
+
+class OutputFolder:
+    """A command's output folder ``out``, locked (its ``.run.lock``) while the command writes
+    there, with the domains ``leases`` it holds; :meth:`close` (the end of a ``with``) lets
+    both go and removes the folder again if this command made it and :attr:`kept` is still
+    False (a refused run leaves nothing). Refused, with the leases let go, when another
+    command holds the folder or it cannot be made."""
+
+    def __init__(self, out: Path, leases: list | tuple = ()) -> None:
+        self.out, self.leases, self.kept = out, list(leases), False
+        self.made = not out.exists()
+        self.lock = None
+        try:
+            self.lock = lock_folder(out)
+        except (FolderBusy, OSError) as err:
+            self.close()
+            raise Refused(os_error_line(err) if isinstance(err, OSError) else err) from None
+
+    def __enter__(self) -> OutputFolder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        for lease in self.leases:
+            lease.close()
+        if self.lock is None:
+            return
+        self.lock.close()
+        if not self.kept and self.made:
+            (self.out / ".run.lock").unlink(missing_ok=True)
+            try:
+                self.out.rmdir()
+            except OSError:                        # not empty: someone else's files
+                pass
 
 
 def warm_up(r: Resolved, backend: str, console: Console) -> None:

@@ -37,7 +37,7 @@ from rich.console import Console
 from ppc_controller_node.laws import PC_LAWS, label
 from graph_common import compiling
 from graph_common.conventions import Outcome
-from scenarios.backends._domain import FolderBusy, lease_domain, lock_folder
+from scenarios.backends._domain import lease_domain
 from scenarios import preflight
 from scenarios.analysis import sections
 from scenarios.analysis.claims import EFFORT_BOUND_NM, paper_claims, render, write_claims
@@ -48,7 +48,7 @@ from scenarios.backends.orchestrator import BACKENDS
 from scenarios.command import Parser, Refused, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
-from scenarios.jobs import run_all, started_first
+from scenarios.jobs import OutputFolder, run_all, started_first
 from scenarios.analysis.summary import score_recordings
 
 #: the scenarios the paper's claims are checked on (the two beyond it have their own section)
@@ -238,10 +238,8 @@ def main(argv: list[str] | None = None) -> int:
                  for name in names)
     preflight.require(preflight.Needs(runs=runs, backend=args.backend))
     console = Console(width=None if sys.stdout.isatty() else 160)
-    try:
-        lock = lock_folder(args.out)
-    except FolderBusy as err:
-        raise Refused(err) from None
+    folder = OutputFolder(args.out)
+    folder.kept = True                             # the report's folder stays
     compiling.prepare_cache()
     summaries, adaptive = {}, {}
     leases = [lease_domain() for _ in range(max(1, args.jobs))]
@@ -290,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
             pool.shutdown(wait=True, cancel_futures=True)
         for lease in leases:
             lease.close()
-        lock.close()
+        folder.close()
     summaries = {n: summaries[n] for n in SCENARIOS}       # in the table's order
     write_report(args.out, summaries, adaptive, args)
     console.print(f"report: {args.out / 'report.md'}")

@@ -26,13 +26,12 @@ from ppc_controller_node.plugin import ON_START_HANG
 from graph_common import compiling
 from graph_common.conventions import Outcome
 from scenarios import preflight
-from scenarios.backends._domain import (VALID_DOMAINS, DomainBusy, FolderBusy, chosen_domain,
-                                        lock_folder)
+from scenarios.backends._domain import VALID_DOMAINS, DomainBusy, chosen_domain
 from scenarios.backends.orchestrator import BACKENDS
 from scenarios.command import REFUSED, INTERRUPTED, Parser, PipeSafe, Refused, refuse, whole
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
-from scenarios.jobs import (STOP_SIGNALS, Interrupted, controller_list, default_jobs, domains,
-                            in_order, run_all, stop_once)
+from scenarios.jobs import (STOP_SIGNALS, Interrupted, OutputFolder, controller_list,
+                            default_jobs, domains, in_order, run_all, stop_once)
 from scenarios.analysis.summary import score_recordings
 
 
@@ -201,15 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     except DomainBusy as err:                      # held by another run, or every one is
         raise Refused(err) from None
     out = Path(r.output_dir)
-    made = not out.exists()
-    try:
-        lock = lock_folder(out)
-    except (FolderBusy, OSError) as err:
-        for lease in leases:
-            lease.close()
-        raise Refused(command.os_error_line(err) if isinstance(err, OSError) else err) from None
-    code = REFUSED
-    try:
+    with OutputFolder(out, leases) as folder:
         compiling.prepare_cache()
         if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
                                                or os.environ.get("ROS_HOME")):
@@ -218,16 +209,7 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, stop_once)
         _announce(console, r, path, args.backend, leases, jobs, whose, args.live, args.rtf)
         code = _run(args, r, out, leases, console)
-    finally:
-        for lease in leases:
-            lease.close()
-        lock.close()
-        if code == REFUSED and made:               # refused: nothing of it is left
-            (out / ".run.lock").unlink(missing_ok=True)
-            try:
-                out.rmdir()
-            except OSError:                        # not empty: someone else's files
-                pass
+        folder.kept = code != REFUSED              # refused: nothing of it is left
     return code
 
 
