@@ -38,6 +38,7 @@ from pathlib import Path
 
 from numba import njit
 from numba.core import config
+from graph_common.conventions import disk_full
 
 _ROOT = Path(__file__).resolve().parents[1]
 #: Where the kernels may be: the sources read to find them (:func:`kernel_sources`).
@@ -170,7 +171,6 @@ def cache_full(err: BaseException, folder: Path | None = None) -> CacheFull | No
     """``err``, raised while kernels were loaded or compiled, as the :class:`CacheFull` of a
     cache write that failed for want of space (:func:`graph_common.conventions.disk_full`),
     or None; ``folder``: the cache it names (default: the one in use)."""
-    from graph_common.conventions import disk_full
     if not disk_full(err):
         return None
     folder = Path(config.CACHE_DIR) if folder is None else folder

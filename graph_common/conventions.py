@@ -5,6 +5,7 @@ together. :mod:`graph_common.ros_common` re-exports these for the nodes.
 from __future__ import annotations
 
 import enum
+import errno
 import math
 import signal
 from collections.abc import Sequence
@@ -151,14 +152,12 @@ STOP_FAILED = signal.SIGUSR1
 def disk_full(err: BaseException) -> bool:
     """Whether ``err`` is a write that failed for want of space: no space, over quota, or
     beyond the process's file size limit (``ulimit -f``)."""
-    import errno
     return isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
 def disk_full_message(recording: object, err: OSError) -> str:
     """The one line of a run whose ``recording`` could not be written for want of space
     (``err``, the failed write: :func:`disk_full`)."""
-    import errno
     what = ("reached the file size limit of its process (ulimit -f)" if err.errno == errno.EFBIG
             else "the disk filled up")
     return f"{recording}: {what} ({err.strerror}); the recording holds what was written before"

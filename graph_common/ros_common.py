@@ -6,6 +6,7 @@ rclpy are in :mod:`graph_common.conventions` (re-exported here). The contract bo
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections import deque
@@ -15,6 +16,7 @@ from typing import Any, NamedTuple
 import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
@@ -30,6 +32,8 @@ from graph_common.conventions import (  # noqa: F401 (re-exported: the nodes' on
     TOPIC_ROBOT_DESCRIPTION, TOPIC_PARAMETER_EVENTS, TOPIC_ROSOUT, TOPIC_TF, TOPIC_TF_STATIC,
     TOPIC_WRITERS, GRAPH_NODES, HISTORY_DEPTH, ExitCode, Outcome, STOP_FAILED, disk_full,
     disk_full_message, period_ns, read_vec3)
+from graph_common import compiling
+from graph_common.process import adopt_parent, started
 
 def _profile(spec: dict) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy[spec["history"].upper()], depth=spec["depth"],
@@ -279,10 +283,8 @@ def make_executor():
     """The executor every node process uses: rclpy's EventsExecutor (C++ event queue, several
     times less overhead per callback than the SingleThreadedExecutor), unless
     PUMA_PPC_EXECUTOR=single asks for the classic one."""
-    import os
     if os.environ.get("PUMA_PPC_EXECUTOR", "events") == "single":
         return SingleThreadedExecutor()
-    from rclpy.experimental import EventsExecutor
     return EventsExecutor()
 
 
@@ -345,8 +347,6 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     (or compiled) in its constructor, before it joins the graph; a stop signal (SIGINT,
     SIGTERM) during the construction ends the process quietly, as it does during the spin.
     """
-    from graph_common import compiling
-    from graph_common.process import adopt_parent, started
     adopt_parent()
     compiling.prepare_cache()
     rclpy.init(args=args)

@@ -19,6 +19,10 @@ from ppc_controller_node.smpid import Smpid, SmpidGains
 from ppc_controller_node.tanblf import TanBlf
 from ppc_controller_node.trajectory import Trajectory, by_name
 from graph_common.conventions import TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES
+from ppc_controller_node.base import KernelLaw
+from ppc_controller_node.plugin import (LawError, PluginLaw, PluginShell, check_extra,
+                                        check_gains, check_label, law_frames, shown,
+                                        watched_start)
 
 #: name -> (law class, gains dataclass); the paper's five in its table's order, PC last, then
 #: the PC's variants, each a modification of the paper's law under its own name
@@ -50,9 +54,6 @@ ENTRY_POINTS = "puma_ppc.laws"
 def plugin_class(name: str) -> type:
     """The :class:`PluginLaw` subclass named ``name`` (``module:Class`` or an entry point of
     :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
-    from ppc_controller_node.base import KernelLaw
-    from ppc_controller_node.plugin import (PluginLaw, check_extra, check_gains, check_label,
-                                            shown, watched_start)
     target = name
     if ":" not in name:
         eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}
@@ -130,8 +131,6 @@ def make_law(name: str, gains: object | dict[str, object] | None = None,
         gains = make_gains(name, gains)  # type: ignore[arg-type]
     if name in LAWS:
         return LAWS[name][0](gains, traj)
-    from ppc_controller_node.plugin import (LawError, PluginShell, law_frames, shown,
-                                            watched_start)
     cls = plugin_class(name)
     try:
         with watched_start(name, "its constructor"):

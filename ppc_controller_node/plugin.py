@@ -84,6 +84,7 @@ from typing import Any
 from ppc_controller_node.base import (Ref, SampledLaw, Vec3, check_inputs, diag_tuple,
                                       sample_inputs)
 from graph_common.conventions import ExitCode
+from graph_common import schema
 
 __all__ = ["LawError", "ON_START_HANG", "PluginLaw", "PluginShell", "START_LIMIT_S",
            "check_extra", "check_gains", "check_label", "law_frames", "shown", "watched_start"]
@@ -176,7 +177,6 @@ def check_gains(gains: object, where: str) -> None:
     (float, int, bool, str, a tuple of floats; ``torque_limits`` may also be None) and
     whose defaults, where it has them all, are valid values of them; ValueError naming
     ``where`` and the field otherwise."""
-    from graph_common import schema
     if gains is None:
         return
     if not (isinstance(gains, type) and dataclasses.is_dataclass(gains)):

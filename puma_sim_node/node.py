@@ -27,6 +27,7 @@ from graph_common import ros_common as rc
 from puma_sim_node import visualization
 from puma_sim_node.messages import parameters_json, sample_messages
 from puma_sim_node.parameters import constants_from_json, parameter_spec
+from rclpy.duration import Duration
 
 
 class PumaSimNode(Node):
@@ -118,7 +119,6 @@ class PumaSimNode(Node):
     def flush(self, timeout_s: float = 10.0) -> bool:
         """Wait until every subscriber has acknowledged every sample (called after the run, so
         that a lagging recorder loses nothing when this process exits)."""
-        from rclpy.duration import Duration
         wait = Duration(seconds=timeout_s)
         return all(pub.publisher.wait_for_all_acked(wait)
                    for pub in (self._state_pub, self._clock_pub))

@@ -23,6 +23,7 @@ from graph_common.compiling import jit
 from graph_common.formats.cdr import CdrWriter, stamped_rows
 from puma_sim_node.robot import (A2, A3, D2, D3, D4, JOINT_LIMITS, JOINTS, PEDESTAL_M,
                                   PEDESTAL_MASS, PEDESTAL_RADIUS, TORQUE_LIMITS_NM)
+from puma_sim_node.inertials import Inertial, link_inertials
 
 
 #: visualization_msgs/Marker types used here
@@ -74,7 +75,6 @@ def urdf() -> str:
     armature, which a URDF cannot hold), the PUMA 560's joint limits (:data:`JOINT_LIMITS`)
     and torque limits, and simple cylinders as visuals. Numbers are written to full double
     precision."""
-    from puma_sim_node.inertials import Inertial, link_inertials
     tau_max = TORQUE_LIMITS_NM
     inertials = link_inertials()
     h = PEDESTAL_M

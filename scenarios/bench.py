@@ -23,9 +23,11 @@ import time
 from pathlib import Path
 
 
+from ppc_controller_node.laws import make_law
 from scenarios.backends._domain import lease_domain
-from scenarios.config import SCENARIO_DIR, load_scenario, resolve
+from scenarios.backends.inprocess import record, simulate
 from scenarios.backends.orchestrator import run_one
+from scenarios.config import SCENARIO_DIR, find_scenario, load_scenario, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,8 +70,6 @@ def ring_rate(processes: int, samples: int, env: dict[str, str]) -> float:
 def loop_rate(samples: int, rate_hz: float) -> float:
     """Samples/s of the compiled closed loop alone (``inprocess.simulate``: no recording), the
     PC on scenario 1, best of three after a warm-up."""
-    from ppc_controller_node.laws import make_law
-    from scenarios.backends.inprocess import simulate
     with tempfile.TemporaryDirectory(prefix="bench_") as out:
         r = resolve(load_scenario(SCENARIO_DIR / "normal.yaml"), controllers=["ppc"],
                     output_dir=out)
@@ -84,7 +84,6 @@ def record_rate(samples: int, rate_hz: float) -> float:
     """Samples/s of the in-process backend's run with its recording (``inprocess.record``, what
     its process does after start-up), side by side with :func:`loop_rate`: the same PC on
     scenario 1 and the same samples, best of three after a warm-up."""
-    from scenarios.backends.inprocess import record
     s = dataclasses.replace(load_scenario(SCENARIO_DIR / "normal.yaml"), control_rate_hz=rate_hz)
     with tempfile.TemporaryDirectory(prefix="bench_") as out:
         folder = Path(out)
@@ -104,7 +103,6 @@ def _timed(f) -> float:
 def main_command_rate(env: dict[str, str]) -> tuple[float, float]:
     """(samples/s over the whole command, wall seconds) of ``run.py fault.yaml`` with its
     defaults, into a temporary folder."""
-    from scenarios.config import find_scenario
     with tempfile.TemporaryDirectory(prefix="bench_main_") as out:
         r = resolve(load_scenario(find_scenario("fault")), output_dir=out)
         t0 = time.perf_counter()

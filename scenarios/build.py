@@ -16,6 +16,7 @@ from graph_common import conventions as rc
 from graph_common import schema
 from puma_sim_node import parameters
 from scenarios.config import Resolved
+import yaml
 
 
 def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
@@ -65,5 +66,4 @@ def node_parameters(r: Resolved, controller: str, state_subscribers: int = 2,
 
 def params_file_text(node: str, params: dict) -> str:
     """A standard ``--params-file`` YAML document for one node."""
-    import yaml
     return yaml.safe_dump({node: {"ros__parameters": params}}, sort_keys=True)

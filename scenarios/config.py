@@ -26,6 +26,8 @@ from puma_sim_node import plant
 from graph_common import conventions
 from graph_common.conventions import period_ns
 from puma_sim_node.parameters import constants_from_mapping
+from ppc_controller_node.laws import LAWS, make_law
+from ppc_controller_node.plugin import LawError
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 
@@ -582,8 +584,6 @@ def resolve(s: Scenario, *, controllers: list[str] | None = None, duration_s: fl
 def _check_plugins(r: Resolved) -> None:
     """Each plug-in law of ``r`` made once with its gains: ScenarioError naming what its
     constructor raised (the built-in laws' constructors cannot fail on checked gains)."""
-    from ppc_controller_node.laws import LAWS, make_law
-    from ppc_controller_node.plugin import LawError
     for c in r.controllers:
         if c not in LAWS:
             try:

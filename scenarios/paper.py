@@ -19,6 +19,7 @@ with this command.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import shutil
@@ -32,9 +33,10 @@ from pathlib import Path
 from scenarios import command
 
 command.start()                                 # before the imports that start numpy and numba
+import numpy as np
 from rich.console import Console
 
-from ppc_controller_node.laws import PC_LAWS, label
+from ppc_controller_node.laws import PC_LAWS, label, make_law
 from graph_common import compiling
 from graph_common.conventions import Outcome
 from scenarios.backends._domain import lease_domain
@@ -44,7 +46,8 @@ from scenarios.analysis.claims import EFFORT_BOUND_NM, paper_claims, render, wri
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
-from scenarios.backends.orchestrator import BACKENDS
+from scenarios.backends.inprocess import record
+from scenarios.backends.orchestrator import BACKENDS, RunOutcome, recording_path
 from scenarios.command import Parser, Refused, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
@@ -158,7 +161,6 @@ VARIANT_CHANGES = {"ppc_deadzone": "ξ held while |e2| ≤ 0.05 rad/s",
 
 def set2_start() -> tuple[float, float]:
     """(Lambda1(0), xi_dot(0)) of the paper's PC at Set2's first sample (scenario 4)."""
-    from ppc_controller_node.laws import make_law
     r = resolve(load_scenario(SCENARIO_DIR / "initial_out_of_bound.yaml"), controllers=["ppc"],
                 output_dir="/tmp/unused")
     law = make_law("ppc", r.gains["ppc"], r.trajectory)
@@ -170,7 +172,6 @@ def adaptive_extremes(mcap: Path) -> tuple[float, float]:
     """(max kappa_hat, max |xi|) of a PC recording."""
     topic = "/ppc_controller/diagnostics"
     d = read_tapes(mcap, [], diagnostics=(topic,))[topic]
-    import numpy as np
     kappa_hat, xi = d.column("kappa_hat"), d.column("xi")
     ok = kappa_hat[~np.isnan(kappa_hat)]
     return float(ok.max()) if ok.size else math.nan, float(abs(xi).max())
@@ -297,7 +298,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
     """One in-process run in a pool worker: (status, wall seconds, message)."""
-    from scenarios.backends.inprocess import record
     try:
         status, wall = record(r, controller, Path(mcap))
     except ValueError as err:            # the fault model failed: the recording is closed
@@ -308,7 +308,6 @@ def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
 
 def _run_in_pool(pool, r, out: Path, console: Console) -> list:
     """Every controller of ``r`` in the run workers; the outcomes in controller order."""
-    from scenarios.backends.orchestrator import RunOutcome, recording_path
     out.mkdir(parents=True, exist_ok=True)
     futures = {c: pool.submit(_record_one, r.only(c), c, str(recording_path(out, c)))
                for c in started_first(r.controllers)}
@@ -336,7 +335,6 @@ def _score(name: str, outcomes: list, out: Path, report: Path, summaries: dict,
 
 def cross_check_scenario():
     """Scenario 2 with its fault onsets at :data:`CROSS_CHECK_ONSETS`."""
-    import dataclasses
     s = load_scenario(SCENARIO_DIR / "fault.yaml")
     joints = {}
     for j in ("joint_1", "joint_2", "joint_3"):

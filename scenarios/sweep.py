@@ -42,6 +42,8 @@ from pathlib import Path
 from scenarios import command
 
 command.start()                                 # before the imports that start numpy and numba
+import numpy as np
+
 from graph_common import compiling
 from scenarios import preflight
 from scenarios.analysis import studies
@@ -53,6 +55,7 @@ from scenarios.analysis.tasks import (NUSSBAUMS, SCENARIOS, SEARCH_RATES, SEARCH
                                       horizon_tasks, montecarlo_tasks, run_tasks, search_tasks,
                                       sensor_montecarlo_tasks, sensor_tasks, severity_tasks,
                                       summarize_search, summarize_severity)
+from ppc_controller_node.laws import label as law_label
 
 #: the sweeps' default controllers: the report's laws
 CONTROLLERS = studies.LAWS
@@ -60,10 +63,9 @@ STUDIES = studies.STUDIES
 
 
 def _plot(kind: str, results: list[dict], out: Path) -> Path:
+    # matplotlib loads only when a figure is drawn
     from scenarios.analysis.plots import plt, save
-    import numpy as np
 
-    from ppc_controller_node.laws import label as law_label
     if kind == "search":
         return _plot_search(results, out)
     if kind == "limit":
@@ -123,10 +125,9 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
 def _plot_sensors(results: list[dict], out: Path) -> Path:
     """Per condition and controller: max ‖e1‖ after Ts (x: diverged) and the torque's
     variation rate, both on log scales."""
+    # matplotlib loads only when a figure is drawn
     from scenarios.analysis.plots import plt, save
-    import numpy as np
 
-    from ppc_controller_node.laws import label as law_label
     conds = list(dict.fromkeys(r["condition"] for r in results))
     ctrls = list(dict.fromkeys(column(r) for r in results))
     by = {(r["condition"], column(r)): r for r in results}
@@ -161,6 +162,7 @@ def _plot_sensors(results: list[dict], out: Path) -> Path:
 
 def _plot_search(results: list[dict], out: Path) -> Path:
     """One panel per scenario x variant x N: control rate against xi(0), a mark per run."""
+    # matplotlib loads only when a figure is drawn
     from scenarios.analysis.plots import plt, save
 
     rows = [(sc, v) for sc in SEARCH_SCENARIOS for v in SEARCH_VARIANTS]

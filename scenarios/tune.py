@@ -31,6 +31,8 @@ from scenarios import preflight
 from scenarios.command import Parser, Refused, whole
 from scenarios.analysis.tasks import pool_map, run_task
 from scenarios.config import folder_problem
+from ppc_controller_node.laws import gain_defaults
+from scenarios.analysis.scoring import torque_ratio
 
 #: law -> the gains a study tunes (each by one multiplier)
 TUNED: dict[str, tuple[str, ...]] = {
@@ -52,7 +54,6 @@ LOW, HIGH = 0.1, 10.0
 
 def scaled(law: str, multipliers: dict[str, float]) -> dict[str, object]:
     """Law ``law``'s gains overrides: each tuned gain's default times its multiplier."""
-    from ppc_controller_node.laws import gain_defaults
     d = gain_defaults(law)
     out: dict[str, object] = {}
     for name, m in multipliers.items():
@@ -63,7 +64,6 @@ def scaled(law: str, multipliers: dict[str, float]) -> dict[str, object]:
 
 def evaluate(law: str, multipliers: dict[str, float]) -> dict:
     """One trial: scenario 1 with the scaled gains; (objective, constraint, the run's metrics)."""
-    from scenarios.analysis.scoring import torque_ratio
     r = run_task({"scenario": SCENARIO, "controller": law, "duration_s": DURATION_S,
                   "gains": scaled(law, multipliers)})
     torque = None if r["diverged_at_s"] is not None else torque_ratio(r)
@@ -81,6 +81,7 @@ def violation(res: dict) -> float:
 
 def study(law: str, trials: int, seed: int) -> dict:
     """The seeded study of ``law``: every trial, and the best feasible one."""
+    # optuna loads only for a study
     import optuna
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     names = TUNED[law]

@@ -407,3 +407,31 @@ def test_a_gain_reaches_the_kernel_unchanged_by_the_graph_and_by_the_in_process_
     assert named, f"{law}: no gain is a kernel constant of its own name"
     for k in named:
         assert getattr(in_process, k) == odd[k], k
+
+
+def _local_imports_without_a_reason() -> list[str]:
+    """Every import inside a function whose block of imports has no comment saying why."""
+    out = []
+    for path in _sources():
+        src = path.read_text().splitlines()
+        for fn in ast.walk(ast.parse("\n".join(src))):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(fn):
+                if not isinstance(node, (ast.Import, ast.ImportFrom)):
+                    continue
+                first = node.lineno              # the block of imports it stands in
+                while first > 1 and src[first - 2].strip().startswith(("import ", "from ")):
+                    first -= 1
+                block = src[first - 1:node.end_lineno]
+                said = first > 1 and src[first - 2].strip().startswith("#")
+                if not said and not any("#" in line for line in block):
+                    out.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    return sorted(set(out))
+
+
+def test_an_import_inside_a_function_says_why_it_is_not_at_the_top():
+    """Imports are at a module's top unless there is a reason (a library loaded only when it
+    is used: matplotlib for a figure, optuna for a study, the live server for a live run),
+    said in a comment."""
+    assert _local_imports_without_a_reason() == []

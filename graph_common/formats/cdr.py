@@ -20,6 +20,7 @@ from functools import lru_cache
 import numpy as np
 
 from graph_common.compiling import jit_nogil
+from graph_common.conventions import read_vec3
 
 ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR_LE, no options
 _SEC_NSEC = struct.Struct("<iI")
@@ -176,7 +177,6 @@ def decode_state(cdr: bytes, topic: str) -> tuple[int, tuple, tuple]:
         v = _JS333.unpack(cdr)
         if v[4] == 3 and v[8] == 3 and _finite3(v[5:8]) and _finite3(v[9:12]):
             return v[1] * 1_000_000_000 + v[2], v[5:8], v[9:12]
-    from graph_common.conventions import read_vec3
     t_ns, _, position, velocity, _ = decode_joint_state(cdr)
     return (t_ns, read_vec3(position, f"{topic}.position"),
             read_vec3(velocity, f"{topic}.velocity"))
@@ -189,7 +189,6 @@ def decode_effort(cdr: bytes, topic: str) -> tuple[int, tuple]:
         v = _JS003.unpack(cdr)
         if v[4] == 0 and v[5] == 0 and v[6] == 3 and _finite3(v[7:10]):
             return v[1] * 1_000_000_000 + v[2], v[7:10]
-    from graph_common.conventions import read_vec3
     t_ns, _, _, _, effort = decode_joint_state(cdr)
     return t_ns, read_vec3(effort, f"{topic}.effort")
 

@@ -16,6 +16,9 @@ from mcap.reader import make_reader
 from graph_common.formats.cdr import (DIAGNOSTICS_FIELDS, decode_diagnostics, decode_joint_state,
                                        diagnostics_layout, joint_state_layout, row_stamps)
 from graph_common.formats.mcap_writer import MESSAGE_HEADER_SIZE, chunk_body, parse_chunk
+from mcap.exceptions import EndOfFile
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
 
 
 @dataclass
@@ -65,9 +68,6 @@ def _payload_blocks(path: str | Path, topics: list[str]) -> dict[str, list]:
     indexes is walked record by record. Files without a summary (not closed) fall back to the
     mcap stream reader.
     """
-    from mcap.exceptions import EndOfFile
-    from mcap.records import Message
-    from mcap.stream_reader import StreamReader
 
     with open(path, "rb") as f:
         try:

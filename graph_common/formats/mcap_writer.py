@@ -91,6 +91,7 @@ def chunk_body(head: ChunkHead) -> bytes:
             return zstandard.ZstdDecompressor().decompress(
                 head.data, max_output_size=head.uncompressed_size)
         if head.compression == "lz4":
+            # lz4 only for a chunk another writer compressed so (the project writes zstd)
             import lz4.frame
             return lz4.frame.decompress(head.data)
     except Exception as err:

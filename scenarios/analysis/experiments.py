@@ -12,6 +12,7 @@ faults make them diverge (the paper reports both unstable there). Results: OUT/e
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -22,10 +23,15 @@ from scenarios import command
 command.start()                                 # before numpy and numba start
 import numpy as np
 
+from fault_injector_node.faults import FaultInjector
 from graph_common import compiling
+from ppc_controller_node.laws import gain_defaults, make_law
+from puma_sim_node import plant
 from scenarios import preflight
+from scenarios.analysis.tasks import run_tasks
+from scenarios.backends.inprocess import simulate
 from scenarios.command import Parser, Refused, number, whole
-from scenarios.config import folder_problem
+from scenarios.config import SCENARIO_DIR, folder_problem, load_scenario, resolve
 
 #: the paper's Table 2 PC row of scenario 1 [rad]
 PAPER_PC_NORMAL = (3.58e-4, 3.73e-4, 3.77e-4)
@@ -34,9 +40,7 @@ GAIN_SCALES = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
 
 
 def _resolved(scenario: str, controller: str, duration_s: float, rate_hz: float | None = None):
-    import dataclasses
 
-    from scenarios.config import SCENARIO_DIR, load_scenario, resolve
     s = load_scenario(SCENARIO_DIR / f"{scenario}.yaml")
     if rate_hz is not None:
         s = dataclasses.replace(s, control_rate_hz=rate_hz)
@@ -50,8 +54,6 @@ def _rms(e: np.ndarray) -> list[float]:
 
 def _delayed(law, r, delay: int) -> np.ndarray:
     """e1 of a run in which the law sees the state ``delay`` samples late (Python loop)."""
-    from fault_injector_node.faults import FaultInjector
-    from puma_sim_node import plant
     h_ns, n = r.period_ns, r.samples
     inj = FaultInjector(r.faults)
     s = r.initial
@@ -70,8 +72,6 @@ def _delayed(law, r, delay: int) -> np.ndarray:
 
 def differ(duration_s: float = 60.0) -> dict:
     """E_i [rad] of the PC in scenario 1 under each hypothesis, beside the paper's."""
-    from ppc_controller_node.laws import make_law
-    from scenarios.backends.inprocess import simulate
 
     def run(name: str = "ppc", gains: dict | None = None, rate_hz: float | None = None):
         r = _resolved("normal", name, duration_s, rate_hz)
@@ -113,8 +113,6 @@ def differ(duration_s: float = 60.0) -> dict:
 
 def instability(duration_s: float = 60.0, workers: int | None = None) -> dict:
     """Scenario 2 with PID's and SMPID's gains scaled by c: where each diverges."""
-    from ppc_controller_node.laws import gain_defaults
-    from scenarios.analysis.tasks import run_tasks
     tasks = []
     for c in ("pid", "smpid"):
         d = gain_defaults(c)

@@ -28,6 +28,8 @@ from graph_common import conventions as rc
 from scenarios.config import Bound, Resolved, ScenarioError
 from graph_common.formats.mcap_reader import read_metadata, read_tapes
 from puma_sim_node.plant import healthy_rows
+from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
+from graph_common.formats.cdr import DIAGNOSTICS_FIELDS
 
 TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
           rc.TOPIC_APPLIED_EFFORT]
@@ -130,7 +132,6 @@ def torque_ratio(row: dict) -> float | None:
     """max_i |u_i| / limit_i of a scored run (its ``max_abs_effort_Nm``) against the PUMA 560
     torque limits (:data:`ppc_controller_node.base.PUMA560_TORQUE_LIMITS_NM`); > 1: the run
     needed more torque than the arm has; None: the run has no samples."""
-    from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
     u = row["max_abs_effort_Nm"]
     return None if u[0] is None else max(a / b for a, b in zip(u, PUMA560_TORQUE_LIMITS_NM))
 
@@ -152,7 +153,6 @@ def score_run(run: Run, path: str | Path, wall_s: float | None = None) -> dict:
 def extra_summary(run: Run) -> dict[str, dict[str, float | None]]:
     """The law's own diagnostics (its EXTRA, recorded under their names) over the run: for
     each, its ``final`` value and its ``min`` and ``max`` (None where it has no finite value)."""
-    from graph_common.formats.cdr import DIAGNOSTICS_FIELDS
     out = {}
     for i in range(len(DIAGNOSTICS_FIELDS), len(run.diag_names)):
         name, v = run.diag_names[i], run.diag[:, i]

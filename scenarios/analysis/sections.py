@@ -6,10 +6,15 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from ppc_controller_node.laws import label
+from ppc_controller_node.trajectory import by_name
+from puma_sim_node.model import gravity, mass_matrix
 from puma_sim_node.robot import TORQUE_LIMITS_NM
 from scenarios.analysis.scoring import torque_ratio
-from scenarios.analysis.studies import LAWS
+from scenarios.analysis.studies import LAWS, LAYOUTS, LEVELS, ONSETS, outcome_of
+from scenarios.analysis.tasks import column
 
 #: the PUMA 560's torque limits as the report writes them
 TORQUE_LIMITS = " / ".join(f"{x:g}" for x in TORQUE_LIMITS_NM)
@@ -350,7 +355,6 @@ def _from_zero(results: list[dict], scenario: str) -> dict[str, list[float]]:
 
 def sensors(sweeps: Path) -> list[str]:
     """The sensor-fault robustness table and the noise-seed Monte Carlo (beyond the paper)."""
-    from scenarios.analysis.tasks import column
     doc = _load(sweeps / "sensors.json")
     if doc is None:
         return []
@@ -562,7 +566,6 @@ def continuous_limit(sweeps: Path) -> list[str]:
 
 def envelope(sweeps: Path) -> list[str]:
     """The fault-tolerance envelope of every law, unlimited and at the torque limits."""
-    from scenarios.analysis.studies import LAYOUTS, LEVELS, ONSETS, outcome_of
     doc = _load(sweeps / "envelope.json")
     if doc is None:
         return []
@@ -723,10 +726,7 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
 
 def _slow_trajectory_loads(duration_s: float = 60.0) -> tuple[float, float]:
     """(max ||M(x_d) xdd_d||, max ||G(x_d)||) [N m] along the slow trajectory, nominal model."""
-    import numpy as np
 
-    from ppc_controller_node.trajectory import by_name
-    from puma_sim_node.model import gravity, mass_matrix
     traj = by_name("slow")
     inertial = grav = 0.0
     for t in np.linspace(0.0, duration_s, 601):

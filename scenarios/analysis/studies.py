@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from ppc_controller_node.laws import label
 
 #: the kinds of study (where each law really holds), each a kind of ``scenarios/sweep.py``
 STUDIES = ["limit", "offset_rate", "envelope", "torque", "inertia", "tuned", "tuned_envelope"]
@@ -199,7 +200,7 @@ OUTCOME_COLOR = {"kept": "tab:green", "lost": "tab:orange", "diverged": "tab:red
 
 def plot_limit(results: list[dict], out: Path) -> Path:
     """E_i against the rate, one panel per scenario, a line per law and joint."""
-    from ppc_controller_node.laws import label
+    # matplotlib loads only when a figure is drawn
     from scenarios.analysis.plots import plt, save
     scen = list(dict.fromkeys(r["scenario"] for r in results))
     fig, axes = plt.subplots(1, len(scen), figsize=(3.2 * len(scen), 4), sharey=True,
@@ -224,6 +225,7 @@ def plot_limit(results: list[dict], out: Path) -> Path:
 
 def plot_offset_rate(results: list[dict], out: Path) -> Path:
     """The paper's PC: initial offset on q2 against the rate, one mark per run."""
+    # matplotlib loads only when a figure is drawn
     from scenarios.analysis.plots import plt, save
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in results:
@@ -246,7 +248,7 @@ def plot_offset_rate(results: list[dict], out: Path) -> Path:
 def plot_envelope(results: list[dict], out: Path, prefix: str = "envelope") -> list[Path]:
     """Per law: a severity x onset grid per joint layout, unlimited (top) and at the PUMA 560
     torque limits (bottom); colour the outcome, text the max ||e1|| after Ts."""
-    from ppc_controller_node.laws import label
+    # matplotlib loads only when a figure is drawn
     from scenarios.analysis.plots import plt, save
     paths = []
     for c in dict.fromkeys(r["controller"] for r in results):

@@ -103,6 +103,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if plots and loaded:
+        # matplotlib loads only when a figure is drawn
         from scenarios.analysis.plots import scenario_figures
         figures = scenario_figures(str(scenario_name), loaded, out)
         console.print(f"figures: {', '.join(str(f) for f in figures)}")

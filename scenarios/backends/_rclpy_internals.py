@@ -44,6 +44,7 @@ def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list) -> None:
     of through their time sources' /clock subscriptions, which are removed. /clock itself is
     still published for everyone else; each node's ``use_sim_time`` stays true."""
     check_rclpy()
+    # after the version gate: rclpy 7.1.6's internals
     from rclpy.clock import ClockType
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     handles = []

@@ -26,6 +26,7 @@ class WarmUp:
 def warm_up(r: Resolved, controllers: list[str], loops: bool) -> WarmUp:
     """Kernels of resolved scenario ``r`` for ``controllers``: plant, faults, laws, and the
     compiled closed loops when ``loops`` (the in-process backend)."""
+    # loaded with the kernels, so that a command's start-up and --help do not pay for them
     from fault_injector_node.faults import FaultInjector
     from fault_injector_node.sensors import SensorPath
     from ppc_controller_node.laws import make_law

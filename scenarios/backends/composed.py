@@ -20,7 +20,6 @@ with the recording closed and marked incomplete (exit 130), as does
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from puma_sim_node.node import PumaSimNode
 from graph_common.process import started
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
 from scenarios.backends.host import RunHost, RunSpec
-from scenarios.recording.mcap_io import recorded_topics, run_topics
+from scenarios.recording.mcap_io import run_topics
 from scenarios.recording.recorder import RecorderNode, open_recording
 
 #: hostable node -> (class, the recorded topics it publishes, tapped when it is hosted here)
@@ -203,18 +202,14 @@ def main(argv: list[str] | None = None) -> int:
     spec = RunSpec.read(args.spec)
     run = RunHost(spec.output)
     compiling.prepare_cache()
-    halt = rc.Halt()                # SIGINT / SIGTERM: end between callbacks, never inside one
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, halt.signal)
-    signal.signal(rc.STOP_FAILED, halt.fail)    # the orchestrator: the run failed elsewhere
+    halt = rc.Halt()                # a stop signal: end between callbacks, never inside one
+    run.on_stop(halt.signal, halt.fail)
     try:
         sink = open_recording(spec.output, spec.metadata, spec.measured,
                               "puma-ppc composed backend (rclpy, publisher taps)")
     except OSError as err:
         return run.disk_full(err)
-    if spec.live is not None:
-        from scenarios.recording.live import LiveServer
-        sink.live = LiveServer(spec.live, recorded_topics(spec.measured))
+    sink.live = spec.live_server()
     rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     g = _Graph()
     run.law_hang_ends_the_run()

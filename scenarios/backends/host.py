@@ -15,10 +15,11 @@ import dataclasses
 import json
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from graph_common import schema
-from graph_common.conventions import ExitCode, disk_full, disk_full_message
+from graph_common.conventions import STOP_FAILED, ExitCode, disk_full, disk_full_message
 from graph_common.process import adopt_parent
 from ppc_controller_node.plugin import ON_START_HANG
 from scenarios.backends.status import Ended, StatusWriter
@@ -38,6 +39,16 @@ class RunSpec:
     #                              controller's Resolved.record()), versions
     live: int | None = None      # serve the run to Foxglove on this port
     rtf: float = 0.0             # pace to this real-time factor (0: unpaced)
+
+    def live_server(self):
+        """The run's live view (:class:`~scenarios.recording.live.LiveServer` on
+        :attr:`live`, serving the recorded topics), or None for a run without one."""
+        if self.live is None:
+            return None
+        # the live server (websockets) is loaded only for a live run
+        from scenarios.recording.live import LiveServer
+        from scenarios.recording.mcap_io import recorded_topics
+        return LiveServer(self.live, recorded_topics(self.measured))
 
     def write(self, path: Path) -> Path:
         """The spec as JSON at ``path``; returns it."""
@@ -84,6 +95,15 @@ class RunHost:
         controller's law error (:data:`~ppc_controller_node.plugin.ON_START_HANG`)."""
         ON_START_HANG.append(lambda message: self.ended("ppc_controller", ExitCode.LAW_ERROR,
                                                         message))
+
+    @staticmethod
+    def on_stop(stop: Callable[[], None], fail: Callable[[], None]) -> None:
+        """SIGINT and SIGTERM call ``stop``, :data:`~graph_common.conventions.STOP_FAILED`
+        (the orchestrator: the run failed in another of its processes) calls ``fail``; Python
+        runs them between two callbacks or writes, never inside one."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop())
+        signal.signal(STOP_FAILED, lambda *_: fail())
 
     @staticmethod
     def hold_signals() -> None:

@@ -7,7 +7,6 @@ injector, and the applied effort is held over [t_k, t_{k+1}] by the RK4 plant. U
 from __future__ import annotations
 
 import argparse
-import signal
 import threading
 import time
 from collections.abc import Callable
@@ -25,7 +24,7 @@ from ppc_controller_node.plugin import LawError, PluginShell
 from graph_common import compiling
 from puma_sim_node import plant, visualization
 from graph_common import conventions as rc
-from graph_common.conventions import STOP_FAILED, ExitCode, Outcome
+from graph_common.conventions import ExitCode, Outcome
 from graph_common.formats import cdr
 from puma_sim_node.messages import parameters_message, sample_messages
 from graph_common.process import started
@@ -344,11 +343,8 @@ def main(argv: list[str] | None = None) -> int:
     run = RunHost(spec.output)
     compiling.prepare_cache()
     r = Resolved.from_record(spec.metadata["scenario"], f"{spec.output}: scenario")
-    stop = threading.Event()
-    failed: list[int] = []                            # STOP_FAILED: the run failed elsewhere
-    for sig in (signal.SIGINT, signal.SIGTERM):      # no exception in the middle of a write
-        signal.signal(sig, lambda *_: stop.set())
-    signal.signal(STOP_FAILED, lambda sig, _: (failed.append(sig), stop.set()))
+    stop, failed = threading.Event(), threading.Event()   # failed: the run failed elsewhere
+    run.on_stop(stop.set, lambda: (failed.set(), stop.set()))   # no exception inside a write
     last = [0.0]
 
     def progress(t_s: float, k: int, n: int) -> None:
@@ -358,16 +354,13 @@ def main(argv: list[str] | None = None) -> int:
             last[0] = time.monotonic()
             run.status.send(Progress(round(t_s * 1e9), k))
 
-    live = None
-    if spec.live is not None:
-        # the live server (websockets) is loaded only for a live run
-        from scenarios.recording.live import LiveServer
-        live = LiveServer(spec.live, recorded_topics(spec.measured))
+    live = spec.live_server()
     run.law_hang_ends_the_run()
     try:
         status, _ = record(r, spec.controller, Path(spec.output), progress, stop=stop,
                            live=live, rtf=spec.rtf,
-                           stop_status=lambda: Outcome.FAILED if failed else Outcome.INTERRUPTED,
+                           stop_status=lambda: (Outcome.FAILED if failed.is_set()
+                                                else Outcome.INTERRUPTED),
                            on_hang=lambda message: run.ended("ppc_controller",
                                                              ExitCode.LAW_ERROR, message))
     except OSError as err:

@@ -25,6 +25,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import psutil
@@ -35,6 +36,8 @@ from scenarios import build
 from scenarios.backends.host import RunSpec
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
 from scenarios.config import Resolved
+from graph_common.formats.mcap_recover import is_closed, recover
+from graph_common.formats.mcap_reader import read_metadata
 
 STOP_GRACE_S = 1.5        # SIGINT, then SIGKILL: everything is gone within 2 s
 EXIT_GRACE_S = 10.0       # a process that has sent its end status and closed its recording
@@ -66,7 +69,6 @@ class RunOutcome:
 
 def versions() -> dict[str, str]:
     """Software versions recorded with every run."""
-    from importlib.metadata import PackageNotFoundError, version
     out = {"python": platform.python_version(), "platform": platform.platform()}
     for pkg in ("puma-ppc", "numpy", "scipy", "mcap", "mcap-ros2-support", "ros-jazzy-rclpy"):
         try:
@@ -311,7 +313,6 @@ def _closed_outcome(controller: str, mcap: Path, status: Outcome, message: str,
     """The outcome of a run that did not end by itself; a recording left unclosed (its writer
     was killed) is recovered in place, every complete chunk kept (left as it is, and said so,
     where there is no room for the recovered copy)."""
-    from graph_common.formats.mcap_recover import is_closed, recover
     recovered = False
     if mcap.is_file() and not is_closed(mcap):
         try:
@@ -332,8 +333,6 @@ def _closed_outcome(controller: str, mcap: Path, status: Outcome, message: str,
 
 def _closed_and_complete(mcap: Path) -> bool:
     """Whether the recording was closed (footer and summary) and says it is complete."""
-    from graph_common.formats.mcap_recover import is_closed
-    from graph_common.formats.mcap_reader import read_metadata
     try:
         return is_closed(mcap) and bool(read_metadata(mcap)["recording"]["complete"])
     except (OSError, ValueError, KeyError, TypeError):
@@ -419,7 +418,6 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
     A process that has sent its end status and closed its recording but not exited
     :data:`EXIT_GRACE_S` later (4 times that with its recording not closed) is held by a
     thread of its own: it is stopped, and the run keeps the status it ended with."""
-    from graph_common.formats.mcap_recover import is_closed
     ended: Ended | None = None
     ended_at = 0.0
     exited = held = False

@@ -36,6 +36,8 @@ from scenarios.backends.host import RunHost
 from scenarios.backends.status import Done, Progress, Ready, StatusWriter
 from scenarios.recording.mcap_io import (PROJECT_TOPICS, McapSink, TfWriter, per_sample_topics,
                                          recorded_topics, run_topics)
+from rclpy.parameter import parameter_value_to_python
+from rclpy.serialization import deserialize_message
 
 _TYPES = {"rosgraph_msgs/msg/Clock": ClockMsg, "sensor_msgs/msg/JointState": JointState,
           "std_msgs/msg/String": String, "visualization_msgs/msg/MarkerArray": MarkerArray,
@@ -211,8 +213,6 @@ def parameter_changes(cdr: bytes) -> list[dict]:
     as ``{"time_s", "node", "name", "value"}`` (``time_s``: the event's stamp, the node's
     simulation time when it accepted the change; ``value`` None for a deleted parameter).
     Declarations (``new_parameters``) are not changes."""
-    from rclpy.parameter import parameter_value_to_python
-    from rclpy.serialization import deserialize_message
     event = deserialize_message(cdr, ParameterEvent)
     if event.node not in rc.GRAPH_NODES:
         return []
@@ -236,6 +236,7 @@ def measured_run(metadata: dict) -> bool:
     is ``Resolved.record()``) has sensor faults, that is a /measured_joint_states topic."""
     if "scenario" not in metadata:
         return False
+    # the scenario schema (numba's kernels with it) only to read a recording's metadata
     from scenarios.config import Resolved
     return not Resolved.from_record(metadata["scenario"], "scenario").sensors.is_pass_through()
 
