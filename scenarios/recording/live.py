@@ -17,6 +17,12 @@ recorded at. A client never holds the run back: what it has not read yet waits i
 :data:`SEND_BUFFER_BYTES`, and what would overflow it is dropped, with a warning to the client
 and one line on stderr, the run's log (foxglove_bridge's ``send_buffer_limit``, there 10 MB);
 at the run's end a client that is behind is disconnected at once (:meth:`LiveServer.close`).
+
+Every request is checked field by field before it changes anything (:func:`parse_request`:
+subscription and channel ids are the protocol's uint32, lists are bounded, operations the
+server does not serve are named as such); a request that is not one is answered with a status
+message saying which field is at fault, and the connection goes on. Nothing a client sends
+reaches the run's thread but a checked subscription.
 """
 from __future__ import annotations
 
@@ -32,6 +38,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.server import ServerConnection, serve
 
 from graph_common import conventions as rc
+from graph_common.schema import show
 from graph_common.formats.msg_definitions import message_definition
 from scenarios.recording.mcap_io import PROJECT_TOPICS
 
@@ -41,9 +48,70 @@ SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 SEND_BUFFER_BYTES = 16 * 1024 * 1024
 #: Seconds the server waits for a client's answer to its closing handshake.
 CLOSE_TIMEOUT_S = 2.0
+#: The largest id of the protocol (subscription and channel ids are uint32).
+UINT32_MAX = (1 << 32) - 1
+#: Subscriptions, or subscription ids, one request may carry.
+MAX_ITEMS = 4096
+#: The protocol's client operations this server does not serve (it publishes the run and
+#: nothing else: no client channels, parameters, services, connection graph or assets):
+#: answered with a status, changing nothing.
+UNSERVED = frozenset({"advertise", "unadvertise", "getParameters", "setParameters",
+                      "subscribeParameterUpdates", "unsubscribeParameterUpdates",
+                      "subscribeConnectionGraph", "unsubscribeConnectionGraph", "fetchAsset"})
 _MESSAGE_DATA, _TIME = 0x01, 0x02
+_ERROR, _WARNING = 2, 1
 _HEADER = struct.Struct("<BIQ")
 _TIME_FRAME = struct.Struct("<BQ")
+
+
+class BadRequest(ValueError):
+    """A client's text frame that is not a request of the protocol; str() says which field
+    is at fault and why."""
+
+
+def _uint32(value: object, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= UINT32_MAX:
+        raise BadRequest(f"{where}: expected a whole number in 0..{UINT32_MAX}, got "
+                         f"{show(value)}")
+    return value
+
+
+def _items(doc: dict, key: str) -> list:
+    value = doc.get(key)
+    if not isinstance(value, list):
+        raise BadRequest(f"{key}: expected a list, got {show(value)}")
+    if len(value) > MAX_ITEMS:
+        raise BadRequest(f"{key}: {len(value)} items, at most {MAX_ITEMS}")
+    return value
+
+
+def parse_request(text: str) -> tuple[str, list]:
+    """A client's text frame checked field by field: ``("subscribe", [(id, channel id),
+    ...])``, ``("unsubscribe", [id, ...])`` or ``(op, [])`` for an operation of
+    :data:`UNSERVED`; BadRequest naming the field at fault."""
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError) as err:
+        raise BadRequest(f"not JSON ({str(err)[:80]})") from None
+    if not isinstance(doc, dict):
+        raise BadRequest(f"a request is a JSON object, got {show(doc)}")
+    op = doc.get("op")
+    if not isinstance(op, str):
+        raise BadRequest(f"op: expected the operation's name, got {show(op)}")
+    if op == "subscribe":
+        out = []
+        for i, s in enumerate(_items(doc, "subscriptions")):
+            if not isinstance(s, dict):
+                raise BadRequest(f"subscriptions[{i}]: expected an object, got {show(s)}")
+            out.append((_uint32(s.get("id"), f"subscriptions[{i}].id"),
+                        _uint32(s.get("channelId"), f"subscriptions[{i}].channelId")))
+        return op, out
+    if op == "unsubscribe":
+        return op, [_uint32(x, f"subscriptionIds[{i}]")
+                    for i, x in enumerate(_items(doc, "subscriptionIds"))]
+    if op in UNSERVED:
+        return op, []
+    raise BadRequest(f"op: unknown operation {show(op)}")
 
 
 class _Client:
@@ -200,7 +268,7 @@ class LiveServer:
         sender.start()
         try:
             for text in conn:
-                if isinstance(text, str):
+                if isinstance(text, str):       # a binary frame (a client's publish): ignored
                     self._on_request(client, text)
         except ConnectionClosed:
             pass
@@ -211,29 +279,40 @@ class LiveServer:
             client.close()
             sender.join(timeout=5)
 
+    @staticmethod
+    def _status(client: _Client, level: int, message: str) -> None:
+        client.offer(json.dumps({"op": "status", "level": level, "message": message}))
+
     def _on_request(self, client: _Client, text: str) -> None:
+        """One text frame of ``client``: checked (:func:`parse_request`), then served, or
+        answered with a status saying why not."""
         try:
-            doc = json.loads(text)
-            op = doc["op"]
-        except (ValueError, KeyError, TypeError):
-            client.offer(json.dumps({"op": "status", "level": 2,
-                                     "message": f"not a request of the protocol: {text[:80]!r}"}))
+            op, items = parse_request(text)
+        except BadRequest as err:
+            self._status(client, _ERROR, f"request refused: {err}")
             return
         if op == "subscribe":
-            for s in doc.get("subscriptions", []):
-                self._subscribe(client, int(s["id"]), int(s["channelId"]))
+            for sub, cid in items:
+                self._subscribe(client, sub, cid)
         elif op == "unsubscribe":
-            gone = set(doc.get("subscriptionIds", []))
+            gone = set(items)
             with self._lock:
                 client.subscriptions = {c: s for c, s in client.subscriptions.items()
                                         if s not in gone}
+        else:
+            self._status(client, _WARNING, f"{op}: not served here (the live view publishes "
+                                           "the run and takes nothing from a client)")
 
     def _subscribe(self, client: _Client, sub: int, cid: int) -> None:
         """Subscribe; a latched channel's message is sent now, once, under the lock that
         :meth:`write` keeps it by, so the client gets it either here or from the write."""
         if cid not in self._channels.values():
-            client.offer(json.dumps({"op": "status", "level": 1,
-                                     "message": f"no channel {cid}"}))
+            self._status(client, _WARNING, f"no channel {cid}")
+            return
+        held = {s: c for c, s in client.subscriptions.items()}
+        if held.get(sub, cid) != cid:
+            self._status(client, _ERROR, f"subscription id {sub} is already that of channel "
+                                         f"{held[sub]}")
             return
         with self._lock:
             client.subscriptions = {**client.subscriptions, cid: sub}
