@@ -29,6 +29,8 @@ from graph_common.schema import SchemaError
 
 #: A refused input or environment.
 REFUSED = 2
+#: The exit code of a command that did its job but for a part it names (:class:`Failed`).
+FAILED = 1
 #: Stopped by Ctrl-C, SIGTERM or SIGHUP (128 + SIGINT, as a shell reports it).
 INTERRUPTED = 128 + signal.SIGINT
 
@@ -131,6 +133,11 @@ class Parser(argparse.ArgumentParser):
         raise Refused(f"{self.prog}: {message} (see --help)")
 
 
+class Failed(Exception):
+    """A command that did what it could but not all of it (a recording it could not score):
+    one line naming what failed, exit :data:`FAILED`; what it could do is written."""
+
+
 class Refused(Exception):
     """A bad input or an environment the command cannot work in; ``str()`` is the whole
     user-facing line, without ``error:``."""
@@ -216,7 +223,8 @@ def boundary(main):
     """``main(argv) -> int`` with the commands' one error boundary: :class:`Refused`, a
     refused scenario or parameter (:class:`~graph_common.schema.SchemaError`) and an OSError
     (a folder that cannot be written, a full disk) are one line and :data:`REFUSED`;
-    KeyboardInterrupt is one line and :data:`INTERRUPTED`; ``SystemExit`` passes."""
+    KeyboardInterrupt is one line and :data:`INTERRUPTED`; :class:`Failed` one line and
+    :data:`FAILED`; ``SystemExit`` passes."""
     @functools.wraps(main)
     def guarded(argv: list[str] | None = None) -> int:
         try:
@@ -229,6 +237,9 @@ def boundary(main):
             return INTERRUPTED
         except (Refused, SchemaError) as err:
             return refuse(err)
+        except Failed as err:
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            return FAILED
         except OSError as err:
             return refuse(os_error_line(err))
     return guarded

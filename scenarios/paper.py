@@ -48,11 +48,11 @@ from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
 from scenarios.backends.inprocess import record
 from scenarios.backends.orchestrator import BACKENDS, RunOutcome, recording_path
-from scenarios.command import Parser, Refused, number, whole
+from scenarios.command import Failed, Parser, Refused, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
 from scenarios.jobs import OutputFolder, run_all, started_first
-from scenarios.analysis.summary import score_recordings
+from scenarios.analysis.summary import score_recordings, unscored
 
 #: the scenarios the paper's claims are checked on (the two beyond it have their own section)
 CLAIMED = SCENARIOS[:9]
@@ -325,6 +325,9 @@ def _score(name: str, outcomes: list, out: Path, report: Path, summaries: dict,
     """Score scenario ``name``'s runs in ``out``: its summary and figures into ``report``."""
     figs = report / "figures"
     summaries[name] = score_recordings(outcomes, out, plots=True, console=console)
+    bad = unscored(summaries[name])
+    if bad:                     # the report would speak of runs it cannot read
+        raise Failed(f"scenario {name}: not scored: {'; '.join(bad)}")
     figs.mkdir(parents=True, exist_ok=True)
     for png in out.glob("*.png"):
         shutil.copy(png, figs / png.name)

@@ -4,6 +4,11 @@ Prints the comparison table, writes ``summary.json`` and the figures into DIR (d
 ``rescored/`` beside the first file, so a run's own summary and figures are never replaced);
 a DIR that already holds a ``summary.json`` is refused unless ``--overwrite``. Also called at
 the end of every ``scenarios/run.py``, which writes into the run's folder.
+
+Exit codes: 0 every file scored; 1 a file could not be scored (damaged, from another tool,
+or without a sample after recovery: named in one line, the others scored and written); 2
+refused before anything was written (a file that is no recording, one a run is still writing,
+an output folder that cannot be written); 130 interrupted.
 """
 from __future__ import annotations
 
@@ -17,8 +22,9 @@ from graph_common.conventions import disk_full, disk_full_message
 from graph_common.formats.mcap_recover import is_closed, recover
 from graph_common.formats.mcap_writer import MAGIC
 from scenarios import preflight
-from scenarios.analysis.summary import score_recordings
-from scenarios.command import Parser, Refused
+from scenarios.analysis.summary import score_recordings, unscored
+from scenarios.backends._domain import folder_holder
+from scenarios.command import Failed, Parser, Refused
 from scenarios.config import folder_problem
 
 
@@ -41,6 +47,11 @@ def main(argv: list[str] | None = None) -> int:
                     else "no such file")
             raise Refused(f"{f}: {what}: name the recordings (.mcap files) to score")
     preflight.require()
+    for f in args.files:
+        holder = folder_holder(f)
+        if holder is not None:
+            raise Refused(f"{f}: a run is still writing here (pid {holder} holds its output "
+                          "folder): score it when that run has ended")
     foreign = []
     for f in args.files:
         with open(f, "rb") as fh:
@@ -71,7 +82,9 @@ def main(argv: list[str] | None = None) -> int:
             raise Refused(f"{disk_full_message(f, err)}: not recovered") from None
         print(f"recovered {f}: {kept.chunks} complete chunks, "
               f"{kept.counts.get('/joint_states', 0)} samples ({kept.reason})")
-    score_recordings(args.files, out, plots=not args.no_plots)
+    bad = unscored(score_recordings(args.files, out, plots=not args.no_plots))
+    if bad:
+        raise Failed(f"not scored: {'; '.join(bad)}")
     return 0
 
 

@@ -111,6 +111,19 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     return summary
 
 
+def unscored(summary: dict) -> list[str]:
+    """The runs of ``summary`` that have no score, each as ``recording (why)``: a file that
+    could not be read (damaged, foreign, cut) or that holds no sample."""
+    out = []
+    for r in summary["runs"]:
+        if "rms_rad" in r and r.get("samples"):
+            continue
+        why = r.get("message") or "no sample"
+        why = why[1:-1] if why.startswith("(") and why.endswith(")") else why
+        out.append(f"{r.get('mcap', r['controller'])} ({why})")
+    return out
+
+
 def print_table(console: Console, scenario_name: str, rows: list[dict]) -> None:
     """The score table; on a console narrower than :data:`WIDE`, as two tables that each fit."""
     bounds = sorted({(r["bound"]["gamma1"], r["bound"]["settling_time_s"])

@@ -147,6 +147,26 @@ class FolderBusy(RuntimeError):
     """Another run holds the output folder."""
 
 
+def folder_holder(path: Path) -> str | None:
+    """The pid of the run that holds the output folder ``path`` is in (its ``.run.lock``,
+    or that of a folder above it, held by :func:`lock_folder` in a live process), or None;
+    nothing is created or locked."""
+    for folder in Path(path).absolute().parents:
+        lock = folder / ".run.lock"
+        try:
+            fd = os.open(lock, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        except BlockingIOError:
+            return os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+        finally:
+            os.close(fd)
+    return None
+
+
 def lock_folder(folder: Path) -> DomainLease:
     """Hold ``folder/.run.lock`` (an exclusive ``flock`` that dies with its holder, like the
     domains), so that two runs never write into one output folder; FolderBusy if held."""
