@@ -86,6 +86,17 @@ def numbers(lo: float, hi: float, what: str = "numbers"):
     return parse
 
 
+def console(file=None):
+    """The console a command prints on (rich): as wide as the terminal, or 160 columns when
+    stdout is not one; no emoji codes, no highlighting and no wrapping of a line (a path is
+    never cut in two), so that a name or path prints as it is (markup in a line is escaped
+    where a value is put in it: ``rich.markup.escape``)."""
+    from rich.console import Console       # rich loads after start(), with the libraries
+    out = file or sys.stdout
+    return Console(file=out, width=None if out.isatty() else 160, emoji=False, highlight=False,
+                   soft_wrap=True)
+
+
 class PipeSafe:
     """stdout that outlives its reader: once a write fails (the pipe was closed, ``run.py … |
     head``; the disk under a redirected stdout is full, ``> /dev/full``), what follows is

@@ -6,8 +6,11 @@ file, the key path and the problem. The resolved scenario is what runs and what 
 from __future__ import annotations
 
 import dataclasses
+import errno
 import math
+import os
 import re
+import stat
 import tempfile
 import typing
 from dataclasses import dataclass, field
@@ -309,12 +312,47 @@ def _check_output(folder: str) -> None:
         raise ScenarioError(f"output_dir: {problem}")
 
 
+def not_a_file(path: Path) -> str | None:
+    """What ``path`` is when it is not a regular file one can read ("a folder", "a named
+    pipe (FIFO)", "a device", "a symbolic link loop", ...), None when it is one; "no such
+    file" when nothing is there."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        if os.path.islink(path):
+            return f"a symbolic link to nothing ({os.readlink(path)})"
+        return "no such file"
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            return "a symbolic link loop"
+        return f"not readable ({err.strerror})"
+    mode = st.st_mode
+    for test, what in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe (FIFO)"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return what + (f" (a link to {os.path.realpath(path)})" if os.path.islink(path)
+                           else "")
+    if not stat.S_ISREG(mode):
+        return "not a regular file"
+    if not os.access(path, os.R_OK):
+        return "not readable (permission denied)"
+    return None
+
+
 def find_scenario(arg: str) -> Path:
-    """A path, or a name (with or without .yaml) in ``scenarios/``."""
+    """A path, or a name (with or without .yaml) in ``scenarios/``; ScenarioError saying
+    what the path is when something is there but not a scenario file (a folder, a FIFO, a
+    device, a link loop)."""
     p = Path(arg)
-    for candidate in (p, SCENARIO_DIR / p, SCENARIO_DIR / f"{arg}.yaml"):
-        if candidate.is_file():
+    candidates = (p, SCENARIO_DIR / p, SCENARIO_DIR / f"{arg}.yaml")
+    found = [(c, not_a_file(c)) for c in candidates]
+    for candidate, what in found:
+        if what is None:
             return candidate
+    for candidate, what in found:
+        if what != "no such file":
+            raise ScenarioError(f"{candidate}: {what}, not a scenario file")
     raise ScenarioError(f"{arg}: no such scenario file (looked in . and {SCENARIO_DIR})")
 
 

@@ -9,12 +9,14 @@ scenario's order; :func:`warm_up` loads (or the first time compiles) every kerne
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
+from mcap.reader import make_reader
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -24,7 +26,8 @@ from graph_common import compiling
 from graph_common.conventions import Outcome
 from scenarios.backends._domain import FolderBusy, hold_domain, lease_domain, lock_folder
 from scenarios.backends._warm import warm_up as load_kernels
-from scenarios.backends.orchestrator import CANCEL, RunFailed, RunOutcome, recording_path, run_one
+from scenarios.backends.orchestrator import (CANCEL, RunFailed, RunOutcome, file_stem,
+                                             recording_path, run_one)
 from scenarios.command import Refused, os_error_line
 from scenarios.config import Resolved
 
@@ -78,13 +81,14 @@ def domains(chosen: tuple[int, str] | None, jobs: int):
 class OutputFolder:
     """A command's output folder ``out``, locked (its ``.run.lock``) while the command writes
     there, with the domains ``leases`` it holds; :meth:`close` (the end of a ``with``) lets
-    both go and removes the folder again if this command made it and :attr:`kept` is still
-    False (a refused run leaves nothing). Refused, with the leases let go, when another
-    command holds the folder or it cannot be made."""
+    both go and, while :attr:`kept` is still False (a refused run leaves nothing), removes
+    what this command made: the lock file, and the folder. Refused, with the leases let go,
+    when another command holds the folder or it cannot be made."""
 
     def __init__(self, out: Path, leases: list | tuple = ()) -> None:
         self.out, self.leases, self.kept = out, list(leases), False
         self.made = not out.exists()
+        self.lock_made = not (out / ".run.lock").exists()
         self.lock = None
         try:
             self.lock = lock_folder(out)
@@ -104,12 +108,59 @@ class OutputFolder:
         if self.lock is None:
             return
         self.lock.close()
-        if not self.kept and self.made:
+        if self.kept:
+            return
+        if self.lock_made:
             (self.out / ".run.lock").unlink(missing_ok=True)
+        if self.made:
             try:
                 self.out.rmdir()
             except OSError:                        # not empty: someone else's files
                 pass
+
+
+#: the figures a scenario's score draws into its folder (``plots.scenario_figures``)
+FIGURE_KINDS = ("tracking", "errors", "norm", "control", "pc")
+#: the writer every recording of this project names in its MCAP header begins so
+LIBRARY = "puma-ppc"
+
+
+def _our_summary(path: Path) -> bool:
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and {"scenario", "status", "runs"} <= set(doc)
+
+
+def _our_recording(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return make_reader(f).get_header().library.startswith(LIBRARY)
+    except Exception:                    # any file the mcap library cannot read a header of
+        return False
+
+
+def foreign_files(r: Resolved, out: Path) -> list[Path]:
+    """The files in ``out`` that the runs of ``r`` would replace and that no run of this
+    project wrote: a ``summary.json`` that is not a scenario's summary, a recording of
+    another writer (or no MCAP), and, beside no summary of ours, a figure of the scenario's
+    name or a run's log folder without its run spec."""
+    if not out.is_dir():
+        return []
+    summary = out / "summary.json"
+    ours = _our_summary(summary)
+    found = [summary] if summary.exists() and not ours else []
+    for c in r.controllers:
+        mcap = recording_path(out, c)
+        if mcap.exists() and not _our_recording(mcap):
+            found.append(mcap)
+        logs = out / "logs" / file_stem(c)
+        if logs.exists() and not ours and not (logs / "run.json").is_file():
+            found.append(logs)
+    if not ours:
+        found += [p for k in FIGURE_KINDS if (p := out / f"{r.name}_{k}.png").exists()]
+    return found
 
 
 def warm_up(r: Resolved, backend: str, console: Console) -> None:
@@ -133,13 +184,13 @@ def warm_up(r: Resolved, backend: str, console: Console) -> None:
     except Exception as err:
         if isinstance(err, compiling.CacheFull) or not compiling.is_cache_damage(err):
             raise
-        console.print(f"the kernel cache has a damaged entry ({type(err).__name__}: {err}): "
-                      f"compiling the kernels again ...", highlight=False)
+        console.print(escape(f"the kernel cache has a damaged entry ({type(err).__name__}: "
+                             f"{err}): compiling the kernels again ..."))
         compiling.clear_cache()
         w = load()
     if w.compiled:
-        console.print(f"compiled {w.compiled} kernels in {w.seconds:.1f} s (cache: {w.cache})",
-                      highlight=False)
+        console.print(escape(f"compiled {w.compiled} kernels in {w.seconds:.1f} s "
+                             f"(cache: {w.cache})"))
 
 
 def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console,

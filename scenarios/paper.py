@@ -35,6 +35,7 @@ from scenarios import command
 command.start()                                 # before the imports that start numpy and numba
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 
 from ppc_controller_node.laws import PC_LAWS, label, make_law
 from graph_common import compiling
@@ -51,7 +52,7 @@ from scenarios.backends.orchestrator import BACKENDS, RunOutcome, recording_path
 from scenarios.command import Failed, Parser, Refused, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
-from scenarios.jobs import OutputFolder, run_all, started_first
+from scenarios.jobs import FIGURE_KINDS, OutputFolder, run_all, started_first
 from scenarios.analysis.summary import score_recordings, unscored
 
 #: the scenarios the paper's claims are checked on (the two beyond it have their own section)
@@ -61,7 +62,6 @@ PAPER_NUMBER = {"normal": 1, "fault": 2, "backlash": 3, "initial_out_of_bound": 
 #: the table's controllers: the paper's five, the PC's named variants below the paper's PC,
 #: then computed torque (a shipped plug-in law)
 ORDER = sections.ORDER
-FIGURE_KINDS = ("tracking", "errors", "norm", "control", "pc")
 #: The cross-check runs scenario 2 with its fault onsets moved from 20 s and 30 s to these [s],
 #: so that a short run through the process graph goes through both faults.
 CROSS_CHECK_ONSETS = {"bias": 2.0, "effectiveness": 3.0}
@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
                          output_dir=str(args.out / "runs" / name), controllers=ORDER)
                  for name in names)
     preflight.require(preflight.Needs(runs=runs, backend=args.backend))
-    console = Console(width=None if sys.stdout.isatty() else 160)
+    console = command.console()
     folder = OutputFolder(args.out)
     folder.kept = True                             # the report's folder stays
     compiling.prepare_cache()
@@ -292,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
         folder.close()
     summaries = {n: summaries[n] for n in SCENARIOS}       # in the table's order
     write_report(args.out, summaries, adaptive, args)
-    console.print(f"report: {args.out / 'report.md'}")
+    console.print(escape(f"report: {args.out / 'report.md'}"))
     return 0
 
 
@@ -314,7 +314,7 @@ def _run_in_pool(pool, r, out: Path, console: Console) -> list:
     outcomes = []
     for c in r.controllers:
         status, wall, message = futures[c].result()
-        console.print(f"{label(c)}: {status} in {wall:.1f} s (in-process run worker)",
+        console.print(escape(f"{label(c)}: {status} in {wall:.1f} s (in-process run worker)"),
                       highlight=False)
         outcomes.append(RunOutcome(c, recording_path(out, c), status, wall, message))
     return outcomes
@@ -365,7 +365,7 @@ def run_sweeps(out: Path, workers: int, console: Console) -> None:
                                    str(tuning / "tuned.json")])
                 for kind in ("tuned", "tuned_envelope")])
     for what, argv in steps:
-        console.print(f"{what} ...", highlight=False)
+        console.print(escape(f"{what} ..."))
         code = subprocess.run([sys.executable, *argv]).returncode
         if code == command.INTERRUPTED or code == -signal.SIGINT:
             raise KeyboardInterrupt

@@ -31,7 +31,7 @@ from scenarios.backends.orchestrator import BACKENDS
 from scenarios.command import REFUSED, INTERRUPTED, Parser, PipeSafe, Refused, refuse, whole
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
 from scenarios.jobs import (STOP_SIGNALS, Interrupted, OutputFolder, controller_list,
-                            default_jobs, domains, in_order, run_all, stop_once)
+                            default_jobs, domains, foreign_files, in_order, run_all, stop_once)
 from scenarios.analysis.summary import score_recordings
 
 
@@ -70,6 +70,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--rtf", type=_rtf, default=0.0, metavar="X",
                     help="pace the run to X simulated seconds per wall-clock second (1: real "
                          "time, for watching); the samples are the same as unpaced")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace files in the output folder that no run of this project wrote "
+                         "(a summary.json, recording or figure of another tool or person)")
     ap.add_argument("--check", action="store_true",
                     help="answer every start-up check (with SCENARIO: for its runs too) and exit")
     args = ap.parse_args(argv)
@@ -188,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if not isinstance(sys.stdout, PipeSafe):
         sys.stdout = PipeSafe(sys.stdout)
-    console = Console(file=sys.stdout, width=None if sys.stdout.isatty() else 160)
+    console = command.console(sys.stdout)
     if args.check:
         return _show_checks(args)
     path, r = _resolved(args)
@@ -201,6 +204,11 @@ def main(argv: list[str] | None = None) -> int:
         raise Refused(err) from None
     out = Path(r.output_dir)
     with OutputFolder(out, leases) as folder:
+        foreign = [] if args.overwrite else foreign_files(r, out)
+        if foreign:                                # never a user's file replaced silently
+            names = ", ".join(str(p.relative_to(out)) for p in foreign)
+            raise Refused(f"{out}: holds files no run wrote, which this run would replace: "
+                          f"{names}; --overwrite replaces them, --out DIR writes elsewhere")
         compiling.prepare_cache()
         if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
                                                or os.environ.get("ROS_HOME")):

@@ -25,7 +25,7 @@ from scenarios import preflight
 from scenarios.analysis.summary import score_recordings, unscored
 from scenarios.backends._domain import folder_holder
 from scenarios.command import Failed, Parser, Refused
-from scenarios.config import folder_problem
+from scenarios.config import folder_problem, not_a_file
 
 
 @command.boundary
@@ -42,9 +42,8 @@ def main(argv: list[str] | None = None) -> int:
                          "valid, indexed MCAP with every complete chunk, marked incomplete")
     args = ap.parse_args(argv)
     for f in args.files:
-        if not f.is_file():
-            what = ("a folder" if f.is_dir() else "not a regular file" if f.exists()
-                    else "no such file")
+        what = not_a_file(f)
+        if what is not None:
             raise Refused(f"{f}: {what}: name the recordings (.mcap files) to score")
     preflight.require()
     for f in args.files:

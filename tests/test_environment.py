@@ -380,7 +380,7 @@ def test_ctrl_c_during_the_first_compilation_is_one_line(procs, tmp_path):
 
 
 @pytest.mark.parametrize("what, says", [("folder", "a folder"), ("missing", "no such file"),
-                                        ("fifo", "not a regular file")])
+                                        ("fifo", "a named pipe (FIFO)")])
 def test_score_py_names_a_path_that_is_not_a_file(tmp_path, what, says):
     """What is not a regular file (a folder, a FIFO that would block the reader for ever, a
     path that does not exist) is named as such in one line, before anything is read."""

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import struct
-import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from rich.table import Table
 
 from ppc_controller_node.laws import label as law_label
 from graph_common.conventions import Outcome
+from scenarios import command
 from scenarios.analysis.scoring import load_run, score_run
 
 
@@ -55,7 +55,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     ``runs`` are recording paths, or the orchestrator's RunOutcomes (their status, message and
     wall time go into the summary; a run without a readable recording is listed unscored).
     """
-    console = console or Console(width=None if sys.stdout.isatty() else 160)
+    console = console or command.console()
     loaded, rows = {}, []
     scenario_name = None
 
@@ -94,9 +94,8 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     print_table(console, scenario_name, rows)
     for r in rows:                 # the record tells what ran: gains changed during a run
         for c in r.get("parameter_changes") or ():
-            console.print(f"{escape(law_label(r['controller']))}: parameter change at t = "
-                          f"{c['time_s']:.4f} s: {c['node']} {c['name']} = {c['value']}",
-                          highlight=False)
+            console.print(escape(f"{law_label(r['controller'])}: parameter change at t = "
+                                 f"{c['time_s']:.4f} s: {c['node']} {c['name']} = {c['value']}"))
     statuses = {r["status"] for r in rows}
     overall = Outcome.overall(statuses)
     summary = {"scenario": scenario_name, "status": overall, "runs": rows}
@@ -106,8 +105,8 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
         # matplotlib loads only when a figure is drawn
         from scenarios.analysis.plots import scenario_figures
         figures = scenario_figures(str(scenario_name), loaded, out)
-        console.print(f"figures: {', '.join(str(f) for f in figures)}")
-    console.print(f"summary: {out / 'summary.json'}")
+        console.print(escape(f"figures: {', '.join(str(f) for f in figures)}"))
+    console.print(escape(f"summary: {out / 'summary.json'}"))
     return summary
 
 
