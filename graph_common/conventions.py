@@ -147,6 +147,11 @@ class Outcome(enum.StrEnum):
 #: run because the run failed in another of its processes (one died, or ended with a failure):
 #: the holder stops as it does on SIGINT and closes the recording with status ``failed``.
 STOP_FAILED = signal.SIGUSR1
+#: The signal the orchestrator sends a run's host that has said how the run ended but does not
+#: exit: the host writes one line per thread that keeps it alive (:data:`HELD_BY`) to its log.
+SAY_HOLDERS = signal.SIGUSR2
+#: How each of those lines begins.
+HELD_BY = "held by thread "
 
 
 def disk_full(err: BaseException) -> bool:

@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import signal
+import socket
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
@@ -194,7 +195,7 @@ def warm_up(r: Resolved, backend: str, console: Console) -> None:
 
 
 def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console,
-            live_port: int | None = None, rtf: float = 0.0) -> list[RunOutcome]:
+            live: socket.socket | None = None, rtf: float = 0.0) -> list[RunOutcome]:
     """Every controller of ``r``, ``len(leases)`` at a time (each job on its own domain); the
     outcomes in controller order. A failed run stops the others ("interrupted"); Ctrl-C
     (KeyboardInterrupt) stops every run, and :class:`Interrupted` is raised once all of them
@@ -228,7 +229,7 @@ def run_all(r: Resolved, out: Path, backend: str, leases: list, console: Console
                     print(f"{label(c)}: t={t_s:.2f}/{r.duration_s:g} s ({k}/{n} samples), "
                           f"RTF {rtf_now:.3f}, {time.monotonic() - t0:.1f} s", flush=True)
             try:
-                outcomes[c] = run_one(r, c, out, lease.env(), backend, progress, live_port, rtf)
+                outcomes[c] = run_one(r, c, out, lease.env(), backend, progress, live, rtf)
             except RunFailed as err:
                 outcomes[c] = err.outcome
                 bar.update(tasks[c], info=err.outcome.status)

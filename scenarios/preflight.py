@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+import psutil
+
 from graph_common import compiling
 from graph_common.process import environment_settings, libraries_problem
 from scenarios.backends._domain import lease_domain
@@ -177,12 +179,42 @@ def port_free(port: int) -> None:
         s.listen()
 
 
+def port_holder(port: int) -> str:
+    """``" (held by pid N: its command)"`` for the process that listens on ``port``, where
+    the system tells (psutil), else ``""``."""
+    try:
+        for c in psutil.net_connections(kind="tcp"):
+            if c.laddr and c.laddr.port == port and c.status == psutil.CONN_LISTEN and c.pid:
+                cmd = " ".join(psutil.Process(c.pid).cmdline())[:80]
+                return f" (held by pid {c.pid}: {cmd})"
+    except (psutil.Error, OSError):
+        pass
+    return ""
+
+
+def hold_live_port(port: int) -> socket.socket:
+    """The live view's listening socket on 127.0.0.1:``port``, bound now and held for the
+    command's runs (the host of each run serves on it, :class:`~scenarios.backends.host.
+    RunSpec`'s ``live_fd``): two commands can never both pass for one port. Refused in one
+    line naming the port and, where the system tells, the process that holds it."""
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        s.bind(("127.0.0.1", port))
+        s.listen(16)
+    except OSError as err:
+        s.close()
+        raise Refused(f"--live {port}: cannot serve on 127.0.0.1:{port}: "
+                      f"{err.strerror or err}{port_holder(port)}") from None
+    return s
+
+
 def _live_port(n: Needs) -> str | None:
     try:
         port_free(n.live_port)
     except OSError as err:
         return (f"--live {n.live_port}: cannot serve on 127.0.0.1:{n.live_port}: "
-                f"{err.strerror or err}")
+                f"{err.strerror or err}{port_holder(n.live_port)}")
     return None
 
 

@@ -9,6 +9,7 @@ controller, then the comparison table, ``summary.json`` and the figures in the o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -163,11 +164,12 @@ def _ended(console: Console, outcomes: list, code: int) -> int:
     return code
 
 
-def _run(args: argparse.Namespace, r, out: Path, leases: list, console: Console) -> int:
-    """Every run of ``r``, then the score; the exit code."""
+def _run(args: argparse.Namespace, r, out: Path, leases: list, live, console: Console) -> int:
+    """Every run of ``r`` (``live``: the live view's held socket), then the score; the exit
+    code."""
     code = 0
     try:
-        outcomes = run_all(r, out, args.backend, leases, console, args.live, args.rtf)
+        outcomes = run_all(r, out, args.backend, leases, console, live, args.rtf)
     except compiling.CacheFull as err:             # before any run started
         return refuse(err)
     except Interrupted as err:
@@ -203,7 +205,9 @@ def main(argv: list[str] | None = None) -> int:
     except DomainBusy as err:                      # held by another run, or every one is
         raise Refused(err) from None
     out = Path(r.output_dir)
-    with OutputFolder(out, leases) as folder:
+    with OutputFolder(out, leases) as folder, contextlib.ExitStack() as held:
+        live = None if args.live is None else held.enter_context(   # bound until the end
+            preflight.hold_live_port(args.live))
         foreign = [] if args.overwrite else foreign_files(r, out)
         if foreign:                                # never a user's file replaced silently
             names = ", ".join(str(p.relative_to(out)) for p in foreign)
@@ -216,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         for sig in STOP_SIGNALS:                   # a closed terminal stops as SIGTERM does
             signal.signal(sig, stop_once)
         _announce(console, r, path, args.backend, leases, jobs, whose, args.live, args.rtf)
-        code = _run(args, r, out, leases, console)
+        code = _run(args, r, out, leases, live, console)
         folder.kept = code != REFUSED              # refused: nothing of it is left
     return code
 

@@ -134,7 +134,7 @@ EXPECTED = {
                             "law's own task"),
     "Unprintable": ("failed", "law hostile:Unprintable raised Odd at t = 0.1 s: <Odd whose "
                               "str() raised RuntimeError>"),
-    "Lingers": ("completed", "held by a thread of its own"),
+    "Lingers": ("completed", "held by thread 'lingers' (not a daemon, running time.sleep)"),
     "Spawns": ("completed", ""),
     "Marked": ("completed", ""),
 }

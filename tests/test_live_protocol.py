@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import random
+import socket
 import struct
 import threading
 import time
@@ -198,3 +199,46 @@ def test_a_fuzzing_viewer_on_a_live_run_changes_nothing_of_it(procs, tmp_path, b
     assert plain.returncode == 0, o2 + e2
     assert joint_state_payloads(tmp_path / "live" / "ppc.mcap") == joint_state_payloads(
         tmp_path / "plain" / "ppc.mcap")
+
+
+def test_two_live_runs_on_one_port_one_runs_and_the_other_is_one_line(procs, tmp_path):
+    """Started together for one port: the command that binds it first runs (its hosts serve
+    on the socket it holds), the other is refused in one line naming the port and its
+    holder, and nothing of it is left."""
+    port = _free_port()
+    f = _scenario(tmp_path, 1.0, 1000.0)
+    runs = [procs.start(RUN + [str(f), "--backend", "inprocess", "--no-plots", "--rtf", "1",
+                               "--out", str(tmp_path / f"run{i}"), "--live", str(port)])
+            for i in range(2)]
+    done = [p.communicate(timeout=300) + (p.returncode,) for p in runs]
+    codes = sorted(c for _, _, c in done)
+    assert codes == [0, 2], done
+    out, err, _ = next(d for d in done if d[2] == 2)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and f"--live {port}: cannot serve" in lines[0], err
+    assert "held by pid" in lines[0] and "Traceback" not in err, err
+    loser = next(i for i, d in enumerate(done) if d[2] == 2)
+    assert not (tmp_path / f"run{loser}").exists()
+
+
+def test_a_half_open_handshake_never_holds_a_live_run(procs, tmp_path):
+    """A client that connects and never completes its opening handshake: the run ends on
+    time, as completed, without a host held at its end."""
+    port = _free_port()
+    f = _scenario(tmp_path, 0.5, 1000.0)
+    run = procs.start(RUN + [str(f), "--backend", "composed", "--no-plots", "--rtf", "1",
+                             "--out", str(tmp_path / "out"), "--live", str(port)])
+    silent = []
+    deadline = time.monotonic() + 120
+    while run.poll() is None and time.monotonic() < deadline and len(silent) < 5:
+        try:
+            silent.append(socket.create_connection(("127.0.0.1", port), timeout=1))
+        except OSError:
+            time.sleep(0.05)
+    try:
+        out, err = run.communicate(timeout=120)
+    finally:
+        for s in silent:
+            s.close()
+    assert run.returncode == 0, out + err
+    assert silent and "had not exited" not in out + err

@@ -14,12 +14,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import signal
+import socket
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
 from graph_common import schema
-from graph_common.conventions import STOP_FAILED, ExitCode, disk_full, disk_full_message
+from graph_common.conventions import (HELD_BY, SAY_HOLDERS, STOP_FAILED, ExitCode, disk_full,
+                                      disk_full_message)
 from graph_common.process import adopt_parent
 from ppc_controller_node.plugin import ON_START_HANG
 from scenarios.backends.status import Ended, StatusWriter
@@ -38,6 +41,7 @@ class RunSpec:
     metadata: dict[str, dict]    # the recording's metadata documents: scenario (the one
     #                              controller's Resolved.record()), versions
     live: int | None = None      # serve the run to Foxglove on this port
+    live_fd: int | None = None   # the port's listening socket, inherited (None: bind it)
     rtf: float = 0.0             # pace to this real-time factor (0: unpaced)
 
     def live_server(self):
@@ -48,7 +52,8 @@ class RunSpec:
         # the live server (websockets) is loaded only for a live run
         from scenarios.recording.live import LiveServer
         from scenarios.recording.mcap_io import recorded_topics
-        return LiveServer(self.live, recorded_topics(self.measured))
+        sock = None if self.live_fd is None else socket.socket(fileno=self.live_fd)
+        return LiveServer(self.live, recorded_topics(self.measured), sock=sock)
 
     def write(self, path: Path) -> Path:
         """The spec as JSON at ``path``; returns it."""
@@ -67,6 +72,30 @@ class RunSpec:
         return schema.from_dict(cls, data, str(path))  # type: ignore[return-value]
 
 
+def say_holders(*_) -> None:
+    """One line on stderr (the host's log) per thread that keeps this process from exiting
+    (alive, not a daemon, not the main one): :data:`~graph_common.conventions.HELD_BY`, its
+    name, and what it runs (its innermost frame outside the threading module, or its
+    target)."""
+    frames = sys._current_frames()
+    for t in threading.enumerate():
+        if t is threading.main_thread() or t.daemon:
+            continue
+        frame, where = frames.get(t.ident), ""
+        while frame is not None:
+            code = frame.f_code
+            if not code.co_filename.endswith("threading.py"):
+                where = f"at {code.co_filename}:{frame.f_lineno} in {code.co_name}"
+                break
+            frame = frame.f_back
+        if not where:
+            target = getattr(t, "_target", None)          # threading.Thread's own field
+            name = ".".join(x for x in (getattr(target, "__module__", None),
+                                        getattr(target, "__qualname__", None)) if x)
+            where = f"running {name or repr(target)}"
+        print(f"{HELD_BY}{t.name!r} (not a daemon, {where})", file=sys.stderr, flush=True)
+
+
 class RunHost:
     """One run process's ending: :meth:`ended` says it once on the status pipe and gives the
     exit code. Made first thing in a host's ``main`` (it adopts the orchestrator as parent:
@@ -76,6 +105,7 @@ class RunHost:
         adopt_parent()
         self.output = output
         self.status = status or StatusWriter()
+        signal.signal(SAY_HOLDERS, say_holders)
 
     def ended(self, node: str, code: int, message: str) -> int:
         """The last status of this process: the node whose ending ended the run, why

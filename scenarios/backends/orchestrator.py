@@ -20,6 +20,7 @@ import platform
 import queue
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -30,7 +31,8 @@ from pathlib import Path
 
 import psutil
 
-from graph_common.conventions import STOP_FAILED, ExitCode, Outcome, disk_full
+from graph_common.conventions import (HELD_BY, SAY_HOLDERS, STOP_FAILED, ExitCode, Outcome,
+                                      disk_full)
 from graph_common.process import PARENT_PID
 from scenarios import build
 from scenarios.backends.host import RunSpec
@@ -81,10 +83,11 @@ def versions() -> dict[str, str]:
 class _Proc:
     """A node process with its log file (stdout and stderr); the process that reports a run's
     status (``status`` given) writes it on a pipe of its own, decoded into that queue as
-    ``(name, Status)``, or ``(name, ValueError)`` for a line that is not one."""
+    ``(name, Status)``, or ``(name, ValueError)`` for a line that is not one; ``fds`` it
+    inherits as they are (the live view's listening socket)."""
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log: Path,
-                 status: queue.Queue | None = None) -> None:
+                 status: queue.Queue | None = None, fds: tuple[int, ...] = ()) -> None:
         self.name = name
         self.log = log
         self._log_f = open(log, "w")
@@ -97,7 +100,8 @@ class _Proc:
             self.p = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL,
                                       stdout=self._log_f, stderr=self._log_f, text=True,
                                       start_new_session=True,
-                                      pass_fds=() if write_fd is None else (write_fd,))
+                                      pass_fds=(*fds, *(() if write_fd is None else
+                                                        (write_fd,))))
         finally:
             if write_fd is not None:
                 os.close(write_fd)
@@ -231,7 +235,7 @@ def recording_path(out: Path, controller: str) -> Path:
 
 
 def _prepare(r: Resolved, controller: str, out: Path, backend: str, rtf: float = 0.0,
-             live_port: int | None = None) -> tuple[Path, Path, dict[str, Path], Path]:
+             live: socket.socket | None = None) -> tuple[Path, Path, dict[str, Path], Path]:
     """Folder, MCAP path, params files and the run spec's file (:class:`RunSpec`) of one
     run."""
     work = out / "logs" / file_stem(controller)
@@ -246,21 +250,24 @@ def _prepare(r: Resolved, controller: str, out: Path, backend: str, rtf: float =
     spec = RunSpec(controller=controller, output=str(mcap), samples=r.samples,
                    measured=not r.sensors.is_pass_through(),
                    metadata={"scenario": r.only(controller).record(), "versions": versions()},
-                   live=live_port, rtf=float(rtf))
+                   live=None if live is None else live.getsockname()[1],
+                   live_fd=None if live is None else live.fileno(), rtf=float(rtf))
     return work, mcap, files, spec.write(work / "run.json")
 
 
 def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backend: str = "processes",
-            progress=None, live_port: int | None = None, rtf: float = 0.0) -> RunOutcome:
+            progress=None, live: socket.socket | None = None, rtf: float = 0.0) -> RunOutcome:
     """One controller run of resolved scenario ``r`` on ``backend``; returns its outcome
     (completed or diverged), else raises :class:`RunFailed` (with the outcome: failed or
     interrupted) once every process is gone and the recording is closed or recovered.
-    ``live_port``: serve the run to Foxglove on that port (:mod:`scenarios.recording.live`);
+    ``live``: serve the run to Foxglove on that listening socket (:mod:`scenarios.recording.
+    live`, the host inherits it);
     ``rtf`` > 0: pace it to that real-time factor (the samples do not change)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     out = Path(out).absolute()
-    work, mcap, files, spec = _prepare(r, controller, out, backend, rtf, live_port)
+    work, mcap, files, spec = _prepare(r, controller, out, backend, rtf, live)
+    held = () if live is None else (live.fileno(),)
     n = r.samples
     lines: queue.Queue = queue.Queue()
     procs: list[_Proc] = []
@@ -269,7 +276,8 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
     try:
         if backend == "inprocess":
             sim = _Proc("inprocess", [*python_module("scenarios.backends.inprocess"),
-                                      "--spec", str(spec)], env, work / "inprocess.log", lines)
+                                      "--spec", str(spec)], env, work / "inprocess.log", lines,
+                        held)
             procs.append(sim)
         else:
             # composed: everything in one process; processes: controller and injector in their
@@ -286,7 +294,7 @@ def run_one(r: Resolved, controller: str, out: Path, env: dict[str, str], backen
                 if backend == "composed" or name == "puma_sim":
                     args += ["--params-file", str(f)]
             name = "composed" if backend == "composed" else "puma_sim"
-            sim = _Proc(name, args + _LOG_LEVEL, env, work / f"{name}.log", lines)
+            sim = _Proc(name, args + _LOG_LEVEL, env, work / f"{name}.log", lines, held)
             procs.append(sim)
             _wait_for_ready(lines, procs, timeout_s=120.0)
         status, message = _supervise(sim, procs, lines, n, progress, _HOLDS[backend], mcap)
@@ -410,6 +418,26 @@ def _wait_for_ready(lines: queue.Queue, procs: list[_Proc], timeout_s: float) ->
     raise RunFailed(f"node recorder: not ready within {timeout_s:.0f} s")
 
 
+def _holders(sim: _Proc, wait_s: float = 1.0) -> str:
+    """What keeps the host ``sim`` from exiting, as it says it on :data:`SAY_HOLDERS` (its
+    threads' lines in its log), or "" if it says nothing within ``wait_s``."""
+    try:
+        os.kill(sim.p.pid, SAY_HOLDERS)
+    except OSError:
+        return ""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        try:
+            said = [ln[ln.index(HELD_BY):] for ln in sim.log.read_text(errors="replace")
+                    .splitlines() if HELD_BY in ln]
+        except OSError:
+            said = []
+        if said:
+            return "; ".join(said[:3])
+        time.sleep(0.05)
+    return ""
+
+
 def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progress,
                holds: str, mcap: Path) -> tuple[Outcome, str]:
     """Wait until the process that ends the run (the plant's; it closes the recording ``mcap``
@@ -439,6 +467,7 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
         if ended is not None and since > EXIT_GRACE_S and (
                 (mcap.is_file() and is_closed(mcap)) or since > 4 * EXIT_GRACE_S):
             held = True             # a thread of its own holds it: it has said how it ended
+            holders = _holders(sim)
             os.killpg(sim.p.pid, signal.SIGKILL)
             sim.p.wait()
             exited = True
@@ -450,8 +479,8 @@ def _supervise(sim: _Proc, procs: list[_Proc], lines: queue.Queue, n: int, progr
     if held:
         said = ExitCode.of_reason(ended.reason)
         code = said if said in (ExitCode.OK, ExitCode.DIVERGED) else code
-        message += (f" (its process had not exited {EXIT_GRACE_S:g} s after its end, held by "
-                    "a thread of its own, a plug-in law's?, and was stopped)")
+        message += (f" (its process had not exited {EXIT_GRACE_S:g} s after its end, "
+                    f"{holders or 'held by a thread of its own'}, and was stopped)")
     if code == ExitCode.OK:
         if ended is None or ended.reason != ExitCode.OK.reason:
             raise RunFailed(f"node {holds} exited (0) before the end of the run, without its "

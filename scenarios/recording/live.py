@@ -48,6 +48,9 @@ SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 SEND_BUFFER_BYTES = 16 * 1024 * 1024
 #: Seconds the server waits for a client's answer to its closing handshake.
 CLOSE_TIMEOUT_S = 2.0
+#: Seconds a client has to complete its opening handshake (a half-open one is dropped then,
+#: well inside the orchestrator's grace for a host that has ended).
+OPEN_TIMEOUT_S = 2.0
 #: The largest id of the protocol (subscription and channel ids are uint32).
 UINT32_MAX = (1 << 32) - 1
 #: Subscriptions, or subscription ids, one request may carry.
@@ -171,11 +174,12 @@ class _Client:
 
 class LiveServer:
     """A Foxglove WebSocket server with one channel per topic of ``topics`` (topic ->
-    (type, kind), as :data:`PROJECT_TOPICS`); :meth:`write` sends a message of a topic to the
-    clients subscribed to it."""
+    (type, kind), as :data:`PROJECT_TOPICS`) on ``host``:``port``, or on the listening socket
+    ``sock`` (the command holds the port, a run's host serves on it); :meth:`write` sends a
+    message of a topic to the clients subscribed to it."""
 
     def __init__(self, port: int, topics: dict[str, tuple[str, str]] = PROJECT_TOPICS,
-                 host: str = "127.0.0.1") -> None:
+                 host: str = "127.0.0.1", sock: socket.socket | None = None) -> None:
         self._lock = threading.Lock()
         self._clients: list[_Client] = []
         self._channels: dict[str, int] = {}
@@ -194,8 +198,10 @@ class LiveServer:
             "supportedEncodings": ["cdr"],
             "metadata": {"ROS_DISTRO": os.environ.get("ROS_DISTRO", "jazzy")},
             "sessionId": f"{os.getpid()}"})
-        self._server = serve(self._serve, host, port, subprotocols=list(SUBPROTOCOLS),
-                             compression=None, max_size=2 ** 20, close_timeout=CLOSE_TIMEOUT_S)
+        where = {"sock": sock} if sock is not None else {"host": host, "port": port}
+        self._server = serve(self._serve, **where, subprotocols=list(SUBPROTOCOLS),
+                             compression=None, max_size=2 ** 20, open_timeout=OPEN_TIMEOUT_S,
+                             close_timeout=CLOSE_TIMEOUT_S)
         self._thread = threading.Thread(target=self._server.serve_forever, daemon=True,
                                         name="live-server")
         self._thread.start()
