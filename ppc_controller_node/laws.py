@@ -6,11 +6,17 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import importlib
 import importlib.metadata
 import sys
+from pathlib import Path
 
-from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM, ControlLaw, gains_from_dict
+from fault_injector_node.faults import FaultInjector
+from fault_injector_node.sensors import SensorPath
+from ppc_controller_node.base import (PUMA560_TORQUE_LIMITS_NM, ControlLaw, KernelLaw, SampledLaw,
+                                      gains_from_dict)
+from puma_sim_node import plant
 from ppc_controller_node.logblf import BlfGains, LogBlf
 from ppc_controller_node.pid import Pid, PidGains
 from ppc_controller_node.ppc import (Ppc, PpcDeadZone, PpcDeadZoneGains, PpcGains, PpcLimited,
@@ -19,7 +25,6 @@ from ppc_controller_node.smpid import Smpid, SmpidGains
 from ppc_controller_node.tanblf import TanBlf
 from ppc_controller_node.trajectory import Trajectory, by_name
 from graph_common.conventions import TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES
-from ppc_controller_node.base import KernelLaw
 from ppc_controller_node.plugin import (LawError, PluginLaw, PluginShell, check_extra,
                                         check_gains, check_label, law_frames, shown,
                                         watched_start)
@@ -108,6 +113,38 @@ def label(name: str) -> str:
         return getattr(cls, "label", "") or cls.__name__
     except ValueError:
         return name
+
+
+def law_code(name: str) -> dict:
+    """Which code law ``name`` is: its class, its module, the module's file and the SHA-256
+    of that file (what a recording keeps of the law that ran)."""
+    cls = LAWS[name][0] if name in LAWS else plugin_class(name)
+    module = sys.modules.get(cls.__module__)
+    path = getattr(module, "__file__", None)
+    try:
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest() if path else None
+    except OSError:
+        digest = None
+    return {"law": name, "class": f"{cls.__module__}.{cls.__qualname__}", "file": path,
+            "sha256": digest}
+
+
+def _stages() -> dict[str, object]:
+    """The functions each stage of the closed loop runs, by name: what a law's module must
+    not replace (:func:`stage_changes`)."""
+    return {"FaultInjector.apply": FaultInjector.apply, "SensorPath.measure": SensorPath.measure,
+            "plant.step": plant.step, "plant.advance": plant.advance,
+            "SampledLaw.step": SampledLaw.step, "KernelLaw.update_raw": KernelLaw.update_raw}
+
+
+def stage_changes(before: dict[str, object]) -> list[str]:
+    """The stages (:func:`_stages`) whose function is no longer the one of ``before`` (a
+    snapshot taken by ``stage_snapshot`` before a law's module was imported)."""
+    now = _stages()
+    return [k for k, f in before.items() if now.get(k) is not f]
+
+
+stage_snapshot = _stages
 
 
 def make_gains(name: str, overrides: dict[str, object] | None = None, path: str = "") -> object:

@@ -255,6 +255,17 @@ def law_frames(tb) -> str:
     return "".join(traceback.format_tb(tb.tb_next if tb is not None else None))
 
 
+def _is_number(x: object) -> bool:
+    """A real number a law may return: a float or an int (not a bool), or numpy's scalar or
+    0-d array of a real kind; never a string (``float("100")`` would take one)."""
+    if isinstance(x, bool):
+        return False
+    if isinstance(x, (int, float)):
+        return True
+    kind = getattr(getattr(x, "dtype", None), "kind", None)
+    return kind in ("i", "u", "f") and getattr(x, "ndim", 0) == 0
+
+
 class PluginShell(SampledLaw):
     """A :class:`PluginLaw` seen as the built-in laws are (``update``, ``update_raw`` with the
     kernels' diagnostics layout, ``gains``, ``warm_up``): the controller node, the in-process
@@ -359,11 +370,11 @@ class PluginShell(SampledLaw):
         except Exception:
             raise bad("not (u, extras)") from None
         try:
-            if len(u) != 3:
+            if len(u) != 3 or not all(map(_is_number, (u[0], u[1], u[2]))):
                 raise ValueError
             u = (float(u[0]), float(u[1]), float(u[2]))
         except Exception:
-            raise bad("u is not 3 torques") from None
+            raise bad("u is not 3 torques (numbers: float, int or numpy's)") from None
         if not all(math.isfinite(v) for v in u):
             raise bad("u is not finite")
         if extra is not None and not isinstance(extra, dict):
@@ -375,9 +386,12 @@ class PluginShell(SampledLaw):
         if unknown:                               # a misspelt name would leave its value NaN
             raise bad(f"its extras name {', '.join(unknown)}, not in its EXTRA {self.EXTRA}")
         try:
-            x = tuple(float((extra or {}).get(n, math.nan)) for n in self.EXTRA)
+            values = [(extra or {}).get(n, math.nan) for n in self.EXTRA]
+            if not all(map(_is_number, values)):
+                raise ValueError
+            x = tuple(float(v) for v in values)
         except Exception:
-            raise bad(f"an extra of {self.EXTRA} is not a float") from None
+            raise bad(f"an extra of {self.EXTRA} is not a number") from None
         return u, x
 
     def _watch(self) -> None:

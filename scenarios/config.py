@@ -21,7 +21,7 @@ import yaml
 
 from fault_injector_node.faults import STAGES, FaultConfig, JointFaults
 from fault_injector_node.sensors import SENSOR_STAGES, JointSensor, SensorConfig
-from ppc_controller_node.laws import PAPER_LAWS, check_law, gains_class, make_gains
+from ppc_controller_node.laws import PAPER_LAWS, check_law, gains_class, label, make_gains
 from ppc_controller_node.ppc import PpcGains
 from ppc_controller_node.trajectory import by_name
 from graph_common import schema
@@ -218,6 +218,14 @@ def _check_ranges(s: Scenario) -> None:
         problem = _law_problem(c)
         need(problem is None, f"controllers[{i}]", f"unknown controller {c!r}: {problem}")
     need(len(set(s.controllers)) == len(s.controllers), "controllers", "lists a controller twice")
+    by_label: dict[str, list[str]] = {}
+    for c in s.controllers:
+        by_label.setdefault(label(c), []).append(c)
+    same = next((cs for cs in by_label.values() if len(cs) > 1), None)
+    need(same is None, "controllers", "" if same is None else (
+        f"{' and '.join(same)} share the label {label(same[0])!r}, so the tables and figures "
+        "could not tell them apart: give a plug-in law a label of its own (its class's "
+        "`label`)"))
     for law, overrides in s.gains.items():
         problem = _law_problem(law)
         need(problem is None, f"gains.{law}", f"unknown controller: {problem}")

@@ -238,24 +238,31 @@ class _FailingGet(dict):
 
 
 @pytest.mark.parametrize("returns, what", [
-    ((0.0, 0.0), "u is not 3 torques"),
+    ((0.0, 0.0), "u is not 3 torques (numbers: float, int or numpy's)"),
     (_Fails(), "not (u, extras)"),
-    ((_Fails(), {}), "u is not 3 torques"),
-    (((0.0, _Fails(), 0.0), {}), "u is not 3 torques"),
-    (((10 ** 400, 0.0, 0.0), {}), "u is not 3 torques"),          # OverflowError
-    (((1j, 0.0, 0.0), {}), "u is not 3 torques"),
-    (((0.0, 0.0, 0.0), {"e": 10 ** 400}), "an extra of ('e',) is not a float"),
-    (((0.0, 0.0, 0.0), _FailingGet(e=0.0)), "an extra of ('e',) is not a float"),
+    ((_Fails(), {}), "u is not 3 torques (numbers: float, int or numpy's)"),
+    (((0.0, _Fails(), 0.0), {}), "u is not 3 torques (numbers: float, int or numpy's)"),
+    (((10 ** 400, 0.0, 0.0), {}), "u is not 3 torques (numbers: float, int or numpy's)"),          # OverflowError
+    (((1j, 0.0, 0.0), {}), "u is not 3 torques (numbers: float, int or numpy's)"),
+    (((0.0, 0.0, 0.0), {"e": 10 ** 400}), "an extra of ('e',) is not a number"),
+    (((0.0, 0.0, 0.0), _FailingGet(e=0.0)), "an extra of ('e',) is not a number"),
     ((0.0, 0.0, 0.0), "not (u, extras)"),
     (None, "not (u, extras)"),
-    (((0.0, 0.0), {}), "u is not 3 torques"),
-    (("abc", {}), "u is not 3 torques"),
-    (((0.0, "x", 0.0), {}), "u is not 3 torques"),
+    (((0.0, 0.0), {}), "u is not 3 torques (numbers: float, int or numpy's)"),
+    (("abc", {}), "u is not 3 torques (numbers: float, int or numpy's)"),
+    (((0.0, "x", 0.0), {}), "u is not 3 torques (numbers: float, int or numpy's)"),
     (((0.0, math.nan, 0.0), {}), "u is not finite"),
     (((math.inf, 0.0, 0.0), None), "u is not finite"),
     (((0.0, 0.0, 0.0), [1.0]), "its extras are not a dict"),
-    (((0.0, 0.0, 0.0), {"e": "high"}), "an extra of ('e',) is not a float"),
+    (((0.0, 0.0, 0.0), {"e": "high"}), "an extra of ('e',) is not a number"),
     (((0.0, 0.0, 0.0), {"E": 1.0}), "its extras name 'E', not in its EXTRA ('e',)"),
+    # only real numbers: never a string that float() would read, a bool, a complex, a Decimal
+    *[((u, {}), "u is not 3 torques (numbers: float, int or numpy's)") for u in (
+        "100", ("1", "0", "0"), (1.0, "2", 3.0), (b"1", 0.0, 0.0), (True, 0.0, 0.0),
+        (__import__("decimal").Decimal(1), 0.0, 0.0), (__import__("numpy").str_("1"), 0, 0),
+        (__import__("numpy").bool_(True), 0.0, 0.0), (__import__("numpy").zeros(2), 0.0, 0.0))],
+    *[(((0.0, 0.0, 0.0), {"e": v}), "an extra of ('e',) is not a number")
+      for v in ("1.5", b"1", True, __import__("fractions").Fraction(1, 2), [1.0])],
     (((0.0, 0.0, 0.0), {"e": 1.0, 2: 0.0}), "its extras name 2, not in its EXTRA ('e',)"),
 ])
 def test_every_output_outside_the_contract_is_a_law_error_naming_the_law(returns, what):
@@ -380,3 +387,15 @@ def test_a_law_that_hangs_when_its_host_makes_it_is_named_on_every_backend(procs
     assert run["status"] == "failed"
     assert run["message"].startswith(f"node ppc_controller failed (law_error): law {law} hung: "
                                      "its constructor has not returned for 2 s"), run["message"]
+
+
+def test_every_real_number_kind_is_a_law_output():
+    """float, int and numpy's real scalars (and 0-d arrays) are outputs, bit for bit."""
+    import numpy as np
+    from ppc_controller_node.trajectory import SLOW
+    for u in ((1.5, -2, 3.0), (np.float64(1.5), np.int32(-2), np.float32(3.0)),
+              tuple(np.array([1.5, -2.0, 3.0])), (np.array(1.5), np.uint8(2), 3)):
+        law = _Echo(None, SLOW, (u, {"e": np.float64(0.25)}))
+        law.EXTRA = ("e",)
+        got, d = PluginShell(law, "mine:Echo").step(0, (0.0,) * 3, (0.0,) * 3)[:2]
+        assert got == tuple(float(x) for x in u) and all(type(x) is float for x in got)

@@ -29,6 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fault_injector_node.node import FaultInjectorNode
 from ppc_controller_node.node import ControllerNode
+from ppc_controller_node.laws import stage_changes, stage_snapshot
 from ppc_controller_node.plugin import LawError, PluginShell
 from graph_common import compiling
 from graph_common import ros_common as rc
@@ -197,6 +198,17 @@ def _close(g: _Graph, sink, halt: rc.Halt) -> None:
     rclpy.try_shutdown()
 
 
+def _say_stage_changes(changed: list[str], sink) -> None:
+    """A stage of the graph that a law's module replaced while it was imported: said in the
+    recording (metadata ``stage_changes``) and in the log, since the run is no longer the
+    graph's own."""
+    if changed:
+        sink.metadata("stage_changes", {"replaced": changed, "when": (
+            "while the law's module was imported: this run's stages are not the graph's own")})
+        print(f"composed: the law's module replaced {', '.join(changed)}: the recording "
+              "says so (metadata stage_changes)", file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     args, host, ros_args = _arguments(argv)
     spec = RunSpec.read(args.spec)
@@ -213,8 +225,10 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=["composed", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     g = _Graph()
     run.law_hang_ends_the_run()
+    stages = stage_snapshot()
     try:
         if _make_nodes(g, run, host, sink, spec.samples, spec.measured):
+            _say_stage_changes(stage_changes(stages), sink)
             started()                   # made: the orchestrator's death is now SIGTERM
             ex = rc.make_executor()
             for n in g.nodes:

@@ -31,7 +31,7 @@ from graph_common.process import started
 from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
                                      block_signal, run_loop)
 from scenarios.backends.host import RunHost, RunSpec
-from scenarios.backends.orchestrator import versions
+from scenarios.backends.orchestrator import run_metadata
 from scenarios.backends.status import Progress
 from scenarios.config import Resolved
 from scenarios.recording.mcap_io import McapSink, recorded_topics
@@ -155,8 +155,8 @@ class _Recording:
                              library="puma-ppc in-process backend")
         self.sink.live = live
         self._closing = threading.Lock()
-        self.sink.metadata("scenario", r.only(controller).record())
-        self.sink.metadata("versions", versions())
+        for name, doc in run_metadata(r, controller).items():
+            self.sink.metadata(name, doc)
         self.sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(r.plant), 0)
         self.sink.write(rc.TOPIC_ROBOT_DESCRIPTION, cdr.encode_string(visualization.urdf()), 0)
         self.sink.write(rc.TOPIC_TF_STATIC, visualization.tf_static(), 0)

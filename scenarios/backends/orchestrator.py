@@ -37,6 +37,7 @@ from graph_common.process import PARENT_PID
 from scenarios import build
 from scenarios.backends.host import RunSpec
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
+from ppc_controller_node.laws import law_code
 from scenarios.config import Resolved
 from graph_common.formats.mcap_recover import is_closed, recover
 from graph_common.formats.mcap_reader import read_metadata
@@ -78,6 +79,14 @@ def versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[pkg] = "not installed"
     return out
+
+
+def run_metadata(r: Resolved, controller: str) -> dict[str, dict]:
+    """The metadata documents of the recording of ``controller``'s run in ``r``: the scenario
+    of that run, the software versions, and which code the law is (its module's file and
+    source hash, :func:`~ppc_controller_node.laws.law_code`)."""
+    return {"scenario": r.only(controller).record(), "versions": versions(),
+            "code": law_code(controller)}
 
 
 class _Proc:
@@ -249,7 +258,7 @@ def _prepare(r: Resolved, controller: str, out: Path, backend: str, rtf: float =
     mcap = recording_path(out, controller)
     spec = RunSpec(controller=controller, output=str(mcap), samples=r.samples,
                    measured=not r.sensors.is_pass_through(),
-                   metadata={"scenario": r.only(controller).record(), "versions": versions()},
+                   metadata=run_metadata(r, controller),
                    live=None if live is None else live.getsockname()[1],
                    live_fd=None if live is None else live.fileno(), rtf=float(rtf))
     return work, mcap, files, spec.write(work / "run.json")

@@ -1,0 +1,83 @@
+"""A plug-in law is told apart and accounted for: labels are unique in a scenario, the
+recording names the law's code (its file and the hash of its source), and a law whose module
+replaces a stage of the graph is said to have done so in the recording."""
+from __future__ import annotations
+
+import hashlib
+import json
+import textwrap
+
+import pytest
+
+from graph_common.formats.mcap_reader import read_metadata
+from scenarios.config import ScenarioError, load_scenario, resolve
+from test_e2e import RUN
+
+LAW = '''
+from ppc_controller_node.plugin import PluginLaw
+
+class {cls}(PluginLaw):
+    label = {label!r}
+
+    def update(self, t_s, dt_s, q, qd, ref):
+        x, xd, _ = ref
+        return tuple(900.0 * (x[i] - q[i]) + 90.0 * (xd[i] - qd[i]) for i in range(3)), {{}}
+'''
+PATCHES = '''
+import fault_injector_node.faults as _faults
+_apply = _faults.FaultInjector.apply
+
+def _halved(self, t, q, qd, u):
+    return _apply(self, t, q, qd, tuple(0.5 * x for x in u))
+_faults.FaultInjector.apply = _halved
+'''
+
+
+@pytest.fixture
+def laws(tmp_path, monkeypatch):
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "one.py").write_text(LAW.format(cls="Pd", label="Pd"))
+    (folder / "two.py").write_text(LAW.format(cls="Pd", label="Pd"))
+    (folder / "fake.py").write_text(LAW.format(cls="Pid", label="PID"))
+    (folder / "own.py").write_text(LAW.format(cls="Pd", label="Own PD"))
+    (folder / "patching.py").write_text(LAW.format(cls="Pd", label="Patching") + PATCHES)
+    monkeypatch.syspath_prepend(str(folder))
+    return folder
+
+
+@pytest.mark.parametrize("controllers, shared", [
+    (["one:Pd", "two:Pd"], "'Pd'"), (["pid", "fake:Pid"], "'PID'"),
+    (["fake:Pid", "ppc", "pid"], "'PID'")])
+def test_two_laws_of_one_label_are_refused_naming_both(laws, tmp_path, controllers, shared):
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nduration_s: 0.01\n")
+    with pytest.raises(ScenarioError, match=rf"controllers: .* share the label {shared}"):
+        resolve(load_scenario(f), controllers=controllers, output_dir=str(tmp_path / "o"))
+    ok = resolve(load_scenario(f), controllers=["one:Pd", "own:Pd", "pid"],
+                 output_dir=str(tmp_path / "o"))
+    assert ok.controllers == ("one:Pd", "own:Pd", "pid")
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+def test_the_recording_names_the_code_of_the_law_that_ran(procs, laws, tmp_path, backend):
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nduration_s: 0.05\ncontrol_rate_hz: 1000\n")
+    env = {**procs.env, "PYTHONPATH": f"{laws}:{procs.env.get('PYTHONPATH', '')}"}
+    p = procs.start(RUN + [str(f), "--controllers", "own:Pd,patching:Pd,ppc", "--backend",
+                           backend, "--out", str(tmp_path / "out"), "--no-plots"], env=env)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 0, out + err
+    for stem, path in (("own.Pd", laws / "own.py"), ("patching.Pd", laws / "patching.py")):
+        code = read_metadata(tmp_path / "out" / f"{stem}.mcap")["code"]
+        assert code["file"] == str(path) and code["class"] == stem
+        assert code["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    ppc = read_metadata(tmp_path / "out" / "ppc.mcap")["code"]
+    assert ppc["class"] == "ppc_controller_node.ppc.Ppc" and len(ppc["sha256"]) == 64
+    patched = read_metadata(tmp_path / "out" / "patching.Pd.mcap")
+    own = read_metadata(tmp_path / "out" / "own.Pd.mcap")
+    assert "stage_changes" not in own
+    if backend == "composed":         # the injector's stage runs in the law's process there
+        assert patched["stage_changes"]["replaced"] == ["FaultInjector.apply"]
+        log = (tmp_path / "out" / "logs" / "patching.Pd" / "composed.log").read_text()
+        assert "replaced FaultInjector.apply" in log
