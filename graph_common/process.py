@@ -29,6 +29,18 @@ import sys
 #: The environment variable holding the orchestrator's pid, for its children.
 PARENT_PID = "PUMA_PPC_PARENT_PID"
 _PR_SET_PDEATHSIG = 1
+_PR_SET_CHILD_SUBREAPER = 36
+
+
+def adopt_orphans() -> None:
+    """Make this process the subreaper of everything below it (Linux): a process that one of
+    its children started and that outlives its parent (a helper a plug-in law started in a
+    session of its own) becomes this process's child instead of init's, so that the command
+    can end it (``scenarios.command``); nothing elsewhere."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, 1)
+    except (OSError, AttributeError):
+        pass
 
 
 def adopt_parent() -> None:

@@ -21,10 +21,11 @@ import math
 import os
 import signal
 import sys
+import threading
 import typing
 from pathlib import Path
 
-from graph_common.process import libraries_problem
+from graph_common.process import adopt_orphans, libraries_problem
 from graph_common.schema import SchemaError
 
 #: A refused input or environment.
@@ -220,6 +221,7 @@ def start() -> None:
     (:func:`graph_common.process.libraries_problem`), or the current folder is gone."""
     sys.excepthook = _uncaught
     _standard_streams()
+    adopt_orphans()            # what its runs leave behind comes back to it, to be ended
     try:
         os.getcwd()            # paths (a scenario, an output folder) are relative to it
     except OSError as err:
@@ -230,14 +232,47 @@ def start() -> None:
         sys.exit(refuse(problem))
 
 
+def _leave(code: int) -> int:
+    """The command's end: every process still below it ended (what a plug-in law or a
+    library started and left; its own runs have ended theirs), and if a thread that is not
+    a daemon is still alive (one a law's constructor started), the exit taken at once with
+    the streams flushed, so that nothing holds the command's exit; else ``code``."""
+    import psutil              # loaded at the end only: start() imports nothing but the stdlib
+    try:
+        strays = psutil.Process().children(recursive=True)
+        for p in strays:
+            try:
+                p.kill()
+            except psutil.Error:
+                pass
+        psutil.wait_procs(strays, timeout=5)
+    except psutil.Error:
+        pass
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate()
+           if t is not threading.main_thread()):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+    return code
+
+
 def boundary(main):
     """``main(argv) -> int`` with the commands' one error boundary: :class:`Refused`, a
     refused scenario or parameter (:class:`~graph_common.schema.SchemaError`) and an OSError
     (a folder that cannot be written, a full disk) are one line and :data:`REFUSED`;
     KeyboardInterrupt is one line and :data:`INTERRUPTED`; :class:`Failed` one line and
-    :data:`FAILED`; ``SystemExit`` passes."""
+    :data:`FAILED`; ``SystemExit`` passes. Run as a script, the command ends what its runs
+    left behind before it returns (:func:`_leave`)."""
     @functools.wraps(main)
     def guarded(argv: list[str] | None = None) -> int:
+        code = _guarded(argv)
+        # the command's own process (a script's, not a test's or a caller's): its end is ours
+        return _leave(code) if main.__module__ == "__main__" else code
+
+    def _guarded(argv: list[str] | None) -> int:
         try:
             return main(argv)
         except KeyboardInterrupt:

@@ -4,8 +4,7 @@ replaces a stage of the graph is said to have done so in the recording."""
 from __future__ import annotations
 
 import hashlib
-import json
-import textwrap
+import os
 
 import pytest
 
@@ -81,3 +80,67 @@ def test_the_recording_names_the_code_of_the_law_that_ran(procs, laws, tmp_path,
         assert patched["stage_changes"]["replaced"] == ["FaultInjector.apply"]
         log = (tmp_path / "out" / "logs" / "patching.Pd" / "composed.log").read_text()
         assert "replaced FaultInjector.apply" in log
+
+
+LEAVES = '''
+import os, subprocess, sys, threading, time
+from ppc_controller_node.plugin import PluginLaw
+
+class Leaves(PluginLaw):
+    label = "Leaves"
+
+    def __init__(self, gains, trajectory):
+        super().__init__(gains, trajectory)
+        threading.Thread(target=time.sleep, args=(600,), name="kept").start()
+        subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)",
+                          os.environ["LEAVES_MARK"]], start_new_session=True)
+
+    def update(self, t_s, dt_s, q, qd, ref):
+        x, xd, _ = ref
+        return tuple(900.0 * (x[i] - q[i]) + 90.0 * (xd[i] - qd[i]) for i in range(3)), {}
+'''
+
+
+def _marked(mark: str) -> list[str]:
+    from pathlib import Path
+    out = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if mark.encode() in cmdline.read_bytes():
+                out.append(cmdline.parent.name)
+        except OSError:
+            pass
+    return out
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])
+def test_what_a_law_starts_never_holds_the_command_nor_outlives_it(procs, tmp_path, backend):
+    """A law whose constructor starts a thread that is no daemon and a process in a session
+    of its own (in run.py, where the law is checked, and in its run's processes): run.py
+    exits when its runs are done, and no such process is left."""
+    import time
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "leaves.py").write_text(LEAVES)
+    mark = f"leaves-mark-{tmp_path.name}-{backend}"
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nduration_s: 0.05\ncontrol_rate_hz: 1000\n")
+    env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}",
+           "LEAVES_MARK": mark}
+    t0 = time.monotonic()
+    p = procs.start(RUN + [str(f), "--controllers", "leaves:Leaves", "--backend", backend,
+                           "--out", str(tmp_path / "out"), "--no-plots"], env=env)
+    try:
+        out, err = p.communicate(timeout=240)
+    finally:
+        for pid in _marked(mark):                  # never left behind by this test
+            try:
+                os.kill(int(pid), 9)
+            except OSError:
+                pass
+    assert p.returncode == 0, out + err
+    assert "summary:" in out and time.monotonic() - t0 < 200
+    deadline = time.monotonic() + 5
+    while _marked(mark) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _marked(mark) == []
