@@ -423,8 +423,10 @@ def test_score_py_names_what_is_not_one_of_its_recordings(tmp_path, what):
              "--out", str(tmp_path / "scored"), "--no-plots"]
     p = subprocess.run(score, capture_output=True, text=True, timeout=120)
     assert "Traceback" not in p.stdout + p.stderr
-    if what == "other_tool":
-        assert p.returncode == 0, p.stderr
+    if what == "other_tool":              # scored as nothing: said, and the exit says so
+        assert p.returncode == 1, p.stderr
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and "not scored" in lines[0] and str(f) in lines[0], lines
         (r,) = json.loads((tmp_path / "scored" / "summary.json").read_text())["runs"]
         assert "rms_rad" not in r and "not a recording" in r["message"], r
     else:
@@ -438,9 +440,9 @@ def test_a_disk_that_fills_during_a_run_is_named_as_such(procs, tmp_path, backen
     the recorder and the full disk, summary.json says so, no traceback in any log."""
     out = tmp_path / "out"
     out.mkdir()
-    (out / "pid.mcap").symlink_to("/dev/full")
+    (out / "pid.mcap").symlink_to("/dev/full")       # not a recording: replaced when told
     p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", backend, "--out", str(out),
-                           "--no-plots"])
+                           "--no-plots", "--overwrite"])
     stdout, stderr = p.communicate(timeout=600)
     assert p.returncode == 1, stdout + stderr
     (r,) = _summary(out)["runs"]
