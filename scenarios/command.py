@@ -232,14 +232,24 @@ def start() -> None:
         sys.exit(refuse(problem))
 
 
+def _session(p) -> int | None:
+    try:
+        return os.getsid(p.pid)
+    except OSError:
+        return None
+
+
 def _leave(code: int) -> int:
-    """The command's end: every process still below it ended (what a plug-in law or a
-    library started and left; its own runs have ended theirs), and if a thread that is not
-    a daemon is still alive (one a law's constructor started), the exit taken at once with
-    the streams flushed, so that nothing holds the command's exit; else ``code``."""
+    """The command's end: every process still below it in a session of its own ended (what a
+    plug-in law started and left, handed back to the command as their subreaper; its runs
+    have ended their own sessions, and the libraries' helpers, multiprocessing's resource
+    tracker, end with the command), and if a thread that is not a daemon is still alive (one a
+    law's constructor started), the exit taken at once with the streams flushed, so that
+    nothing holds the command's exit; else ``code``."""
     import psutil              # loaded at the end only: start() imports nothing but the stdlib
     try:
-        strays = psutil.Process().children(recursive=True)
+        mine = os.getsid(0)
+        strays = [p for p in psutil.Process().children(recursive=True) if _session(p) != mine]
         for p in strays:
             try:
                 p.kill()

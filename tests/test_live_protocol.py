@@ -11,6 +11,7 @@ import threading
 import time
 
 import pytest
+from websockets.exceptions import InvalidHandshake
 from websockets.sync.client import connect
 
 from graph_common import conventions as rc
@@ -174,7 +175,7 @@ def test_a_fuzzing_viewer_on_a_live_run_changes_nothing_of_it(procs, tmp_path, b
     while run.poll() is None and time.monotonic() < deadline:
         try:
             ws = connect(f"ws://127.0.0.1:{port}", open_timeout=2, subprotocols=SUBPROTOCOLS)
-        except OSError:
+        except (OSError, EOFError, InvalidHandshake):    # between runs, or the run has ended
             time.sleep(0.1)
             continue
         try:

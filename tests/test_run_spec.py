@@ -3,6 +3,7 @@ once and read once (``scenarios.backends.host.RunSpec``)."""
 from __future__ import annotations
 
 import json
+import socket
 
 import pytest
 
@@ -17,13 +18,17 @@ def test_the_spec_of_a_run_says_what_its_host_needs_and_reads_back_the_same(tmp_
                                                                             measured):
     r = resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=0.5)
     law = r.controllers[0]
-    work, mcap, files, path = orchestrator._prepare(r, law, tmp_path, "composed", 2.0, 8765)
-    spec = RunSpec.read(path)
-    assert spec == RunSpec(law, str(mcap), r.samples, measured, spec.metadata, 8765, 2.0)
+    with socket.socket() as live:
+        live.bind(("127.0.0.1", 0))
+        port = live.getsockname()[1]
+        work, mcap, files, path = orchestrator._prepare(r, law, tmp_path, "composed", 2.0, live)
+        spec = RunSpec.read(path)
+        assert spec == RunSpec(law, str(mcap), r.samples, measured, spec.metadata, port,
+                               live.fileno(), 2.0)
     assert spec.metadata["scenario"] == r.only(law).record()
     assert Resolved.from_record(spec.metadata["scenario"]).only(law).record() == \
         spec.metadata["scenario"]                   # the in-process host's scenario, whole
-    assert set(spec.metadata) == {"scenario", "versions"}
+    assert set(spec.metadata) == {"scenario", "versions", "code"}
     assert sorted(p.name for p in work.iterdir()) == sorted([path.name, *(
         f.name for f in files.values())])           # no second copy of the run's inputs
 

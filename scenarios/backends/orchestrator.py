@@ -186,7 +186,9 @@ def stop_all(procs: list[_Proc], failed: _Proc | None = None) -> None:
     for pr in ([failed] if failed is not None else []) + [p for p in procs if p is not failed]:
         if pr.alive():
             try:
-                if pr is failed:
+                if _is_stopped(pr):              # frozen: it cannot stop itself, so at once
+                    os.killpg(pr.p.pid, signal.SIGKILL)
+                elif pr is failed:
                     os.kill(pr.p.pid, STOP_FAILED)
                 else:
                     os.killpg(pr.p.pid, signal.SIGINT)
@@ -356,18 +358,20 @@ def _closed_and_complete(mcap: Path) -> bool:
         return False
 
 
+def _is_stopped(pr: _Proc) -> bool:
+    """Whether the process of ``pr`` is stopped (state T: SIGSTOP, a debugger)."""
+    try:
+        return psutil.Process(pr.p.pid).status() in (psutil.STATUS_STOPPED,
+                                                     psutil.STATUS_TRACING_STOP)
+    except psutil.Error:
+        return False
+
+
 def _stopped_note(procs: list[_Proc]) -> str:
     """Names the node processes that are stopped (state T: SIGSTOP, a debugger), for a run
     that failed: a node frozen in the middle of a publication may have reached one subscriber
     (the recorder) and not the other, so the watchdog alone can blame the wrong node."""
-    stopped = []
-    for pr in procs:
-        try:
-            state = psutil.Process(pr.p.pid).status()
-        except psutil.Error:
-            continue
-        if state in (psutil.STATUS_STOPPED, psutil.STATUS_TRACING_STOP):
-            stopped.append(pr.name)
+    stopped = [pr.name for pr in procs if _is_stopped(pr)]
     return "".join(f"; node {name}'s process is stopped (SIGSTOP or a debugger)"
                    for name in stopped)
 
