@@ -55,7 +55,8 @@ constructor raises or exits. The law gets copies of its inputs (tuples of floats
 cannot change); whatever its ``update`` raises (any exception, a ``BaseException`` such as
 ``asyncio.CancelledError``, a ``KeyboardInterrupt`` where the host takes Ctrl-C itself:
 in-process and composed), a ``sys.exit``, or an output outside the contract (not 3 finite
-torques, extras not a dict of floats named in ``EXTRA``) ends the run as ``law_error``
+torques, extras not a dict of numbers named in ``EXTRA``; a number is a float, an int or
+numpy's real scalar, never a string, a bool or a Decimal) ends the run as ``law_error``
 (ExitCode.LAW_ERROR) with one line naming the law, the sample time and what happened, and the
 law's own traceback in the controller's log; a call that has not returned within
 :attr:`PluginShell.hang_after_s` (5 s, at most half the scenario's ``watchdog_timeout_s``
@@ -65,7 +66,20 @@ not finished importing, or a constructor that has not returned, within :data:`ST
 (``Gains = None``) and a law that prints run as any other: status goes on a channel of its own
 (:mod:`scenarios.backends.status`). What a law leaves behind is ended by the orchestrator: a
 process it started, when its host exits; a thread that keeps its host from exiting, 10 s after
-the host's end status and its recording's close (the run keeps the status it ended with, with a note).
+the host's end status and its recording's close (the run keeps the status it ended with, with a
+note naming the thread and where it runs).
+
+What this containment guarantees, and what it does not. Guaranteed: the law's failures, hangs
+and bad outputs end its own run, named; nothing it starts outlives the command (a process in a
+session of its own comes back to the command, which is its subreaper, and is ended at its end;
+a thread of its own never holds the command's exit); every recording names the law's code
+(its class, module file and the SHA-256 of its source: metadata ``code``), and a composed
+recording says when the law's module replaced a stage of the graph while it was imported
+(metadata ``stage_changes``); two laws of one label are refused in one scenario. Not
+guaranteed: a law's module is Python running with the user's rights, imported (and its
+constructor run, to check it) in the command's process as well as its run's; it can read and
+write files, use the network, change other modules in ways the stage check does not see, or
+take the machine's memory and cores. It is the user's own code, not an untrusted one.
 """
 from __future__ import annotations
 
