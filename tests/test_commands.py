@@ -152,6 +152,13 @@ def test_every_check_is_listed_by_run_check(tmp_path):
     assert lines[at].split()[1] == "PROBLEM" and "/proc/self/no_cache" in lines[at + 1], lines
 
 
+def _in_group(q, pgid: int) -> bool:
+    try:
+        return os.getpgid(q.pid) == pgid
+    except OSError:
+        return False
+
+
 def test_ctrl_c_during_a_sweep_is_one_line_and_exit_130_with_no_worker_left(procs, tmp_path):
     """Ctrl-C from a terminal reaches the command and its pool's workers (one process group):
     one line, exit 130, no worker's traceback, no worker left; the same for a SIGINT sent to
@@ -178,4 +185,7 @@ def test_ctrl_c_during_a_sweep_is_one_line_and_exit_130_with_no_worker_left(proc
                 break                                   # nothing of the group is left
             time.sleep(0.1)
         else:
-            pytest.fail(f"a process of the sweep's group outlived it (delay {delay})")
+            import psutil
+            left = [f"{q.pid} {q.status()} {' '.join(q.cmdline())[:100]}"
+                    for q in psutil.process_iter() if _in_group(q, p.pid)]
+            pytest.fail(f"a process of the sweep's group outlived it (delay {delay}): {left}")
