@@ -11,6 +11,7 @@ import pytest
 from graph_common.formats.mcap_reader import read_metadata
 from scenarios.config import ScenarioError, load_scenario, resolve
 from test_e2e import RUN
+from test_hostile_laws import _left_running
 
 LAW = '''
 from ppc_controller_node.plugin import PluginLaw
@@ -101,18 +102,6 @@ class Leaves(PluginLaw):
 '''
 
 
-def _marked(mark: str) -> list[str]:
-    from pathlib import Path
-    out = []
-    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
-        try:
-            if mark.encode() in cmdline.read_bytes():
-                out.append(cmdline.parent.name)
-        except OSError:
-            pass
-    return out
-
-
 @pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])
 def test_what_a_law_starts_never_holds_the_command_nor_outlives_it(procs, tmp_path, backend):
     """A law whose constructor starts a thread that is no daemon and a process in a session
@@ -133,7 +122,7 @@ def test_what_a_law_starts_never_holds_the_command_nor_outlives_it(procs, tmp_pa
     try:
         out, err = p.communicate(timeout=240)
     finally:
-        for pid in _marked(mark):                  # never left behind by this test
+        for pid in _left_running(mark):                  # never left behind by this test
             try:
                 os.kill(int(pid), 9)
             except OSError:
@@ -141,6 +130,6 @@ def test_what_a_law_starts_never_holds_the_command_nor_outlives_it(procs, tmp_pa
     assert p.returncode == 0, out + err
     assert "summary:" in out and time.monotonic() - t0 < 200
     deadline = time.monotonic() + 5
-    while _marked(mark) and time.monotonic() < deadline:
+    while _left_running(mark) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _marked(mark) == []
+    assert _left_running(mark) == []
