@@ -221,7 +221,6 @@ def start() -> None:
     (:func:`graph_common.process.libraries_problem`), or the current folder is gone."""
     sys.excepthook = _uncaught
     _standard_streams()
-    adopt_orphans()            # what its runs leave behind comes back to it, to be ended
     try:
         os.getcwd()            # paths (a scenario, an output folder) are relative to it
     except OSError as err:
@@ -278,9 +277,13 @@ def boundary(main):
     left behind before it returns (:func:`_leave`)."""
     @functools.wraps(main)
     def guarded(argv: list[str] | None = None) -> int:
+        # the command's own process (a script's, not a test's or a caller's): what its runs
+        # leave behind comes back to it (it is their subreaper), and its end is ours
+        own = main.__module__ == "__main__"
+        if own:
+            adopt_orphans()
         code = _guarded(argv)
-        # the command's own process (a script's, not a test's or a caller's): its end is ours
-        return _leave(code) if main.__module__ == "__main__" else code
+        return _leave(code) if own else code
 
     def _guarded(argv: list[str] | None) -> int:
         try:

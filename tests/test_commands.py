@@ -186,6 +186,20 @@ def test_ctrl_c_during_a_sweep_is_one_line_and_exit_130_with_no_worker_left(proc
             time.sleep(0.1)
         else:
             import psutil
-            left = [f"{q.pid} {q.status()} {' '.join(q.cmdline())[:100]}"
+            left = [f"{q.pid} {q.status()} parent {q.ppid()}: {q.name()}"
                     for q in psutil.process_iter() if _in_group(q, p.pid)]
             pytest.fail(f"a process of the sweep's group outlived it (delay {delay}): {left}")
+
+
+def test_a_command_imported_by_a_caller_does_not_adopt_its_orphans():
+    """Importing a command (a test, a script of the user's) leaves the caller as it was: only
+    a command run as a script becomes the subreaper of its runs (an importing pytest worker
+    once adopted a sweep's pool workers and kept them as zombies)."""
+    code = ("import ctypes, sys; sys.path.insert(0, %r)\n"
+            "import scenarios.run, scenarios.sweep, scenarios.score\n"
+            "v = ctypes.c_int(-1)\n"
+            "ctypes.CDLL('libc.so.6').prctl(37, ctypes.byref(v))\n"   # PR_GET_CHILD_SUBREAPER
+            "print(v.value)" % str(ROOT))
+    out = subprocess.run([PY, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    assert out.returncode == 0 and out.stdout.strip() == "0", out.stdout + out.stderr
