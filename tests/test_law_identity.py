@@ -116,7 +116,6 @@ def test_what_a_law_starts_never_holds_the_command_nor_outlives_it(procs, tmp_pa
     f.write_text("name: s\nduration_s: 0.05\ncontrol_rate_hz: 1000\n")
     env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}",
            "LEAVES_MARK": mark}
-    t0 = time.monotonic()
     p = procs.start(RUN + [str(f), "--controllers", "leaves:Leaves", "--backend", backend,
                            "--out", str(tmp_path / "out"), "--no-plots"], env=env)
     try:
@@ -128,7 +127,7 @@ def test_what_a_law_starts_never_holds_the_command_nor_outlives_it(procs, tmp_pa
             except OSError:
                 pass
     assert p.returncode == 0, out + err
-    assert "summary:" in out and time.monotonic() - t0 < 200
+    assert "summary:" in out          # it exited by itself (communicate's timeout otherwise)
     deadline = time.monotonic() + 5
     while _left_running(mark) and time.monotonic() < deadline:
         time.sleep(0.1)
