@@ -49,7 +49,9 @@ def _sequence(value: object) -> bool:
     return type(value).__module__ == "numpy" and getattr(value, "ndim", None) == 1
 
 
-def _number(value: object) -> bool:
+def is_number(value: object) -> bool:
+    """Whether ``value`` is a real number: a float or an int (not a bool), or numpy's real
+    scalar or 0-d array; never a string."""
     if isinstance(value, bool):
         return False
     if isinstance(value, (int, float)):
@@ -91,7 +93,7 @@ def convert(value: object, tp: object, path: str) -> object:
             raise SchemaError(f"{where}keys must be strings, got {show(bad[0])}")
         return dict(value)
     if tp is float:
-        if not _number(value):
+        if not is_number(value):
             raise SchemaError(f"{where}expected a number, got {show(value)}")
         try:
             out = float(value)  # type: ignore[arg-type]
@@ -102,7 +104,7 @@ def convert(value: object, tp: object, path: str) -> object:
         return out
     if tp is int:
         integral = isinstance(value, int) or (
-            _number(value) and not isinstance(value, float)
+            is_number(value) and not isinstance(value, float)
             and value.dtype.kind in "iu")  # type: ignore[union-attr]
         if isinstance(value, bool) or not integral:
             raise SchemaError(f"{where}expected an integer, got {show(value)}")

@@ -269,17 +269,6 @@ def law_frames(tb) -> str:
     return "".join(traceback.format_tb(tb.tb_next if tb is not None else None))
 
 
-def _is_number(x: object) -> bool:
-    """A real number a law may return: a float or an int (not a bool), or numpy's scalar or
-    0-d array of a real kind; never a string (``float("100")`` would take one)."""
-    if isinstance(x, bool):
-        return False
-    if isinstance(x, (int, float)):
-        return True
-    kind = getattr(getattr(x, "dtype", None), "kind", None)
-    return kind in ("i", "u", "f") and getattr(x, "ndim", 0) == 0
-
-
 class PluginShell(SampledLaw):
     """A :class:`PluginLaw` seen as the built-in laws are (``update``, ``update_raw`` with the
     kernels' diagnostics layout, ``gains``, ``warm_up``): the controller node, the in-process
@@ -384,7 +373,7 @@ class PluginShell(SampledLaw):
         except Exception:
             raise bad("not (u, extras)") from None
         try:
-            if len(u) != 3 or not all(map(_is_number, (u[0], u[1], u[2]))):
+            if len(u) != 3 or not all(map(schema.is_number, (u[0], u[1], u[2]))):
                 raise ValueError
             u = (float(u[0]), float(u[1]), float(u[2]))
         except Exception:
@@ -401,7 +390,7 @@ class PluginShell(SampledLaw):
             raise bad(f"its extras name {', '.join(unknown)}, not in its EXTRA {self.EXTRA}")
         try:
             values = [(extra or {}).get(n, math.nan) for n in self.EXTRA]
-            if not all(map(_is_number, values)):
+            if not all(map(schema.is_number, values)):
                 raise ValueError
             x = tuple(float(v) for v in values)
         except Exception:
