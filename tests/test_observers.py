@@ -31,12 +31,14 @@ WAVES = [
 ]
 
 
-def _observe(procs, run: threading.Thread) -> list[tuple[tuple, dict | None]]:
-    """Start the waves of :data:`WAVES` while ``run`` is alive; each observer's report."""
+def _observe(procs, run: threading.Thread, now=lambda: 0) -> list[tuple[tuple, dict | None]]:
+    """Start the waves of :data:`WAVES` while ``run`` is alive; each observer's report, with
+    ``joined_ns``: the run's simulation time, as ``now()`` last heard it, when its wave began."""
     reports = []
     for wave in WAVES:
         if not run.is_alive():
             break
+        joined_ns = now()
         started = [(spec, procs.start(OBSERVER + [spec[0], spec[1], spec[2], str(spec[3])]))
                    for spec in wave]
         for spec, p in started:
@@ -49,7 +51,7 @@ def _observe(procs, run: threading.Thread) -> list[tuple[tuple, dict | None]]:
                 continue
             out, err = p.communicate(timeout=120)
             assert p.returncode == 0, err
-            reports.append((spec, json.loads(out.splitlines()[-1])))
+            reports.append((spec, json.loads(out.splitlines()[-1]) | {"joined_ns": joined_ns}))
     return reports
 
 
@@ -61,8 +63,9 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
     whose callback takes 10 ms, and keep-all readers that never read and are killed. The run
     completes with /joint_states bit for bit those of the unobserved in-process run, every
     per-sample topic complete; a transient-local ``echo --once`` that joins after an earlier
-    one gets no message older than what the earlier one had seen (the writer's history ends at
-    the current sample, not where an earlier subscriber left it)."""
+    one gets nothing older than the writer's history of :data:`HISTORY_DEPTH` samples behind
+    the run's time when it joined (the history ends at the current sample, not where an earlier
+    subscriber left it)."""
     from scenarios.backends.orchestrator import run_one
     from scenarios.config import find_scenario, load_scenario, resolve
     from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
@@ -70,13 +73,13 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
     r = resolve(load_scenario(find_scenario("fault")), controllers=["ppc"], duration_s=10.0,
                 output_dir=str(tmp_path))
     base = run_one(r, "ppc", tmp_path / "inprocess", ros_env, "inprocess")
-    progress: list[int] = []
+    progress: list[float] = []
     outcome: list = []
 
     def run_it() -> None:
         try:
             outcome.append(run_one(r, "ppc", tmp_path / backend, ros_env, backend,
-                                   lambda t, k, n: progress.append(k), rtf=1.0))
+                                   lambda t, k, n: progress.append(t), rtf=1.0))
         except Exception as err:          # RunFailed: its message says why
             outcome.append(err)
     run = threading.Thread(target=run_it)
@@ -85,7 +88,7 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
         deadline = time.monotonic() + 120
         while run.is_alive() and not progress and time.monotonic() < deadline:
             time.sleep(0.05)
-        reports = _observe(procs, run)
+        reports = _observe(procs, run, lambda: round(progress[-1] * 1e9))
     finally:
         run.join(timeout=300)
     assert outcome and getattr(outcome[0], "status", None) == "completed", outcome
@@ -96,8 +99,9 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
     assert all(counts[t] == r.samples for t in PER_SAMPLE_TOPICS), counts
     onces = [rep for spec, rep in reports
              if spec[:3] == (rc.TOPIC_CLOCK, "echo", "once") and rep and rep["count"]]
-    for before, after in zip(onces, onces[1:]):
-        assert after["first"] >= before["max"], onces      # never the history left behind
+    behind = rc.HISTORY_DEPTH * r.period_ns
+    for once in onces:                                     # never the history left behind
+        assert once["first"] >= once["joined_ns"] - behind, (behind, onces)
 
 
 @pytest.mark.parametrize("backend", ["composed", "processes", "inprocess"])
