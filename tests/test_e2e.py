@@ -19,6 +19,7 @@ from mcap_ros2.decoder import DecoderFactory
 from graph_common import ros_common as rc
 from scenarios.recording.mcap_io import PER_SAMPLE_TOPICS
 from graph_common.formats.mcap_reader import read_metadata, read_tapes, topic_counts
+from graph_common.formats.mcap_recover import recover
 from graph_common.formats.cdr import decode_diagnostics, decode_joint_state
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -239,8 +240,9 @@ def test_killing_a_node_mid_run_fails_fast_names_it_and_leaves_a_readable_mcap(p
         kids = _descendants(p.pid)
         sims = [k for k in kids if "--host plant" in _cmdline(k)]      # plant + recorder
         ctrl = [k for k in kids if "ppc_controller_node.node" in _cmdline(k)]
-        # under way: a first chunk of recorded samples is on disk (the schemas alone are ~10 kB)
-        if sims and ctrl and log.exists() and mcap.exists() and mcap.stat().st_size > 100_000:
+        # under way: a chunk holding recorded samples is on disk (a first chunk may hold only
+        # the graph's start-up messages when the nodes start slowly on a loaded machine)
+        if sims and ctrl and log.exists() and _recorded_samples(mcap, tmp_path) > 0:
             time.sleep(1.0)
             victim = ctrl[0]
     assert victim is not None, "the run never started"
@@ -267,6 +269,16 @@ def test_killing_a_node_mid_run_fails_fast_names_it_and_leaves_a_readable_mcap(p
     assert summary["status"] == "failed" and summary["runs"][0]["status"] == "failed"
     assert "ppc_controller" in summary["runs"][0]["message"]
     assert summary["runs"][0]["samples"] == n              # scored up to the failure
+
+
+def _recorded_samples(mcap: Path, tmp_path: Path) -> int:
+    """The /joint_states samples in the complete chunks of a recording being written."""
+    if not mcap.exists():
+        return 0
+    try:                            # reads the file as it is, writes the copy elsewhere
+        return recover(mcap, tmp_path / "so-far.mcap").counts.get(rc.TOPIC_JOINT_STATES, 0)
+    except ValueError:              # not even a header and a schema yet
+        return 0
 
 
 def _alive(pids: list[int]) -> list[int]:
