@@ -28,6 +28,7 @@ from graph_common.conventions import TOPIC_JOINT_STATES, TOPIC_MEASURED_STATES
 from ppc_controller_node.plugin import (LawError, PluginLaw, PluginShell, check_extra,
                                         check_gains, check_label, law_frames, shown,
                                         watched_start)
+from ppc_controller_node import probe
 
 #: name -> (law class, gains dataclass); the paper's five in its table's order, PC last, then
 #: the PC's variants, each a modification of the paper's law under its own name
@@ -56,9 +57,31 @@ LABELS = {"pid": "PID", "smpid": "SMPID", "logblf": "LogBLF", "tanblf": "TanBLF"
 ENTRY_POINTS = "puma_ppc.laws"
 
 
+#: Whether plug-in laws are known here through their probes (:mod:`.probe`): true in a
+#: command's own process (:func:`probed`), which never imports a law's module.
+_probing = False
+
+
+@contextlib.contextmanager
+def probed():
+    """``with probed():`` plug-in laws are stand-ins asked of their probes (their modules run
+    in throw-away processes, not here), and making one is refused; the probes end with it."""
+    global _probing
+    before, _probing = _probing, True
+    try:
+        yield
+    finally:
+        _probing = before
+        if not before:
+            probe.close_all()
+
+
 def plugin_class(name: str) -> type:
     """The :class:`PluginLaw` subclass named ``name`` (``module:Class`` or an entry point of
-    :data:`ENTRY_POINTS`); ValueError saying why not, in one line."""
+    :data:`ENTRY_POINTS`), or its stand-in under :func:`probed`; ValueError saying why not, in
+    one line."""
+    if _probing:
+        return probe.stand_in(name)
     target = name
     if ":" not in name:
         eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}
@@ -119,6 +142,8 @@ def law_code(name: str) -> dict:
     """Which code law ``name`` is: its class, its module, the module's file and the SHA-256
     of that file (what a recording keeps of the law that ran)."""
     cls = LAWS[name][0] if name in LAWS else plugin_class(name)
+    if issubclass(cls, probe.StandIn):
+        return dict(cls.code)
     module = sys.modules.get(cls.__module__)
     path = getattr(module, "__file__", None)
     try:
@@ -169,6 +194,9 @@ def make_law(name: str, gains: object | dict[str, object] | None = None,
     if name in LAWS:
         return LAWS[name][0](gains, traj)
     cls = plugin_class(name)
+    if issubclass(cls, probe.StandIn):
+        raise RuntimeError(f"law {name} is a plug-in known through its probe here: it is made "
+                           "in its own run's process (check_made asks its probe)")
     try:
         with watched_start(name, "its constructor"):
             law = cls(gains, traj)
@@ -179,6 +207,17 @@ def make_law(name: str, gains: object | dict[str, object] | None = None,
     if not hasattr(cls, "update_raw"):          # a PluginLaw: stepped through its shell
         return PluginShell(law, name)  # type: ignore[return-value]
     return law                                  # a user's KernelLaw: compiled like a built-in
+
+
+def check_made(name: str, gains: object, trajectory: str) -> None:
+    """LawError unless law ``name`` can be made with ``gains`` following ``trajectory`` (a
+    plug-in under :func:`probed`: asked of its probe; the built-in laws always can)."""
+    if name in LAWS:
+        return
+    if _probing:
+        probe.check_made(name, gains, trajectory)
+    else:
+        make_law(name, gains, trajectory)
 
 
 def gain_defaults(name: str) -> dict[str, object]:

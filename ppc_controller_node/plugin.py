@@ -48,7 +48,7 @@ calls into the compiled sensor path, faults, trajectory and plant (figures:
 built-in laws.
 
 Failures are the law's, and named so (:class:`PluginShell`). A law is refused at its name,
-before any run, when its module fails or exits on import, its ``EXTRA`` is not a tuple of up to
+before any run (by its probe), when its module fails or exits on import, its ``EXTRA`` is not a tuple of up to
 four distinct names, its ``label`` not one printable line of up to 32 characters, its ``Gains``
 not a dataclass of ROS parameter types with valid defaults (:func:`check_gains`), or its
 constructor raises or exits. The law gets copies of its inputs (tuples of floats, which it
@@ -75,9 +75,10 @@ session of its own comes back to the command, which is its subreaper, and is end
 a thread of its own never holds the command's exit); every recording names the law's code
 (its class, module file and the SHA-256 of its source: metadata ``code``), and a composed
 recording says when the law's module replaced a stage of the graph while it was imported
-(metadata ``stage_changes``); two laws of one label are refused in one scenario. Not
-guaranteed: a law's module is Python running with the user's rights, imported (and its
-constructor run, to check it) in the command's process as well as its run's; it can read and
+(metadata ``stage_changes``); two laws of one label are refused in one scenario; a law's
+module is imported, and its constructor run, only in its probe (a throw-away process that
+checks it for the command, :mod:`ppc_controller_node.probe`) and in its own run's processes.
+Not guaranteed: a law's module is Python running with the user's rights; it can read and
 write files, use the network, change other modules in ways the stage check does not see, or
 take the machine's memory and cores. It is the user's own code, not an untrusted one.
 """

@@ -286,8 +286,11 @@ def boundary(main):
         return _leave(code) if own else code
 
     def _guarded(argv: list[str] | None) -> int:
+        # the laws load the kernels (numba): imported when a command runs, not by start()
+        from ppc_controller_node.laws import probed
         try:
-            return main(argv)
+            with probed():                 # plug-in laws run in their probes, never here
+                return main(argv)
         except KeyboardInterrupt:
             for sig in (signal.SIGINT, signal.SIGTERM):       # the line is written whatever
                 signal.signal(sig, signal.SIG_IGN)            # comes next

@@ -29,7 +29,7 @@ from puma_sim_node import plant
 from graph_common import conventions
 from graph_common.conventions import period_ns
 from puma_sim_node.parameters import constants_from_mapping
-from ppc_controller_node.laws import LAWS, make_law
+from ppc_controller_node.laws import check_made
 from ppc_controller_node.plugin import LawError
 
 SCENARIO_DIR = Path(__file__).resolve().parent
@@ -631,11 +631,10 @@ def _check_plugins(r: Resolved) -> None:
     """Each plug-in law of ``r`` made once with its gains: ScenarioError naming what its
     constructor raised (the built-in laws' constructors cannot fail on checked gains)."""
     for c in r.controllers:
-        if c not in LAWS:
-            try:
-                make_law(c, r.gains[c], r.trajectory)
-            except LawError as err:
-                raise ScenarioError(f"controllers: {err}") from None
+        try:
+            check_made(c, r.gains[c], r.trajectory)
+        except LawError as err:
+            raise ScenarioError(f"controllers: {err}") from None
 
 
 def _plain(x: object) -> object:

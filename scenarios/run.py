@@ -23,7 +23,6 @@ from rich.console import Console
 from rich.markup import escape
 
 from ppc_controller_node.laws import LAWS
-from ppc_controller_node.plugin import ON_START_HANG
 from graph_common import compiling
 from graph_common.conventions import Outcome
 from scenarios import preflight
@@ -80,13 +79,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     if args.scenario is None and not args.check:
         ap.error("the following arguments are required: scenario")
     return args
-
-
-def _refuse_hung(message: str) -> None:
-    """A plug-in law hung while it was imported or made: refused as a law that cannot be
-    made (the law's stack is above the line)."""
-    print(f"error: controllers: {message}", file=sys.stderr, flush=True)
-    os._exit(REFUSED)
 
 
 def _resolved(args: argparse.Namespace):
@@ -189,7 +181,6 @@ def _run(args: argparse.Namespace, r, out: Path, leases: list, live, console: Co
 
 @command.boundary
 def main(argv: list[str] | None = None) -> int:
-    ON_START_HANG.append(_refuse_hung)
     args = parse_args(argv)
     if not isinstance(sys.stdout, PipeSafe):
         sys.stdout = PipeSafe(sys.stdout)

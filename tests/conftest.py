@@ -87,3 +87,11 @@ def rclpy_ctx():
         yield
     finally:
         rclpy.try_shutdown()
+
+
+def importable(monkeypatch, folder) -> None:
+    """The modules in ``folder`` importable here and in every process started after this
+    (``PYTHONPATH``: a plug-in law's probe and its run's hosts find a law there only)."""
+    monkeypatch.syspath_prepend(str(folder))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(folder)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import importable
 from scenarios import run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -311,7 +312,7 @@ def test_a_plug_in_law_that_cannot_be_made_is_one_line_and_starts_nothing(
     module = f"unmakeable_{tmp_path.name.replace('-', '_')}"
     body = {None: "raise SystemExit(4)\n", "": "1 / 0\n"}.get(law, _UNMAKEABLE)
     (tmp_path / f"{module}.py").write_text(body)
-    monkeypatch.syspath_prepend(str(tmp_path))
+    importable(monkeypatch, tmp_path)
     f = tmp_path / "good.yaml"
     f.write_text(GOOD)
     out = tmp_path / "out"

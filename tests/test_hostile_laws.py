@@ -330,10 +330,10 @@ class HangsWhenMade(Pd):
             pass
 
 class HangsInItsHost(Pd):
-    """Made by run.py's check first, then hangs when the run's host makes it."""
+    """Made by its probe's check first, then hangs when the run's host makes it."""
     def __init__(self, gains, trajectory):
         super().__init__(gains, trajectory)
-        if not sys.argv[0].endswith("run.py"):
+        if not sys.argv[0].endswith("probe_host.py"):
             while True:
                 pass
 '''
@@ -365,8 +365,9 @@ def test_a_law_that_hangs_on_import_or_when_made_is_refused_in_one_line(procs, s
                                      str(tmp_path / "out")], env=env)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 2, out + err
-    assert err.strip().splitlines()[-1] == (
-        f"error: controllers: law {law} hung: {what} has not returned for 2 s")
+    last = err.strip().splitlines()[-1]          # named where the name was given
+    assert last.startswith("error: ") and "controllers" in last, err
+    assert f"law {law} hung: {what} has not returned for 2 s" in last, err
     assert "Traceback" not in err and 'line 2' in err     # the law's stack: where it hangs
     assert not (tmp_path / "out").exists()                # nothing made
 

@@ -4,10 +4,12 @@ replaces a stage of the graph is said to have done so in the recording."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 
 import pytest
 
+from conftest import importable
 from graph_common.formats.mcap_reader import read_metadata
 from scenarios.config import ScenarioError, load_scenario, resolve
 from test_e2e import RUN
@@ -42,7 +44,7 @@ def laws(tmp_path, monkeypatch):
     (folder / "fake.py").write_text(LAW.format(cls="Pid", label="PID"))
     (folder / "own.py").write_text(LAW.format(cls="Pd", label="Own PD"))
     (folder / "patching.py").write_text(LAW.format(cls="Pd", label="Patching") + PATCHES)
-    monkeypatch.syspath_prepend(str(folder))
+    importable(monkeypatch, folder)
     return folder
 
 
@@ -132,3 +134,41 @@ def test_what_a_law_starts_never_holds_the_command_nor_outlives_it(procs, tmp_pa
     while _left_running(mark) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _left_running(mark) == []
+
+
+TELLS = '''
+import json, os, sys
+with open(os.environ["IMPORTS_LOG"], "a") as f:
+    f.write(json.dumps({{"law": {law!r}, "pid": os.getpid(), "argv": sys.argv}}) + "\\n")
+''' + LAW
+
+
+@pytest.mark.parametrize("backend", ["inprocess", "composed"])
+def test_a_laws_module_runs_only_in_its_probe_and_its_own_run(procs, tmp_path, backend):
+    """Never in the command's process, never in another law's run: each import of a law's
+    module is in the law's probe or in a process of its own run (its run spec's folder)."""
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    for mod in ("alpha", "beta"):
+        (folder / f"{mod}.py").write_text(TELLS.format(law=f"{mod}:Pd", cls="Pd", label=mod))
+    log = tmp_path / "imports.jsonl"
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nduration_s: 0.05\ncontrol_rate_hz: 1000\n")
+    env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}",
+           "IMPORTS_LOG": str(log)}
+    p = procs.start(RUN + [str(f), "--controllers", "alpha:Pd,beta:Pd,pid", "--backend",
+                           backend, "--out", str(tmp_path / "out"), "--no-plots"], env=env)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 0, out + err
+    imports = [json.loads(line) for line in log.read_text().splitlines()]
+    in_runs = set()
+    for rec in imports:
+        assert rec["pid"] != p.pid, rec                       # never in run.py itself
+        argv = " ".join(rec["argv"])
+        if rec["argv"][0].endswith("probe_host.py"):
+            assert rec["argv"][1] == rec["law"], rec           # its own probe
+        else:
+            stem = rec["law"].replace(":", ".")
+            assert f"logs/{stem}/" in argv, rec                # a process of its own run
+            in_runs.add(rec["law"])
+    assert in_runs == {"alpha:Pd", "beta:Pd"}, imports

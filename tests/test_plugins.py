@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import importable
 from ppc_controller_node.laws import check_law, gain_overrides, label, make_gains, make_law
 from ppc_controller_node.plugin import PluginLaw, PluginShell
 from test_e2e import RUN, joint_state_payloads
@@ -41,7 +42,7 @@ def user_module(tmp_path, monkeypatch):
     folder = tmp_path / "user"
     folder.mkdir()
     (folder / "mylaws.py").write_text(USER_LAW)
-    monkeypatch.syspath_prepend(str(folder))
+    importable(monkeypatch, folder)
     return folder
 
 
@@ -224,7 +225,7 @@ def test_a_users_own_kernel_is_compiled_in_process_with_the_samples_of_the_stepp
     """A plug-in KernelLaw: the in-process backend compiles the closed loop around the user's
     kernel; stepping it sample by sample (as the controller node does) gives the same bits."""
     (tmp_path / "fastlaws.py").write_text(USER_KERNEL_LAW)
-    monkeypatch.syspath_prepend(str(tmp_path))
+    importable(monkeypatch, tmp_path)
     from puma_sim_node import plant
     from scenarios.backends.inprocess import simulate
     law = make_law("fastlaws:FastPd", {"kp": 1000.0})
@@ -262,3 +263,22 @@ def test_a_users_kernel_leaves_nothing_in_the_shared_cache_that_needs_its_module
                            env=env, capture_output=True, text=True, timeout=600)
     assert later.returncode == 0, later.stderr     # each law's loop calls the shared functions
     assert later.stdout.split() == ["pid", "50"]
+
+
+def test_a_stand_in_has_the_gains_fields_types_and_defaults_of_the_law_itself():
+    """The command knows a plug-in law through its probe: the stand-in's Gains is a dataclass
+    of the same fields, types and defaults, so its gains are checked and recorded the same."""
+    import dataclasses
+    import typing
+    from ppc_controller_node import probe
+    from ppc_controller_node.probe_host import describe
+    for tp in (float, int, bool, str, tuple[float, ...], tuple[float, float, float],
+               tuple[float, float, float] | None, typing.Optional[tuple[float, ...]]):
+        assert probe.type_of(probe.type_spec(tp)) == tp
+    d = describe("ctc")                     # the shipped entry-point law, as a probe says it
+    mirror = probe._mirror(json.loads(json.dumps(d["gains"])))
+    real = type(make_gains("ctc"))
+    assert [f.name for f in dataclasses.fields(mirror)] == [
+        f.name for f in dataclasses.fields(real)]
+    assert dataclasses.asdict(mirror()) == dataclasses.asdict(real())
+    assert typing.get_type_hints(mirror) == typing.get_type_hints(real)

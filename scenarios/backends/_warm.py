@@ -29,7 +29,7 @@ def warm_up(r: Resolved, controllers: list[str], loops: bool) -> WarmUp:
     # loaded with the kernels, so that a command's start-up and --help do not pay for them
     from fault_injector_node.faults import FaultInjector
     from fault_injector_node.sensors import SensorPath
-    from ppc_controller_node.laws import make_law
+    from ppc_controller_node.laws import LAWS, make_law
     from puma_sim_node import plant
     from scenarios.backends._loop import run_loop
 
@@ -43,6 +43,8 @@ def warm_up(r: Resolved, controllers: list[str], loops: bool) -> WarmUp:
     path.warm_up()
     zero = (0.0, 0.0, 0.0)
     for c in controllers:
+        if c not in LAWS:        # a plug-in's kernels compile in its own run's process
+            continue
         law = make_law(c, r.gains[c], r.trajectory)
         law.warm_up()
         if loops:
