@@ -18,6 +18,7 @@ environment when they are imported can start (:func:`libraries_problem`, asked b
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import faulthandler
 import importlib
@@ -25,6 +26,7 @@ import os
 import runpy
 import signal
 import sys
+import typing
 
 #: The environment variable holding the orchestrator's pid, for its children.
 PARENT_PID = "PUMA_PPC_PARENT_PID"
@@ -102,6 +104,21 @@ def libraries_problem() -> str | None:
                 f" with {' '.join(set_)}: unset or correct it" if set_
                 else ": reinstall it (bash .ci/setup)")
     return None
+
+
+def exit_now(code: int) -> typing.NoReturn:
+    """End the process with ``code`` once its work is done, without the interpreter's teardown
+    (freeing every module takes a loaded machine's second): the ``atexit`` functions run and
+    the standard streams are flushed, then ``os._exit``; a thread still running is ended with
+    the process, never waited for. Not for a process that holds DDS entities (their
+    destructors release shared memory)."""
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(code)
 
 
 def launch(argv: list[str]) -> None:

@@ -21,11 +21,10 @@ import math
 import os
 import signal
 import sys
-import threading
 import typing
 from pathlib import Path
 
-from graph_common.process import adopt_orphans, libraries_problem
+from graph_common.process import adopt_orphans, exit_now, libraries_problem
 from graph_common.schema import SchemaError
 
 #: A refused input or environment.
@@ -242,9 +241,8 @@ def _leave(code: int) -> int:
     """The command's end: every process still below it in a session of its own ended (what a
     plug-in law started and left, handed back to the command as their subreaper; its runs
     have ended their own sessions, and the libraries' helpers, multiprocessing's resource
-    tracker, end with the command), and if a thread that is not a daemon is still alive (one a
-    law's constructor started), the exit taken at once with the streams flushed, so that
-    nothing holds the command's exit; else ``code``."""
+    tracker, end with the command); ``code``. The caller then exits at once
+    (:func:`~graph_common.process.exit_now`), so that no thread holds the command's exit."""
     import psutil              # loaded at the end only: start() imports nothing but the stdlib
     try:
         mine = os.getsid(0)
@@ -257,14 +255,6 @@ def _leave(code: int) -> int:
         psutil.wait_procs(strays, timeout=5)
     except psutil.Error:
         pass
-    if any(t.is_alive() and not t.daemon for t in threading.enumerate()
-           if t is not threading.main_thread()):
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
     return code
 
 
@@ -274,7 +264,7 @@ def boundary(main):
     (a folder that cannot be written, a full disk) are one line and :data:`REFUSED`;
     KeyboardInterrupt is one line and :data:`INTERRUPTED`; :class:`Failed` one line and
     :data:`FAILED`; ``SystemExit`` passes. Run as a script, the command ends what its runs
-    left behind before it returns (:func:`_leave`)."""
+    left behind (:func:`_leave`) and then its process, at once."""
     @functools.wraps(main)
     def guarded(argv: list[str] | None = None) -> int:
         # the command's own process (a script's, not a test's or a caller's): what its runs
@@ -283,7 +273,7 @@ def boundary(main):
         if own:
             adopt_orphans()
         code = _guarded(argv)
-        return _leave(code) if own else code
+        return exit_now(_leave(code)) if own else code
 
     def _guarded(argv: list[str] | None) -> int:
         # the laws load the kernels (numba): imported when a command runs, not by start()

@@ -32,7 +32,7 @@ from scenarios.command import REFUSED, INTERRUPTED, Parser, PipeSafe, Refused, r
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
 from scenarios.jobs import (STOP_SIGNALS, Interrupted, OutputFolder, controller_list,
                             default_jobs, domains, foreign_files, in_order, run_all, stop_once)
-from scenarios.analysis.summary import score_recordings
+from scenarios.analysis.summary import interrupted_summary, score_recordings
 
 
 _jobs = whole(1, 64, "a whole number")
@@ -171,7 +171,10 @@ def _run(args: argparse.Namespace, r, out: Path, leases: list, live, console: Co
     code = _ended(console, outcomes, code)
     for sig in STOP_SIGNALS:                       # the summary is written whatever comes
         signal.signal(sig, signal.SIG_IGN)
-    score_recordings(outcomes, out, plots=not args.no_plots and code == 0, console=console)
+    if code == INTERRUPTED:                        # stopped: out at once, scored later
+        interrupted_summary(r.name, outcomes, out, console)
+    else:
+        score_recordings(outcomes, out, plots=not args.no_plots and code == 0, console=console)
     for o in outcomes:
         if o.mcap.is_file():
             console.print(f"recording: {escape(str(o.mcap))}"

@@ -134,7 +134,7 @@ EXPECTED = {
                             "law's own task"),
     "Unprintable": ("failed", "law hostile:Unprintable raised Odd at t = 0.1 s: <Odd whose "
                               "str() raised RuntimeError>"),
-    "Lingers": ("completed", "held by thread 'lingers' (not a daemon, running time.sleep)"),
+    "Lingers": ("completed", ""),
     "Spawns": ("completed", ""),
     "Marked": ("completed", ""),
 }
@@ -199,6 +199,8 @@ def _check(run: dict, out: str, err: str, law: str, tmp_path) -> None:
 def test_every_kind_of_buggy_law_in_process(procs, hostile, tmp_path, law):
     run, out, err = _run(procs, hostile, tmp_path, law, "inprocess")
     _check(run, out, err, law, tmp_path)
+    if law == "Lingers":                # its thread ends with its host: it holds nothing
+        assert "held" not in run["message"] and "thread" not in run["message"], run["message"]
     if law == "Marked":
         assert "[/]PD[bold: completed" in out and "[/]PD[bold" in out.split("controller")[-1]
     if law in ("Raises", "Hangs"):      # the samples before the failing one are recorded

@@ -44,8 +44,9 @@ OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
 _MSG_HEAD = struct.Struct("<BQHIQQ")        # opcode, length, channel, sequence, log, publish
 MESSAGE_HEADER_SIZE = _MSG_HEAD.size        # 31 bytes before the payload
 _NO_TIME = 1 << 64
-#: chunks handed to the background thread and not yet on disk, at most
-PENDING_CHUNKS = 32
+#: tasks (a chunk, or a block of chunks) handed to the background thread and not yet on
+#: disk, at most: enough to keep it busy, few enough that a stop waits for little
+PENDING_CHUNKS = 4
 
 
 def _s(text: str) -> bytes:

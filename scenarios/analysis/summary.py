@@ -15,7 +15,8 @@ from rich.markup import escape
 from rich.table import Table
 
 from ppc_controller_node.laws import label as law_label
-from graph_common.conventions import Outcome
+from graph_common.conventions import TOPIC_JOINT_STATES, Outcome
+from graph_common.formats.mcap_reader import topic_counts
 from scenarios import command
 from scenarios.analysis.scoring import load_run, score_run
 
@@ -46,6 +47,27 @@ def _fmt(x: object, none: str = "-") -> str:
     if isinstance(x, float):
         return f"{x:.3g}"
     return str(x)
+
+
+def interrupted_summary(scenario_name: str, runs: list, out: Path, console: Console) -> dict:
+    """After a stop (Ctrl-C): summary.json with each run's status, message and the samples its
+    recording holds, not scored (reading a long run back takes seconds; ``score.py`` scores
+    the recordings); returns the document."""
+    rows = []
+    for o in runs:
+        try:
+            samples = topic_counts(o.mcap).get(TOPIC_JOINT_STATES, 0) if o.mcap.is_file() else 0
+        except (OSError, ValueError, KeyError, struct.error, McapError):
+            samples = 0                  # the run's line says what became of its recording
+        rows.append({"controller": o.controller, "status": o.status, "message": o.message,
+                     "samples": samples, "mcap": str(o.mcap), "scored": False})
+    summary = {"scenario": scenario_name, "status": Outcome.overall({r["status"] for r in rows}),
+               "runs": rows, "scored": False}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    console.print(escape(f"summary: {out / 'summary.json'} (not scored: stopped; "
+                         f"python scenarios/score.py {out}/*.mcap scores the recordings)"))
+    return summary
 
 
 def score_recordings(runs: list, out: Path, plots: bool = True,

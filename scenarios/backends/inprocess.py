@@ -27,7 +27,7 @@ from graph_common import conventions as rc
 from graph_common.conventions import ExitCode, Outcome
 from graph_common.formats import cdr
 from puma_sim_node.messages import parameters_message, sample_messages
-from graph_common.process import started
+from graph_common.process import exit_now, started
 from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAILED, block_arrays,
                                      block_signal, run_loop)
 from scenarios.backends.host import RunHost, RunSpec
@@ -381,4 +381,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_now(main())            # no DDS here: nothing the interpreter's teardown must free
