@@ -386,6 +386,9 @@ def test_sigterm_to_run_py_stops_everything_and_writes_the_summary(procs, tmp_pa
     assert is_closed(mcap) and rec["complete"] is False and not rec.get("recovered"), out
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["runs"][0]["samples"] > 0
+    # stopped: out at once, the runs listed with what their recordings hold, scored later
+    assert summary["scored"] is False and "score.py" in out
+    assert summary["runs"][0]["samples"] == topic_counts(mcap)[rc.TOPIC_JOINT_STATES]
 
 
 @pytest.mark.parametrize("backend,sig,status", [
