@@ -13,6 +13,7 @@ import json
 import os
 import signal
 import socket
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
@@ -169,7 +170,7 @@ def warm_up(r: Resolved, backend: str, console: Console) -> None:
     damaged entry of the kernel cache is compiled again, with a note; a cache that cannot take
     a compiled kernel for want of space raises :class:`compiling.CacheFull`."""
 
-    def load():
+    def compile_():
         try:
             return load_kernels(r, r.controllers, loops=backend == "inprocess")
         except Exception as err:
@@ -177,6 +178,26 @@ def warm_up(r: Resolved, backend: str, console: Console) -> None:
             if full is not None:
                 raise full from None
             raise
+
+    def load():
+        # on a thread of its own: a Ctrl-C raised inside numba's compiler (its LLVM callbacks
+        # go through ctypes, which drops an exception raised there) would be lost; raised in
+        # this wait, it always stops the command, and the compile thread (a daemon) ends with it
+        result: list = []
+
+        def compiling_thread() -> None:
+            try:
+                result.append((compile_(), None))
+            except BaseException as err:        # handed to the waiting thread
+                result.append((None, err))
+        t = threading.Thread(target=compiling_thread, name="compile", daemon=True)
+        t.start()
+        while t.is_alive():
+            t.join(0.1)
+        w, err = result[0]
+        if err is not None:
+            raise err
+        return w
     if not compiling.has_compiled_code():
         console.print("compiling the kernels (first run after installation or a change of a "
                       "kernel's source; cached for the runs after it) ...", highlight=False)

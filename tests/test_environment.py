@@ -366,17 +366,22 @@ def test_a_closed_terminal_stops_the_run_as_sigterm_does(procs, tmp_path):
     assert r["status"] == "interrupted"
 
 
-def test_ctrl_c_during_the_first_compilation_is_one_line(procs, tmp_path):
+@pytest.mark.parametrize("after_s", [0.0, 0.7, 2.0])
+def test_ctrl_c_during_the_first_compilation_is_one_line(procs, tmp_path, after_s):
+    """At any moment of the first compilation (which takes seconds: numba inside LLVM, whose
+    callbacks would drop a KeyboardInterrupt raised there), Ctrl-C stops the command."""
     env = {**procs.env, "NUMBA_CACHE_DIR": str(tmp_path / "empty_cache")}
     p = procs.start(RUN + [str(_scenario(tmp_path)), "--backend", "inprocess", "--out",
                            str(tmp_path / "out"), "--no-plots"], env=env)
     deadline = time.monotonic() + 120
     while "compiling the kernels" not in (line := p.stdout.readline()):
         assert line and time.monotonic() < deadline, p.communicate()
+    time.sleep(after_s)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 130, out + err
-    assert "Traceback" not in out + err
+    assert "Traceback" not in out + err and "Exception ignored" not in err, err
+    assert "started" not in out, out                     # no run began after it
 
 
 @pytest.mark.parametrize("what, says", [("folder", "a folder"), ("missing", "no such file"),
