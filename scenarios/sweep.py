@@ -286,8 +286,13 @@ def main(argv: list[str] | None = None) -> int:
     args = _arguments(argv)
     preflight.require()
     if args.replot:
-        doc = json.loads((args.out / f"{args.kind}.json").read_text())
-        print(f"plot: {_plot(args.kind, doc['results'], args.out)}")
+        path = args.out / f"{args.kind}.json"
+        try:
+            ok = [r for r in json.loads(path.read_text())["results"] if "failed" not in r]
+        except (ValueError, KeyError, TypeError) as err:
+            raise Refused(f"{path}: not the results of a {args.kind} sweep "
+                          f"({type(err).__name__}: {err})") from None
+        print(f"plot: {_plot(args.kind, ok, args.out)}")
         return 0
     problem = folder_problem(args.out)
     if problem:                                   # before hours of runs, not after them
@@ -296,10 +301,13 @@ def main(argv: list[str] | None = None) -> int:
     ctrls = args.controllers or list(CONTROLLERS)
     tasks = _tasks(args)
     t0 = time.monotonic()
-    results = run_tasks(tasks, args.dask, args.workers)
+    every = run_tasks(tasks, args.dask, args.workers)
+    failed = [r for r in every if "failed" in r]
+    results = [r for r in every if "failed" not in r]       # what the summaries are over
     args.out.mkdir(parents=True, exist_ok=True)
     doc = {"kind": args.kind, "tasks": len(tasks), "wall_s": round(time.monotonic() - t0, 1),
-           "workers": args.workers or os.cpu_count(), "results": results}
+           "workers": args.workers or os.cpu_count(), "results": every,
+           "failed": len(failed)}
     if args.kind == "severity":
         doc["largest_b2_with_bound_kept"] = summarize_severity(results)
     elif args.kind == "search":
@@ -333,6 +341,11 @@ def main(argv: list[str] | None = None) -> int:
     summary = {k: v for k, v in doc.items() if k not in ("results", "cells")}
     print(json.dumps(summary))
     print(f"results: {args.out / (args.kind + '.json')}, plot: {plot}")
+    if failed:                                    # the others are written, the sweep failed
+        first = failed[0]
+        raise command.Failed(f"{len(failed)} of {len(tasks)} runs failed, the first "
+                             f"({first['controller']} in {first['scenario']}): "
+                             f"{first['failed']}")
     return 0
 
 

@@ -139,3 +139,45 @@ def test_the_limit_study_refuses_rates_it_cannot_score_on_one_grid(capsys):
         err = capsys.readouterr().err
         assert code == 2 and err.startswith("error: ") and "--rates" in err, (bad, err)
         assert err.count("\n") == 1, err
+
+
+BAD_LAW = '''
+from ppc_controller_node.plugin import PluginLaw
+
+class Bad(PluginLaw):
+    def update(self, t_s, dt_s, q, qd, ref):
+        if t_s > 0.05:
+            raise RuntimeError("boom")
+        return (0.0, 0.0, 0.0), {}
+'''
+
+
+def test_a_sweep_with_a_run_that_failed_says_so_and_keeps_the_others(procs, tmp_path):
+    """A run of a sweep that fails (here a plug-in law that raises) is recorded as failed
+    with its one line; the other runs are scored and written; the sweep exits 1 naming it.
+    --replot of a file that is not a sweep's results is refused in one line."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    (tmp_path / "badlaw.py").write_text(BAD_LAW)
+    sweep = [sys.executable, str(Path(__file__).resolve().parents[1] / "scenarios" / "sweep.py")]
+    env = {**procs.env, "PYTHONPATH": f"{tmp_path}:{procs.env.get('PYTHONPATH', '')}"}
+    out = tmp_path / "sw"
+    p = procs.start(sweep + ["severity", "--controllers", "badlaw:Bad,pid", "--b2", "0,0.5",
+                             "--duration", "0.2", "--workers", "2", "--out", str(out)], env=env)
+    stdout, err = p.communicate(timeout=300)
+    assert p.returncode == 1, stdout + err
+    assert err.strip().splitlines()[-1] == (
+        "error: 2 of 4 runs failed, the first (badlaw:Bad in fault): law badlaw:Bad raised "
+        "RuntimeError at t = 0.0502 s: boom"), err
+    doc = json.loads((out / "severity.json").read_text())
+    assert doc["failed"] == 2 and len(doc["results"]) == 4
+    assert [r["controller"] for r in doc["results"] if "failed" in r] == ["badlaw:Bad"] * 2
+    assert all(r["samples_run"] == 1000 and r["rms_rad"] is not None   # 0.2 s at 5 kHz
+               for r in doc["results"] if r["controller"] == "pid")
+    (out / "severity.json").write_text("[1, 2")                 # not a sweep's results
+    res = subprocess.run(sweep + ["severity", "--replot", "--out", str(out)], env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "severity.json" in res.stderr

@@ -16,6 +16,7 @@ import numpy as np
 from fault_injector_node.faults import STAGES
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from ppc_controller_node.laws import PC_LAWS, make_law
+from ppc_controller_node.plugin import LawError
 from graph_common import schema
 from scenarios.analysis.scoring import score_arrays
 from scenarios.backends.inprocess import simulate
@@ -76,20 +77,31 @@ def task_scenario(task: dict):
     return s
 
 
+#: the scores of a task's run (None, with ``failed`` its one line, when the run failed)
+METRICS = ("rms_rad", "max_error_norm_after_settling_rad", "ppb_satisfied", "diverged_at_s",
+           "max_abs_effort_Nm", "first_entry_s", "total_variation_Nm")
+
+
 def run_task(task: dict) -> dict:
     """One closed-loop run described by ``task``: ``scenario`` and ``controller``,
     ``duration_s``, and optional overrides (:func:`task_scenario`): ``trajectory``,
     ``inertia_scale``, ``seed``, ``rate_hz``, ``initial_offset``, ``gains``, ``faults``,
     ``sensors`` (+ ``sensor_seed``), ``b2``, ``torque_limited``; ``keep_every`` scores the run
-    on every k-th sample only (a fast rate's run on a slower rate's grid)."""
+    on every k-th sample only (a fast rate's run on a slower rate's grid). A run that fails (a
+    plug-in law's error, a fault model's) is the task with ``failed`` (its one line) and
+    :data:`METRICS` None."""
     s = task_scenario(task)
     # refuses b2 outside [0, 1) like a scenario file
     r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
                 allow_large=True)
     c = task["controller"]
-    res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q, r.initial.qd,
-                   r.control_rate_hz, r.duration_s, r.faults, r.max_speed_rad_s,
-                   sensors=r.sensors, keep_every=int(task.get("keep_every", 1)))
+    try:
+        res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q,
+                       r.initial.qd, r.control_rate_hz, r.duration_s, r.faults,
+                       r.max_speed_rad_s, sensors=r.sensors,
+                       keep_every=int(task.get("keep_every", 1)))
+    except (LawError, ValueError) as err:    # a law that failed, a fault model that did
+        return {**task, "failed": str(err), "samples_run": 0, **dict.fromkeys(METRICS)}
     ts, gamma1 = r.bound.settling_time_s, r.bound.gamma1      # the scenario's yardstick
     x_d = res.q - res.e1
     n = len(res.t)
@@ -107,9 +119,7 @@ def run_task(task: dict) -> dict:
         xi = res.scalar("xi")
         extra |= {"xi_end": float(xi[-1]), "xi_max": float(np.max(xi)),
                  "nussbaum_sign_changes": int(res.scalar("nussbaum_sign_changes")[-1])}
-    return {**task, "samples_run": n, **extra, **{k: metrics[k] for k in (
-        "rms_rad", "max_error_norm_after_settling_rad", "ppb_satisfied", "diverged_at_s",
-        "max_abs_effort_Nm", "first_entry_s", "total_variation_Nm")}}
+    return {**task, "samples_run": n, **extra, **{k: metrics[k] for k in METRICS}}
 
 
 def _quiet_worker() -> None:
