@@ -154,9 +154,26 @@ class Refused(Exception):
     user-facing line, without ``error:``."""
 
 
+def visible(text: object) -> str:
+    """``text`` as one line that shows what it is: its lines joined by a space, and every
+    other character that is not printable (a tab, a terminal's escape sequence, a carriage
+    return in a path) shown as its Python escape (``\\t``, ``\\x1b``)."""
+    line = " ".join(part.strip() for part in str(text).split("\n") if part.strip())
+    if line.isprintable():
+        return line
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
+
+
+def escape(text: object) -> str:
+    """``text`` for the console: :func:`visible`, its rich markup escaped (what a name or a
+    path put into a printed line goes through)."""
+    from rich.markup import escape as markup   # rich loads after start(), with the libraries
+    return markup(visible(text))
+
+
 def refuse(err: Exception | str) -> int:
-    """``err`` as one line on stderr (``error: …``, its whitespace folded); :data:`REFUSED`."""
-    print(f"error: {' '.join(str(err).split())}", file=sys.stderr, flush=True)
+    """``err`` as one line on stderr (``error: …``, :func:`visible`); :data:`REFUSED`."""
+    print(f"error: {visible(err)}", file=sys.stderr, flush=True)
     return REFUSED
 
 
@@ -290,7 +307,7 @@ def boundary(main):
         except (Refused, SchemaError) as err:
             return refuse(err)
         except Failed as err:
-            print(f"error: {err}", file=sys.stderr, flush=True)
+            print(f"error: {visible(err)}", file=sys.stderr, flush=True)
             return FAILED
         except OSError as err:
             return refuse(os_error_line(err))

@@ -20,7 +20,6 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 from rich.console import Console
-from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ppc_controller_node.laws import LAWS, check_law, label
@@ -30,7 +29,7 @@ from scenarios.backends._domain import FolderBusy, hold_domain, lease_domain, lo
 from scenarios.backends._warm import warm_up as load_kernels
 from scenarios.backends.orchestrator import (CANCEL, RunFailed, RunOutcome, file_stem,
                                              recording_path, run_one)
-from scenarios.command import Refused, os_error_line
+from scenarios.command import Refused, escape, os_error_line
 from scenarios.config import Resolved
 
 

@@ -35,7 +35,6 @@ from scenarios import command
 command.start()                                 # before the imports that start numpy and numba
 import numpy as np
 from rich.console import Console
-from rich.markup import escape
 
 from ppc_controller_node.laws import PC_LAWS, label, make_law
 from graph_common import compiling
@@ -49,7 +48,7 @@ from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
 from scenarios.backends.inprocess import record
 from scenarios.backends.orchestrator import BACKENDS, RunOutcome, recording_path
-from scenarios.command import Failed, Parser, Refused, number, whole
+from scenarios.command import Failed, Parser, Refused, escape, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
 from scenarios.jobs import FIGURE_KINDS, OutputFolder, run_all, started_first

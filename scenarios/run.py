@@ -20,7 +20,6 @@ command.start()                                 # before the imports that start 
 from pathlib import Path
 
 from rich.console import Console
-from rich.markup import escape
 
 from ppc_controller_node.laws import LAWS
 from graph_common import compiling
@@ -28,7 +27,7 @@ from graph_common.conventions import Outcome
 from scenarios import preflight
 from scenarios.backends._domain import VALID_DOMAINS, DomainBusy, chosen_domain
 from scenarios.backends.orchestrator import BACKENDS
-from scenarios.command import REFUSED, INTERRUPTED, Parser, PipeSafe, Refused, refuse, whole
+from scenarios.command import INTERRUPTED, Parser, PipeSafe, REFUSED, Refused, escape, refuse, whole
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
 from scenarios.jobs import (STOP_SIGNALS, Interrupted, OutputFolder, controller_list,
                             default_jobs, domains, foreign_files, in_order, run_all, stop_once)

@@ -42,6 +42,32 @@ def test_every_output_folder_name_prints_as_it_is(tmp_path):
             again.stdout, (name, again.stdout, again.stderr)
 
 
+#: folder names with characters a terminal would not show as they are: a tab (expanded),
+#: an escape sequence (a colour, a cursor move), a carriage return, a bell, a zero-width space
+UNSEEN = ["a\tb", "\x1b[31mred\x1b[0m", "c\rd", "bell\x07", "zero\u200bwidth", "del\x7f"]
+
+
+@pytest.mark.parametrize("name", UNSEEN)
+def test_a_path_with_characters_a_terminal_hides_prints_them_escaped(tmp_path, name):
+    """Every printed path shows what it is: the characters that are not printable as their
+    Python escapes, on one line, in the run's lines and in an error's."""
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("name: s\nduration_s: 0.01\ncontrollers: [pid]\n")
+    out = tmp_path / name / "x"
+    shown = str(out).encode("unicode_escape").decode()  # \t, \x1b, \r, \x07, \u200b, \x7f
+    p = _run([*RUN, str(scenario), "--backend", "inprocess", "--no-plots", "--out", str(out)],
+             tmp_path)
+    assert p.returncode == 0, (name, p.stdout, p.stderr)
+    assert f"-> {shown}/\n" in p.stdout and f"summary: {shown}/summary.json\n" in p.stdout, (
+        name, p.stdout)
+    assert not any(c in p.stdout for c in "\t\x1b\r\x07\u200b\x7f"), p.stdout
+    bad = tmp_path / name / "bad.yaml"
+    bad.write_text("name: s\nduration_s: -1\n")
+    p = _run([*RUN, str(bad)], tmp_path)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert str(bad).encode("unicode_escape").decode() in p.stderr, p.stderr
+
+
 def _things(tmp_path: Path) -> dict[str, Path]:
     """One path of every kind that is not a regular file one can read."""
     d = tmp_path / "things"

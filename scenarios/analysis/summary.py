@@ -11,13 +11,13 @@ from pathlib import Path
 
 from mcap.exceptions import McapError
 from rich.console import Console
-from rich.markup import escape
 from rich.table import Table
 
 from ppc_controller_node.laws import label as law_label
 from graph_common.conventions import TOPIC_JOINT_STATES, Outcome
 from graph_common.formats.mcap_reader import topic_counts
 from scenarios import command
+from scenarios.command import escape
 from scenarios.analysis.scoring import load_run, score_run
 
 
