@@ -81,7 +81,11 @@ def plugin_class(name: str) -> type:
     :data:`ENTRY_POINTS`), or its stand-in under :func:`probed`; ValueError saying why not, in
     one line."""
     if _probing:
-        return probe.stand_in(name)
+        cls = probe.stand_in(name)
+        if cls.Gains is not None and "__reduce__" not in vars(cls.Gains):
+            # pickled (to a worker process), the stand-in's gains are the law's own there
+            cls.Gains.__reduce__ = lambda g: (make_gains, (name, dataclasses.asdict(g)))
+        return cls
     target = name
     if ":" not in name:
         eps = {e.name: e.value for e in importlib.metadata.entry_points(group=ENTRY_POINTS)}

@@ -42,7 +42,8 @@ from graph_common.conventions import Outcome
 from scenarios.backends._domain import lease_domain
 from scenarios import preflight
 from scenarios.analysis import sections
-from scenarios.analysis.claims import EFFORT_BOUND_NM, paper_claims, render, write_claims
+from scenarios.analysis.claims import (EFFORT_BOUND_NM, paper_claims, render, search_claims,
+                                       tuning_claims, write_claims)
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
@@ -418,6 +419,13 @@ def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
     sweeps = out / "sweeps"
     limited_table, limited = sections.torque_limited(summaries, sweeps)
     judged, claim_lines = claims(summaries, adaptive, limited)
+    search = sweeps / "search.json"
+    if search.exists():                  # the sign search's verdicts (its own section)
+        judged |= search_claims(json.loads(search.read_text()))
+    tuned = out / "tuning" / "tuned.json"
+    if tuned.exists():                   # the tuning's (its own section)
+        judged |= tuning_claims({law: json.loads((out / "tuning" / f"{law}.json").read_text())
+                                 for law in json.loads(tuned.read_text())["gains"]})
     write_claims(out / "claims.json", judged)
     parts = [*limited_table]
     parts += sections.continuous_limit(sweeps)

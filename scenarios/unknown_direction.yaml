@@ -21,9 +21,10 @@ seed: 0
 notes: >
   The default PC starts at xi(0) = 3.5, inside the stabilising lobe of xi^2 sin xi, which
   supplies the sign of the control gain. Here xi(0) = 0 and the law must find the sign itself.
-  The paper's law (ppc) diverges within 0.03 s at every rate up to 20 kHz and for every
-  shipped N: the search through the wrong-sign lobe raises e2 and with it
-  Lambda2 = ... + 0.5 |alpha1_dot|^2 until G = |N| Lambda2 h / lambda_min(M) >> 2.
+  The paper's law (ppc) searches through the wrong-sign lobe first, which raises e2 and with
+  it Lambda2 = ... + 0.5 |alpha1_dot|^2; where G = |N| Lambda2 h / lambda_min(M) passes 2
+  before the search is over, it diverges (within 0.03 s). At which rates and for which N it
+  does: the report's claim literal_diverges_from_zero over sweep.py search's runs.
   ppc_limited scales u and xi_dot together so that G stays bounded (ppc.py, "Sampled
   Nussbaum gain"). Where the search succeeds over (rate, N, xi(0)): sweep.py search.
   The benchmarks are model based and know the sign; they run as in scenario 1.

@@ -105,3 +105,71 @@ def test_a_claim_with_a_counter_example_cannot_be_made_to_hold():
     c = cl.Claim("k", "a claim", "a rule", {}, ("a/ppc",), ("a/ppc",))
     assert not c.held and c.as_dict()["held"] is False
     assert cl.Claim("k", "a claim", "a rule", {}, ("a/ppc",), ()).held
+
+
+def _search_run(scenario: str, nussbaum: str, rate_hz: float, xi0: float,
+                diverged_at_s: float | None, kept: bool, variant: str = "literal") -> dict:
+    return {"scenario": scenario, "variant": variant, "rate_hz": rate_hz,
+            "gains": {"nussbaum": nussbaum, "xi0": xi0}, "diverged_at_s": diverged_at_s,
+            "ppb_satisfied": kept}
+
+
+def test_the_sign_search_sentences_change_with_the_runs_that_back_them():
+    """"At every rate" and "only where N(ξ(0)) < 0 gives the sign" are said only when no
+    run of the search contradicts them; a run that does is named in the sentence."""
+    from scenarios.analysis.claims import render, search_claims
+    rates = (1000.0, 5000.0, 20000.0)
+    every = [_search_run("unknown_direction", n, f, 0.0, 0.02, False)
+             for n in ("xi2_sin", "xi2_cos") for f in rates]
+    signed = [_search_run("unknown_direction", "xi2_sin", 5000.0, 3.5, None, True)]  # N < 0
+    reversal = [_search_run("polarity_reversal", "xi2_sin", 5000.0, 3.5, 30.1, False)]
+    held = search_claims({"results": every + signed + reversal})
+    assert all(c.held for c in held.values()), held
+    text = render("search.md.j2", claims=held)
+    assert "at every rate from 1000 to 20000 Hz" in text and "none of its 1" in text
+    # one run from ξ(0) = 0 that kept the bound: no "every rate", and it is named
+    found = dict(every[-1], diverged_at_s=None, ppb_satisfied=True)
+    wrong_sign = _search_run("unknown_direction", "xi2_sin", 5000.0, 1.0, None, True)  # N > 0
+    kept_after = dict(reversal[0], diverged_at_s=None, ppb_satisfied=True)
+    judged = search_claims({"results": every[:-1] + [found, wrong_sign] + signed
+                            + [kept_after]})
+    assert not any(c.held for c in judged.values())
+    assert judged["literal_diverges_from_zero"].counter_examples == (
+        "unknown_direction/literal/xi2_cos/20 kHz/xi0=0",)
+    assert judged["literal_needs_the_sign"].counter_examples == (
+        "unknown_direction/literal/xi2_cos/20 kHz/xi0=0",
+        "unknown_direction/literal/xi2_sin/5 kHz/xi0=1")
+    text = render("search.md.j2", claims=judged)
+    assert "every rate from" not in text and "not at every rate" in text
+    assert "unknown_direction/literal/xi2_cos/20 kHz/xi0=0" in text
+    assert "polarity_reversal/literal/xi2_sin/5 kHz/xi0=3.5" in text
+    # the limited variant's runs are not the paper's law: they change none of it
+    limited = [dict(r, variant="limited", diverged_at_s=None, ppb_satisfied=True) for r in every]
+    assert search_claims({"results": every + signed + reversal + limited}) == held
+
+
+def _study(best: dict, ratios: list, diverged: int = 0) -> dict:
+    box = {g: [0.1, 10.0, "log-uniform multiplier"] for g in best}
+    history = [{"torque_ratio": r, "diverged_at_s": None} for r in ratios]
+    history += [{"torque_ratio": None, "diverged_at_s": 1.0}] * diverged
+    return {"search_space": box, "best": {"multipliers": best}, "history": history}
+
+
+def test_the_tuning_sentences_say_which_gains_sit_at_the_edge_and_whether_torque_bound():
+    """"No best gain at the box's edge" and "the torque limits constrained the tuning" are
+    said only when the studies show it; the gains at the edge are named."""
+    from scenarios.analysis.claims import render, tuning_claims
+    inside = {"pid": _study({"kp": 2.0, "kd": 0.5}, [0.4, 1.3]),
+              "ppc": _study({"k1": 3.0}, [0.2], diverged=5)}
+    held = tuning_claims(inside)
+    assert held["tuned_inside_the_box"].held and held["tuning_torque_binds"].held
+    text = render("tuning.md.j2", claims=held)
+    assert "No law's best gain lies within" in text and "decided trials" in text
+    at_edge = {"pid": _study({"kp": 9.5, "kd": 0.5}, [0.4, 0.9]),
+               "ppc": _study({"k1": 0.11}, [0.2], diverged=5)}
+    judged = tuning_claims(at_edge)
+    assert judged["tuned_inside_the_box"].counter_examples == ("pid.kp ×9.5", "ppc.k1 ×0.11")
+    assert not judged["tuning_torque_binds"].held       # no feasible trial above 1
+    text = render("tuning.md.j2", claims=judged)
+    assert "pid.kp ×9.5, ppc.k1 ×0.11" in text and "never bound" in text
+    assert "PC 5/6" in text                              # the diverged trials, counted

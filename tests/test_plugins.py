@@ -282,3 +282,21 @@ def test_a_stand_in_has_the_gains_fields_types_and_defaults_of_the_law_itself():
         f.name for f in dataclasses.fields(real)]
     assert dataclasses.asdict(mirror()) == dataclasses.asdict(real())
     assert typing.get_type_hints(mirror) == typing.get_type_hints(real)
+
+
+def test_a_stand_ins_gains_pickle_as_the_laws_own_gains_in_another_process():
+    """A command sends a resolved scenario to worker processes (paper.py, sweeps): there its
+    plug-in laws' gains are the law's own dataclass again, with the same values."""
+    import pickle
+    import subprocess
+    import sys
+    from ppc_controller_node.laws import probed
+    with probed():
+        stood_in = make_gains("ctc", {"kp": [1.0, 2.0, 3.0]})
+        data = pickle.dumps(stood_in)
+    assert type(stood_in).__module__ != "ppc_controller_node.ctc"     # the stand-in's
+    out = subprocess.run([sys.executable, "-c", "import pickle, sys; g = pickle.loads("
+                          "sys.stdin.buffer.read()); print(type(g).__module__, g.kp, g.kd)"],
+                         input=data, capture_output=True, timeout=120, check=True)
+    assert out.stdout.decode().split() == ["ppc_controller_node.ctc", "(1.0,", "2.0,", "3.0)",
+                                           "(40.0,", "40.0,", "40.0)"]

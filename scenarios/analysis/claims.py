@@ -17,6 +17,7 @@ from pathlib import Path
 import jinja2
 
 from ppc_controller_node.laws import label
+from ppc_controller_node.ppc import NUSSBAUM
 
 #: max |u| [N·m] under which a run's effort counts as bounded (claim 5)
 EFFORT_BOUND_NM = 1e4
@@ -141,6 +142,101 @@ def paper_claims(summaries: dict, scenarios: list[str], adaptive: dict,
            adaptation_bounded(summaries, scenarios, adaptive)]
     for v in variants:
         out += [keeps_the_bound(summaries, scenarios, v), settles_from_set2(summaries, set2, v)]
+    return {c.key: c for c in out}
+
+
+def _search_id(r: dict) -> str:
+    g = r["gains"]
+    return (f"{r['scenario']}/{r['variant']}/{g['nussbaum']}/{r['rate_hz'] / 1000:g} kHz/"
+            f"xi0={g['xi0']:g}")
+
+
+def _nussbaum_at(name: str, xi: float) -> float:
+    """N(ξ) of the shipped Nussbaum function ``name`` (:data:`ppc.NUSSBAUM`)."""
+    return NUSSBAUM[name](float(xi))
+
+
+def search_claims(search: dict) -> dict[str, Claim]:
+    """What the sign search's sweep (``report/sweeps/search.json``) says of the paper's law
+    (its ``literal`` runs), each claim with the runs that contradict it:
+
+    - ``literal_diverges_from_zero``: from ξ(0) = 0 (N(ξ(0)) = 0, no sign) in
+      ``unknown_direction`` it diverges at every rate and for every shipped N;
+    - ``literal_needs_the_sign``: in ``unknown_direction`` it keeps the bound only from a ξ(0)
+      where N(ξ(0)) < 0 already gives u = N Λ2 e2 the stabilising sign (g = M⁻¹ > 0);
+    - ``literal_never_after_reversal``: in ``polarity_reversal`` it never keeps the bound."""
+    lit = [r for r in search["results"] if r["variant"] == "literal"]
+    unknown = [r for r in lit if r["scenario"] == "unknown_direction"]
+    zero = [r for r in unknown if r["gains"]["xi0"] == 0.0]
+    reversal = [r for r in lit if r["scenario"] == "polarity_reversal"]
+    rates = sorted({r["rate_hz"] for r in lit})
+    signed = {_search_id(r): _nussbaum_at(r["gains"]["nussbaum"], r["gains"]["xi0"])
+              for r in unknown}
+    diverged = [r["diverged_at_s"] for r in zero if r["diverged_at_s"] is not None]
+    out = [
+        Claim("literal_diverges_from_zero",
+              "from ξ(0) = 0 the paper's law diverges at every rate and for every shipped N",
+              "every literal run of the search from ξ(0) = 0 in unknown_direction diverges",
+              {"runs": len(zero), "diverged": len(diverged),
+               "latest_divergence_s": max(diverged, default=None), "rates_hz": rates,
+               "nussbaums": sorted({r["gains"]["nussbaum"] for r in zero})},
+              tuple(_search_id(r) for r in zero),
+              tuple(_search_id(r) for r in zero if r["diverged_at_s"] is None)),
+        Claim("literal_needs_the_sign",
+              "the paper's law keeps the bound only where N(ξ(0)) < 0 supplies the sign",
+              "no literal run in unknown_direction keeps the bound from a ξ(0) with "
+              "N(ξ(0)) ≥ 0 (u = N Λ2 e2 and g = M⁻¹ > 0: N < 0 is the stabilising sign)",
+              {"kept": sum(_kept(r) for r in unknown), "runs": len(unknown),
+               "kept_with_N_xi0": {_search_id(r): signed[_search_id(r)]
+                                   for r in unknown if _kept(r)}},
+              tuple(_search_id(r) for r in unknown),
+              tuple(_search_id(r) for r in unknown
+                    if _kept(r) and signed[_search_id(r)] >= 0.0)),
+        Claim("literal_never_after_reversal",
+              "after a polarity reversal the paper's law never keeps the bound",
+              "no literal run in polarity_reversal keeps the bound",
+              {"runs": len(reversal), "kept": sum(_kept(r) for r in reversal)},
+              tuple(_search_id(r) for r in reversal),
+              tuple(_search_id(r) for r in reversal if _kept(r)))]
+    return {c.key: c for c in out}
+
+
+#: a best multiplier within this factor of its box's bound sits "at the edge"
+EDGE_FACTOR = 1.25
+
+
+def tuning_claims(studies: dict[str, dict]) -> dict[str, Claim]:
+    """What the same-budget tuning (``report/tuning/<law>.json``, one study per law) shows:
+
+    - ``tuned_inside_the_box``: every law's best gains lie inside the searched box, none within
+      :data:`EDGE_FACTOR` of a bound (where one does, the box, not the law, set the tuned
+      row);
+    - ``tuning_torque_binds``: the torque constraint (max_i |u_i| / limit_i ≤ 1) decided at
+      least one trial of some law (a trial that did not diverge and exceeded it)."""
+    edge, ratios, runs = [], {}, []
+    diverged = {}
+    for law, st in studies.items():
+        runs.append(law)
+        box = st["search_space"]
+        for gain, m in ((st.get("best") or {}).get("multipliers") or {}).items():
+            low, high = box[gain][:2]
+            if m >= high / EDGE_FACTOR or m <= low * EDGE_FACTOR:
+                edge.append(f"{law}.{gain} ×{m:.3g}")
+        ratios[law] = max((t["torque_ratio"] for t in st["history"]
+                           if t.get("torque_ratio") is not None), default=None)
+        diverged[law] = sum(t.get("diverged_at_s") is not None for t in st["history"])
+    over = [law for law, st in studies.items() if any(
+        t.get("torque_ratio") is not None and t["torque_ratio"] > 1.0 for t in st["history"])]
+    out = [
+        Claim("tuned_inside_the_box", "no law's best gain sits at the edge of the searched box",
+              f"no best multiplier within ×{EDGE_FACTOR:g} of its box's bounds",
+              {"edge_factor": EDGE_FACTOR, "at_edge": edge},
+              tuple(runs), tuple(edge)),
+        Claim("tuning_torque_binds", "the torque limits constrained the tuning",
+              "some trial that did not diverge exceeded a torque limit (ratio > 1)",
+              {"largest_torque_ratio": ratios, "diverged_trials": diverged,
+               "trials": {law: len(st["history"]) for law, st in studies.items()}},
+              tuple(runs), () if over else tuple(runs))]
     return {c.key: c for c in out}
 
 

@@ -12,6 +12,7 @@ from ppc_controller_node.laws import label
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node.model import gravity, mass_matrix
 from puma_sim_node.robot import TORQUE_LIMITS_NM
+from scenarios.analysis.claims import render, search_claims, tuning_claims
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import LAWS, LAYOUTS, LEVELS, ONSETS, outcome_of
 from scenarios.analysis.tasks import column
@@ -70,10 +71,6 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
             f"{', '.join(label(c) for c in others) or 'none'}.")
     lines.append("")
     if search:
-        lit = [r for r in search["results"] if r["variant"] == "literal"
-               and r["gains"]["xi0"] == 0.0]
-        worst = max((r["diverged_at_s"] for r in lit if r["scenario"] == "unknown_direction"
-                     and r["diverged_at_s"] is not None), default=None)
         rates = sorted({r["rate_hz"] for r in search["results"]})
         xi0s = sorted({r["gains"]["xi0"] for r in search["results"]})
         lines += [
@@ -81,9 +78,9 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
             "held, stable only while G = |N(ξ)| Λ2 h / λ_min(M) < 2 (λ_min(M) = 1.14 kg·m² "
             "along the trajectory). From ξ(0) = 0 the literal law first crosses the wrong-sign "
             "lobe: e2 grows, Λ2 = k2 + 0.5 κ̂ φ² + 0.5 |α̇1|² grows with |α̇1|² ≈ Λ1² |e2|², and G "
-            f"passes 2 long before ξ reaches the right lobe: the literal law diverges within "
-            f"{e(worst)} s at every rate from {rates[0]:g} to {rates[-1]:g} Hz and for every "
-            "shipped N. Scaling u = N α2 and ξ̇ = e2ᵀα2 by the same s = L / (|N| Λ2 h) where "
+            "passes 2 before ξ reaches the right lobe unless h is small enough. "
+            + render("search.md.j2", claims=search_claims(search)).replace("\n", " ").strip()
+            + " Scaling u = N α2 and ξ̇ = e2ᵀα2 by the same s = L / (|N| Λ2 h) where "
             "that is < 1 keeps the term (g N(ξ) + 1) ξ̇ of the paper's Lyapunov argument in "
             "form and bounds G ≤ L / λ_min(M); it needs a lower bound on λ_min(M), not the "
             "sign of g.",
@@ -101,8 +98,7 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
                                      else "no rate")
                 for scen in ("unknown_direction", "polarity_reversal")
                 for nus, ok in _from_zero(search["results"], scen).items()) + ". "
-            "The literal law keeps it only where ξ(0) already lies in a stabilising lobe (the "
-            "sign supplied), and after a reversal never. The region is ragged: a single (rate, "
+            "The region is ragged: a single (rate, "
             "ξ(0)) can fail among successes, as the sampled search is sensitive to where ξ lands "
             "within one sample. The torque of a search is far above the PUMA 560 limits (the "
             "torque table above): the sign is found, but not within the actuators this arm has.",
@@ -527,10 +523,12 @@ def continuous_limit(sweeps: Path) -> list[str]:
                               if worst else "") + ". The numbers of Table 2 are the continuous-"
         "time law's where the run survives at 5 kHz.",
         "",
-        "**Failures of the law** (the bound not kept at any rate up to "
+        "**Not kept at any rate tried** (up to "
         f"{rates[-1] / 1000:g} kHz): " + (", ".join(f"{label(c)} in {s}" for s, c in law_fail)
-                                          or "none") + ". **Failures of the 5 kHz "
-        "discretisation** (not kept at 5 kHz, kept at a faster rate): "
+                                          or "none") + "; a sampled run cannot tell there "
+        "whether the law fails or a rate beyond these would resolve it (a run that diverges "
+        "after the same number of samples at every rate is the mark of an unresolved step). "
+        "**Failures of the 5 kHz discretisation** (not kept at 5 kHz, kept at a faster rate): "
         + (", ".join(f"{label(c)} in {s} (kept at "
                      + ", ".join(f"{r / 1000:g}" for r, o in zip(rates, by_run[(s, c)])
                                  if o == "kept") + " kHz)" for s, c in disc_fail) or "none")
@@ -559,7 +557,8 @@ def continuous_limit(sweeps: Path) -> list[str]:
             f"{rt / 1000:g} kHz {e(v)} rad" for rt, v in edge.items()) + ". Where the largest "
             "offset kept grows with the rate, the failure from an initial offset is the "
             "sampled loop's (G = |N|Λ2h/λ_min(M) with Λ2 ≈ ½|α̇1|² ∝ Λ1²|ė1|² grows with the "
-            "offset); where it stops growing, it is the law's.", "",
+            "offset); where it stops growing within these rates, these runs do not tell the "
+            "law's failure from the sampling's.", "",
             "![offset x rate](sweeps/offset_rate.png)", ""]
     return lines
 
@@ -653,7 +652,8 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
     studies = {law: _load(tuning / f"{law}.json") for law in doc["gains"]}
     any_ = next(iter(studies.values()))
     low, high = next(iter(any_["search_space"].values()))[:2]
-    lines = ["## A fair comparison: every law tuned with the same budget", "",
+    judged = tuning_claims(studies)
+    lines = ["## Every law tuned with the same budget", "",
              f"`python scenarios/tune.py` (optuna {any_['optuna']}, {any_['sampler']} seeded "
              f"{doc['seed']}, {doc['trials']} trials per law run one after the other, the first "
              "the hand-picked gains): per law, a log-uniform multiplier in "
@@ -662,6 +662,7 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
              "in-process); constraint max_i |u_i| / limit_i ≤ 1 at the PUMA 560 limits (a "
              "diverged trial is infeasible). Budget, every trial and the best gains: "
              "`report/tuning/<law>.json`.", "",
+             render("tuning.md.j2", claims=judged).replace("\n", " ").strip(), "",
              "| controller | tuned gains (multiplier) | Σ E hand-picked | Σ E tuned | "
              "torque used, tuned | wall [s] |", "|---|---|---|---|---|---|"]
     for law, st in studies.items():
@@ -681,8 +682,8 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
                   f"{t['tasks']} runs): E and the bound with the hand-picked gains (from the "
                   "summaries) beside the tuned, unlimited and at the torque limits.", "",
                   "| scenario | controller | E hand-picked | E tuned | PPB hand-picked | "
-                  "PPB tuned | PPB tuned at the limits | PPB hand-picked at the limits |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "PPB tuned | diverged tuned [s] | PPB tuned at the limits | "
+                  "PPB hand-picked at the limits |", "|---|---|---|---|---|---|---|---|---|"]
         for (s, c), r in free.items():
             hp = _runs(summaries, s).get(c) if s in summaries else None
             rl, hl = lim.get((s, c)), hp_lim.get((s, c))
@@ -692,7 +693,7 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
             lines.append(f"| {s} | {label(c)} | "
                          + (", ".join(e(v) for v in hp["rms_rad"]) if hp else "—") + " | "
                          + ", ".join(e(v) for v in r["rms_rad"]) + f" | {yes(hp)} | {yes(r)} | "
-                         f"{yes(rl)} | {yes(hl)} |")
+                         f"{e(r['diverged_at_s'])} | {yes(rl)} | {yes(hl)} |")
         ranks: dict[str, list[str]] = {}
         for s in dict.fromkeys(k[0] for k in free):
             for tag, rows in (("hand-picked", {c: _runs(summaries, s)[c] for c in studies
