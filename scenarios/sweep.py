@@ -288,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.replot:
         path = args.out / f"{args.kind}.json"
         try:
-            ok = [r for r in json.loads(path.read_text())["results"] if "failed" not in r]
+            ok = [r for r in json.loads(path.read_text())["results"] if "run_error" not in r]
         except (ValueError, KeyError, TypeError) as err:
             raise Refused(f"{path}: not the results of a {args.kind} sweep "
                           f"({type(err).__name__}: {err})") from None
@@ -302,12 +302,12 @@ def main(argv: list[str] | None = None) -> int:
     tasks = _tasks(args)
     t0 = time.monotonic()
     every = run_tasks(tasks, args.dask, args.workers)
-    failed = [r for r in every if "failed" in r]
-    results = [r for r in every if "failed" not in r]       # what the summaries are over
+    failed = [r for r in every if "run_error" in r]
+    results = [r for r in every if "run_error" not in r]       # what the summaries are over
     args.out.mkdir(parents=True, exist_ok=True)
     doc = {"kind": args.kind, "tasks": len(tasks), "wall_s": round(time.monotonic() - t0, 1),
            "workers": args.workers or os.cpu_count(), "results": every,
-           "failed": len(failed)}
+           "run_errors": len(failed)}
     if args.kind == "severity":
         doc["largest_b2_with_bound_kept"] = summarize_severity(results)
     elif args.kind == "search":
@@ -345,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         first = failed[0]
         raise command.Failed(f"{len(failed)} of {len(tasks)} runs failed, the first "
                              f"({first['controller']} in {first['scenario']}): "
-                             f"{first['failed']}")
+                             f"{first['run_error']}")
     return 0
 
 

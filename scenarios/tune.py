@@ -66,8 +66,8 @@ def evaluate(law: str, multipliers: dict[str, float]) -> dict:
     """One trial: scenario 1 with the scaled gains; (objective, constraint, the run's metrics)."""
     r = run_task({"scenario": SCENARIO, "controller": law, "duration_s": DURATION_S,
                   "gains": scaled(law, multipliers)})
-    if "failed" in r:                 # not a trial's score: the study cannot go on
-        raise command.Failed(f"{law} with gain multipliers {multipliers}: {r['failed']}")
+    if "run_error" in r:              # not a trial's score: the study cannot go on
+        raise command.Failed(f"{law} with gain multipliers {multipliers}: {r['run_error']}")
     torque = None if r["diverged_at_s"] is not None else torque_ratio(r)
     diverged = torque is None
     return {"objective": None if diverged else float(sum(r["rms_rad"])),

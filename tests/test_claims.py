@@ -33,6 +33,10 @@ def _run(summaries: dict, scenario: str, law: str) -> dict:
 
 def test_the_committed_claims_are_those_of_the_committed_runs():
     judged = _judged(SUMMARIES)
+    judged |= cl.search_claims(json.loads((REPORT / "sweeps" / "search.json").read_text()))
+    tuned = json.loads((REPORT / "tuning" / "tuned.json").read_text())
+    judged |= cl.tuning_claims({law: json.loads((REPORT / "tuning" / f"{law}.json").read_text())
+                                for law in tuned["gains"]})
     assert set(judged) == set(COMMITTED)
     for key, c in judged.items():
         assert json.loads(json.dumps(c.as_dict())) == COMMITTED[key], key
@@ -168,7 +172,7 @@ def test_the_tuning_sentences_say_which_gains_sit_at_the_edge_and_whether_torque
     at_edge = {"pid": _study({"kp": 9.5, "kd": 0.5}, [0.4, 0.9]),
                "ppc": _study({"k1": 0.11}, [0.2], diverged=5)}
     judged = tuning_claims(at_edge)
-    assert judged["tuned_inside_the_box"].counter_examples == ("pid.kp ×9.5", "ppc.k1 ×0.11")
+    assert judged["tuned_inside_the_box"].counter_examples == ("pid.kp", "ppc.k1")
     assert not judged["tuning_torque_binds"].held       # no feasible trial above 1
     text = render("tuning.md.j2", claims=judged)
     assert "pid.kp ×9.5, ppc.k1 ×0.11" in text and "never bound" in text

@@ -172,8 +172,8 @@ def test_a_sweep_with_a_run_that_failed_says_so_and_keeps_the_others(procs, tmp_
         "error: 2 of 4 runs failed, the first (badlaw:Bad in fault): law badlaw:Bad raised "
         "RuntimeError at t = 0.0502 s: boom"), err
     doc = json.loads((out / "severity.json").read_text())
-    assert doc["failed"] == 2 and len(doc["results"]) == 4
-    assert [r["controller"] for r in doc["results"] if "failed" in r] == ["badlaw:Bad"] * 2
+    assert doc["run_errors"] == 2 and len(doc["results"]) == 4
+    assert [r["controller"] for r in doc["results"] if "run_error" in r] == ["badlaw:Bad"] * 2
     assert all(r["samples_run"] == 1000 and r["rms_rad"] is not None   # 0.2 s at 5 kHz
                for r in doc["results"] if r["controller"] == "pid")
     (out / "severity.json").write_text("[1, 2")                 # not a sweep's results

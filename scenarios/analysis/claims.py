@@ -177,7 +177,7 @@ def search_claims(search: dict) -> dict[str, Claim]:
         Claim("literal_diverges_from_zero",
               "from ξ(0) = 0 the paper's law diverges at every rate and for every shipped N",
               "every literal run of the search from ξ(0) = 0 in unknown_direction diverges",
-              {"runs": len(zero), "diverged": len(diverged),
+              {"runs": len(zero), "divergent_runs": len(diverged),
                "latest_divergence_s": max(diverged, default=None), "rates_hz": rates,
                "nussbaums": sorted({r["gains"]["nussbaum"] for r in zero})},
               tuple(_search_id(r) for r in zero),
@@ -213,15 +213,15 @@ def tuning_claims(studies: dict[str, dict]) -> dict[str, Claim]:
       row);
     - ``tuning_torque_binds``: the torque constraint (max_i |u_i| / limit_i ≤ 1) decided at
       least one trial of some law (a trial that did not diverge and exceeded it)."""
-    edge, ratios, runs = [], {}, []
+    edge, ratios, gains = {}, {}, []
     diverged = {}
     for law, st in studies.items():
-        runs.append(law)
         box = st["search_space"]
+        gains += [f"{law}.{gain}" for gain in box]
         for gain, m in ((st.get("best") or {}).get("multipliers") or {}).items():
             low, high = box[gain][:2]
             if m >= high / EDGE_FACTOR or m <= low * EDGE_FACTOR:
-                edge.append(f"{law}.{gain} ×{m:.3g}")
+                edge[f"{law}.{gain}"] = m
         ratios[law] = max((t["torque_ratio"] for t in st["history"]
                            if t.get("torque_ratio") is not None), default=None)
         diverged[law] = sum(t.get("diverged_at_s") is not None for t in st["history"])
@@ -230,13 +230,13 @@ def tuning_claims(studies: dict[str, dict]) -> dict[str, Claim]:
     out = [
         Claim("tuned_inside_the_box", "no law's best gain sits at the edge of the searched box",
               f"no best multiplier within ×{EDGE_FACTOR:g} of its box's bounds",
-              {"edge_factor": EDGE_FACTOR, "at_edge": edge},
-              tuple(runs), tuple(edge)),
+              {"edge_factor": EDGE_FACTOR, "best_at_edge": edge},
+              tuple(gains), tuple(edge)),
         Claim("tuning_torque_binds", "the torque limits constrained the tuning",
               "some trial that did not diverge exceeded a torque limit (ratio > 1)",
               {"largest_torque_ratio": ratios, "diverged_trials": diverged,
                "trials": {law: len(st["history"]) for law, st in studies.items()}},
-              tuple(runs), () if over else tuple(runs))]
+              tuple(studies), () if over else tuple(studies))]
     return {c.key: c for c in out}
 
 

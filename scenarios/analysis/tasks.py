@@ -77,7 +77,7 @@ def task_scenario(task: dict):
     return s
 
 
-#: the scores of a task's run (None, with ``failed`` its one line, when the run failed)
+#: the scores of a task's run (None, with ``run_error`` its one line, when the run failed)
 METRICS = ("rms_rad", "max_error_norm_after_settling_rad", "ppb_satisfied", "diverged_at_s",
            "max_abs_effort_Nm", "first_entry_s", "total_variation_Nm")
 
@@ -88,7 +88,7 @@ def run_task(task: dict) -> dict:
     ``inertia_scale``, ``seed``, ``rate_hz``, ``initial_offset``, ``gains``, ``faults``,
     ``sensors`` (+ ``sensor_seed``), ``b2``, ``torque_limited``; ``keep_every`` scores the run
     on every k-th sample only (a fast rate's run on a slower rate's grid). A run that fails (a
-    plug-in law's error, a fault model's) is the task with ``failed`` (its one line) and
+    plug-in law's error, a fault model's) is the task with ``run_error`` (its one line) and
     :data:`METRICS` None."""
     s = task_scenario(task)
     # refuses b2 outside [0, 1) like a scenario file
@@ -101,7 +101,7 @@ def run_task(task: dict) -> dict:
                        r.max_speed_rad_s, sensors=r.sensors,
                        keep_every=int(task.get("keep_every", 1)))
     except (LawError, ValueError) as err:    # a law that failed, a fault model that did
-        return {**task, "failed": str(err), "samples_run": 0, **dict.fromkeys(METRICS)}
+        return {**task, "run_error": str(err), "samples_run": 0, **dict.fromkeys(METRICS)}
     ts, gamma1 = r.bound.settling_time_s, r.bound.gamma1      # the scenario's yardstick
     x_d = res.q - res.e1
     n = len(res.t)
