@@ -142,6 +142,25 @@ def _our_recording(path: Path) -> bool:
         return False
 
 
+def refuse_foreign(r: Resolved, out: Path) -> None:
+    """Refused naming the files of ``out`` that no run wrote and the runs of ``r`` would
+    replace (:func:`foreign_files`): a user's file is never replaced silently."""
+    foreign = foreign_files(r, out)
+    if foreign:
+        names = ", ".join(str(p.relative_to(out)) for p in foreign)
+        raise Refused(f"{out}: holds files no run wrote, which this run would replace: "
+                      f"{names}; --overwrite replaces them, --out DIR writes elsewhere")
+
+
+def prepare_runs(out: Path) -> None:
+    """Before the first run of a command writing to ``out``: the kernel cache's folder made,
+    and a log folder for rcl (``out/logs/ros``) where the environment names none."""
+    compiling.prepare_cache()
+    if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
+                                           or os.environ.get("ROS_HOME")):
+        os.environ["ROS_LOG_DIR"] = str(out.absolute() / "logs" / "ros")   # rcl needs one
+
+
 def foreign_files(r: Resolved, out: Path) -> list[Path]:
     """The files in ``out`` that the runs of ``r`` would replace and that no run of this
     project wrote: a ``summary.json`` that is not a scenario's summary, a recording of

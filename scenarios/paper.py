@@ -37,7 +37,6 @@ import numpy as np
 from rich.console import Console
 
 from ppc_controller_node.laws import PC_LAWS, label, make_law
-from graph_common import compiling
 from graph_common.conventions import Outcome
 from scenarios.backends._domain import lease_domain
 from scenarios import preflight
@@ -52,7 +51,7 @@ from scenarios.backends.orchestrator import BACKENDS, RunOutcome, recording_path
 from scenarios.command import Failed, Parser, Refused, escape, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
-from scenarios.jobs import FIGURE_KINDS, OutputFolder, run_all, started_first
+from scenarios.jobs import FIGURE_KINDS, OutputFolder, prepare_runs, run_all, started_first
 from scenarios.analysis.summary import score_recordings, unscored
 
 #: the scenarios the paper's claims are checked on (the two beyond it have their own section)
@@ -241,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     console = command.console()
     folder = OutputFolder(args.out)
     folder.kept = True                             # the report's folder stays
-    compiling.prepare_cache()
+    prepare_runs(args.out)
     summaries, adaptive = {}, {}
     leases = [lease_domain() for _ in range(max(1, args.jobs))]
     scorer, scoring = ThreadPoolExecutor(1, "scoring"), []

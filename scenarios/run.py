@@ -30,7 +30,8 @@ from scenarios.backends.orchestrator import BACKENDS
 from scenarios.command import INTERRUPTED, Parser, PipeSafe, REFUSED, Refused, escape, refuse, whole
 from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
 from scenarios.jobs import (STOP_SIGNALS, Interrupted, OutputFolder, controller_list,
-                            default_jobs, domains, foreign_files, in_order, run_all, stop_once)
+                            default_jobs, domains, in_order, prepare_runs, refuse_foreign, run_all,
+                            stop_once)
 from scenarios.analysis.summary import interrupted_summary, score_recordings
 
 
@@ -201,15 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     with OutputFolder(out, leases) as folder, contextlib.ExitStack() as held:
         live = None if args.live is None else held.enter_context(   # bound until the end
             preflight.hold_live_port(args.live))
-        foreign = [] if args.overwrite else foreign_files(r, out)
-        if foreign:                                # never a user's file replaced silently
-            names = ", ".join(str(p.relative_to(out)) for p in foreign)
-            raise Refused(f"{out}: holds files no run wrote, which this run would replace: "
-                          f"{names}; --overwrite replaces them, --out DIR writes elsewhere")
-        compiling.prepare_cache()
-        if not os.environ.get("HOME") and not (os.environ.get("ROS_LOG_DIR")
-                                               or os.environ.get("ROS_HOME")):
-            os.environ["ROS_LOG_DIR"] = str(out.absolute() / "logs" / "ros")  # rcl needs one
+        if not args.overwrite:
+            refuse_foreign(r, out)
+        prepare_runs(out)
         for sig in STOP_SIGNALS:                   # a closed terminal stops as SIGTERM does
             signal.signal(sig, stop_once)
         _announce(console, r, path, args.backend, leases, jobs, whose, args.live, args.rtf)
