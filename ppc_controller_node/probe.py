@@ -107,7 +107,14 @@ class _Probe:
                     line = self._answers.readline()
                     if not line:
                         break
-                    return json.loads(line)
+                    try:
+                        answer = json.loads(line)
+                    except ValueError:
+                        answer = None
+                    if not isinstance(answer, dict):   # something else wrote on its pipe
+                        return {"error": f"controller {self.name!r}: its probe answered "
+                                         f"{line.strip()[:80]!r}, not a probe's answer"}
+                    return answer
         finally:
             sel.close()
         self.close()
@@ -165,12 +172,16 @@ def stand_in(name: str) -> type:
             return _stand_ins[name]
     d = _probe(name).described
     if "error" in d:
-        raise ValueError(d["error"])
-    module, _, qualname = d["class"].rpartition(".")
-    cls = type(qualname.rpartition(".")[2], (StandIn,), {
-        "label": d["label"], "EXTRA": tuple(d["extra"]), "code": d["code"],
-        "Gains": None if d["gains"] is None else _mirror(d["gains"]),
-        "__module__": module, "__qualname__": qualname, "__doc__": f"stand-in of {name}"})
+        raise ValueError(str(d["error"]))
+    try:
+        module, _, qualname = d["class"].rpartition(".")
+        cls = type(qualname.rpartition(".")[2], (StandIn,), {
+            "label": str(d["label"]), "EXTRA": tuple(d["extra"]), "code": dict(d["code"]),
+            "Gains": None if d["gains"] is None else _mirror(d["gains"]),
+            "__module__": module, "__qualname__": qualname, "__doc__": f"stand-in of {name}"})
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        raise ValueError(f"controller {name!r}: its probe's description is not one "
+                         f"({type(err).__name__}: {err})") from None
     with _lock:
         return _stand_ins.setdefault(name, cls)
 

@@ -172,3 +172,26 @@ def test_a_laws_module_runs_only_in_its_probe_and_its_own_run(procs, tmp_path, b
             assert f"logs/{stem}/" in argv, rec                # a process of its own run
             in_runs.add(rec["law"])
     assert in_runs == {"alpha:Pd", "beta:Pd"}, imports
+
+
+@pytest.mark.parametrize("written, says", [
+    (b"garbage\n", "its probe answered 'garbage', not a probe's answer"),
+    (b'{"label": 1}\n', "its probe's description is not one (KeyError: 'class')"),
+    (b"[1, 2]\n", "its probe answered '[1, 2]', not a probe's answer")])
+def test_a_law_that_writes_on_its_probes_pipe_is_refused_in_one_line(procs, tmp_path, written,
+                                                                     says):
+    """What a law's module writes where its probe answers is never taken for a law."""
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "scribble.py").write_text(
+        f"import os\nos.write(int(os.environ['PUMA_PPC_PROBE_FD']), {written!r})\n"
+        + LAW.format(cls="Law", label="Scribbles"))
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nduration_s: 0.01\n")
+    env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}"}
+    p = procs.start(RUN + [str(f), "--controllers", "scribble:Law", "--out",
+                           str(tmp_path / "out")], env=env)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 2 and "Traceback" not in err, out + err
+    assert len(err.strip().splitlines()) == 1 and says in err, err
+    assert not (tmp_path / "out").exists()
