@@ -193,7 +193,10 @@ def check_made(name: str, gains: object, trajectory: str) -> None:
         k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(gains).items()}
     answer = _probe(name).make(plain, trajectory)
     if "error" in answer:
-        raise LawError(answer["error"], answer.get("details", ""))
+        raise LawError(str(answer["error"]), str(answer.get("details", "")))
+    if answer != {"made": True}:                # something else wrote on its pipe
+        raise LawError(f"law {name} could not be made: its probe answered "
+                       f"{json.dumps(answer)[:80]}, not a probe's answer")
 
 
 def close_all() -> None:

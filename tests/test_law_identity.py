@@ -195,3 +195,25 @@ def test_a_law_that_writes_on_its_probes_pipe_is_refused_in_one_line(procs, tmp_
     assert p.returncode == 2 and "Traceback" not in err, out + err
     assert len(err.strip().splitlines()) == 1 and says in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_constructor_that_writes_on_its_probes_pipe_is_refused_in_one_line(procs, tmp_path):
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "scribble.py").write_text(LAW.format(cls="Quiet", label="Quiet") + '''
+class Law(Quiet):
+    def __init__(self, gains, trajectory):
+        import os
+        super().__init__(gains, trajectory)
+        os.write(int(os.environ["PUMA_PPC_PROBE_FD"]), b"{}\\n")
+''')
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nduration_s: 0.01\n")
+    env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}"}
+    p = procs.start(RUN + [str(f), "--controllers", "scribble:Law", "--out",
+                           str(tmp_path / "out")], env=env)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 2 and "Traceback" not in err, out + err
+    assert err.strip().splitlines() == [
+        f"error: {f}: controllers: law scribble:Law could not be made: its probe answered {{}}, "
+        "not a probe's answer"], err
