@@ -31,6 +31,7 @@ import threading
 import time
 import typing
 
+from graph_common.process import PARENT_PID
 from ppc_controller_node import plugin
 from ppc_controller_node.plugin import LawError
 
@@ -83,7 +84,7 @@ class _Probe:
     def __init__(self, name: str) -> None:
         self.name = name
         read, write = os.pipe()
-        env = {**os.environ, ANSWER_FD: str(write), "PUMA_PPC_PARENT_PID": str(os.getpid())}
+        env = {**os.environ, ANSWER_FD: str(write), PARENT_PID: str(os.getpid())}
         try:
             self.p = subprocess.Popen(
                 [sys.executable, "-P", "-m", "graph_common.process",
@@ -128,8 +129,13 @@ class _Probe:
             if self.p.poll() is not None:
                 return {"error": f"law {self.name} could not be made: its probe process "
                                  f"ended (exit code {self.p.returncode})"}
-            self.p.stdin.write(json.dumps({"gains": gains, "trajectory": trajectory}) + "\n")
-            self.p.stdin.flush()
+            try:
+                self.p.stdin.write(json.dumps({"gains": gains, "trajectory": trajectory})
+                                   + "\n")
+                self.p.stdin.flush()
+            except OSError:                       # it ended meanwhile
+                return {"error": f"law {self.name} could not be made: its probe process "
+                                 "ended"}
             return self._answer()
 
     def close(self) -> None:
