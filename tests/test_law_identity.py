@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from pathlib import Path
 
 import pytest
 
@@ -174,6 +175,23 @@ def test_a_laws_module_runs_only_in_its_probe_and_its_own_run(procs, tmp_path, b
     assert in_runs == {"alpha:Pd", "beta:Pd"}, imports
 
 
+def _refused_scribbler(procs, tmp_path, module: str) -> tuple[str, Path]:
+    """run.py with the law scribble:Law of ``module``'s text: refused, exit 2, no traceback,
+    nothing made; its stderr and the scenario's path."""
+    folder = tmp_path / "laws"
+    folder.mkdir()
+    (folder / "scribble.py").write_text(module)
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nduration_s: 0.01\n")
+    env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}"}
+    p = procs.start(RUN + [str(f), "--controllers", "scribble:Law", "--out",
+                           str(tmp_path / "out")], env=env)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 2 and "Traceback" not in err, out + err
+    assert not (tmp_path / "out").exists()
+    return err, f
+
+
 @pytest.mark.parametrize("written, says", [
     (b"garbage\n", "its probe answered 'garbage', not a probe's answer"),
     (b'{"label": 1}\n', "its probe's description is not one (KeyError: 'class')"),
@@ -181,39 +199,20 @@ def test_a_laws_module_runs_only_in_its_probe_and_its_own_run(procs, tmp_path, b
 def test_a_law_that_writes_on_its_probes_pipe_is_refused_in_one_line(procs, tmp_path, written,
                                                                      says):
     """What a law's module writes where its probe answers is never taken for a law."""
-    folder = tmp_path / "laws"
-    folder.mkdir()
-    (folder / "scribble.py").write_text(
+    err, _ = _refused_scribbler(procs, tmp_path, (
         f"import os\nos.write(int(os.environ['PUMA_PPC_PROBE_FD']), {written!r})\n"
-        + LAW.format(cls="Law", label="Scribbles"))
-    f = tmp_path / "s.yaml"
-    f.write_text("name: s\nduration_s: 0.01\n")
-    env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}"}
-    p = procs.start(RUN + [str(f), "--controllers", "scribble:Law", "--out",
-                           str(tmp_path / "out")], env=env)
-    out, err = p.communicate(timeout=300)
-    assert p.returncode == 2 and "Traceback" not in err, out + err
+        + LAW.format(cls="Law", label="Scribbles")))
     assert len(err.strip().splitlines()) == 1 and says in err, err
-    assert not (tmp_path / "out").exists()
 
 
 def test_a_constructor_that_writes_on_its_probes_pipe_is_refused_in_one_line(procs, tmp_path):
-    folder = tmp_path / "laws"
-    folder.mkdir()
-    (folder / "scribble.py").write_text(LAW.format(cls="Quiet", label="Quiet") + '''
+    err, f = _refused_scribbler(procs, tmp_path, LAW.format(cls="Quiet", label="Quiet") + '''
 class Law(Quiet):
     def __init__(self, gains, trajectory):
         import os
         super().__init__(gains, trajectory)
         os.write(int(os.environ["PUMA_PPC_PROBE_FD"]), b"{}\\n")
 ''')
-    f = tmp_path / "s.yaml"
-    f.write_text("name: s\nduration_s: 0.01\n")
-    env = {**procs.env, "PYTHONPATH": f"{folder}:{procs.env.get('PYTHONPATH', '')}"}
-    p = procs.start(RUN + [str(f), "--controllers", "scribble:Law", "--out",
-                           str(tmp_path / "out")], env=env)
-    out, err = p.communicate(timeout=300)
-    assert p.returncode == 2 and "Traceback" not in err, out + err
     assert err.strip().splitlines() == [
         f"error: {f}: controllers: law scribble:Law could not be made: its probe answered {{}}, "
         "not a probe's answer"], err
