@@ -5,11 +5,12 @@
 Prints the steady-state samples per second of each backend (the PC on scenario 1, recording
 on; the in-process backend's run measured in this process beside the same loop without its
 recording) and of a bare rclpy ring of the same topology with the same QoS and executor (3 processes,
-and 1 process), of the compiled closed loop without recording (``loop``: what the in-process
+and 1 process), of message objects and of serialised bytes (``ring_raw_*``: the floor, what the
+graph's nodes send), of the compiled closed loop without recording (``loop``: what the in-process
 backend's recording is measured against), and of the main command, ``python scenarios/run.py
 fault.yaml`` with its defaults, over the whole command (all its samples over its wall time,
-start-up, scoring and figures included; ``--no-main`` skips it); then the ratios. The last
-line is one JSON object.
+start-up, scoring and figures included; ``--no-main`` skips it); then the ratios against both
+rings. The last line is one JSON object.
 """
 from __future__ import annotations
 
@@ -44,9 +45,11 @@ def backend_rate(backend: str, samples: int, rate_hz: float, env: dict[str, str]
     return (k1 - k0) / (w1 - w0)
 
 
-def ring_rate(processes: int, samples: int, env: dict[str, str]) -> float:
-    """Samples/s of the bare ring (scenarios/backends/_ring.py) in 1 or 3 processes."""
-    cmd = [sys.executable, "-m", "scenarios.backends._ring", "--samples", str(samples)]
+def ring_rate(processes: int, samples: int, env: dict[str, str], raw: bool = False) -> float:
+    """Samples/s of the bare ring (scenarios/backends/_ring.py) in 1 or 3 processes; ``raw``:
+    of serialised bytes through every hop (the floor)."""
+    cmd = [sys.executable, "-m", "scenarios.backends._ring", "--samples", str(samples),
+           *(["--raw"] if raw else [])]
     if processes == 1:
         out = subprocess.run(cmd + ["--role", "all"], env=env, cwd=ROOT, capture_output=True,
                              text=True, timeout=600).stdout
@@ -124,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
         rates = {
             "ring_3proc": ring_rate(3, args.samples, env),
             "ring_1proc": ring_rate(1, args.samples, env),
+            "ring_raw_3proc": ring_rate(3, args.samples, env, raw=True),
+            "ring_raw_1proc": ring_rate(1, args.samples, env, raw=True),
             "processes": backend_rate("processes", args.samples, args.rate, env),
             "composed": backend_rate("composed", args.samples, args.rate, env),
             # 10x the samples, both in this process: the loop alone and with its recording
@@ -134,13 +139,18 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_main:
             rates["main_command"], main_wall = main_command_rate(env)
     for name, v in rates.items():
-        print(f"{name:<12} {v:10.0f} samples/s")
+        print(f"{name:<14} {v:10.0f} samples/s")
     ratios = {"processes": rates["processes"] / rates["ring_3proc"],
               "composed": rates["composed"] / rates["ring_1proc"]}
+    floor = {"processes": rates["processes"] / rates["ring_raw_3proc"],
+             "composed": rates["composed"] / rates["ring_raw_1proc"]}
     print(f"processes / ring_3proc = {ratios['processes']:.2f}   "
           f"composed / ring_1proc = {ratios['composed']:.2f}")
+    print(f"processes / ring_raw_3proc = {floor['processes']:.2f}   "
+          f"composed / ring_raw_1proc = {floor['composed']:.2f}")
     doc = {"steps_per_s": {k: round(v, 1) for k, v in rates.items()},
            "ratio_vs_ring": {k: round(v, 3) for k, v in ratios.items()},
+           "ratio_vs_raw_ring": {k: round(v, 3) for k, v in floor.items()},
            "inprocess_vs_loop": round(rates["inprocess"] / rates["loop"], 3),
            "loop_steps_per_s": round(rates["loop"], 1)}
     print(f"inprocess / loop = {doc['inprocess_vs_loop']:.2f}")

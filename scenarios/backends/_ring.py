@@ -2,7 +2,8 @@
 
 Three nodes pass one sensor_msgs/JointState per sample around plant -> controller -> injector
 -> plant with the same QoS and executor as the real graph, and nothing else (no physics, no
-recording). ``python -m scenarios.backends._ring --role all|plant|controller|injector --samples N``.
+recording). ``python -m scenarios.backends._ring --role all|plant|controller|injector --samples N
+[--raw]``; with ``--raw`` every hop sends serialised bytes (the floor, :class:`RingNode`).
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from graph_common import ros_common as rc
+from graph_common.formats.cdr import encode_joint_state
 
 STALL_S = 20.0
 HOPS = {"plant": ("/ring/a", "/ring/c"), "controller": ("/ring/b", "/ring/a"),
@@ -23,13 +25,24 @@ HOPS = {"plant": ("/ring/a", "/ring/c"), "controller": ("/ring/b", "/ring/a"),
 
 
 class RingNode(Node):
-    def __init__(self, role: str, samples: int, subscribers_expected: int = 1) -> None:
+    """One hop of the ring. ``raw``: the floor of a hop, what the composed backend's nodes
+    send: serialised bytes in (``raw=True``), bytes out (``publish_raw``), the plant's
+    messages serialised before the ring starts and the other hops passing each one on as it
+    came, so that a sample costs the middleware alone."""
+
+    def __init__(self, role: str, samples: int, subscribers_expected: int = 1,
+                 raw: bool = False) -> None:
         super().__init__(f"ring_{role}")
         out, inp = HOPS[role]
-        self.role, self.samples, self.k = role, samples, 0
+        self.role, self.samples, self.k, self.raw = role, samples, 0, raw
         self.finished = Future()
+        self.frames = ([encode_joint_state(k * 200_000, rc.JOINT_NAMES, (0.0,) * 3, (0.0,) * 3,
+                                           (0.0,) * 3) for k in range(samples + 1)]
+                       if raw and role == "plant" else [])
         self.pub = self.create_publisher(JointState, out, rc.QOS_LOCKSTEP)
-        self.sub = self.create_subscription(JointState, inp, self.on_msg, rc.QOS_LOCKSTEP)
+        self.sub = self.create_subscription(JointState, inp,
+                                            self.on_raw if raw else self.on_msg,
+                                            rc.QOS_LOCKSTEP, raw=raw)
         self.t0 = 0.0
         self.last = time.monotonic()
         if role == "plant":
@@ -49,7 +62,20 @@ class RingNode(Node):
             self.timer.cancel()
             self.last = time.monotonic()
             self.t0 = time.perf_counter()
-            self.pub.publish(rc.joint_state(0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3))
+            self.pub.publish(self.frames[0] if self.raw else
+                             rc.joint_state(0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3))
+
+    def on_raw(self, data: bytes) -> None:
+        if self.role != "plant":
+            self.pub.publish(data)
+            return
+        self.k += 1
+        self.last = time.monotonic()
+        if self.k >= self.samples:
+            self.rate = self.samples / (time.perf_counter() - self.t0)
+            self.finished.set_result(True)
+            return
+        self.pub.publish(self.frames[self.k])
 
     def on_msg(self, msg: JointState) -> None:
         if self.role != "plant":
@@ -68,11 +94,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--role", default="all", choices=["all", *HOPS])
     ap.add_argument("--samples", type=int, default=5000)
+    ap.add_argument("--raw", action="store_true",
+                    help="serialised bytes through every hop (the floor; RingNode)")
     args, ros = ap.parse_known_args(argv)
     rclpy.init(args=["ring", *ros])
     ex = rc.make_executor()
     roles = list(HOPS) if args.role == "all" else [args.role]
-    nodes = [RingNode(r, args.samples) for r in roles]
+    nodes = [RingNode(r, args.samples, raw=args.raw) for r in roles]
     for n in nodes:
         ex.add_node(n)
     try:
