@@ -26,7 +26,7 @@ HOPS = {"plant": ("/ring/a", "/ring/c"), "controller": ("/ring/b", "/ring/a"),
 
 class RingNode(Node):
     """One hop of the ring. ``raw``: the floor of a hop, what the composed backend's nodes
-    send: serialised bytes in (``raw=True``), bytes out (``publish_raw``), the plant's
+    send: serialised bytes in (``raw=True``), bytes out (``publish`` of bytes), the plant's
     messages serialised before the ring starts and the other hops passing each one on as it
     came, so that a sample costs the middleware alone."""
 
