@@ -65,29 +65,28 @@ class RingNode(Node):
             self.pub.publish(self.frames[0] if self.raw else
                              rc.joint_state(0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3))
 
+    def _next_sample(self) -> bool:
+        """The plant's count of a sample come round: whether the ring goes on (else its rate
+        is taken and it is finished)."""
+        self.k += 1
+        self.last = time.monotonic()
+        if self.k < self.samples:
+            return True
+        self.rate = self.samples / (time.perf_counter() - self.t0)
+        self.finished.set_result(True)
+        return False
+
     def on_raw(self, data: bytes) -> None:
         if self.role != "plant":
             self.pub.publish(data)
-            return
-        self.k += 1
-        self.last = time.monotonic()
-        if self.k >= self.samples:
-            self.rate = self.samples / (time.perf_counter() - self.t0)
-            self.finished.set_result(True)
-            return
-        self.pub.publish(self.frames[self.k])
+        elif self._next_sample():
+            self.pub.publish(self.frames[self.k])
 
     def on_msg(self, msg: JointState) -> None:
         if self.role != "plant":
             self.pub.publish(rc.joint_state(rc.stamp_to_ns(msg.header.stamp), effort=msg.effort or (0.0,) * 3))
-            return
-        self.k += 1
-        self.last = time.monotonic()
-        if self.k >= self.samples:
-            self.rate = self.samples / (time.perf_counter() - self.t0)
-            self.finished.set_result(True)
-            return
-        self.pub.publish(rc.joint_state(self.k * 200_000, (0.0,) * 3, (0.0,) * 3, msg.effort))
+        elif self._next_sample():
+            self.pub.publish(rc.joint_state(self.k * 200_000, (0.0,) * 3, (0.0,) * 3, msg.effort))
 
 
 def main(argv: list[str] | None = None) -> int:
