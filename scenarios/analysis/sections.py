@@ -41,6 +41,11 @@ def _load(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def _paragraph(template: str, **context) -> str:
+    """Template ``template`` (:func:`~scenarios.analysis.claims.render`) as one paragraph."""
+    return render(template, **context).replace("\n", " ").strip()
+
+
 def _ok(r: dict) -> bool:
     return r["diverged_at_s"] is None
 
@@ -79,7 +84,7 @@ def unknown_direction(summaries: dict, sweeps: Path) -> list[str]:
             "along the trajectory). From ξ(0) = 0 the literal law first crosses the wrong-sign "
             "lobe: e2 grows, Λ2 = k2 + 0.5 κ̂ φ² + 0.5 |α̇1|² grows with |α̇1|² ≈ Λ1² |e2|², and G "
             "passes 2 before ξ reaches the right lobe unless h is small enough. "
-            + render("search.md.j2", claims=search_claims(search)).replace("\n", " ").strip()
+            + _paragraph("search.md.j2", claims=search_claims(search))
             + " Scaling u = N α2 and ξ̇ = e2ᵀα2 by the same s = L / (|N| Λ2 h) where "
             "that is < 1 keeps the term (g N(ξ) + 1) ξ̇ of the paper's Lyapunov argument in "
             "form and bounds G ≤ L / λ_min(M); it needs a lower bound on λ_min(M), not the "
@@ -662,7 +667,7 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> list[str]:
              "in-process); constraint max_i |u_i| / limit_i ≤ 1 at the PUMA 560 limits (a "
              "diverged trial is infeasible). Budget, every trial and the best gains: "
              "`report/tuning/<law>.json`.", "",
-             render("tuning.md.j2", claims=judged).replace("\n", " ").strip(), "",
+             _paragraph("tuning.md.j2", claims=judged), "",
              "| controller | tuned gains (multiplier) | Σ E hand-picked | Σ E tuned | "
              "torque used, tuned | wall [s] |", "|---|---|---|---|---|---|"]
     for law, st in studies.items():

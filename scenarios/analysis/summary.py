@@ -49,6 +49,10 @@ def _fmt(x: object, none: str = "-") -> str:
     return str(x)
 
 
+#: what reading a recording that is damaged, cut short or not a recording raises
+UNREADABLE = (OSError, ValueError, KeyError, struct.error, McapError)
+
+
 def interrupted_summary(scenario_name: str, runs: list, out: Path, console: Console) -> dict:
     """After a stop (Ctrl-C): summary.json with each run's status, message and the samples its
     recording holds, not scored (reading a long run back takes seconds; ``score.py`` scores
@@ -57,10 +61,10 @@ def interrupted_summary(scenario_name: str, runs: list, out: Path, console: Cons
     for o in runs:
         try:
             samples = topic_counts(o.mcap).get(TOPIC_JOINT_STATES, 0) if o.mcap.is_file() else 0
-        except (OSError, ValueError, KeyError, struct.error, McapError):
+        except UNREADABLE:
             samples = 0                  # the run's line says what became of its recording
         rows.append({"controller": o.controller, "status": o.status, "message": o.message,
-                     "samples": samples, "mcap": str(o.mcap), "scored": False})
+                     "samples": samples, "mcap": str(o.mcap)})
     summary = {"scenario": scenario_name, "status": Outcome.overall({r["status"] for r in rows}),
                "runs": rows, "scored": False}
     out.mkdir(parents=True, exist_ok=True)
@@ -89,7 +93,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
             wall = getattr(item, "wall_s", None)
             wall = round(wall, 2) if wall else (wall_s or {}).get(name)
             return (run, name, score_run(run, p, wall)), None
-        except (OSError, ValueError, KeyError, struct.error, McapError) as err:
+        except UNREADABLE as err:
             return None, err
         except Exception as err:        # any other file: not one this command can score
             return None, ValueError(f"{p}: not a recording scenarios/run.py made "
