@@ -41,8 +41,8 @@ from graph_common.conventions import Outcome
 from scenarios.backends._domain import lease_domain
 from scenarios import preflight
 from scenarios.analysis import sections
-from scenarios.analysis.claims import (EFFORT_BOUND_NM, paper_claims, render, search_claims,
-                                       tuning_claims, write_claims)
+from scenarios.analysis.claims import (EFFORT_BOUND_NM, Claim, paper_claims, render,
+                                       write_claims)
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
@@ -131,11 +131,12 @@ VARIANTS = [c for c in ORDER if c in PC_LAWS and c != "ppc"]
 
 
 def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]],
-           limited: dict | None = None) -> tuple[dict, list[str]]:
+           limited: dict | None = None, scaled: Claim | None = None) -> tuple[dict, list[str]]:
     """The paper's claims judged on its law (``ppc``) and, claims 1 and 4, on each named
     variant (:func:`scenarios.analysis.claims.paper_claims`), by key, and the report's lines
     of them (``templates/claims.md.j2``). ``limited``: the torque-limited runs (scenario -> law
-    -> result), where they were run."""
+    -> result), where they were run; ``scaled``: the verdict on PID's and SMPID's gains scaled
+    (:func:`scenarios.analysis.verdicts.benchmark_claims`), where that experiment was run."""
     judged = paper_claims(summaries, CLAIMED, adaptive, set2_start(), VARIANTS)
     runs = {s: {r["controller"]: r for r in summaries[s]["runs"]} for s in CLAIMED}
     worst_kept = {v: max((runs[s][v]["max_error_norm_after_settling_rad"] or 0.0
@@ -146,7 +147,7 @@ def claims(summaries: dict[str, dict], adaptive: dict[str, tuple[float, float]],
                                          runs["normal"]["ppc"]["rms_rad"])] for v in VARIANTS}
     text = render("claims.md.j2", claims=judged, variants=VARIANTS, what=VARIANT_CHANGES,
                   worst_kept=worst_kept, e_ratio=e_ratio, effort_bound=EFFORT_BOUND_NM,
-                  torque_limits=sections.TORQUE_LIMITS,
+                  torque_limits=sections.TORQUE_LIMITS, scaled=scaled,
                   shaped_limited=(limited or {}).get("initial_out_of_bound", {}).get(
                       "ppc_shaped"))
     return judged, text.rstrip("\n").split("\n")
@@ -380,69 +381,30 @@ def _completed(outcomes: list) -> list:
     return outcomes
 
 
-def _sweep_section(out: Path) -> list[str]:
-    """Summary of ``scenarios/sweep.py`` results found in OUT/sweeps (if they were run)."""
-    lines = []
-    sev, mc = out / "sweeps" / "severity.json", out / "sweeps" / "montecarlo.json"
-    if sev.exists():
-        doc = json.loads(sev.read_text())
-        h = doc["results"][0]["duration_s"]
-        lines += ["### Fault severity (`python scenarios/sweep.py severity`)", "",
-                  f"Scenario 2 with joint 2's effectiveness loss b2 swept ({doc['tasks']} runs, "
-                  f"{h:g} s each, {doc.get('wall_s', '?')} s on {doc.get('workers', '?')} "
-                  "workers). Largest b2 with ‖e1‖ < γ1 kept after Ts, all smaller b2 "
-                  "kept too (the paper: other controllers fail above 0.15):", "",
-                  ", ".join(f"{label(c)} {_e(b)}" for c, b in
-                            doc["largest_b2_with_bound_kept"].items()) + ". Runs that "
-                  "diverged: " + (", ".join(f"{label(r['controller'])} at b2 = {r['b2']:g}"
-                                            for r in doc["results"] if r["diverged_at_s"]
-                                            is not None) or "none") + ".", "",
-                  "![severity](sweeps/severity.png)", ""]
-    if mc.exists():
-        doc = json.loads(mc.read_text())
-        h = doc["results"][0]["duration_s"]
-        seeds = len({r["seed"] for r in doc["results"]})
-        lines += ["### Inertia uncertainty Monte Carlo (`python scenarios/sweep.py montecarlo`)",
-                  "", f"Scenario 5 over {seeds} seeds of the inertial draw ({doc['tasks']} runs, "
-                  f"{h:g} s each, {doc.get('wall_s', '?')} s on {doc.get('workers', '?')} "
-                  "workers). Fraction of seeds with the bound kept after Ts:", "",
-                  ", ".join(f"{label(c)} {f:.2f}" for c, f in doc["bound_kept_fraction"].items())
-                  + ".", "", "![monte carlo](sweeps/montecarlo.png)", ""]
-    return (["## Fault severity and inertia Monte Carlo", ""] + lines) if lines else []
-
-
 def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
     """OUT/report.md (``templates/report.md.j2``) and OUT/claims.json from the summaries of
     this run (the cross-check's from OUT/summaries/cross_check.json)."""
     cross = json.loads((out / "summaries" / "cross_check.json").read_text())
     sweeps = out / "sweeps"
     limited_table, limited = sections.torque_limited(summaries, sweeps)
-    judged, claim_lines = claims(summaries, adaptive, limited)
-    search = sweeps / "search.json"
-    if search.exists():                  # the sign search's verdicts (its own section)
-        judged |= search_claims(json.loads(search.read_text()))
-    tuned = out / "tuning" / "tuned.json"
-    if tuned.exists():                   # the tuning's (its own section)
-        judged |= tuning_claims({law: json.loads((out / "tuning" / f"{law}.json").read_text())
-                                 for law in json.loads(tuned.read_text())["gains"]})
+    parts = [limited_table, sections.continuous_limit(sweeps), sections.envelope(sweeps),
+             sections.inertia_sensitivity(summaries, sweeps),
+             sections.tuned(summaries, sweeps, out / "tuning"),
+             sections.benchmarks(summaries, sweeps), sections.why_differ(sweeps),
+             sections.unknown_direction(summaries, sweeps),
+             sections.long_horizon(summaries, sweeps, adaptive),
+             sections.severity_and_montecarlo(sweeps), sections.sensors(sweeps)]
+    judged, claim_lines = claims(summaries, adaptive, limited,
+                                 parts[5].claims.get("no_gain_scale_destabilises"))
+    for part in parts:
+        judged |= part.claims
     write_claims(out / "claims.json", judged)
-    parts = [*limited_table]
-    parts += sections.continuous_limit(sweeps)
-    parts += sections.envelope(sweeps)
-    parts += sections.inertia_sensitivity(summaries, sweeps)
-    parts += sections.tuned(summaries, sweeps, out / "tuning")
-    parts += sections.benchmarks(summaries, sweeps)
-    parts += sections.why_differ(sweeps)
-    parts += sections.unknown_direction(summaries, sweeps)
-    parts += sections.long_horizon(summaries, sweeps, adaptive)
-    parts += _sweep_section(out)
-    parts += sections.sensors(sweeps)
     figures = {name: [k for k in FIGURE_KINDS
                       if (out / "figures" / f"{name}_{k}.png").exists()] for name in SCENARIOS}
     text = render("report.md.j2", backend=args.backend, horizon=args.duration or 60.0,
                   cross=cross, onsets=cross.get("fault_onsets_s"),
                   table2="\n".join(table2(summaries)), claims="\n".join(claim_lines),
-                  sections="\n".join(parts), figures=figures)
+                  sections="".join(p.text for p in parts).rstrip("\n") + "\n", figures=figures)
     (out / "report.md").write_text(text)
 
 

@@ -31,17 +31,27 @@ def _run(summaries: dict, scenario: str, law: str) -> dict:
     return next(r for r in summaries[scenario]["runs"] if r["controller"] == law)
 
 
-def test_the_committed_claims_are_those_of_the_committed_runs():
-    judged = _judged(SUMMARIES)
-    judged |= cl.search_claims(json.loads((REPORT / "sweeps" / "search.json").read_text()))
-    tuned = json.loads((REPORT / "tuning" / "tuned.json").read_text())
-    judged |= cl.tuning_claims({law: json.loads((REPORT / "tuning" / f"{law}.json").read_text())
-                                for law in tuned["gains"]})
+def test_the_committed_report_and_claims_are_those_the_code_renders_from_the_committed_runs(
+        tmp_path):
+    """report.md and claims.json are what ``paper.py --report-only`` writes from the committed
+    summaries and sweeps (the recordings' max κ̂ taken from the committed claims): no sentence
+    or verdict of the committed report is typed or stale."""
+    import shutil
+    import types
+    from scenarios.paper import write_report
+    out = tmp_path / "report"
+    shutil.copytree(REPORT, out, ignore=shutil.ignore_patterns("runs", "*.png"))
+    for png in (REPORT / "figures").glob("*.png"):     # the report lists the figures it finds
+        (out / "figures" / png.name).touch()
+    write_report(out, SUMMARIES, ADAPTIVE, types.SimpleNamespace(backend="inprocess",
+                                                                 duration=None))
+    judged = json.loads((out / "claims.json").read_text())
     assert set(judged) == set(COMMITTED)
     for key, c in judged.items():
-        assert json.loads(json.dumps(c.as_dict())) == COMMITTED[key], key
-        assert c.held == (not c.counter_examples)
-        assert set(c.counter_examples) <= set(c.runs), key
+        assert c == COMMITTED[key], key
+        assert c["held"] == (not c["counter_examples"])
+        assert set(c["counter_examples"]) <= set(c["runs"]), key
+    assert (out / "report.md").read_text() == (REPORT / "report.md").read_text()
 
 
 def test_the_committed_report_says_each_verdict_of_claims_json_in_order():
@@ -115,21 +125,23 @@ def _search_run(scenario: str, nussbaum: str, rate_hz: float, xi0: float,
                 diverged_at_s: float | None, kept: bool, variant: str = "literal") -> dict:
     return {"scenario": scenario, "variant": variant, "rate_hz": rate_hz,
             "gains": {"nussbaum": nussbaum, "xi0": xi0}, "diverged_at_s": diverged_at_s,
-            "ppb_satisfied": kept}
+            "ppb_satisfied": kept, "max_abs_effort_Nm": [1e3, 1e3, 1e3]}
 
 
 def test_the_sign_search_sentences_change_with_the_runs_that_back_them():
     """"At every rate" and "only where N(ξ(0)) < 0 gives the sign" are said only when no
     run of the search contradicts them; a run that does is named in the sentence."""
-    from scenarios.analysis.claims import render, search_claims
+    from scenarios.analysis.claims import render
+    from scenarios.analysis.verdicts import search_claims
     rates = (1000.0, 5000.0, 20000.0)
     every = [_search_run("unknown_direction", n, f, 0.0, 0.02, False)
              for n in ("xi2_sin", "xi2_cos") for f in rates]
     signed = [_search_run("unknown_direction", "xi2_sin", 5000.0, 3.5, None, True)]  # N < 0
     reversal = [_search_run("polarity_reversal", "xi2_sin", 5000.0, 3.5, 30.1, False)]
     held = search_claims({"results": every + signed + reversal})
-    assert all(c.held for c in held.values()), held
-    text = render("search.md.j2", claims=held)
+    literal = [k for k in held if k.startswith("literal_")]
+    assert len(literal) == 3 and all(held[k].held for k in literal), held
+    text = render("sections/search.md.j2", claims=held)
     assert "at every rate from 1000 to 20000 Hz" in text and "none of its 1" in text
     # one run from ξ(0) = 0 that kept the bound: no "every rate", and it is named
     found = dict(every[-1], diverged_at_s=None, ppb_satisfied=True)
@@ -137,19 +149,20 @@ def test_the_sign_search_sentences_change_with_the_runs_that_back_them():
     kept_after = dict(reversal[0], diverged_at_s=None, ppb_satisfied=True)
     judged = search_claims({"results": every[:-1] + [found, wrong_sign] + signed
                             + [kept_after]})
-    assert not any(c.held for c in judged.values())
+    assert not any(judged[k].held for k in literal)
     assert judged["literal_diverges_from_zero"].counter_examples == (
         "unknown_direction/literal/xi2_cos/20 kHz/xi0=0",)
     assert judged["literal_needs_the_sign"].counter_examples == (
         "unknown_direction/literal/xi2_cos/20 kHz/xi0=0",
         "unknown_direction/literal/xi2_sin/5 kHz/xi0=1")
-    text = render("search.md.j2", claims=judged)
+    text = render("sections/search.md.j2", claims=judged)
     assert "every rate from" not in text and "not at every rate" in text
     assert "unknown_direction/literal/xi2_cos/20 kHz/xi0=0" in text
     assert "polarity_reversal/literal/xi2_sin/5 kHz/xi0=3.5" in text
     # the limited variant's runs are not the paper's law: they change none of it
     limited = [dict(r, variant="limited", diverged_at_s=None, ppb_satisfied=True) for r in every]
-    assert search_claims({"results": every + signed + reversal + limited}) == held
+    with_limited = search_claims({"results": every + signed + reversal + limited})
+    assert {k: with_limited[k] for k in literal} == {k: held[k] for k in literal}
 
 
 def _study(best: dict, ratios: list, diverged: int = 0) -> dict:
@@ -162,18 +175,19 @@ def _study(best: dict, ratios: list, diverged: int = 0) -> dict:
 def test_the_tuning_sentences_say_which_gains_sit_at_the_edge_and_whether_torque_bound():
     """"No best gain at the box's edge" and "the torque limits constrained the tuning" are
     said only when the studies show it; the gains at the edge are named."""
-    from scenarios.analysis.claims import render, tuning_claims
+    from scenarios.analysis.claims import render
+    from scenarios.analysis.verdicts import tuning_claims
     inside = {"pid": _study({"kp": 2.0, "kd": 0.5}, [0.4, 1.3]),
               "ppc": _study({"k1": 3.0}, [0.2], diverged=5)}
     held = tuning_claims(inside)
     assert held["tuned_inside_the_box"].held and held["tuning_torque_binds"].held
-    text = render("tuning.md.j2", claims=held)
+    text = render("sections/tuning.md.j2", claims=held)
     assert "No law's best gain lies within" in text and "decided trials" in text
     at_edge = {"pid": _study({"kp": 9.5, "kd": 0.5}, [0.4, 0.9]),
                "ppc": _study({"k1": 0.11}, [0.2], diverged=5)}
     judged = tuning_claims(at_edge)
     assert judged["tuned_inside_the_box"].counter_examples == ("pid.kp", "ppc.k1")
     assert not judged["tuning_torque_binds"].held       # no feasible trial above 1
-    text = render("tuning.md.j2", claims=judged)
+    text = render("sections/tuning.md.j2", claims=judged)
     assert "pid.kp ×9.5, ppc.k1 ×0.11" in text and "never bound" in text
     assert "PC 5/6" in text                              # the diverged trials, counted
