@@ -12,5 +12,6 @@ faults:
     effectiveness: {start_s: 30.0, b: 0.8, a: 10.0}
 seed: 0
 notes: >
-  The paper shows only the PC for this case; all five are run here so that the claim
-  "only the PC keeps the bound with b2 = 0.8" can be checked.
+  The paper shows only the PC for this case; all five are run here so that its claim that
+  only the PC keeps the bound with b2 = 0.8 can be checked (the report's claim
+  only_the_pc_keeps_the_bound_at_b2_0.8).

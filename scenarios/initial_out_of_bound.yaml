@@ -10,8 +10,9 @@ trajectory: slow
 controllers: [pid, smpid, logblf, tanblf, ppc, ppc_shaped]
 seed: 0
 notes: >
-  Finding: with the paper's gains the paper's PC asks for ~1e5 N m at t = 0 from here
-  (alpha1(0) = -200.8 e1(0), xi_dot(0) ~ 1.4e7 1/s) and diverges within milliseconds at any
-  sampled rate tried; ppc runs so that the finding stays visible, ppc_shaped (the reference
-  shaping variant, ppc_controller_node/ppc.py) beside it.
-  The BLF benchmarks start outside their barrier and raise their barrier flag.
+  With the paper's gains the paper's PC starts from here with alpha1(0) = -Lambda1(0) e1(0)
+  and a large xi_dot(0); what it does then, at 5 kHz and over rates: the report's claim
+  ppc_settles_from_set2 (its numbers: Lambda1(0), xi_dot(0), max |u|) and the continuous-time
+  limit's rows. ppc runs so that this stays visible, ppc_shaped (the reference shaping
+  variant, ppc_controller_node/ppc.py) beside it. The BLF benchmarks start outside their
+  barrier and raise their barrier flag.

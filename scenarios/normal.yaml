@@ -13,8 +13,8 @@ notes: >
   The paper gives no horizon, control rate, Nussbaum function, xi(0) or kappa_hat(0).
   Horizon 60 s: long enough for the faults of scenario 2 (20 s and 30 s). 5 kHz: the sampled
   e2 loop of the PC is stable only while |N(xi)| Lambda2 h / lambda_min(M) < 2 with the
-  paper's k2 = 300; at 500 Hz the PC diverges at once in this very scenario, at 1 kHz
-  after 2.1 s. PC defaults: N = xi^2 sin(xi), xi(0) = 3.5, kappa_hat(0) = 0.1 (see
+  paper's k2 = 300 (the PC at 1 kHz: the report's claim h3_rate_explains_the_gap and its
+  experiment). PC defaults: N = xi^2 sin(xi), xi(0) = 3.5, kappa_hat(0) = 0.1 (see
   ppc_controller_node/ppc.py).
   Friction and disturbance as printed, including the joint-3 term -1.8 qd3 (negative damping).
   x_d,3 = sin(t/(5 pi) + pi/2) - 1 is identical to x_d,1, as printed.

@@ -126,6 +126,8 @@ def table2(summaries: dict[str, dict]) -> list[str]:
     return out
 
 
+#: counter-examples findings.md names of a claim (claims.json keeps every one)
+FINDINGS_SHOWN = 6
 #: the PC's named variants, below the paper's law in every table
 VARIANTS = [c for c in ORDER if c in PC_LAWS and c != "ppc"]
 
@@ -382,8 +384,8 @@ def _completed(outcomes: list) -> list:
 
 
 def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
-    """OUT/report.md (``templates/report.md.j2``) and OUT/claims.json from the summaries of
-    this run (the cross-check's from OUT/summaries/cross_check.json)."""
+    """OUT/report.md (``templates/report.md.j2``), OUT/claims.json and OUT/findings.md (every
+    claim judged, ``templates/findings.md.j2``) from the summaries of this run (the cross-check's from OUT/summaries/cross_check.json)."""
     cross = json.loads((out / "summaries" / "cross_check.json").read_text())
     sweeps = out / "sweeps"
     limited_table, limited = sections.torque_limited(summaries, sweeps)
@@ -399,6 +401,7 @@ def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
     for part in parts:
         judged |= part.claims
     write_claims(out / "claims.json", judged)
+    (out / "findings.md").write_text(render("findings.md.j2", claims=judged, shown=FINDINGS_SHOWN))
     figures = {name: [k for k in FIGURE_KINDS
                       if (out / "figures" / f"{name}_{k}.png").exists()] for name in SCENARIOS}
     text = render("report.md.j2", backend=args.backend, horizon=args.duration or 60.0,

@@ -20,7 +20,8 @@ seed: 0
 notes: >
   A reversal of all three joints is the case the Nussbaum gain is for (one scalar sign);
   reversing only some joints makes g(q) indefinite, outside the paper's assumptions. The
-  benchmarks know the sign from their model and lose the arm at once; the paper's PC diverges
-  within 3 ms of the reversal. With the sampled gain limit (ppc_limited) xi moves on to the next lobe of the
-  right sign; the bound after Ts is kept or lost depending on rate and N (sweep.py search);
-  the torque it takes is far above the PUMA 560 limits (see the report).
+  benchmarks take the sign from their model, which the reversal makes wrong. With the sampled
+  gain limit (ppc_limited) xi can move on to the next lobe of the right sign. Whether the
+  paper's law keeps the bound after the reversal, over rate, N and xi(0): the report's claim
+  literal_never_after_reversal over sweep.py search's runs; the torque a search from xi(0) = 0
+  takes: the claim search_beyond_the_arm.

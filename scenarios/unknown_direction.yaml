@@ -23,8 +23,8 @@ notes: >
   supplies the sign of the control gain. Here xi(0) = 0 and the law must find the sign itself.
   The paper's law (ppc) searches through the wrong-sign lobe first, which raises e2 and with
   it Lambda2 = ... + 0.5 |alpha1_dot|^2; where G = |N| Lambda2 h / lambda_min(M) passes 2
-  before the search is over, it diverges (within 0.03 s). At which rates and for which N it
-  does: the report's claim literal_diverges_from_zero over sweep.py search's runs.
+  before the search is over, it diverges (at which rates and for which N it does: the
+  report's claim literal_diverges_from_zero over sweep.py search's runs).
   ppc_limited scales u and xi_dot together so that G stays bounded (ppc.py, "Sampled
   Nussbaum gain"). Where the search succeeds over (rate, N, xi(0)): sweep.py search.
   The benchmarks are model based and know the sign; they run as in scenario 1.

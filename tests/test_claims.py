@@ -51,7 +51,39 @@ def test_the_committed_report_and_claims_are_those_the_code_renders_from_the_com
         assert c == COMMITTED[key], key
         assert c["held"] == (not c["counter_examples"])
         assert set(c["counter_examples"]) <= set(c["runs"]), key
-    assert (out / "report.md").read_text() == (REPORT / "report.md").read_text()
+    for name in ("report.md", "findings.md"):
+        assert (out / name).read_text() == (REPORT / name).read_text(), name
+
+
+def test_every_verdict_the_findings_log_names_is_the_committed_claims():
+    """docs/findings.md types no verdict: each it states names its claim (`key` holds / does
+    not hold), and each is what report/claims.json says of that claim."""
+    text = (REPORT.parent / "docs" / "findings.md").read_text()
+    said = re.findall(r"`([A-Za-z0-9_.]+)` (holds|does not hold)", text)
+    assert len(said) >= 20
+    for key, verdict in said:
+        assert key in COMMITTED, key
+        assert COMMITTED[key]["held"] == (verdict == "holds"), (key, verdict)
+
+
+#: what a finding says of a run: a sentence of a scenario's notes that says it names a claim
+FINDING = re.compile(r"diverg|keeps? the bound|loses? the|lose the arm|\bfail|\bholds\b|"
+                     r"unstable", re.I)
+
+
+def test_a_scenario_file_states_no_finding_but_through_its_claim():
+    """A scenario's ``notes`` say what was chosen and why; where a sentence speaks of what a
+    law does there, it names the claim of report/claims.json that judges it."""
+    import yaml
+    from scenarios.config import SCENARIO_DIR
+    checked = 0
+    for path in sorted(SCENARIO_DIR.glob("*.yaml")):
+        notes = yaml.safe_load(path.read_text()).get("notes") or ""
+        for sentence in re.split(r"(?<=[.;])\s+", notes):
+            if FINDING.search(sentence):
+                checked += 1
+                assert any(key in sentence for key in COMMITTED), (path.name, sentence)
+    assert checked >= 2                     # the rule reads the notes it is about
 
 
 def test_the_committed_report_says_each_verdict_of_claims_json_in_order():
