@@ -36,7 +36,8 @@ import shutil
 import time
 from pathlib import Path
 
-from numba import njit
+import numpy as np
+from numba import njit, types
 from numba.core import config
 from graph_common.conventions import disk_full
 
@@ -252,21 +253,32 @@ class Direct:
     point of the specialisation its arguments had the last time (about 4 us less a call for a
     kernel of NamedTuple arguments, where the dispatcher types every field of every argument).
 
-    An entry point checks what it unboxes and raises TypeError on any argument that does not
-    fit its signature; then the call goes through the dispatcher (which may compile another
-    specialisation), whose entry point is used from then on. The kernels are pure, so a call
-    repeated that way gives the same result. Under ``NUMBA_DISABLE_JIT`` (a plain function)
-    every call is the function's."""
+    An entry point raises TypeError on a scalar or tuple argument that does not fit its
+    signature, but unboxes any array as the signature's array, whatever its shape, dtype or
+    strides; so each array argument is checked here against the specialisation's (its ndim,
+    dtype, and C-contiguity where the signature's layout is C). A call that does not fit goes
+    through the dispatcher (which may compile another specialisation), whose entry point is
+    used from then on. The kernels are pure, so a call repeated that way gives the same
+    result. Under ``NUMBA_DISABLE_JIT`` (a plain function) every call is the function's."""
 
-    __slots__ = ("_dispatcher", "_entry")
+    __slots__ = ("_dispatcher", "_entry", "_arrays")
 
     def __init__(self, dispatcher) -> None:
         self._dispatcher = dispatcher
         self._entry = None
+        self._arrays: tuple = ()
+
+    def _fits(self, args) -> bool:
+        for i, ndim, dtype, contiguous in self._arrays:
+            a = args[i]
+            if not (isinstance(a, np.ndarray) and a.ndim == ndim and a.dtype == dtype
+                    and (a.flags.c_contiguous or not contiguous)):
+                return False
+        return True
 
     def __call__(self, *args):
         entry = self._entry
-        if entry is not None:
+        if entry is not None and (not self._arrays or self._fits(args)):
             try:
                 return entry(*args)
             except TypeError:
@@ -277,4 +289,6 @@ class Direct:
             sig = tuple(self._dispatcher.typeof_pyval(a) for a in args)
             cres = overloads.get(sig)
             self._entry = None if cres is None else cres.entry_point
+            self._arrays = tuple((i, t.ndim, np.dtype(str(t.dtype)), t.layout == "C")
+                                 for i, t in enumerate(sig) if isinstance(t, types.Array))
         return out

@@ -259,3 +259,22 @@ def test_a_blocks_signals_read_by_name_are_what_the_loop_computed():
     assert block_signal(a, "g", "gamma2").shape == (400, 3)
     with pytest.raises(ValueError, match="no signal 'x_dd'"):
         block_signal(a, "ref", "x_dd")
+
+
+def test_a_direct_call_reads_every_array_as_the_kernel_does():
+    """Direct skips numba's dispatch, but an array that is not the specialisation's (a strided
+    view, another shape or dtype) still gets the kernel's answer, never memory read through
+    the wrong strides."""
+    from numba import njit
+    from graph_common.compiling import Direct
+
+    @njit
+    def weigh(a):
+        return a[0] + 10.0 * a[1] + 100.0 * a[2]
+    direct = Direct(weigh)
+    block = np.arange(24.0).reshape(3, 8)
+    rows = [np.ascontiguousarray(block[:, 0]), block[:, 0], block.T[0], block[:, 1][::-1],
+            np.ascontiguousarray(block[:, 0]).astype(np.float32), np.arange(3)]
+    for a in rows + rows[::-1]:                  # each after each: the entry point is re-bound
+        assert direct(a) == weigh.py_func(a), a
+    assert np.array_equal(direct(block[:, :3].T.copy()), weigh.py_func(block[:, :3].T.copy()))
