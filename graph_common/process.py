@@ -8,9 +8,10 @@ outlives its orchestrator: SIGKILL while the process starts, SIGTERM once it has
 (:func:`started`), which lets a host close its recording. The parent's pid comes in the
 environment variable :data:`PARENT_PID`; a process started by hand, without it, is left as it
 is. The orchestrator starts each child through this module (``python -m graph_common.process
-MODULE ARGS…``, :func:`launch`), so that this is done before the child imports anything: a stop
-during its imports (numba, rclpy take seconds on a loaded machine) ends it as the signal's
-default does, never with a traceback.
+MODULE ARGS…``, :func:`launch`) and spawns it with SIGINT and SIGTERM held
+(:func:`signals_held`), so that this is done before the child can take a stop: a stop while
+its interpreter starts, or during its imports (numba, rclpy take seconds on a loaded machine),
+ends it as the signal's default does, never with a traceback.
 
 Before any of that, a command makes sure the libraries that read their configuration from the
 environment when they are imported can start (:func:`libraries_problem`, asked by
@@ -19,6 +20,7 @@ environment when they are imported can start (:func:`libraries_problem`, asked b
 from __future__ import annotations
 
 import atexit
+import contextlib
 import ctypes
 import faulthandler
 import importlib
@@ -51,11 +53,28 @@ def adopt_parent() -> None:
     :data:`PARENT_PID`. Python's faulthandler on stderr (the process's log) in any case: a
     crash names where it happened."""
     faulthandler.enable()
-    if not os.environ.get(PARENT_PID):
-        return
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _on_parent_death(signal.SIGKILL)
+    if os.environ.get(PARENT_PID):
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        _on_parent_death(signal.SIGKILL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)    # held since the spawn
+
+
+#: the signals a child is stopped with, held (blocked) from its spawn to :func:`adopt_parent`
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def signals_held():
+    """Around the spawn of a child that :func:`launch` runs: SIGINT and SIGTERM blocked in the
+    calling thread, whose signal mask the child inherits, so that a stop sent while the child's
+    interpreter starts and imports this module stays pending until :func:`adopt_parent` has
+    made it the default action (then it ends the child, never with a traceback)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def started() -> None:

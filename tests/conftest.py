@@ -2,6 +2,7 @@
 its own), and process reaping."""
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -14,6 +15,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from graph_common import process  # noqa: E402
 from scenarios.backends._domain import lease_domain  # noqa: E402
 
 # Every DDS participant of this test process (rclpy in-test nodes, and the nodes its tests
@@ -47,10 +49,13 @@ class Procs:
         self.env = env
         self.started: list[subprocess.Popen] = []
 
-    def start(self, args: list[str], **kw) -> subprocess.Popen:
-        p = subprocess.Popen(args, env=kw.pop("env", self.env), stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True,
-                             preexec_fn=_default_signals, **kw)
+    def start(self, args: list[str], held: bool = False, **kw) -> subprocess.Popen:
+        """``args`` started in a session of its own; ``held``: spawned as the orchestrator
+        spawns a child of ``python_module`` (its stop signals held until it attaches)."""
+        with process.signals_held() if held else contextlib.nullcontext():
+            p = subprocess.Popen(args, env=kw.pop("env", self.env), stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True, start_new_session=True,
+                                 preexec_fn=_default_signals, **kw)
         self.started.append(p)
         return p
 

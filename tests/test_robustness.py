@@ -485,12 +485,16 @@ def test_a_child_never_outlives_its_orchestrator_even_stuck_in_its_start(procs, 
                                     "scenarios.backends.inprocess"])
 def test_a_stop_signal_while_a_child_imports_its_modules_ends_it_quietly(procs, module):
     """The orchestrator stops a run's other processes when one fails at its start, perhaps
-    while they still import numba and rclpy: each child is started so that it has attached
-    itself before any import (SIGINT then ends it by its default action), never a traceback."""
+    while they still import numba and rclpy: each child is spawned with its stop signals held
+    and attaches itself before any import (SIGINT then ends it by its default action), never
+    a traceback, wherever in its start the signal lands (a child spawned without them held
+    took a KeyboardInterrupt traceback in about half of these instants)."""
     from scenarios.backends.orchestrator import python_module
-    p = procs.start(python_module(module), cwd=ROOT,
-                    env={**procs.env, "PUMA_PPC_PARENT_PID": str(os.getpid())})
-    time.sleep(0.1)                                  # a cold start imports for far longer
-    p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=120)
-    assert p.returncode == -signal.SIGINT and "Traceback" not in out + err, out + err
+    for after_s in (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.07, 0.1):
+        p = procs.start(python_module(module), held=True, cwd=ROOT,
+                        env={**procs.env, "PUMA_PPC_PARENT_PID": str(os.getpid())})
+        time.sleep(after_s)                          # the interpreter's start, then imports
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == -signal.SIGINT and "Traceback" not in out + err, (
+            after_s, out + err)

@@ -33,7 +33,7 @@ import psutil
 
 from graph_common.conventions import (HELD_BY, SAY_HOLDERS, STOP_FAILED, ExitCode, Outcome,
                                       disk_full)
-from graph_common.process import PARENT_PID
+from graph_common.process import PARENT_PID, signals_held
 from scenarios import build
 from scenarios.backends.host import RunSpec
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
@@ -90,9 +90,10 @@ def run_metadata(r: Resolved, controller: str) -> dict[str, dict]:
 
 
 class _Proc:
-    """A node process with its log file (stdout and stderr); the process that reports a run's
-    status (``status`` given) writes it on a pipe of its own, decoded into that queue as
-    ``(name, Status)``, or ``(name, ValueError)`` for a line that is not one; ``fds`` it
+    """A node process (a command of :func:`python_module`, spawned with its stop signals held
+    until it attaches itself) with its log file (stdout and stderr); the process that reports
+    a run's status (``status`` given) writes it on a pipe of its own, decoded into that queue
+    as ``(name, Status)``, or ``(name, ValueError)`` for a line that is not one; ``fds`` it
     inherits as they are (the live view's listening socket)."""
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log: Path,
@@ -106,11 +107,12 @@ class _Proc:
             read_fd, write_fd = os.pipe()
             env[STATUS_FD] = str(write_fd)
         try:
-            self.p = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL,
-                                      stdout=self._log_f, stderr=self._log_f, text=True,
-                                      start_new_session=True,
-                                      pass_fds=(*fds, *(() if write_fd is None else
-                                                        (write_fd,))))
+            with signals_held():          # a stop waits until the child has attached itself
+                self.p = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL,
+                                          stdout=self._log_f, stderr=self._log_f,
+                                          text=True, start_new_session=True,
+                                          pass_fds=(*fds, *(() if write_fd is None else
+                                                            (write_fd,))))
         finally:
             if write_fd is not None:
                 os.close(write_fd)
