@@ -44,7 +44,8 @@ from graph_common.conventions import disk_full
 _ROOT = Path(__file__).resolve().parents[1]
 #: Where the kernels may be: the sources read to find them (:func:`kernel_sources`).
 CORE_SOURCES = ("graph_common/*.py", "graph_common/formats/*.py", "puma_sim_node/*.py",
-                "ppc_controller_node/*.py", "fault_injector_node/*.py", "scenarios/backends/_loop.py")
+                "ppc_controller_node/*.py", "fault_injector_node/*.py", "scenarios/backends/_loop.py",
+                "scenarios/backends/continuous.py")
 #: The project's packages, whose modules the kernels' modules may import.
 _PACKAGES = ("graph_common", "puma_sim_node", "ppc_controller_node", "fault_injector_node", "scenarios")
 #: A module that compiles a kernel: it uses a decorator of this module (a mention in prose

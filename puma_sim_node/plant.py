@@ -36,8 +36,8 @@ from puma_sim_node.model import (GRAVITY_FIELDS, INERTIAL_FIELDS, NOMINAL, TOLER
                                  mass_kernel)
 
 __all__ = ["PlantState", "PlantConfig", "friction_disturbance", "draw_uncertain_params",
-           "min_mass_eigenvalue", "step", "advance", "params_in_force", "healthy", "healthy_rows",
-           "state_healthy", "Vec3"]
+           "min_mass_eigenvalue", "step", "advance", "acceleration", "params_in_force",
+           "healthy", "healthy_rows", "state_healthy", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 
@@ -142,7 +142,10 @@ def draw_uncertain_params(rng: np.random.Generator, scale: float,
 
 
 @jit
-def _deriv(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3) -> Vec3:
+def acceleration(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3) -> Vec3:
+    """q̈ [rad/s²] of the arm of constants ``p`` at positions ``q`` [rad] and rates ``qd``
+    [rad/s] under the applied torque ``tau`` [N m], with the paper's F(qd) + τ_d when
+    ``friction``: the rate the RK4 step integrates."""
     if friction:
         f = friction_disturbance(q, qd)
         tau = (tau[0] - f[0], tau[1] - f[1], tau[2] - f[2])
@@ -154,16 +157,16 @@ def _rk4(p: PumaParams, friction: bool, q: Vec3, qd: Vec3, tau: Vec3,
          h: float) -> tuple[Vec3, Vec3]:
     """One classical Runge-Kutta step of (q, qd) with torque held."""
     h2 = 0.5 * h
-    a1 = _deriv(p, friction, q, qd, tau)
+    a1 = acceleration(p, friction, q, qd, tau)
     q2 = (q[0] + h2 * qd[0], q[1] + h2 * qd[1], q[2] + h2 * qd[2])
     v2 = (qd[0] + h2 * a1[0], qd[1] + h2 * a1[1], qd[2] + h2 * a1[2])
-    a2 = _deriv(p, friction, q2, v2, tau)
+    a2 = acceleration(p, friction, q2, v2, tau)
     q3 = (q[0] + h2 * v2[0], q[1] + h2 * v2[1], q[2] + h2 * v2[2])
     v3 = (qd[0] + h2 * a2[0], qd[1] + h2 * a2[1], qd[2] + h2 * a2[2])
-    a3 = _deriv(p, friction, q3, v3, tau)
+    a3 = acceleration(p, friction, q3, v3, tau)
     q4 = (q[0] + h * v3[0], q[1] + h * v3[1], q[2] + h * v3[2])
     v4 = (qd[0] + h * a3[0], qd[1] + h * a3[1], qd[2] + h * a3[2])
-    a4 = _deriv(p, friction, q4, v4, tau)
+    a4 = acceleration(p, friction, q4, v4, tau)
     h6 = h / 6.0
     qn = (q[0] + h6 * (qd[0] + 2.0 * v2[0] + 2.0 * v3[0] + v4[0]),
           q[1] + h6 * (qd[1] + 2.0 * v2[1] + 2.0 * v3[1] + v4[1]),

@@ -389,17 +389,18 @@ def write_report(out: Path, summaries: dict, adaptive: dict, args) -> None:
     cross = json.loads((out / "summaries" / "cross_check.json").read_text())
     sweeps = out / "sweeps"
     limited_table, limited = sections.torque_limited(summaries, sweeps)
-    parts = [limited_table, sections.continuous_limit(sweeps), sections.envelope(sweeps),
+    parts = [limited_table, sections.continuous_limit(sweeps), sections.rates(sweeps),
+             sections.envelope(sweeps),
              sections.inertia_sensitivity(summaries, sweeps),
              sections.tuned(summaries, sweeps, out / "tuning"),
              sections.benchmarks(summaries, sweeps), sections.why_differ(sweeps),
              sections.unknown_direction(summaries, sweeps),
              sections.long_horizon(summaries, sweeps, adaptive),
              sections.severity_and_montecarlo(sweeps), sections.sensors(sweeps)]
+    stated = {k: c for part in parts for k, c in part.claims.items()}
     judged, claim_lines = claims(summaries, adaptive, limited,
-                                 parts[5].claims.get("no_gain_scale_destabilises"))
-    for part in parts:
-        judged |= part.claims
+                                 stated.get("no_gain_scale_destabilises"))
+    judged |= stated
     write_claims(out / "claims.json", judged)
     (out / "findings.md").write_text(render("findings.md.j2", claims=judged, shown=FINDINGS_SHOWN))
     figures = {name: [k for k in FIGURE_KINDS

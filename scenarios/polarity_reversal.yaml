@@ -1,17 +1,15 @@
 # Beyond the paper: every actuator's polarity reversed at 30 s (a wiring fault), which flips
 # the sign of the control gain g(q) = M(q)^-1 mid-run; eq. (3) cannot express it.
 name: polarity_reversal
-description: "Scenario 1 with every actuator reversed at 30 s; PCs as in unknown_direction."
+description: "Scenario 1 with every actuator reversed at 30 s; the PCs start with the sign supplied."
 duration_s: 60.0
 control_rate_hz: 5000.0
 trajectory: slow
 controllers: [pid, smpid, logblf, tanblf, ppc, ppc_limited]
 gains:
-  ppc: {xi0: 0.0, nussbaum: xi2_cos}
-  ppc_limited: {xi0: 0.0, nussbaum: xi2_cos, sampled_gain_limit: 0.3}
-  # the other variants, where a run lists them (paper.py runs every one), start as ppc does
-  ppc_deadzone: {xi0: 0.0, nussbaum: xi2_cos}
-  ppc_shaped: {xi0: 0.0, nussbaum: xi2_cos}
+  # every PC starts as in scenario 1 (xi(0) = 3.5 in the stabilising lobe of xi^2 sin xi), so
+  # that it is alive at the reversal and the search starts there
+  ppc_limited: {sampled_gain_limit: 0.3}
 faults:
   joint_1: {reversal: {start_s: 30.0}}
   joint_2: {reversal: {start_s: 30.0}}

@@ -7,7 +7,7 @@ the long horizon.
     python scenarios/sweep.py horizon     [--duration 600] [--dask ADDR]
     python scenarios/sweep.py sensors     [--duration 60] [--dask ADDR]
     python scenarios/sweep.py sensor_montecarlo [--seeds 30] [--duration 60] [--dask ADDR]
-    python scenarios/sweep.py limit | offset_rate | envelope | torque | inertia
+    python scenarios/sweep.py limit | offset_rate | continuous | rate | envelope | torque | inertia
     python scenarios/sweep.py tuned | tuned_envelope [--tuning report/tuning/tuned.json]
 
 ``severity`` runs scenario 2 with joint 2's effectiveness loss b2 swept, for each controller, and
@@ -24,9 +24,11 @@ noise, delay, dropouts) on all three joints, for each controller, and reports th
 the torque's variation rate (chattering); ``sensor_montecarlo`` repeats one noisy condition over
 many seeds of the sensor noise. ``limit`` ... ``tuned_envelope`` are the studies of where each
 law really holds (:mod:`scenarios.analysis.studies`: the continuous-time limit, initial offset
-x rate, the fault-tolerance envelope, Table 2 under the torque limits, the inertial draw's
+x rate, the variable-step continuous-time baseline, the rate each law needs, the
+fault-tolerance envelope, Table 2 under the torque limits, the inertial draw's
 effect, and Table 2 and the envelope with the gains of ``scenarios/tune.py``). Each
-task is one closed-loop run on the in-process cores (no recording); the same task function runs
+task is one closed-loop run on the in-process cores (no recording; ``continuous``: by the
+error-controlled solver of ``scenarios/backends/continuous.py``); the same task function runs
 on a local process pool (default) or, with ``--dask ADDRESS``, on a Dask distributed cluster.
 Results (JSON) and a plot go to ``--out`` (default ``report/sweeps``).
 """
@@ -50,7 +52,7 @@ from scenarios.analysis import studies
 from scenarios.command import Parser, Refused, number, numbers, whole
 from scenarios.config import SCENARIO_DIR, folder_problem
 from scenarios.jobs import controller_list
-from scenarios.analysis.tasks import (NUSSBAUMS, SCENARIOS, SEARCH_RATES, SEARCH_SCENARIOS,
+from scenarios.analysis.tasks import (NUSSBAUMS, RATE_GRID, SCENARIOS, SEARCH_RATES, SEARCH_SCENARIOS,
                                       SEARCH_VARIANTS, SENSOR_CONDITIONS, SENSOR_MONTECARLO, column,
                                       horizon_tasks, montecarlo_tasks, run_tasks, search_tasks,
                                       sensor_montecarlo_tasks, sensor_tasks, severity_tasks,
@@ -74,7 +76,7 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
         return studies.plot_offset_rate(results, out)
     if kind in ("envelope", "tuned_envelope"):
         return studies.plot_envelope(results, out, prefix=kind)[0].parent / f"{kind}_*.png"
-    if kind in ("torque", "inertia", "tuned"):
+    if kind in ("torque", "inertia", "tuned", "continuous", "rate"):
         return out / f"{kind}.json"                 # tables in the report, no figure
     if kind == "sensors":
         return _plot_sensors(results, out)
@@ -251,6 +253,10 @@ def _tasks(args: argparse.Namespace) -> list[dict]:
             raise Refused(err) from None
     if args.kind == "offset_rate":
         return studies.offset_rate_tasks(args.duration or 10.0, args.controllers)
+    if args.kind == "continuous":
+        return studies.continuous_tasks(args.duration or 60.0)
+    if args.kind == "rate":
+        return studies.rate_tasks(args.duration or 60.0, scens or SCENARIOS, ctrls)
     if args.kind == "envelope":
         return studies.envelope_tasks(args.duration or 60.0, ctrls)
     if args.kind == "torque":
@@ -324,6 +330,13 @@ def main(argv: list[str] | None = None) -> int:
         doc["bound_kept_fraction"] = _kept_fraction(results, ctrls)
     elif args.kind == "limit":
         doc["cells"] = studies.summarize_limit(results)
+    elif args.kind == "rate":
+        doc["lowest_rate_hz"] = studies.summarize_rates(results)
+        doc["rate_grid_hz"] = RATE_GRID
+    elif args.kind == "continuous":
+        doc["cells"] = studies.summarize_continuous(results)
+        doc["rtols"] = studies.CONTINUOUS_RTOLS
+        doc["not_continuous"] = list(studies.NOT_CONTINUOUS)
     elif args.kind in ("envelope", "tuned_envelope"):
         doc["levels"] = studies.LEVELS
         doc["onsets"] = studies.ONSETS

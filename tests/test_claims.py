@@ -197,10 +197,14 @@ def test_the_sign_search_sentences_change_with_the_runs_that_back_them():
     assert {k: with_limited[k] for k in literal} == {k: held[k] for k in literal}
 
 
-def _study(best: dict, ratios: list, diverged: int = 0) -> dict:
+def _study(best: dict, ratios: list, diverged: int = 0, lost: int = 0) -> dict:
     box = {g: [0.1, 10.0, "log-uniform multiplier"] for g in best}
-    history = [{"torque_ratio": r, "diverged_at_s": None} for r in ratios]
-    history += [{"torque_ratio": None, "diverged_at_s": 1.0}] * diverged
+    kept = {"normal": {"ppb_satisfied": True}, "fault": {"ppb_satisfied": True}}
+    history = [{"torque_ratio": r, "diverged_at_s": None, "objective": 1.0, "cases": kept}
+               for r in ratios]
+    history += [{"torque_ratio": 0.5, "diverged_at_s": None, "objective": 2.0,
+                 "cases": {**kept, "fault": {"ppb_satisfied": False}}}] * lost
+    history += [{"torque_ratio": None, "diverged_at_s": 1.0, "objective": None}] * diverged
     return {"search_space": box, "best": {"multipliers": best}, "history": history}
 
 
@@ -214,12 +218,13 @@ def test_the_tuning_sentences_say_which_gains_sit_at_the_edge_and_whether_torque
     held = tuning_claims(inside)
     assert held["tuned_inside_the_box"].held and held["tuning_torque_binds"].held
     text = render("sections/tuning.md.j2", claims=held)
-    assert "No law's best gain lies within" in text and "decided trials" in text
-    at_edge = {"pid": _study({"kp": 9.5, "kd": 0.5}, [0.4, 0.9]),
+    assert "No law's best gain lies within" in text and "limits acted on the tuning" in text
+    at_edge = {"pid": _study({"kp": 9.5, "kd": 0.5}, [0.4, 0.9], lost=1),
                "ppc": _study({"k1": 0.11}, [0.2], diverged=5)}
     judged = tuning_claims(at_edge)
     assert judged["tuned_inside_the_box"].counter_examples == ("pid.kp", "ppc.k1")
     assert not judged["tuning_torque_binds"].held       # no feasible trial above 1
     text = render("sections/tuning.md.j2", claims=judged)
-    assert "pid.kp ×9.5, ppc.k1 ×0.11" in text and "never bound" in text
-    assert "PC 5/6" in text                              # the diverged trials, counted
+    assert "pid.kp ×9.5, ppc.k1 ×0.11" in text and "never acted" in text
+    assert "PID 1/3, PC 5/6" in text                     # the refused trials, counted
+    assert "of them diverged: PID 0, PC 5" in text

@@ -203,7 +203,7 @@ def _cmdline(pid: int) -> str:
 
 def test_the_unknown_direction_pc_through_a_reversal_is_the_same_on_the_graph_and_in_process(
         procs, tmp_path):
-    """The shipped polarity_reversal gains (xi(0) = 0, xi^2 cos xi, sampled gain limit) with
+    """The unknown-direction gains (xi(0) = 0, xi^2 cos xi, sampled gain limit) with
     every actuator reversed at 0.3 s: the process graph (the injector node's reversal
     parameters, the controller's new gains) gives the in-process loop's /joint_states bit for
     bit, and the PC recovers (no divergence, the reversal shows as Gamma1 = -1)."""

@@ -139,8 +139,11 @@ def test_the_studies_of_where_each_law_holds_are_read_from_their_results():
         assert (REPORT / "sweeps" / f"envelope_{law}.png").stat().st_size > 10_000
     torque = json.loads((REPORT / "sweeps" / "torque.json").read_text())
     part = _section(text, "## Table 2 under the PUMA 560 torque limits")
+    rows = {tuple(c.strip() for c in ln.strip("|").split("|")[:2]): ln
+            for ln in part.splitlines() if ln.startswith("| ")}
     for r in torque["results"]:
+        row = rows[(r["scenario"], LABELS.get(r["controller"], "CTC"))]
         assert (", ".join(_e(x) for x in r["rms_rad"])
-                + f" | {'yes' if r['ppb_satisfied'] else 'no'} | {_e(r['diverged_at_s'])} |"
-                ) in part, (r["scenario"], r["controller"])
+                + f" | {'yes' if r['ppb_satisfied'] else 'no'} |") in row, row
+        assert row.endswith(f"| {_e(r['diverged_at_s'])} |"), row
     assert "## What scenario 5 can show" in text

@@ -37,8 +37,58 @@ PAPER_FIGURES = {
 }
 
 
+#: each law's line style in a figure, in the runs' order: laws that coincide stay visible
+_STYLES = ("-", "--", "-.", ":")
+#: a curve whose peak is more than this times the median peak of a panel's curves does not set
+#: its axis (a diverged law's spike is clipped and marked)
+_OUTLIER = 10.0
+
+
 def _thin(n: int) -> slice:
     return slice(None, None, max(1, n // _MAX_POINTS))
+
+
+def _style(c: int) -> dict:
+    """The line of the c-th law: its colour and a line style of its own."""
+    return {"color": f"C{c}", "ls": _STYLES[c % len(_STYLES)],
+            "lw": 1.4 if c % len(_STYLES) == 0 else 1.0}
+
+
+def _clip(ax, curves: list[tuple[str, np.ndarray, np.ndarray]], floor: float = 0.0,
+          around: np.ndarray | None = None) -> None:
+    """Limit a linear axis so that no curve far off the others sets it: it spans ``around``
+    (the reference a tracking panel compares with) and half its span again, else every curve
+    (label, t, y) whose peak |y| is at most :data:`_OUTLIER` times the median peak of the
+    curves, widened by 10 % and to ``±floor``. The curves that leave it (a law that diverged,
+    a start-up spike) are named in one note: where each first does, and its extreme value."""
+    peaks = [float(np.nanmax(np.abs(y))) if np.isfinite(y).any() else math.inf
+             for _, _, y in curves]
+    finite = [p for p in peaks if math.isfinite(p)]
+    if not finite:
+        return
+    if around is not None and np.isfinite(around).any():
+        lo, hi = float(np.nanmin(around)), float(np.nanmax(around))
+        pad = 0.5 * max(hi - lo, 1e-12)
+    else:
+        cap = _OUTLIER * float(np.median(finite))
+        if all(p <= cap for p in peaks):
+            return                                 # every curve fits: matplotlib's own limits
+        both = np.concatenate([y[np.isfinite(y)] for (_, _, y), p in zip(curves, peaks)
+                               if p <= cap])
+        lo, hi = float(both.min()), float(both.max())
+        pad = 0.1 * max(hi - lo, 1e-12)
+    lo, hi = min(lo - pad, -floor), max(hi + pad, floor)
+    ax.set_ylim(lo, hi)
+    beyond = []
+    for (name, t, y), peak in zip(curves, peaks):
+        out = np.flatnonzero(~np.isfinite(y) | (y > hi) | (y < lo))
+        if out.size:
+            beyond.append(f"{name} from {t[int(out[0])]:.3g} s (max |·| {peak:.3g})")
+    if beyond:
+        ax.annotate("beyond the axis: " + "; ".join(beyond), (0.01, 0.02),
+                    xycoords="axes fraction", fontsize=7, va="bottom", ha="left", wrap=True,
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "gray",
+                          "alpha": 0.85})
 
 
 def events(scenario: dict) -> list[tuple[float, str]]:
@@ -92,15 +142,18 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
     ts, _ = _bound(first)
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for i, ax in enumerate(axes):
+        curves = []
         for c, (controller, run) in enumerate(runs.items()):
             s = _thin(len(run.t))
             y = series(run)[s, i]
-            color = f"C{c}"
-            ax.plot(run.t[s], np.maximum(np.abs(y), _FLOOR) if log else y, lw=1.0, color=color,
+            style = _style(c)
+            ax.plot(run.t[s], np.maximum(np.abs(y), _FLOOR) if log else y, **style,
                     label=law_label(controller))
+            curves.append((law_label(controller), run.t[s], y))
             if applied and not np.array_equal(run.u_a[s, i], y, equal_nan=True):
-                ax.plot(run.t[s], run.u_a[s, i], lw=0.8, ls=":", color=color,
-                        label=f"{law_label(controller)} applied u_a")
+                ax.plot(run.t[s], run.u_a[s, i], lw=0.8, ls=":", color=style["color"],
+                        alpha=0.7, label=f"{law_label(controller)} applied u_a")
+                curves.append((f"{law_label(controller)} u_a", run.t[s], run.u_a[s, i]))
         if reference:
             s = _thin(len(first.t))
             ax.plot(first.t[s], first.x_d[s, i], "k--", lw=1.0, label="x_d")
@@ -110,6 +163,9 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
                 ax.axhline(-bound, color="red", ls="--", lw=1.0)
         if log:
             ax.set_yscale("log")
+        else:
+            _clip(ax, curves, floor=bound or 0.0,
+                  around=first.x_d[:, i] if reference else None)
         _marks(ax, first.scenario, ts, label=i == 0)
         ax.set_ylabel(f"{ylabel} {i + 1}")
         ax.grid(alpha=0.3, which="both" if log else "major")
@@ -130,8 +186,7 @@ def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
     for c, (controller, run) in enumerate(runs.items()):
         s = _thin(len(run.t))
         e = np.linalg.norm(run.q - run.x_d, axis=1)[s]
-        ax.semilogy(run.t[s], np.maximum(e, _FLOOR), lw=1.0, color=f"C{c}",
-                    label=law_label(controller))
+        ax.semilogy(run.t[s], np.maximum(e, _FLOOR), **_style(c), label=law_label(controller))
     t = np.linspace(0.0, float(first.t[-1]) if len(first.t) else ts, 2000)
     order = 4.0
     phi = np.where(t < ts, 1.0 - np.clip(1.0 - t / ts, 0.0, 1.0) ** order, 1.0)

@@ -7,12 +7,14 @@ its text and the claims it states.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ppc_controller_node.laws import PC_LAWS
 from ppc_controller_node.ppc import PpcDeadZoneGains, PpcGains, PpcLimitedGains
 from ppc_controller_node.trajectory import by_name
 from puma_sim_node.model import gravity, mass_matrix
@@ -22,6 +24,7 @@ from scenarios.analysis.claims import Claim, kept, render
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import LAWS, LAYOUTS, LEVELS, ONSETS, PAPER_SCENARIOS, outcome_of
 from scenarios.analysis.tasks import column
+from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 
 #: the PUMA 560's torque limits as the report writes them
 TORQUE_LIMITS = " / ".join(f"{x:g}" for x in TORQUE_LIMITS_NM)
@@ -88,6 +91,22 @@ def slow_trajectory_loads(duration_s: float = 60.0) -> Loads:
     return Loads(inertial, grav, lam, phi)
 
 
+@functools.lru_cache(maxsize=None)
+def _gamma1(scenario: str) -> float:
+    """γ1 [rad] of the bound the shipped scenario ``scenario`` judges every law by."""
+    return resolve(load_scenario(SCENARIO_DIR / f"{scenario}.yaml"), allow_large=True,
+                   output_dir="/tmp/unused").bound.gamma1
+
+
+def margin(r: dict) -> float | None:
+    """1 − max ‖e1‖ after Ts / γ1 of a sweep's run, γ1 its scenario's (< 0: lost; None: it
+    diverged or never reached Ts)."""
+    worst = r["max_error_norm_after_settling_rad"]
+    if r["diverged_at_s"] is not None or worst is None:
+        return None
+    return 1.0 - worst / _gamma1(r["scenario"])
+
+
 def _sweep(doc: dict) -> dict:
     """How a sweep's results were made, as its sections say it."""
     return {"tasks": doc["tasks"], "wall_s": doc.get("wall_s", "?"),
@@ -105,8 +124,11 @@ def unknown_direction(summaries: dict, sweeps: Path) -> Section:
                          "torque_ratio": torque_ratio(runs["ppc_limited"]) or 0.0,
                          "losing": [c for c in BENCHMARKS if not runs[c]["ppb_satisfied"]]})
     search = _load(sweeps / "search.json")
+    rates = _load(sweeps / "rate.json")
+    own = [r for r in (rates or {}).get("results", []) if r["scenario"] in SEARCHING
+           and r["controller"] in PC_LAWS]
     context = {"rows": rows, "search": search, "limit_L": PpcLimitedGains().sampled_gain_limit,
-               "lambda_min_M": slow_trajectory_loads().lambda_min_M}
+               "lambda_min_M": slow_trajectory_loads().lambda_min_M, "own_rate": own}
     if not search:
         return _render("unknown_direction", **context)
     res = search["results"]
@@ -125,6 +147,14 @@ def unknown_direction(summaries: dict, sweeps: Path) -> Section:
             rates_kept = from_zero.setdefault((r["scenario"], r["gains"]["nussbaum"]), [])
             if r["ppb_satisfied"]:
                 rates_kept.append(r["rate_hz"])
+    cont = _load(sweeps / "continuous.json")
+    if cont:                        # the sign search from ξ(0) = 0 in continuous time
+        labels = {x["case"]: x for x in verdicts.label_failures(
+            cont, _load(sweeps / "limit.json"), _load(sweeps / "offset_rate.json"), search,
+            _load(sweeps / "rate.json"))}
+        case = next((c for c in cont["cells"] if c["study"] == "search"), None)
+        context["continuous"] = case and {**case, "rtols": cont["rtols"],
+                                          "label": labels.get(case["case"])}
     return _render("unknown_direction", verdicts.search_claims(search), **context,
                    rates=rates, xi0s=sorted({r["gains"]["xi0"] for r in res}), table=table,
                    from_zero={k: sorted(v) for k, v in from_zero.items()})
@@ -264,7 +294,8 @@ def torque_limited(summaries: dict, sweeps: Path) -> tuple[Section, dict]:
             if f is not None and bool(f["ppb_satisfied"]) != bool(r["ppb_satisfied"]):
                 changed.append((c, s, f["ppb_satisfied"], r["ppb_satisfied"]))
             rows.append({"scenario": s, "law": c, "free": f, "limited": r,
-                         "ratio": None if f is None else torque_ratio(f)})
+                         "ratio": None if f is None else torque_ratio(f),
+                         "margin": margin(r), "asked": torque_ratio(r)})
     return _render("torque_limited", doc=doc, sweep=_sweep(doc), rows=rows, changed=changed,
                    horizon=doc["results"][0]["duration_s"], torque_limits=TORQUE_LIMITS), lim
 
@@ -298,7 +329,47 @@ def continuous_limit(sweeps: Path) -> Section:
             "sweep": _sweep(m), "horizon": res[0]["duration_s"], "rates": rts,
             "grid": {o: [by[(o, rt)] for rt in rts]
                      for o in sorted({r["initial_offset"][1] for r in res})}}
+    cont = _load(sweeps / "continuous.json")
+    if cont:
+        search, rates = _load(sweeps / "search.json"), _load(sweeps / "rate.json")
+        judged = judged | verdicts.continuous_claims(cont, doc, m, search, rates)
+        labels = {x["case"]: x for x in verdicts.label_failures(cont, doc, m, search, rates)}
+        context["continuous"] = {
+            "doc": cont, "sweep": _sweep(cont), "labels": labels,
+            "rows": [{**c, "sampled_E": _sampled_E(c, doc, m, search)} for c in cont["cells"]]}
     return _render("continuous_limit", judged, **context)
+
+
+def _sampled_E(case: dict, limit: dict, offsets: dict | None, search: dict | None):
+    """E_1..3 [rad] of the sampled 5 kHz run of a continuous-time case (None: none, or it
+    diverged)."""
+    s, c = case["scenario"], case["controller"]
+    if case["study"] == "table2":
+        es = [x["E"][0] for x in limit["cells"] if (x["scenario"], x["controller"]) == (s, c)]
+        return es if len(es) == 3 and None not in es else None
+    if case["study"] == "offset":
+        runs = [r for r in (offsets or {}).get("results", []) if r["rate_hz"] == 5000.0
+                and r["initial_offset"] == case["initial_offset"] and r["controller"] == c]
+    elif case["study"] == "reversal":           # its Table 2 run is the summaries'
+        return None
+    else:
+        runs = [r for r in (search or {}).get("results", []) if r["scenario"] == s
+                and r["variant"] == "literal" and r["rate_hz"] == 5000.0
+                and r["gains"]["nussbaum"] == "xi2_cos" and r["gains"]["xi0"] == 0.0]
+    return runs[0]["rms_rad"] if runs and runs[0]["diverged_at_s"] is None else None
+
+
+def rates(sweeps: Path) -> Section:
+    """The lowest control rate at which each law keeps the bound in each scenario."""
+    doc = _load(sweeps / "rate.json")
+    if doc is None:
+        return Section()
+    res = doc["results"]
+    laws = list(dict.fromkeys(r["controller"] for r in res))
+    by = {(r["scenario"], r["controller"]): r for r in res}
+    return _render("rates", verdicts.rate_claims(doc), doc=doc, sweep=_sweep(doc), laws=laws,
+                   scenarios=list(dict.fromkeys(r["scenario"] for r in res)), by=by,
+                   horizon=res[0]["duration_s"], grid=doc["rate_grid_hz"])
 
 
 def envelope(sweeps: Path) -> Section:
@@ -314,8 +385,15 @@ def envelope(sweeps: Path) -> Section:
     bench_hold = sorted({(r["level"], r["onset"], r["layout"]) for r in pc_lost
                          if any(key[(b, r["level"], r["onset"], r["layout"], False)]
                                 ["ppb_satisfied"] for b in ("logblf", "tanblf", "smpid", "pid"))})
+    laws = list(dict.fromkeys(r["controller"] for r in res))
+    margins = {(c, limited): sorted(m for m in (margin(r) for r in res if r["controller"] == c
+                                                and r["torque_limited"] == limited
+                                                and kept(r)) if m is not None)
+               for c in laws for limited in (False, True)}
     return _render("envelope", verdicts.envelope_claims(doc), doc=doc, sweep=_sweep(doc),
-                   laws=list(dict.fromkeys(r["controller"] for r in res)),
+                   laws=laws, least_margin={k: v[0] if v else None for k, v in margins.items()},
+                   median_margin={k: float(np.median(v)) if v else None
+                                  for k, v in margins.items()},
                    horizon=res[0]["duration_s"], levels=LEVELS, onsets=ONSETS, layouts=LAYOUTS,
                    cells=len(LEVELS) * len(ONSETS) * len(LAYOUTS), bench_hold=bench_hold)
 

@@ -6,6 +6,10 @@ their results and a figure.
 at control and integration rates 5 ... 80 kHz, each run scored on the 5 kHz grid, with the
 extrapolated continuous-time limit (:func:`extrapolate`) and the lowest rate within 1 % of it.
 ``offset_rate``: the paper's PC in scenario 1 from an initial offset on q2, over offset x rate.
+``continuous``: the PC family's Table 2 cells, ``unknown_direction`` and the offset map's runs
+in continuous time (``scenarios/backends/continuous.py``), each at every tolerance of
+:data:`CONTINUOUS_RTOLS` (its tolerance study). ``rate``: the lowest control rate at which each
+law keeps the bound in each scenario of Table 2 (``tasks.rate_search_task``, a bisection).
 ``envelope``: every law over fault severity x onset x the joints affected (:data:`LEVELS`,
 :data:`ONSETS`, :data:`LAYOUTS`), with the actuators unlimited and at the PUMA 560 torque
 limits. ``torque``: every Table 2 scenario and law with the actuators at the PUMA 560 limits.
@@ -19,7 +23,8 @@ from pathlib import Path
 from ppc_controller_node.laws import label
 
 #: the kinds of study (where each law really holds), each a kind of ``scenarios/sweep.py``
-STUDIES = ["limit", "offset_rate", "envelope", "torque", "inertia", "tuned", "tuned_envelope"]
+STUDIES = ["limit", "offset_rate", "continuous", "rate", "envelope", "torque", "inertia",
+           "tuned", "tuned_envelope"]
 
 #: the laws of the studies, the sweeps and the report's tables: the paper's five, the PC's
 #: named variants (ppc_no_feedforward is an experiment, not a row), computed torque
@@ -100,6 +105,83 @@ def offset_rate_tasks(duration_s: float, laws: list[str] | None = None) -> list[
     return [{"scenario": "normal", "controller": c, "duration_s": duration_s, "rate_hz": rate,
              "initial_offset": [0.0, off, 0.0], "keep_every": int(round(rate / 5000.0))}
             for c in laws or ["ppc"] for off in OFFSETS for rate in OFFSET_RATES]
+
+
+#: the continuous-time baseline's relative tolerances: each of its runs at each (the tolerance
+#: study; the absolute tolerance is ``tasks.ATOL_PER_RTOL`` times it)
+CONTINUOUS_RTOLS = [1e-6, 1e-8]
+#: its laws: the paper's PC and the variants whose continuous-time form is another law
+#: (ppc_limited's limit L / (|N| Λ2 h) vanishes with h: in continuous time it is ppc)
+CONTINUOUS_LAWS = ["ppc", "ppc_deadzone", "ppc_shaped"]
+#: the scenarios without a continuous-time form here (backlash: a sampled hysteresis)
+NOT_CONTINUOUS = ("backlash",)
+
+
+def continuous_tasks(duration_s: float, search_s: float = 20.0,
+                     offset_s: float = 10.0) -> list[dict]:
+    """Every rtol x: the Table 2 cells of :data:`CONTINUOUS_LAWS` (``duration_s``), the paper's
+    PC in ``unknown_direction`` from ξ(0) = 0 (``search_s``, the sign search's horizon) and in
+    ``polarity_reversal`` (alive at the reversal, ``duration_s``), and the offset map's runs
+    (``offset_s``)."""
+    runs = [{"study": "table2", "scenario": s, "controller": c, "duration_s": duration_s}
+            for s in PAPER_SCENARIOS if s not in NOT_CONTINUOUS for c in CONTINUOUS_LAWS]
+    runs += [{"study": "search", "scenario": "unknown_direction", "controller": "ppc",
+              "duration_s": search_s},
+             {"study": "reversal", "scenario": "polarity_reversal", "controller": "ppc",
+              "duration_s": duration_s}]
+    runs += [{"study": "offset", "scenario": "normal", "controller": "ppc",
+              "duration_s": offset_s, "initial_offset": [0.0, off, 0.0]} for off in OFFSETS]
+    return [{**r, "solver": "continuous", "rtol": tol} for r in runs for tol in CONTINUOUS_RTOLS]
+
+
+def rate_tasks(duration_s: float, scenarios: list[str], laws: list[str] | None = None
+               ) -> list[dict]:
+    """The rate search (``tasks.rate_search_task``) of every law x scenario."""
+    return [{"scenario": s, "controller": c, "duration_s": duration_s, "rate_search": True}
+            for s in scenarios for c in laws or LAWS]
+
+
+def summarize_rates(results: list[dict]) -> dict[str, dict[str, float | None]]:
+    """law -> scenario -> the lowest rate found [Hz] (None: not kept up to the grid's top)."""
+    out: dict[str, dict] = {}
+    for r in results:
+        out.setdefault(r["controller"], {})[r["scenario"]] = r["lowest_rate_hz"]
+    return out
+
+
+def continuous_case(r: dict) -> str:
+    """A continuous-time run's case, as the report and its claims name it."""
+    if r["study"] == "offset":
+        return f"{r['scenario']}/{r['controller']}/offset {r['initial_offset'][1]:g} rad"
+    return f"{r['scenario']}/{r['controller']}"
+
+
+def summarize_continuous(results: list[dict]) -> list[dict]:
+    """Per case (:func:`continuous_case`): its outcome, E and max |u| at each tolerance, the
+    change of E between the loosest and the tightest tolerance (max_i |ΔE_i| / max_i E_i at
+    the tightest; None where a run diverged), and whether every tolerance gave the same
+    outcome."""
+    cases = []
+    for case in dict.fromkeys(continuous_case(r) for r in results):
+        runs = sorted((r for r in results if continuous_case(r) == case),
+                      key=lambda r: -r["rtol"])
+        es = [r["rms_rad"] for r in runs if r["diverged_at_s"] is None and r["rms_rad"][0]
+              is not None]
+        change = (max(abs(a - b) for a, b in zip(es[0], es[-1])) / max(es[-1])
+                  if len(es) == len(runs) and len(es) > 1 and max(es[-1]) > 0.0 else None)
+        first = runs[0]
+        cases.append({"case": case, "study": first["study"], "scenario": first["scenario"],
+                      "controller": first["controller"],
+                      "initial_offset": first.get("initial_offset"),
+                      "rtols": [r["rtol"] for r in runs],
+                      "outcome": [outcome_of(r) for r in runs],
+                      "E": [r["rms_rad"] for r in runs],
+                      "diverged_at_s": [r["diverged_at_s"] for r in runs],
+                      "max_abs_effort_Nm": [r["max_abs_effort_Nm"] for r in runs],
+                      "evaluations": [r["evaluations"] for r in runs],
+                      "tolerance_change": change,
+                      "agreed": len({outcome_of(r) for r in runs}) == 1})
+    return cases
 
 
 #: fault severities of the envelope: name -> (bias multiplier m, effectiveness loss b, the
@@ -207,11 +289,13 @@ def plot_limit(results: list[dict], out: Path) -> Path:
                              squeeze=False)
     rates = sorted({r["rate_hz"] / 1000 for r in results})
     for ax, s in zip(axes[0], scen):
-        for c in dict.fromkeys(r["controller"] for r in results):
+        for k, c in enumerate(dict.fromkeys(r["controller"] for r in results)):
             rs = sorted((r for r in results if r["scenario"] == s and r["controller"] == c),
                         key=lambda r: r["rate_hz"])
             y = [max(r["rms_rad"]) if r["diverged_at_s"] is None else math.nan for r in rs]
-            ax.loglog([r["rate_hz"] / 1000 for r in rs], y, "o-", ms=3,
+            # a marker and a line style per law: laws of equal E stay visible
+            ax.loglog([r["rate_hz"] / 1000 for r in rs], y, marker="os^vDx*+"[k % 8],
+                      ls=("-", "--", "-.", ":")[k % 4], ms=4, mfc="none",
                       label=label(c) if s == scen[0] else None)
         ax.set_title(s, fontsize=9)
         ax.set_xticks(rates, [f"{x:g}" for x in rates])

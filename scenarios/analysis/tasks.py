@@ -7,6 +7,7 @@ experiments; :data:`SCENARIOS` are the report's scenarios.
 from __future__ import annotations
 
 import dataclasses
+import math
 import multiprocessing
 import os
 import signal
@@ -19,6 +20,7 @@ from ppc_controller_node.laws import PC_LAWS, make_law
 from ppc_controller_node.plugin import LawError
 from graph_common import schema
 from scenarios.analysis.scoring import score_arrays
+from scenarios.backends.continuous import simulate_continuous
 from scenarios.backends.inprocess import simulate
 from scenarios.command import Refused
 from scenarios.config import (SCENARIO_DIR, FaultSection, SensorFaultSection, _stage_section,
@@ -90,11 +92,18 @@ def run_task(task: dict) -> dict:
     on every k-th sample only (a fast rate's run on a slower rate's grid). A run that fails (a
     plug-in law's error, a fault model's) is the task with ``run_error`` (its one line) and
     :data:`METRICS` None."""
+    if task.get("rate_search"):
+        return rate_search_task(task)
     s = task_scenario(task)
     # refuses b2 outside [0, 1) like a scenario file
     r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
                 allow_large=True)
     c = task["controller"]
+    if task.get("solver") == "continuous":
+        return _continuous_task(task, r)
+    if "substeps" in task:                   # the plant's RK4 steps per control period
+        r = dataclasses.replace(r, plant=dataclasses.replace(r.plant,
+                                                             substeps=int(task["substeps"])))
     try:
         res = simulate(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q,
                        r.initial.qd, r.control_rate_hz, r.duration_s, r.faults,
@@ -120,6 +129,81 @@ def run_task(task: dict) -> dict:
         extra |= {"xi_end": float(xi[-1]), "xi_max": float(np.max(xi)),
                  "nussbaum_sign_changes": int(res.scalar("nussbaum_sign_changes")[-1])}
     return {**task, "samples_run": n, **extra, **{k: metrics[k] for k in METRICS}}
+
+
+def _continuous_task(task: dict, r) -> dict:
+    """A task of the continuous-time baseline (``"solver": "continuous"``, ``rtol``): the PC
+    law's closed loop integrated by the error-controlled solver
+    (:func:`~scenarios.backends.continuous.simulate_continuous`), scored on the scenario's
+    grid like a sampled run."""
+    c = task["controller"]
+    rtol = float(task["rtol"])
+    try:
+        res = simulate_continuous(make_law(c, r.gains[c], r.trajectory), r.plant, r.initial.q,
+                                  r.initial.qd, r.control_rate_hz, r.duration_s, r.faults,
+                                  r.max_speed_rad_s, rtol=rtol, atol=rtol * ATOL_PER_RTOL)
+    except (LawError, ValueError) as err:
+        return {**task, "run_error": str(err), "samples_run": 0, **dict.fromkeys(METRICS)}
+    metrics = score_arrays(res.t, res.q, res.qd, res.x_d, res.u, r.bound.settling_time_s,
+                           r.bound.gamma1, r.max_speed_rad_s)
+    if res.diverged_at_s is not None:         # the solver's event, between grid points
+        metrics |= {"diverged_at_s": res.diverged_at_s, "ppb_satisfied": False}
+    return {**task, "samples_run": len(res.t), "method": res.method, "atol": res.atol,
+            "evaluations": res.evaluations, "solver_wall_s": round(res.wall_s, 2),
+            "solver_message": res.message,
+            "xi_end": float(res.xi[-1]) if len(res.xi) else None,
+            "xi_max": float(np.max(res.xi)) if len(res.xi) else None,
+            **{k: metrics[k] for k in METRICS}}
+
+
+#: the rate search's candidate control rates [Hz]: about 5 kHz x 2^(k/2), 55 Hz to 160 kHz,
+#: each of a whole-nanosecond period (5 kHz itself exactly)
+RATE_GRID = [1e9 / round(2e5 * 2.0 ** (-k / 2.0)) for k in range(-13, 11)]
+#: the plant's integration rate in the rate search, at least [Hz] (substeps below it)
+PLANT_RATE_HZ = 5000.0
+
+
+def rate_search_task(task: dict) -> dict:
+    """The lowest control rate of :data:`RATE_GRID` at which ``task``'s law keeps the bound
+    (:func:`run_task` at each rate tried, the plant stepped at :data:`PLANT_RATE_HZ` or faster
+    whatever the control rate): a bisection from 5 kHz, down where 5 kHz keeps it, up where
+    it does not; it assumes that a law kept at one rate is kept at every faster one, and keeps
+    every run it made (``trace``: rate, outcome), so a ragged region shows, and the scores
+    (:data:`METRICS`) of the run at the rate found (``at_lowest_rate``)."""
+    def outcome(i: int) -> bool:
+        rate = RATE_GRID[i]
+        r = run_task({**task, "rate_search": False, "rate_hz": rate,
+                      "substeps": max(1, math.ceil(PLANT_RATE_HZ / rate - 1e-9))})
+        trace.append({"rate_hz": rate, "ppb_satisfied": r["ppb_satisfied"],
+                      "diverged_at_s": r["diverged_at_s"], "run_error": r.get("run_error")})
+        scores[i] = {k: r[k] for k in METRICS}
+        return bool(r["ppb_satisfied"]) and r["diverged_at_s"] is None
+
+    trace: list[dict] = []
+    scores: dict[int, dict] = {}
+    i5 = RATE_GRID.index(5000.0)
+    if outcome(i5):
+        lo, hi = -1, i5
+    elif outcome(len(RATE_GRID) - 1):
+        lo, hi = i5, len(RATE_GRID) - 1
+    else:
+        lo, hi = len(RATE_GRID) - 1, None
+    while hi is not None and hi - lo > 1:
+        mid = (lo + hi) // 2
+        if outcome(mid):
+            hi = mid
+        else:
+            lo = mid
+    return {**task, "rate_search": True,
+            "lowest_rate_hz": None if hi is None else RATE_GRID[hi],
+            "not_kept_below_hz": RATE_GRID[lo] if lo >= 0 else None,
+            "kept_at_5khz": trace[0]["ppb_satisfied"] is True and trace[0]["diverged_at_s"]
+            is None, "trace": sorted(trace, key=lambda x: x["rate_hz"]),
+            "at_lowest_rate": None if hi is None else scores[hi]}
+
+
+#: the continuous-time baseline's absolute tolerance per unit of its relative tolerance
+ATOL_PER_RTOL = 1e-2
 
 
 def _quiet_worker() -> None:

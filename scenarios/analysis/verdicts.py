@@ -93,6 +93,126 @@ def offset_claims(doc: dict) -> dict[str, Claim]:
         tuple(f"{rt / 1000:g} kHz" for rt in rates), tuple(stalled)))
 
 
+# ------------------------------------------------------------------ the continuous-time baseline
+#: the labels of a failure of the sampled law at 5 kHz, by what the continuous-time run shows
+SAMPLING, LAWS, UNDECIDED = "the sampling's", "the law's", "undecided"
+
+
+def _sampled(cont_case: dict, limit: dict | None, offsets: dict | None,
+             search: dict | None, rates: dict | None = None) -> list[tuple[float, str]]:
+    """(rate [Hz], outcome) of the sampled runs of a continuous-time case, by rate: the
+    convergence study's (a Table 2 cell), the offset map's, the sign search's (from ξ(0) = 0
+    with ξ² cos ξ), else the rate search's runs of its scenario and law."""
+    s, c = cont_case["scenario"], cont_case["controller"]
+    if cont_case["study"] == "reversal":
+        run = next((r for r in (rates or {}).get("results", [])
+                    if (r["scenario"], r["controller"]) == (s, c)), None)
+        return [(t["rate_hz"], outcome_of(t)) for t in run["trace"]] if run else []
+    if cont_case["study"] == "table2":
+        cell = next((x for x in (limit or {}).get("cells", [])
+                     if (x["scenario"], x["controller"], x["joint"]) == (s, c, 1)), None)
+        return list(zip(cell["rates_hz"], cell["outcome"])) if cell else []
+    if cont_case["study"] == "offset":
+        off = cont_case["initial_offset"][1]
+        return sorted((r["rate_hz"], outcome_of(r)) for r in (offsets or {}).get("results", [])
+                      if r["controller"] == c and r["initial_offset"][1] == off)
+    return sorted((r["rate_hz"], outcome_of(r)) for r in (search or {}).get("results", [])
+                  if r["scenario"] == s and r["variant"] == "literal"
+                  and r["gains"]["nussbaum"] == "xi2_cos" and r["gains"]["xi0"] == 0.0)
+
+
+def label_failures(cont: dict, limit: dict | None, offsets: dict | None,
+                   search: dict | None, rates: dict | None = None,
+                   rate_hz: float = 5000.0) -> list[dict]:
+    """Every case of the continuous-time baseline (``continuous.json``) whose sampled run at
+    ``rate_hz`` does not keep the bound, labelled by evidence: :data:`SAMPLING` where the
+    continuous-time law keeps it at every tolerance, :data:`LAWS` where it keeps it at none,
+    :data:`UNDECIDED` where the tolerances disagree (or no sampled run was found); with the
+    sampled rates that kept it."""
+    out = []
+    for case in cont["cells"]:
+        sampled = _sampled(case, limit, offsets, search, rates)
+        at = dict(sampled).get(rate_hz)
+        if at is None or at == "kept":
+            continue
+        kept = [o == "kept" for o in case["outcome"]]
+        label = SAMPLING if all(kept) else LAWS if not any(kept) else UNDECIDED
+        out.append({"case": case["case"], "sampled": at, "continuous": case["outcome"],
+                    "label": label, "kept_at_hz": [r for r, o in sampled if o == "kept"],
+                    "rates_hz": [r for r, _ in sampled]})
+    return out
+
+
+def continuous_claims(cont: dict, limit: dict | None, offsets: dict | None,
+                      search: dict | None, rates: dict | None = None) -> dict[str, Claim]:
+    """``report/sweeps/continuous.json`` against the sampled runs at 5 kHz:
+
+    - ``sampled_failures_are_the_laws``: every case the sampled law fails at 5 kHz, the law
+      fails in continuous time too (at every tolerance): a case it keeps there is a
+      counter-example, a failure of the sampling;
+    - ``continuous_runs_resolved``: every case gives the same outcome at every tolerance and
+      moves its E by at most :data:`WITHIN` between them (the tolerance study)."""
+    labels = label_failures(cont, limit, offsets, search, rates)
+    cases = [c["case"] for c in cont["cells"]]
+    unresolved = [c["case"] for c in cont["cells"] if not c["agreed"] or (
+        c["tolerance_change"] is not None and c["tolerance_change"] > WITHIN)]
+    return by_key(
+        Claim("sampled_failures_are_the_laws",
+              "where the sampled PC fails at 5 kHz, the law fails in continuous time too",
+              "every case not kept at 5 kHz is not kept by the continuous-time law at any "
+              "tolerance",
+              {"labels": {x["case"]: x["label"] for x in labels},
+               "kept_at_hz": {x["case"]: x["kept_at_hz"] for x in labels}},
+              tuple(x["case"] for x in labels),
+              tuple(x["case"] for x in labels if x["label"] != LAWS)),
+        Claim("continuous_runs_resolved",
+              "the continuous-time runs do not depend on the solver's tolerance",
+              f"every case has one outcome at every tolerance and its E moves by at most "
+              f"{WITHIN:.0%} of max_i E_i between them",
+              {"rtols": cont.get("rtols"),
+               "tolerance_change": {c["case"]: c["tolerance_change"] for c in cont["cells"]}},
+              tuple(cases), tuple(unresolved)))
+
+
+# ------------------------------------------------------------------------ the rate a law needs
+def rate_claims(doc: dict) -> dict[str, Claim]:
+    """``report/sweeps/rate.json`` (a bisection per law x scenario over its rate grid):
+
+    - ``every_law_has_a_rate``: every law keeps the bound in every scenario at some rate of
+      the grid (a law x scenario kept at none is a counter-example);
+    - ``rate_search_monotone``: in every search's runs no rate keeps the bound below a rate
+      that loses it (the bisection's assumption, checked on the runs it made)."""
+    res = doc["results"]
+    ids = [f"{r['scenario']}/{r['controller']}" for r in res]
+    ragged = []
+    for i, r in zip(ids, res):
+        ok = [t["ppb_satisfied"] is True and t["diverged_at_s"] is None for t in r["trace"]]
+        if any(a and not b for a, b in zip(ok, ok[1:])):
+            ragged.append(i)
+    top = max(doc["rate_grid_hz"])
+
+    def needs(scenarios) -> dict:
+        out: dict = {}
+        for r in res:
+            if r["scenario"] in scenarios:
+                law, rate = out.setdefault(r["controller"], 0.0), r["lowest_rate_hz"]
+                out[r["controller"]] = None if law is None or rate is None else max(law, rate)
+        return out
+    return by_key(
+        Claim("every_law_has_a_rate",
+              "every law keeps the bound in every scenario at some control rate",
+              f"each law x scenario keeps the bound at some rate of the grid, up to "
+              f"{top / 1000:g} kHz",
+              {"grid_top_hz": top,
+               "rate_each_law_needs_hz": needs({r["scenario"] for r in res}),
+               "rate_each_law_needs_in_the_papers_hz": needs(PAPER_SCENARIOS)},
+              tuple(ids), tuple(i for i, r in zip(ids, res) if r["lowest_rate_hz"] is None)),
+        Claim("rate_search_monotone",
+              "a law kept at one rate is kept at every faster rate tried",
+              "no search's runs keep the bound at a rate below one where they lose it",
+              {"runs": sum(len(r["trace"]) for r in res)}, tuple(ids), tuple(ragged)))
+
+
 # ------------------------------------------------------------------------------- the envelope
 def _envelope_cell(r: dict) -> str:
     return f"{r['level']}/{r['onset']}/{r['layout']}"
@@ -302,6 +422,9 @@ def search_claims(search: dict) -> dict[str, Claim]:
               "every literal run of the search from ξ(0) = 0 in unknown_direction diverges",
               {"runs": len(zero), "divergent_runs": len(diverged),
                "latest_divergence_s": max(diverged, default=None),
+               "kept_at_hz": {n: sorted(r["rate_hz"] for r in zero
+                                        if r["gains"]["nussbaum"] == n and kept(r))
+                              for n in sorted({r["gains"]["nussbaum"] for r in zero})},
                "rates_hz": sorted({r["rate_hz"] for r in lit}),
                "nussbaums": sorted({r["gains"]["nussbaum"] for r in zero})},
               tuple(search_id(r) for r in zero),
@@ -386,10 +509,11 @@ def tuning_claims(studies: dict[str, dict]) -> dict[str, Claim]:
     - ``tuned_inside_the_box``: every law's best gains lie inside the searched box, none within
       :data:`EDGE_FACTOR` of a bound (where one does, the box, not the law, set the tuned
       row);
-    - ``tuning_torque_binds``: the torque constraint (max_i |u_i| / limit_i ≤ 1) decided at
-      least one trial of some law (a trial that did not diverge and exceeded it)."""
+    - ``tuning_torque_binds``: the torque limits acted on the tuning: some trial of some law
+      that did not diverge asked more than a limit (max_i |u_i| / limit_i > 1, where the
+      actuators saturate)."""
     edge, ratios, gains = {}, {}, []
-    diverged = {}
+    diverged, refused = {}, {}
     for law, st in studies.items():
         box = st["search_space"]
         gains += [f"{law}.{gain}" for gain in box]
@@ -400,6 +524,9 @@ def tuning_claims(studies: dict[str, dict]) -> dict[str, Claim]:
         ratios[law] = max((t["torque_ratio"] for t in st["history"]
                            if t.get("torque_ratio") is not None), default=None)
         diverged[law] = sum(t.get("diverged_at_s") is not None for t in st["history"])
+        refused[law] = sum(t.get("objective") is None or any(
+            c.get("ppb_satisfied") is False for c in (t.get("cases") or {}).values())
+            for t in st["history"])
     over = [law for law, st in studies.items() if any(
         t.get("torque_ratio") is not None and t["torque_ratio"] > 1.0 for t in st["history"])]
     return by_key(
@@ -407,8 +534,9 @@ def tuning_claims(studies: dict[str, dict]) -> dict[str, Claim]:
               f"no best multiplier within ×{EDGE_FACTOR:g} of its box's bounds",
               {"edge_factor": EDGE_FACTOR, "best_at_edge": edge},
               tuple(gains), tuple(edge)),
-        Claim("tuning_torque_binds", "the torque limits constrained the tuning",
-              "some trial that did not diverge exceeded a torque limit (ratio > 1)",
+        Claim("tuning_torque_binds", "the torque limits acted on the tuning",
+              "some trial that did not diverge asked more than a torque limit (ratio > 1)",
               {"largest_torque_ratio": ratios, "diverged_trials": diverged,
+               "refused_trials": refused,
                "trials": {law: len(st["history"]) for law, st in studies.items()}},
               tuple(studies), () if over else tuple(studies)))

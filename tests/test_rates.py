@@ -1,0 +1,69 @@
+"""The rate each law needs (scenarios/analysis/tasks.py rate_search_task, verdicts.rate_claims):
+the bisection finds the lowest rate of its grid that keeps the bound where keeping is monotone
+in the rate, with few runs, says when no rate or every rate keeps it, and the claims name a
+search whose runs contradict the monotonicity it assumes."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from scenarios.analysis import tasks, verdicts
+from scenarios.analysis.tasks import RATE_GRID
+
+
+def _fake(monkeypatch, keeps):
+    """run_task replaced by a law that keeps the bound at rate f exactly when keeps(f)."""
+    calls = []
+
+    def run(task):
+        calls.append(task)
+        ok = keeps(task["rate_hz"])
+        return {**task, **dict.fromkeys(tasks.METRICS), "rms_rad": [task["rate_hz"]] * 3,
+                "ppb_satisfied": ok, "diverged_at_s": None if ok else 0.01}
+    monkeypatch.setattr(tasks, "run_task", run)
+    return calls
+
+
+@pytest.mark.parametrize("threshold", [1.0, 300.0, 4999.0, 5000.0, 5001.0, 37_000.0, 160_000.0,
+                                       1e6])
+def test_the_bisection_finds_the_lowest_rate_that_keeps_the_bound(monkeypatch, threshold):
+    calls = _fake(monkeypatch, lambda f: f >= threshold)
+    r = tasks.rate_search_task({"scenario": "normal", "controller": "pid", "duration_s": 1.0,
+                                "rate_search": True})
+    want = next((f for f in RATE_GRID if f >= threshold), None)
+    assert r["lowest_rate_hz"] == want
+    assert r["at_lowest_rate"] == (None if want is None else {
+        **dict.fromkeys(tasks.METRICS), "rms_rad": [want] * 3, "ppb_satisfied": True,
+        "diverged_at_s": None})                        # the scores of the run at that rate
+    below = [f for f in RATE_GRID if f < threshold]
+    assert r["not_kept_below_hz"] == (below[-1] if below and want is not None else
+                                      None if want is not None else RATE_GRID[-1])
+    assert len(calls) <= math.ceil(math.log2(len(RATE_GRID))) + 2
+    assert [t["rate_hz"] for t in r["trace"]] == sorted(t["rate_hz"] for t in r["trace"])
+    # the plant is stepped at 5 kHz or faster at every control rate
+    assert all(c["rate_hz"] * c["substeps"] >= tasks.PLANT_RATE_HZ * (1 - 1e-9) for c in calls)
+    assert all(c["rate_search"] is False for c in calls)     # each run is a plain run
+
+
+def _result(scenario: str, law: str, trace: list[tuple[float, bool]]) -> dict:
+    kept = [f for f, ok in trace if ok]
+    return {"scenario": scenario, "controller": law, "lowest_rate_hz": min(kept, default=None),
+            "trace": [{"rate_hz": f, "ppb_satisfied": ok, "diverged_at_s": None}
+                      for f, ok in trace]}
+
+
+def test_the_claims_name_a_law_without_a_rate_and_a_ragged_search():
+    doc = {"rate_grid_hz": RATE_GRID, "results": [
+        _result("a", "pid", [(1000.0, False), (5000.0, True)]),
+        _result("b", "pid", [(5000.0, True), (10000.0, True)]),
+        _result("a", "ppc", [(5000.0, False), (160000.0, False)]),
+        _result("b", "ppc", [(2000.0, True), (5000.0, False), (160000.0, True)])]}
+    c = verdicts.rate_claims(doc)
+    assert c["every_law_has_a_rate"].counter_examples == ("a/ppc",)
+    assert c["every_law_has_a_rate"].numbers["rate_each_law_needs_hz"] == {"pid": 5000.0,
+                                                                          "ppc": None}
+    assert c["rate_search_monotone"].counter_examples == ("b/ppc",)
+    doc["results"] = doc["results"][:2]
+    c = verdicts.rate_claims(doc)
+    assert c["every_law_has_a_rate"].held and c["rate_search_monotone"].held
