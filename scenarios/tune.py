@@ -1,16 +1,18 @@
 """Tune every law's gains with the same budget (beyond the paper, which gives no benchmark
-gains): one seeded optuna study per law on scenario 1, in-process.
+gains): one seeded optuna study per law on the cases a user would tune for, in-process.
 
     python scenarios/tune.py [--trials 60] [--seed 0] [--laws pid,ppc,...] [--out report/tuning]
                              [--workers 2]
 
-Each study searches a multiplier m in [1/10, 10] (log-uniform) on each of the law's
+Each study searches a multiplier m in [1/100, 100] (log-uniform) on each of the law's
 :data:`TUNED` gains (a per-joint gain is scaled on all joints alike), starting from the
 hand-picked gains (m = 1, the first trial), with optuna's TPE sampler seeded by ``--seed``
-and the trials run one after the other, so a study is reproducible. Objective: the sum of the
-three E_i over scenario 1 (60 s at 5 kHz); constraint: max_i |u_i| / limit_i <= 1 with the
-PUMA 560 torque limits (a diverged run is infeasible). The gains the study does not tune (the
-bound's Ts and gamma1, the barrier kb, a variant's own switch, xi(0), N) keep their values.
+plus the law's place in :data:`TUNED` (every law draws its own multipliers) and the trials run
+one after the other, so a study is reproducible. Objective: the sum of the three E_i over the
+:data:`CASES` (``tasks.TUNING_CASES``: scenario 1, scenario 2, scenario 1 under sensor noise;
+60 s at 5 kHz, every actuator saturating at the PUMA 560 torque limits); constraint: every
+case keeps its bound after Ts (a diverged run is infeasible). The gains the study does not tune (the bound's
+Ts and gamma1, the barrier kb, a variant's own switch, xi(0), N) keep their values.
 
 Writes OUT/<law>.json (budget, search space, every trial, the best feasible gains) and
 OUT/tuned.json (law -> best gains as a scenario file's ``gains`` entry), which
@@ -29,7 +31,7 @@ command.start()                                 # before the imports that start 
 from graph_common import compiling
 from scenarios import preflight
 from scenarios.command import Parser, Refused, whole
-from scenarios.analysis.tasks import pool_map, run_task
+from scenarios.analysis.tasks import TUNING_CASES, pool_map, run_task
 from scenarios.config import folder_problem
 from ppc_controller_node.laws import gain_defaults
 from scenarios.analysis.scoring import torque_ratio
@@ -46,10 +48,12 @@ TUNED: dict[str, tuple[str, ...]] = {
     "ppc_shaped": ("k1", "k2", "sigma"),
     "ctc": ("kp", "kd"),
 }
-#: the scenario and horizon every study is scored on
-SCENARIO, DURATION_S = "normal", 60.0
+#: the cases every study is scored on (name -> the task's overrides), each at the PUMA 560
+#: torque limits, over DURATION_S
+CASES = {name: case for name, (_, case) in TUNING_CASES.items()}
+DURATION_S = 60.0
 #: the multiplier's range
-LOW, HIGH = 0.1, 10.0
+LOW, HIGH = 0.01, 100.0
 
 
 def scaled(law: str, multipliers: dict[str, float]) -> dict[str, object]:
@@ -63,22 +67,35 @@ def scaled(law: str, multipliers: dict[str, float]) -> dict[str, object]:
 
 
 def evaluate(law: str, multipliers: dict[str, float]) -> dict:
-    """One trial: scenario 1 with the scaled gains; (objective, constraint, the run's metrics)."""
-    r = run_task({"scenario": SCENARIO, "controller": law, "duration_s": DURATION_S,
-                  "gains": scaled(law, multipliers)})
-    if "run_error" in r:              # not a trial's score: the study cannot go on
-        raise command.Failed(f"{law} with gain multipliers {multipliers}: {r['run_error']}")
-    torque = None if r["diverged_at_s"] is not None else torque_ratio(r)
-    diverged = torque is None
-    return {"objective": None if diverged else float(sum(r["rms_rad"])),
-            "torque_ratio": torque, "ppb_satisfied": bool(r["ppb_satisfied"]),
-            "diverged_at_s": r["diverged_at_s"]}
+    """One trial: every case of :data:`CASES` with the scaled gains; the objective (None: a
+    case diverged), whether every case kept its bound, the largest commanded torque over the
+    limits, per case its scores."""
+    runs = {}
+    for name, case in CASES.items():
+        r = run_task({**case, "controller": law, "duration_s": DURATION_S,
+                      "torque_limited": True, "gains": scaled(law, multipliers)})
+        if "run_error" in r:              # not a trial's score: the study cannot go on
+            raise command.Failed(f"{law} with gain multipliers {multipliers}: "
+                                 f"{r['run_error']}")
+        runs[name] = r
+    diverged = next((r["diverged_at_s"] for r in runs.values()
+                     if r["diverged_at_s"] is not None), None)
+    return {"objective": None if diverged is not None else
+            float(sum(sum(r["rms_rad"]) for r in runs.values())),
+            "torque_ratio": None if diverged is not None else
+            max(torque_ratio(r) for r in runs.values()),
+            "ppb_satisfied": not any(r["ppb_satisfied"] is False for r in runs.values()),
+            "diverged_at_s": diverged,
+            "cases": {name: {"rms_rad": r["rms_rad"], "ppb_satisfied": r["ppb_satisfied"],
+                             "diverged_at_s": r["diverged_at_s"]} for name, r in runs.items()}}
 
 
 def violation(res: dict) -> float:
-    """The trial's constraint, feasible at <= 0: max_i |u_i| / limit_i - 1, or 1e3 for a run
-    that diverged."""
-    return 1e3 if res["objective"] is None else res["torque_ratio"] - 1.0
+    """The trial's constraint, feasible at <= 0: the number of cases that lost their bound
+    after Ts (a case shorter than Ts has none to lose), 1e3 for a trial where one diverged."""
+    if res["objective"] is None:
+        return 1e3
+    return float(sum(c["ppb_satisfied"] is False for c in res["cases"].values()))
 
 
 def study(law: str, trials: int, seed: int) -> dict:
@@ -93,7 +110,7 @@ def study(law: str, trials: int, seed: int) -> dict:
         m = {n: trial.suggest_float(n, LOW, HIGH, log=True) for n in names}
         res = evaluate(law, m)
         results[trial.number] = {"multipliers": m, **res}
-        trial.set_constraint("torque", violation(res))
+        trial.set_constraint("bound", violation(res))
         return res["objective"] if res["objective"] is not None else 1e3
 
     sampler = optuna.samplers.TPESampler(seed=seed)
@@ -103,7 +120,7 @@ def study(law: str, trials: int, seed: int) -> dict:
     s.optimize(objective, n_trials=trials, n_jobs=1)
     feasible = [k for k, v in results.items() if violation(v) <= 0.0]
     best = min(feasible, key=lambda k: results[k]["objective"]) if feasible else None
-    return {"law": law, "scenario": SCENARIO, "duration_s": DURATION_S, "trials": trials,
+    return {"law": law, "cases": list(CASES), "duration_s": DURATION_S, "trials": trials,
             "seed": seed, "sampler": "TPESampler", "optuna": optuna.__version__,
             "search_space": {n: [LOW, HIGH, "log-uniform multiplier"] for n in names},
             "wall_s": round(time.monotonic() - t0, 1),
@@ -133,8 +150,8 @@ def main(argv: list[str] | None = None) -> int:
         raise Refused(f"--out {args.out}: {problem}")
     compiling.prepare_cache()
     args.out.mkdir(parents=True, exist_ok=True)
-    docs = pool_map(study, laws, [args.trials] * len(laws), [args.seed] * len(laws),
-                    workers=args.workers)
+    docs = pool_map(study, laws, [args.trials] * len(laws),
+                    [args.seed + list(TUNED).index(law) for law in laws], workers=args.workers)
     tuned = {}
     for doc in docs:
         (args.out / f"{doc['law']}.json").write_text(json.dumps(doc, indent=2))

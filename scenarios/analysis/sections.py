@@ -22,8 +22,8 @@ from puma_sim_node.robot import TORQUE_LIMITS_NM
 from scenarios.analysis import verdicts
 from scenarios.analysis.claims import Claim, kept, render
 from scenarios.analysis.scoring import torque_ratio
-from scenarios.analysis.studies import LAWS, LAYOUTS, LEVELS, ONSETS, PAPER_SCENARIOS, outcome_of
-from scenarios.analysis.tasks import column
+from scenarios.analysis.studies import LAWS, PAPER_SCENARIOS, outcome_of
+from scenarios.analysis.tasks import TUNING_CASES, column
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 
 #: the PUMA 560's torque limits as the report writes them
@@ -394,8 +394,10 @@ def envelope(sweeps: Path) -> Section:
                    laws=laws, least_margin={k: v[0] if v else None for k, v in margins.items()},
                    median_margin={k: float(np.median(v)) if v else None
                                   for k, v in margins.items()},
-                   horizon=res[0]["duration_s"], levels=LEVELS, onsets=ONSETS, layouts=LAYOUTS,
-                   cells=len(LEVELS) * len(ONSETS) * len(LAYOUTS), bench_hold=bench_hold)
+                   horizon=res[0]["duration_s"], levels=doc["levels"], onsets=doc["onsets"],
+                   layouts=doc["layouts"],
+                   cells=len(doc["levels"]) * len(doc["onsets"]) * len(doc["layouts"]),
+                   bench_hold=bench_hold)
 
 
 def inertia_sensitivity(summaries: dict, sweeps: Path) -> Section:
@@ -416,7 +418,8 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> Section:
     studies = {law: _load(tuning / f"{law}.json") for law in doc["gains"]}
     any_ = next(iter(studies.values()))
     context = {"doc": doc, "studies": studies, "any": any_,
-               "box": next(iter(any_["search_space"].values()))[:2]}
+               "box": next(iter(any_["search_space"].values()))[:2],
+               "cases": {name: TUNING_CASES[name][0] for name in any_.get("cases", [])}}
     t = _load(sweeps / "tuned.json")
     if t:
         free = {(r["scenario"], r["controller"]): r for r in t["results"]

@@ -186,12 +186,14 @@ def summarize_continuous(results: list[dict]) -> list[dict]:
 
 #: fault severities of the envelope: name -> (bias multiplier m, effectiveness loss b, the
 #: gain c [N m/rad] of a position-proportional bias c q_j); "paper" is scenario 2's.
-LEVELS = {"paper": (1.0, 0.15, 0.0), "2x": (2.0, 0.5, 20.0), "4x": (4.0, 0.8, 40.0)}
+LEVELS = {"paper": (1.0, 0.15, 0.0), "2x": (2.0, 0.5, 20.0), "3x": (3.0, 0.65, 30.0),
+          "4x": (4.0, 0.8, 40.0)}
 #: onsets of the envelope: name -> (bias start, effectiveness-loss start) [s]
 ONSETS = {"20/30 s": (20.0, 30.0), "8/12 s": (8.0, 12.0), "2/3 s": (2.0, 3.0)}
 #: the joints affected: name -> (joints with the bias, joints with the effectiveness loss)
 LAYOUTS = {"paper (bias j1, loss j2)": ((1,), (2,)), "both on j1, j2": ((1, 2), (1, 2)),
-           "both on all": ((1, 2, 3), (1, 2, 3))}
+           "both on all": ((1, 2, 3), (1, 2, 3)), "loss only, all": ((), (1, 2, 3)),
+           "bias only, all": ((1, 2, 3), ())}
 
 
 def envelope_faults(level: str, onset: str, layout: str) -> dict:

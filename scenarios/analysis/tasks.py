@@ -326,6 +326,16 @@ SENSOR_MONTECARLO = ("PUMA 560 encoders (velocity measured) and noise σ_q 1e-5 
                          "noise": {"q_std": 1e-5, "qd_std": 1e-3}}))
 
 
+#: the cases ``scenarios/tune.py`` scores every law on: name -> (what it is, the task's
+#: overrides); each run at the PUMA 560 torque limits
+TUNING_CASES: dict[str, tuple[str, dict]] = {
+    "normal": ("scenario 1", {"scenario": "normal"}),
+    "fault": ("scenario 2", {"scenario": "fault"}),
+    "noise": (f"scenario 1, {SENSOR_CONDITIONS['noise_low'][0]}",
+              {"scenario": "normal", "sensors": SENSOR_CONDITIONS["noise_low"][1]}),
+}
+
+
 def sensor_tasks(controllers: list[str], duration_s: float) -> list[dict]:
     """Every condition x controller."""
     return [{"scenario": "normal", "controller": c, "duration_s": duration_s, "condition": name,
