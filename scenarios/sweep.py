@@ -3,6 +3,7 @@ the long horizon.
 
     python scenarios/sweep.py severity    [--b2 0,0.1,...,0.95] [--duration 60] [--dask ADDR]
     python scenarios/sweep.py montecarlo  [--seeds 50] [--duration 60] [--dask ADDR]
+    python scenarios/sweep.py initial_montecarlo [--seeds 30] [--duration 60] [--dask ADDR]
     python scenarios/sweep.py search      [--rates 1000,...] [--xi0 0,1,...] [--dask ADDR]
     python scenarios/sweep.py horizon     [--duration 600] [--dask ADDR]
     python scenarios/sweep.py sensors     [--duration 60] [--dask ADDR]
@@ -12,7 +13,9 @@ the long horizon.
 
 ``severity`` runs scenario 2 with joint 2's effectiveness loss b2 swept, for each controller, and
 reports the largest b2 each survives with the bound kept. ``montecarlo`` runs scenario 5 over
-many inertia-uncertainty seeds and reports the distribution of E and of bound satisfaction.
+many inertia-uncertainty seeds and reports the distribution of E and of bound satisfaction;
+``initial_montecarlo`` runs scenario 1 from seeded random initial offsets (the same for every
+law).
 ``search`` runs the PC with the control direction unknown to it (``unknown_direction``, and
 ``polarity_reversal``: every actuator reversed at 30 s) over control rate x Nussbaum function x
 xi(0), the paper's law and ``ppc_limited``, and reports where each keeps the bound.
@@ -54,7 +57,8 @@ from scenarios.config import SCENARIO_DIR, folder_problem
 from scenarios.jobs import controller_list
 from scenarios.analysis.tasks import (NUSSBAUMS, RATE_GRID, SCENARIOS, SEARCH_RATES, SEARCH_SCENARIOS,
                                       SEARCH_VARIANTS, SENSOR_CONDITIONS, SENSOR_MONTECARLO, column,
-                                      horizon_tasks, montecarlo_tasks, run_tasks, search_tasks,
+                                      horizon_tasks, initial_montecarlo_tasks, montecarlo_tasks,
+                                      run_tasks, search_tasks,
                                       sensor_montecarlo_tasks, sensor_tasks, severity_tasks,
                                       summarize_search, summarize_severity)
 from ppc_controller_node.laws import label as law_label
@@ -108,8 +112,10 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
         # spread relative to each controller's median, with the median in the tick label
         data, labels = [], []
         for c in ctrls:
-            e = np.array([max(r["rms_rad"]) for r in results
-                          if r["controller"] == c and r["rms_rad"][0] is not None])
+            e = np.array([max(r["rms_rad"]) for r in results if r["controller"] == c
+                          and r["rms_rad"][0] is not None and r["diverged_at_s"] is None])
+            if not e.size:                  # every run of the law diverged: no spread to show
+                continue
             med = float(np.median(e))
             data.append((e - med) / med)
             labels.append(f"{law_label(c)}\nmedian {med:.3g}")
@@ -211,8 +217,8 @@ def _scenario_list(text: str) -> list[str]:
 
 def _arguments(argv: list[str] | None) -> argparse.Namespace:
     ap = Parser(prog="sweep.py", description=(__doc__ or "").partition("\n")[0])
-    ap.add_argument("kind", choices=["severity", "montecarlo", "search", "horizon", "sensors",
-                                     "sensor_montecarlo", *STUDIES])
+    ap.add_argument("kind", choices=["severity", "montecarlo", "initial_montecarlo", "search",
+                                     "horizon", "sensors", "sensor_montecarlo", *STUDIES])
     ap.add_argument("--controllers", type=controller_list,
                     help=f"default: {','.join(CONTROLLERS)}")
     ap.add_argument("--b2", type=numbers(0.0, 1.0, "effectiveness losses in [0, 1)"),
@@ -276,6 +282,8 @@ def _tasks(args: argparse.Namespace) -> list[dict]:
         if max(args.b2) >= 1.0:
             raise Refused(f"--b2: an effectiveness loss must be below 1, got {max(args.b2):g}")
         return severity_tasks(args.b2, ctrls, args.duration or 60.0)
+    if args.kind == "initial_montecarlo":
+        return initial_montecarlo_tasks(args.seeds or 30, ctrls, args.duration or 60.0)
     if args.kind == "montecarlo":
         return montecarlo_tasks(args.seeds or 50, ctrls, args.duration or 60.0)
     if args.kind == "sensors":

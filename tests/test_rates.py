@@ -67,3 +67,24 @@ def test_the_claims_name_a_law_without_a_rate_and_a_ragged_search():
     doc["results"] = doc["results"][:2]
     c = verdicts.rate_claims(doc)
     assert c["every_law_has_a_rate"].held and c["rate_search_monotone"].held
+
+
+def test_the_kept_fractions_interval_is_wilsons_and_covers_the_fraction():
+    """95 % Wilson intervals of known values, and the interval of k of n always holds k / n."""
+    assert tasks.wilson_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert tasks.wilson_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert tasks.wilson_interval(30, 30) == pytest.approx((0.8865, 1.0), abs=1e-4)
+    for n in (1, 7, 50):
+        for k in range(n + 1):
+            lo, hi = tasks.wilson_interval(k, n)
+            assert 0.0 <= lo <= k / n <= hi <= 1.0
+
+
+def test_the_initial_state_draws_are_seeded_and_the_same_for_every_law():
+    a = tasks.initial_montecarlo_tasks(4, ["pid", "ppc"], 1.0)
+    b = tasks.initial_montecarlo_tasks(4, ["ppc"], 1.0)
+    by = {(t["controller"], t["initial_seed"]): t["initial_offset"] for t in a}
+    assert [by[("pid", k)] for k in range(4)] == [by[("ppc", k)] for k in range(4)]
+    assert [t["initial_offset"] for t in b] == [by[("ppc", k)] for k in range(4)]
+    assert len({tuple(v) for v in by.values()}) == 4        # a draw per seed
+    assert all(abs(x) < 6 * tasks.INITIAL_STD_RAD for v in by.values() for x in v)

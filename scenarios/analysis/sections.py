@@ -23,7 +23,7 @@ from scenarios.analysis import verdicts
 from scenarios.analysis.claims import Claim, kept, render
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import LAWS, PAPER_SCENARIOS, outcome_of
-from scenarios.analysis.tasks import TUNING_CASES, column
+from scenarios.analysis.tasks import INITIAL_STD_RAD, TUNING_CASES, column, wilson_interval
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 
 #: the PUMA 560's torque limits as the report writes them
@@ -271,6 +271,7 @@ def sensors(sweeps: Path) -> Section:
                         and r["diverged_at_s"] is None)
             spread[c] = (es[len(es) // 2], es[0], es[-1]) if es else (None, None, None)
     return _render("sensors", doc=doc, sweep=_sweep(doc), horizon=h, cols=cols, conds=conds,
+                   mc_kept=kept_intervals(mc),
                    grid=grid, chatter=chatter, per_law=per_law, mc=mc, spread=spread,
                    torque={k: [torque(r) for r in v] for k, v in grid.items()},
                    seeds=len({r["sensor_seed"] for r in mc["results"]}) if mc else 0)
@@ -446,10 +447,26 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> Section:
     return _render("tuned", verdicts.tuning_claims(studies), **context)
 
 
+def kept_intervals(doc: dict | None) -> dict[str, tuple[int, int, float, float]]:
+    """law -> (runs that kept the bound, runs, the fraction's 95 % Wilson interval) of a Monte
+    Carlo's results."""
+    out = {}
+    for c in dict.fromkeys(r["controller"] for r in (doc or {}).get("results", [])):
+        runs = [r for r in doc["results"] if r["controller"] == c]
+        k = sum(kept(r) for r in runs)
+        out[c] = (k, len(runs), *wilson_interval(k, len(runs)))
+    return out
+
+
 def severity_and_montecarlo(sweeps: Path) -> Section:
-    """The fault-severity sweep and the inertia Monte Carlo, where they were run."""
+    """The fault-severity sweep, the inertia and the initial-state Monte Carlo, where they
+    were run."""
     sev, mc = _load(sweeps / "severity.json"), _load(sweeps / "montecarlo.json")
-    if not (sev or mc):
+    init = _load(sweeps / "initial_montecarlo.json")
+    if not (sev or mc or init):
         return Section()
-    return _render("severity", severity=sev, montecarlo=mc,
-                   seeds=len({r["seed"] for r in mc["results"]}) if mc else 0)
+    return _render("severity", severity=sev, montecarlo=mc, initial=init,
+                   seeds=len({r["seed"] for r in mc["results"]}) if mc else 0,
+                   mc_kept=kept_intervals(mc), initial_kept=kept_intervals(init),
+                   initial_std=INITIAL_STD_RAD,
+                   draws=len({r["initial_seed"] for r in init["results"]}) if init else 0)

@@ -256,6 +256,30 @@ def severity_tasks(b2s: list[float], controllers: list[str], duration_s: float) 
             for c in controllers for b in b2s]
 
 
+#: the standard deviation of each joint's initial offset in the initial-state Monte Carlo [rad]
+INITIAL_STD_RAD = 0.005
+
+
+def initial_montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float,
+                             std_rad: float = INITIAL_STD_RAD) -> list[dict]:
+    """Scenario 1 from q(0) = x_d(0) + an offset drawn N(0, std_rad²) on each joint, one draw
+    per seed (numpy's default generator seeded with it), the same draws for every law."""
+    draws = [np.random.default_rng(k).normal(0.0, std_rad, 3).tolist() for k in range(seeds)]
+    return [{"scenario": "normal", "controller": c, "duration_s": duration_s,
+             "initial_seed": k, "initial_offset": draws[k]}
+            for c in controllers for k in range(seeds)]
+
+
+def wilson_interval(kept: int, runs: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a fraction kept / runs (z = 1.96: 95 %)."""
+    if runs == 0:
+        return (0.0, 1.0)
+    p, n = kept / runs, runs
+    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
 def montecarlo_tasks(seeds: int, controllers: list[str], duration_s: float) -> list[dict]:
     return [{"scenario": "inertia_uncertainty", "controller": c, "seed": k,
              "duration_s": duration_s} for c in controllers for k in range(seeds)]
