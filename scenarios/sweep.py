@@ -9,6 +9,7 @@ the long horizon.
     python scenarios/sweep.py sensors     [--duration 60] [--dask ADDR]
     python scenarios/sweep.py sensor_montecarlo [--seeds 30] [--duration 60] [--dask ADDR]
     python scenarios/sweep.py limit | offset_rate | continuous | rate | envelope | torque | inertia
+    python scenarios/sweep.py edge        (after envelope: the envelope refined where it changes)
     python scenarios/sweep.py tuned | tuned_envelope [--tuning report/tuning/tuned.json]
 
 ``severity`` runs scenario 2 with joint 2's effectiveness loss b2 swept, for each controller, and
@@ -80,7 +81,7 @@ def _plot(kind: str, results: list[dict], out: Path) -> Path:
         return studies.plot_offset_rate(results, out)
     if kind in ("envelope", "tuned_envelope"):
         return studies.plot_envelope(results, out, prefix=kind)[0].parent / f"{kind}_*.png"
-    if kind in ("torque", "inertia", "tuned", "continuous", "rate"):
+    if kind in ("torque", "inertia", "tuned", "continuous", "rate", "edge"):
         return out / f"{kind}.json"                 # tables in the report, no figure
     if kind == "sensors":
         return _plot_sensors(results, out)
@@ -261,6 +262,13 @@ def _tasks(args: argparse.Namespace) -> list[dict]:
         return studies.offset_rate_tasks(args.duration or 10.0, args.controllers)
     if args.kind == "continuous":
         return studies.continuous_tasks(args.duration or 60.0)
+    if args.kind == "edge":
+        path = args.out / "envelope.json"
+        try:
+            return studies.edge_tasks(json.loads(path.read_text()))
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise Refused(f"edge: {path} is not the results of an envelope sweep "
+                          f"({type(err).__name__}: {err}); run the envelope first") from None
     if args.kind == "rate":
         return studies.rate_tasks(args.duration or 60.0, scens or SCENARIOS, ctrls)
     if args.kind == "envelope":

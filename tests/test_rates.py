@@ -88,3 +88,45 @@ def test_the_initial_state_draws_are_seeded_and_the_same_for_every_law():
     assert [t["initial_offset"] for t in b] == [by[("ppc", k)] for k in range(4)]
     assert len({tuple(v) for v in by.values()}) == 4        # a draw per seed
     assert all(abs(x) < 6 * tasks.INITIAL_STD_RAD for v in by.values() for x in v)
+
+
+@pytest.mark.parametrize("edge", [1.0, 1.3, 1.5, 1.97])
+def test_the_severity_search_finds_where_a_law_stops_keeping_the_bound(monkeypatch, edge):
+    """Between a severity kept (1) and one lost (2), the bisection brackets the severity where
+    a law that keeps the bound up to ``edge`` stops, within its resolution, every cell's faults
+    those of the severity tried."""
+    from scenarios.analysis import studies
+    seen = []
+
+    def run(task):
+        m = float(task["faults"]["joint_1"]["bias"]["expression"].split("*")[0])
+        seen.append(m)
+        ok = m <= edge
+        return {**task, **dict.fromkeys(tasks.METRICS), "ppb_satisfied": ok,
+                "diverged_at_s": None}
+    monkeypatch.setattr(tasks, "run_task", run)
+    r = tasks.edge_search_task({"scenario": "fault", "controller": "pid", "duration_s": 1.0,
+                                "onset": "2/3 s", "layout": "both on all", "edge_search": True,
+                                "low": 1.0, "high": 2.0})
+    assert r["kept_up_to"] <= edge < r["not_kept_from"] or (edge == 1.0 and
+                                                            r["kept_up_to"] == 1.0)
+    assert r["not_kept_from"] - r["kept_up_to"] <= tasks.EDGE_RESOLUTION
+    assert len(seen) == 4 and all(1.0 < m < 2.0 for m in seen)   # bias m = s between 1 and 2
+    assert studies.severity(2.0) == tuple(studies.LEVELS["2x"])
+    assert studies.severity(1.5) == pytest.approx((1.5, 0.325, 10.0))
+
+
+def test_only_the_cells_whose_verdict_changes_are_refined():
+    from scenarios.analysis import studies
+    levels = {"paper": [1, 0.15, 0], "2x": [2, 0.5, 20], "3x": [3, 0.65, 30]}
+
+    def cell(law, level, ok):
+        return {"controller": law, "level": level, "onset": "2/3 s", "layout": "both on all",
+                "torque_limited": False, "duration_s": 60.0, "ppb_satisfied": ok,
+                "diverged_at_s": None}
+    doc = {"levels": levels, "results": [
+        cell("pid", "paper", True), cell("pid", "2x", True), cell("pid", "3x", False),
+        cell("ppc", "paper", True), cell("ppc", "2x", False), cell("ppc", "3x", True),
+        cell("ctc", "paper", True), cell("ctc", "2x", True), cell("ctc", "3x", True)]}
+    found = [(t["controller"], t["low"], t["high"]) for t in studies.edge_tasks(doc)]
+    assert found == [("pid", 2.0, 3.0), ("ppc", 1.0, 2.0)]

@@ -23,7 +23,8 @@ from scenarios.analysis import verdicts
 from scenarios.analysis.claims import Claim, kept, render
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import LAWS, PAPER_SCENARIOS, outcome_of
-from scenarios.analysis.tasks import INITIAL_STD_RAD, TUNING_CASES, column, wilson_interval
+from scenarios.analysis.tasks import (EDGE_RESOLUTION, INITIAL_STD_RAD, TUNING_CASES, column,
+                                      wilson_interval)
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 
 #: the PUMA 560's torque limits as the report writes them
@@ -387,6 +388,11 @@ def envelope(sweeps: Path) -> Section:
                          if any(key[(b, r["level"], r["onset"], r["layout"], False)]
                                 ["ppb_satisfied"] for b in ("logblf", "tanblf", "smpid", "pid"))})
     laws = list(dict.fromkeys(r["controller"] for r in res))
+    edge = _load(sweeps / "edge.json")
+    edges = {(c, lim): sorted(r["kept_up_to"] for r in (edge or {}).get("results", [])
+                              if r["controller"] == c and r["torque_limited"] == lim
+                              and "kept_up_to" in r)
+             for c in laws for lim in (False, True)}
     margins = {(c, limited): sorted(m for m in (margin(r) for r in res if r["controller"] == c
                                                 and r["torque_limited"] == limited
                                                 and kept(r)) if m is not None)
@@ -395,6 +401,9 @@ def envelope(sweeps: Path) -> Section:
                    laws=laws, least_margin={k: v[0] if v else None for k, v in margins.items()},
                    median_margin={k: float(np.median(v)) if v else None
                                   for k, v in margins.items()},
+                   edge=edge and {"sweep": _sweep(edge), "edges": edges,
+                                  "runs": sum(len(r.get("trace", [])) for r in edge["results"]),
+                                  "resolution": EDGE_RESOLUTION},
                    horizon=res[0]["duration_s"], levels=doc["levels"], onsets=doc["onsets"],
                    layouts=doc["layouts"],
                    cells=len(doc["levels"]) * len(doc["onsets"]) * len(doc["layouts"]),

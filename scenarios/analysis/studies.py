@@ -10,6 +10,7 @@ extrapolated continuous-time limit (:func:`extrapolate`) and the lowest rate wit
 in continuous time (``scenarios/backends/continuous.py``), each at every tolerance of
 :data:`CONTINUOUS_RTOLS` (its tolerance study). ``rate``: the lowest control rate at which each
 law keeps the bound in each scenario of Table 2 (``tasks.rate_search_task``, a bisection).
+``edge``: the envelope refined where a verdict changes (:func:`edge_tasks`).
 ``envelope``: every law over fault severity x onset x the joints affected (:data:`LEVELS`,
 :data:`ONSETS`, :data:`LAYOUTS`), with the actuators unlimited and at the PUMA 560 torque
 limits. ``torque``: every Table 2 scenario and law with the actuators at the PUMA 560 limits.
@@ -23,8 +24,8 @@ from pathlib import Path
 from ppc_controller_node.laws import label
 
 #: the kinds of study (where each law really holds), each a kind of ``scenarios/sweep.py``
-STUDIES = ["limit", "offset_rate", "continuous", "rate", "envelope", "torque", "inertia",
-           "tuned", "tuned_envelope"]
+STUDIES = ["limit", "offset_rate", "continuous", "rate", "envelope", "edge", "torque",
+           "inertia", "tuned", "tuned_envelope"]
 
 #: the laws of the studies, the sweeps and the report's tables: the paper's five, the PC's
 #: named variants (ppc_no_feedforward is an experiment, not a row), computed torque
@@ -188,6 +189,38 @@ def summarize_continuous(results: list[dict]) -> list[dict]:
 #: gain c [N m/rad] of a position-proportional bias c q_j); "paper" is scenario 2's.
 LEVELS = {"paper": (1.0, 0.15, 0.0), "2x": (2.0, 0.5, 20.0), "3x": (3.0, 0.65, 30.0),
           "4x": (4.0, 0.8, 40.0)}
+def severity(s: float) -> tuple[float, float, float]:
+    """(m, b, c) of severity s in [1, 4]: piecewise linear through :data:`LEVELS` (paper at
+    s = 1, 2x at 2, 3x at 3, 4x at 4)."""
+    anchors = list(LEVELS.values())
+    if not 1.0 <= s <= len(anchors):
+        raise ValueError(f"severity must be in [1, {len(anchors)}], got {s!r}")
+    k = min(int(s), len(anchors) - 1)
+    w = s - k
+    return tuple(a + w * (b - a) for a, b in zip(anchors[k - 1], anchors[k]))
+
+
+def edge_tasks(envelope: dict) -> list[dict]:
+    """Where a law's envelope verdict changes from one severity to the next (kept at one,
+    not at the next, for an onset, joints and limits), the search of the severity at which it
+    stops keeping the bound between them (``tasks.edge_search_task``)."""
+    res = envelope["results"]
+    by = {(r["controller"], r["level"], r["onset"], r["layout"], r["torque_limited"]): r
+          for r in res}
+    names = list(envelope["levels"])
+    out = []
+    for c, _, on, la, lim in dict.fromkeys((r["controller"], 0, r["onset"], r["layout"],
+                                            r["torque_limited"]) for r in res):
+        for k in range(len(names) - 1):
+            a, b = by[(c, names[k], on, la, lim)], by[(c, names[k + 1], on, la, lim)]
+            if outcome_of(a) == "kept" and outcome_of(b) != "kept":
+                out.append({"scenario": "fault", "controller": c, "duration_s":
+                            a["duration_s"], "onset": on, "layout": la, "torque_limited": lim,
+                            "edge_search": True, "low": k + 1.0, "high": k + 2.0,
+                            **({"gains": a["gains"], "tuned": True} if a.get("tuned") else {})})
+    return out
+
+
 #: onsets of the envelope: name -> (bias start, effectiveness-loss start) [s]
 ONSETS = {"20/30 s": (20.0, 30.0), "8/12 s": (8.0, 12.0), "2/3 s": (2.0, 3.0)}
 #: the joints affected: name -> (joints with the bias, joints with the effectiveness loss)
@@ -196,9 +229,10 @@ LAYOUTS = {"paper (bias j1, loss j2)": ((1,), (2,)), "both on j1, j2": ((1, 2), 
            "bias only, all": ((1, 2, 3), ())}
 
 
-def envelope_faults(level: str, onset: str, layout: str) -> dict:
-    """The scenario file's ``faults`` section of one envelope cell."""
-    m, b, c = LEVELS[level]
+def envelope_faults(level: str | float, onset: str, layout: str) -> dict:
+    """The scenario file's ``faults`` section of one envelope cell; ``level`` a name of
+    :data:`LEVELS` or a severity s in [1, 4] (:func:`severity`)."""
+    m, b, c = LEVELS[level] if isinstance(level, str) else severity(level)
     t_bias, t_loss = ONSETS[onset]
     bias_on, loss_on = LAYOUTS[layout]
     out: dict = {}

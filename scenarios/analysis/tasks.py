@@ -20,6 +20,7 @@ from ppc_controller_node.laws import PC_LAWS, make_law
 from ppc_controller_node.plugin import LawError
 from graph_common import schema
 from scenarios.analysis.scoring import score_arrays
+from scenarios.analysis.studies import envelope_faults
 from scenarios.backends.continuous import simulate_continuous
 from scenarios.backends.inprocess import simulate
 from scenarios.command import Refused
@@ -94,6 +95,8 @@ def run_task(task: dict) -> dict:
     :data:`METRICS` None."""
     if task.get("rate_search"):
         return rate_search_task(task)
+    if task.get("edge_search"):
+        return edge_search_task(task)
     s = task_scenario(task)
     # refuses b2 outside [0, 1) like a scenario file
     r = resolve(s, controllers=[task["controller"]], duration_s=task["duration_s"],
@@ -200,6 +203,30 @@ def rate_search_task(task: dict) -> dict:
             "kept_at_5khz": trace[0]["ppb_satisfied"] is True and trace[0]["diverged_at_s"]
             is None, "trace": sorted(trace, key=lambda x: x["rate_hz"]),
             "at_lowest_rate": None if hi is None else scores[hi]}
+
+
+#: the resolution of the severity search [severity units]
+EDGE_RESOLUTION = 1.0 / 16.0
+
+
+def edge_search_task(task: dict) -> dict:
+    """The envelope refined where a law's verdict changes: between severities ``low`` (the
+    bound kept) and ``high`` (not kept) of ``studies.severity``, a bisection to
+    :data:`EDGE_RESOLUTION` for the largest severity at which ``task``'s law keeps it, every
+    run kept (``trace``: severity, outcome)."""
+    lo, hi = float(task["low"]), float(task["high"])
+    trace = []
+    while hi - lo > EDGE_RESOLUTION:
+        mid = 0.5 * (lo + hi)
+        r = run_task({**task, "edge_search": False,
+                      "faults": envelope_faults(mid, task["onset"], task["layout"])})
+        ok = bool(r["ppb_satisfied"]) and r["diverged_at_s"] is None
+        trace.append({"severity": mid, "ppb_satisfied": r["ppb_satisfied"],
+                      "diverged_at_s": r["diverged_at_s"],
+                      "max_error_norm_after_settling_rad": r["max_error_norm_after_settling_rad"]})
+        lo, hi = (mid, hi) if ok else (lo, mid)
+    return {**task, "edge_search": True, "kept_up_to": lo, "not_kept_from": hi,
+            "trace": sorted(trace, key=lambda t: t["severity"])}
 
 
 #: the continuous-time baseline's absolute tolerance per unit of its relative tolerance
