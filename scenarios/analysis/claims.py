@@ -47,7 +47,8 @@ class Claim:
         return {**dataclasses.asdict(self), "held": self.held}
 
 
-def _runs(summaries: dict, scenario: str) -> dict[str, dict]:
+def runs_by_law(summaries: dict, scenario: str) -> dict[str, dict]:
+    """Scenario ``scenario``'s runs in the summaries, by law."""
     return {r["controller"]: r for r in summaries[scenario]["runs"]}
 
 
@@ -58,7 +59,7 @@ def kept(r: dict) -> bool:
 
 def keeps_the_bound(summaries: dict, scenarios: list[str], law: str) -> Claim:
     """Claim 1 (for ``law``): ‖e1‖ < γ1 after Ts in every one of ``scenarios``."""
-    runs = {s: _runs(summaries, s)[law] for s in scenarios}
+    runs = {s: runs_by_law(summaries, s)[law] for s in scenarios}
     return Claim(
         f"{law}_keeps_the_bound", f"{label(law)} keeps ‖e1‖ < γ1 after Ts in every scenario",
         "every scenario's run of the law keeps ‖e1‖ < γ1 (the scenario's bound) from Ts on "
@@ -73,7 +74,7 @@ def keeps_the_bound(summaries: dict, scenarios: list[str], law: str) -> Claim:
 
 def unstable_under_fault(summaries: dict) -> Claim:
     """Claim 2: PID and SMPID go unstable under the scenario 2 fault."""
-    runs = _runs(summaries, "fault")
+    runs = runs_by_law(summaries, "fault")
     laws = ("pid", "smpid")
     return Claim(
         "pid_smpid_unstable_under_fault", "PID and SMPID go unstable under the scenario 2 fault",
@@ -87,7 +88,7 @@ def unstable_under_fault(summaries: dict) -> Claim:
 
 def only_the_pc_keeps_it(summaries: dict) -> Claim:
     """Claim 3: of the paper's five, only the PC keeps the bound with b2 = 0.8."""
-    runs = _runs(summaries, "fault_severe")
+    runs = runs_by_law(summaries, "fault_severe")
     against = [c for c in PAPER_FIVE if kept(runs[c]) != (c == "ppc")]
     return Claim(
         "only_the_pc_keeps_the_bound_at_b2_0.8", "Only the PC keeps the bound with b2 = 0.8",
@@ -103,7 +104,7 @@ def only_the_pc_keeps_it(summaries: dict) -> Claim:
 def settles_from_set2(summaries: dict, set2: tuple[float, float], law: str = "ppc") -> Claim:
     """Claim 4: Ts = 5 s is met from Set2 (scenario 4); ``set2`` = (Λ1(0), ξ̇(0)) of the PC
     at Set2's first sample (what the report says of the start)."""
-    r = _runs(summaries, "initial_out_of_bound")[law]
+    r = runs_by_law(summaries, "initial_out_of_bound")[law]
     return Claim(
         f"{law}_settles_from_set2", "Ts = 5 s is met from Set2 without control overshoot",
         "the run from Set2 keeps ‖e1‖ < γ1 from Ts on and does not diverge",
@@ -118,7 +119,7 @@ def adaptation_bounded(summaries: dict, scenarios: list[str],
                        adaptive: dict[str, tuple[float, float]]) -> Claim:
     """Claim 5: κ̂ and u stay bounded, in every one of ``scenarios`` (``adaptive``: scenario
     -> (max κ̂, max |ξ|) of its PC run)."""
-    runs = {s: _runs(summaries, s)["ppc"] for s in scenarios}
+    runs = {s: runs_by_law(summaries, s)["ppc"] for s in scenarios}
     u = {s: max(r["max_abs_effort_Nm"]) for s, r in runs.items()}
     kappa = {s: adaptive[s][0] for s in scenarios}
     bad = [s for s in scenarios if runs[s]["diverged_at_s"] is not None

@@ -20,7 +20,7 @@ from ppc_controller_node.trajectory import by_name
 from puma_sim_node.model import gravity, mass_matrix
 from puma_sim_node.robot import TORQUE_LIMITS_NM
 from scenarios.analysis import verdicts
-from scenarios.analysis.claims import Claim, kept, render
+from scenarios.analysis.claims import Claim, kept, render, runs_by_law
 from scenarios.analysis.scoring import torque_ratio
 from scenarios.analysis.studies import LAWS, PAPER_SCENARIOS, outcome_of
 from scenarios.analysis.tasks import (EDGE_RESOLUTION, INITIAL_STD_RAD, TUNING_CASES, column,
@@ -53,9 +53,6 @@ def _render(name: str, claims: dict[str, Claim] | None = None, **context) -> Sec
     return Section(text.rstrip("\n") + "\n\n", claims)
 
 
-def _runs(summaries: dict, name: str) -> dict[str, dict]:
-    return {r["controller"]: r for r in summaries[name]["runs"]}
-
 
 def _load(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
@@ -77,6 +74,7 @@ class Loads:
     phi: float
 
 
+@functools.lru_cache(maxsize=None)
 def slow_trajectory_loads(duration_s: float = 60.0) -> Loads:
     traj = by_name("slow")
     inertial = grav = phi = 0.0
@@ -120,7 +118,7 @@ def unknown_direction(summaries: dict, sweeps: Path) -> Section:
     rows = []
     for name in SEARCHING:
         if name in summaries:
-            runs = _runs(summaries, name)
+            runs = runs_by_law(summaries, name)
             rows.append({"name": name, "literal": runs["ppc"], "limited": runs["ppc_limited"],
                          "torque_ratio": torque_ratio(runs["ppc_limited"]) or 0.0,
                          "losing": [c for c in BENCHMARKS if not runs[c]["ppb_satisfied"]]})
@@ -167,7 +165,7 @@ def long_horizon(summaries: dict, sweeps: Path, adaptive: dict) -> Section:
     if not doc:
         return Section()
     kept_pc = {s: adaptive[s][0] for s in adaptive
-               if s in summaries and _ok(_runs(summaries, s)["ppc"])}
+               if s in summaries and _ok(runs_by_law(summaries, s)["ppc"])}
     judged = verdicts.horizon_claims(doc, kept_pc, PpcGains().kappa_hat0, SEARCHING)
     res = doc["results"]
     f2 = next((r for r in res if r["controller"] == "ppc" and r["scenario"] == "fault"), None)
@@ -204,11 +202,11 @@ def benchmarks(summaries: dict, sweeps: Path) -> Section:
     judged = verdicts.benchmark_claims(summaries, doc and doc["instability"])
     ratios = {}
     for s in PAPER_SCENARIOS:
-        r = _runs(summaries, s)
+        r = runs_by_law(summaries, s)
         ratios[s] = ([a / b if b else math.inf for a, b in zip(r["smpid"]["rms_rad"],
                                                               r["ppc"]["rms_rad"])]
                      if _ok(r["smpid"]) and _ok(r["ppc"]) else None)
-    n, b = _runs(summaries, "normal"), _runs(summaries, "backlash")
+    n, b = runs_by_law(summaries, "normal"), runs_by_law(summaries, "backlash")
     backlash = {c: [x / y if y else math.inf for x, y in zip(b[c]["rms_rad"], n[c]["rms_rad"])]
                 for c in ORDER}
     scaled = None
@@ -230,7 +228,7 @@ def benchmarks(summaries: dict, sweeps: Path) -> Section:
          "(a chattering law shows here):", "variation")]
     return _render("benchmarks", judged, ratios=ratios, backlash=backlash, order=ORDER,
                    backlash_runs=b, scaled=scaled, torque_ratio=torque_ratio, destabilised=destabilised, tables=tables,
-                   runs={s: _runs(summaries, s) for s in summaries})
+                   runs={s: runs_by_law(summaries, s) for s in summaries})
 
 
 def sensors(sweeps: Path) -> Section:
@@ -290,7 +288,7 @@ def torque_limited(summaries: dict, sweeps: Path) -> tuple[Section, dict]:
     laws = list(dict.fromkeys(r["controller"] for r in doc["results"]))
     rows, changed = [], []
     for s, by in lim.items():
-        free = _runs(summaries, s) if s in summaries else {}
+        free = runs_by_law(summaries, s) if s in summaries else {}
         for c in laws:
             r, f = by[c], free.get(c)
             if f is not None and bool(f["ppb_satisfied"]) != bool(r["ppb_satisfied"]):
@@ -438,12 +436,12 @@ def tuned(summaries: dict, sweeps: Path, tuning: Path) -> Section:
         hp_lim = {(r["scenario"], r["controller"]): r
                   for r in (_load(sweeps / "torque.json") or {}).get("results", [])}
         rows = [{"scenario": s, "law": c, "tuned": r, "tuned_limited": lim.get((s, c)),
-                 "hand": _runs(summaries, s).get(c) if s in summaries else None,
+                 "hand": runs_by_law(summaries, s).get(c) if s in summaries else None,
                  "hand_limited": hp_lim.get((s, c))} for (s, c), r in free.items()]
         best = {}
         for s in dict.fromkeys(k[0] for k in free):
-            for tag, runs in (("hand-picked", {c: _runs(summaries, s)[c] for c in studies
-                                              if s in summaries and c in _runs(summaries, s)}),
+            for tag, runs in (("hand-picked", {c: runs_by_law(summaries, s)[c] for c in studies
+                                              if s in summaries and c in runs_by_law(summaries, s)}),
                               ("tuned", {c: free[(s, c)] for c in studies if (s, c) in free})):
                 ok = {c: sum(r["rms_rad"]) for c, r in runs.items() if kept(r)}
                 best.setdefault(tag, []).append((s, min(ok, key=ok.get) if ok else None))

@@ -14,9 +14,9 @@ from __future__ import annotations
 import math
 
 from ppc_controller_node.ppc import NUSSBAUM
-from scenarios.analysis.claims import Claim, kept
+from scenarios.analysis.claims import Claim, kept, runs_by_law
 from scenarios.analysis.scoring import torque_ratio
-from scenarios.analysis.studies import outcome_of
+from scenarios.analysis.studies import PAPER_SCENARIOS, outcome_of
 
 #: "within 1 %": a 5 kHz E within this fraction of its continuous-time limit
 WITHIN = 0.01
@@ -267,11 +267,7 @@ def inertia_claims(doc: dict) -> dict[str, Claim]:
 
 
 # ----------------------------------------------------------------------------- benchmarks
-PAPER_SCENARIOS = ("normal", "fault", "backlash", "initial_out_of_bound", "inertia_uncertainty")
 
-
-def _runs(summaries: dict, name: str) -> dict[str, dict]:
-    return {r["controller"]: r for r in summaries[name]["runs"]}
 
 
 def benchmark_claims(summaries: dict, instability: dict | None = None) -> dict[str, Claim]:
@@ -286,14 +282,14 @@ def benchmark_claims(summaries: dict, instability: dict | None = None) -> dict[s
       scenario 2."""
     pairs, worse = [], []
     for s in PAPER_SCENARIOS:
-        r = _runs(summaries, s)
+        r = runs_by_law(summaries, s)
         for i in range(3):
             pairs.append(f"{s} joint {i + 1}")
             if r["ppc"]["diverged_at_s"] is not None or (
                     r["smpid"]["diverged_at_s"] is None
                     and r["smpid"]["rms_rad"][i] < r["ppc"]["rms_rad"][i]):
                 worse.append(pairs[-1])
-    n, b = _runs(summaries, "normal"), _runs(summaries, "backlash")
+    n, b = runs_by_law(summaries, "normal"), runs_by_law(summaries, "backlash")
     grown = {c: [i + 1 for i in range(3) if n[c]["rms_rad"][i]
                  and b[c]["rms_rad"][i] / n[c]["rms_rad"][i] > GROWS] for c in n}
     out = [
