@@ -12,8 +12,10 @@ take ``qos_profile_sensor_data``), or one a user can ask for with the ``--qos-*`
 - ``keep_all``: reliable, keep-all, transient-local (``--qos-history keep_all``)
 
 MODE: ``once`` takes the first message and then goes on reading for SECONDS (what ``echo
---once`` printed, and what came live after it); ``read`` reads for SECONDS; ``slow`` reads with
-a callback that takes 10 ms; ``stall`` subscribes and never reads, for SECONDS, then is killed
+--once`` printed, and what came live after it); ``read`` reads for SECONDS from its first
+message, as a user watches ``echo`` or ``hz`` once output starts (discovery takes its own time
+on a loaded machine); ``slow`` does so with a callback that takes 10 ms; all three wait at most
+60 s for that first message. ``stall`` subscribes and never reads, for SECONDS, then is killed
 by the test. The rclpy subscription is raw, as the CLI's (``echo --raw``) would be cheapest.
 Prints one JSON line: ``{"first": stamp ns, "max": stamp ns, "count": n}`` (stamps of
 ``header.stamp``, or ``clock`` for /clock); nothing received gives nulls.
@@ -64,10 +66,9 @@ def main() -> None:
     if mode == "stall":
         time.sleep(seconds)
     else:
-        if mode == "once":                   # up to the first message, then SECONDS more
-            while not stamps and time.monotonic() - start < 60:
-                rclpy.spin_once(node, timeout_sec=0.05)
-            start = time.monotonic()
+        while not stamps and time.monotonic() - start < 60:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        start = time.monotonic()             # up to the first message, then SECONDS more
         while time.monotonic() - start < seconds:
             rclpy.spin_once(node, timeout_sec=0.05)
     print(json.dumps({"first": stamps[0] if stamps else None,
