@@ -64,7 +64,11 @@ class GraphPublisher:
     had published every message would give it: a transient-local one the last messages up to
     the current one, then every message; a volatile one every message from its match on.
     A topic nobody ever reads costs only its taps. No write ever waits for a reader (the
-    writer's history is keep-last, :data:`QOS`)."""
+    writer's history is keep-last, :data:`QOS`).
+
+    A lock-step topic whose subscribers share the process (:meth:`localize`: a composed host's
+    in-process delivery) is handed to them as a tap and to DDS as a tapped topic, counting only
+    the subscriptions outside the process."""
 
     def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
         self.topic = topic
@@ -75,6 +79,8 @@ class GraphPublisher:
         self._backlog: deque | None = None         # kept while nobody has subscribed yet
         self._send = self.publisher.publish               # CDR bytes -> DDS
         self._count = self.publisher.get_subscription_count
+        self._local = 0                 # subscriptions of this process, delivered in-process
+        self._sent: Callable[[bytes], None] | None = None
 
     def add_tap(self, write: Callable[[bytes], None], backlog: int = HISTORY_DEPTH) -> None:
         """Hand every message published from now on to ``write`` (CDR bytes) as well, keeping
@@ -88,6 +94,17 @@ class GraphPublisher:
         of through the rclpy publisher (a host's speed path, same effect)."""
         self._send, self._count = send, count
 
+    def localize(self, deliver: Callable[[bytes], None], local: int,
+                 sent: Callable[[bytes], None]) -> None:
+        """Hand every message to ``deliver`` (the ``local`` subscriptions of this process, which
+        DDS counts too) and to DDS as a tapped topic's (above): from the first message at which
+        a subscription outside the process is matched on. ``sent`` is told each message handed
+        to DDS from then on (its DDS copies reach the local subscriptions as well)."""
+        self.add_tap(deliver)
+        self._always, self._local, self._sent = False, int(local), sent
+        if self._backlog is None:
+            self._backlog = deque(maxlen=HISTORY_DEPTH)
+
     def publish(self, msg: Any) -> None:
         """Publish ``msg`` (a message or its CDR bytes)."""
         if not self._taps:
@@ -98,22 +115,30 @@ class GraphPublisher:
             tap(raw)
         backlog = self._backlog
         if backlog is None:
-            self._send(raw)
-        elif self._count():
+            self._emit(raw)
+        elif self._count() > self._local:
             self._backlog = None                      # from now on every message goes out
             if self._first_reader_wants_history():
                 for kept in backlog:
-                    self._send(kept)
-            self._send(raw)
+                    self._emit(kept)
+            self._emit(raw)
         else:
             backlog.append(raw)
+
+    def _emit(self, raw: bytes) -> None:
+        self._send(raw)
+        if self._sent is not None:
+            self._sent(raw)
 
     def get_subscription_count(self) -> int:
         return self._count()
 
     def _first_reader_wants_history(self) -> bool:
-        return any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                   for info in self._node.get_subscriptions_info_by_topic(self.topic))
+        """Whether a subscription outside the process is transient-local (with local ones,
+        every transient-local subscription of the topic but ``_local`` of them)."""
+        durable = sum(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                      for info in self._node.get_subscriptions_info_by_topic(self.topic))
+        return durable > self._local
 
 
 def graph_publishers(node: Node) -> list[GraphPublisher]:

@@ -263,6 +263,12 @@ def _tf_layout(joints: tuple[str, ...]) -> tuple[bytes, tuple[int, ...], tuple[i
     return bytes(w.buf), tuple(stamps), tuple(rotations)
 
 
+@functools.cache
+def _origin_rotations(joints: tuple[str, ...]) -> tuple[tuple[float, float, float, float], ...]:
+    """(x, y, z, w) of each of ``joints``' origin rotations (:func:`quaternion_of_rpy`)."""
+    return tuple(quaternion_of_rpy(*JOINTS[name][4]) for name in joints)
+
+
 def tf_block(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
     """CDR of the /tf messages of many samples: (M, size) uint8, row k the TFMessage of the
     revolute joints' transforms (:data:`TF_JOINTS`, parent link -> child link, as
@@ -271,8 +277,7 @@ def tf_block(t_ns: np.ndarray, q: np.ndarray) -> np.ndarray:
     template, stamps, rotations = _tf_layout(TF_JOINTS)
     rows = stamped_rows(template, stamps, t_ns)
     q = np.asarray(q, dtype=float).reshape(len(rows), 3)
-    for i, (name, rot) in enumerate(zip(TF_JOINTS, rotations)):
-        x, y, z, w = quaternion_of_rpy(*JOINTS[name][4])
+    for i, (rot, (x, y, z, w)) in enumerate(zip(rotations, _origin_rotations(TF_JOINTS))):
         s, c = np.sin(q[:, i] / 2), np.cos(q[:, i] / 2)       # (x, y, z, w) * (0, 0, s, c)
         quat = np.stack([x * c + y * s, y * c - x * s, z * c + w * s, w * c - z * s], axis=1)
         rows[:, rot:rot + 32] = np.ascontiguousarray(quat, dtype="<f8").view(np.uint8)

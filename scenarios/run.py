@@ -32,7 +32,7 @@ from scenarios.config import ScenarioError, find_scenario, load_scenario, resolv
 from scenarios.jobs import (STOP_SIGNALS, Interrupted, OutputFolder, controller_list,
                             default_jobs, domains, in_order, prepare_runs, refuse_foreign, run_all,
                             stop_once)
-from scenarios.analysis.summary import interrupted_summary, score_recordings
+from scenarios.analysis.summary import interrupted_summary, score_recordings, unscored
 
 
 _jobs = whole(1, 64, "a whole number")
@@ -174,7 +174,11 @@ def _run(args: argparse.Namespace, r, out: Path, leases: list, live, console: Co
     if code == INTERRUPTED:                        # stopped: out at once, scored later
         interrupted_summary(r.name, outcomes, out, console)
     else:
-        score_recordings(outcomes, out, plots=not args.no_plots and code == 0, console=console)
+        bad = unscored(score_recordings(outcomes, out, plots=not args.no_plots and code == 0,
+                                        console=console))
+        if bad and code == 0:                      # a run whose recording was not scored
+            console.print(f"[bold red]not scored:[/] {escape('; '.join(bad))}", highlight=False)
+            code = 1
     for o in outcomes:
         if o.mcap.is_file():
             console.print(f"recording: {escape(str(o.mcap))}"

@@ -6,7 +6,10 @@ files: ``tests/test_formats.py``.
 from __future__ import annotations
 
 import json
+import os
 import struct
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,49 +61,99 @@ def _rows(values: list[list[float]]) -> np.ndarray:
         len(values), width)
 
 
-def _payload_blocks(path: str | Path, topics: list[str]) -> dict[str, list]:
-    """Payloads of ``topics`` in file order, as blocks: per chunk and channel, a uint8 array
-    (n, size) when its messages have one size (the usual case), else a list of bytes.
+#: Messages (of the topics read) decoded together by :func:`iter_tapes`.
+GROUP = 1 << 15
+
+#: Chunks read and decompressed ahead of the one in use (:func:`_chunk_blocks`).
+READ_AHEAD = 4
+
+#: Threads that read and decompress those chunks.
+READERS = 2
+
+#: Messages per block a recording without a summary (its writer was killed) is read in.
+STREAM_BLOCK = 1 << 16
+
+
+def _chunk_blocks(path: str | Path, topics: list[str]):
+    """Payloads of ``topics`` in file order, one chunk at a time: for each chunk, topic ->
+    blocks (a uint8 array (n, size) when its messages have one size, the usual case, else a
+    list of bytes). Memory holds one chunk, whatever the length of the file.
 
     The mcap reader builds a Python object per message (~25 us each, about 35 s for one
     60 s recording at 5 kHz). Here each chunk is decompressed once and its messages are
     gathered with numpy at the offsets its MessageIndex records give; a chunk without message
-    indexes is walked record by record. Files without a summary (not closed) fall back to the
-    mcap stream reader.
+    indexes is walked record by record. Files without a summary (not closed) are read with
+    the mcap stream reader, :data:`STREAM_BLOCK` messages at a time.
     """
-
     with open(path, "rb") as f:
         try:
             summary = make_reader(f).get_summary()
-        except Exception:
+        except MemoryError:
+            raise
+        except Exception:          # a file cut short: the mcap library's own errors
             summary = None
         if summary is None or not summary.chunk_indexes:
             f.seek(0)
-            want = {}
-            out: dict[str, list] = {t: [] for t in topics}
-            records = StreamReader(f).records
-            while True:
-                try:
-                    rec = next(records)
-                except (StopIteration, EndOfFile):   # a file cut short: what is complete
-                    return {t: [v] if v else [] for t, v in out.items()}
-                if hasattr(rec, "topic") and rec.topic in out:
-                    want[rec.id] = rec.topic
-                elif isinstance(rec, Message) and rec.channel_id in want:
-                    out[want[rec.channel_id]].append(rec.data)
+            yield from _streamed_blocks(f, topics)
+            return
         ids = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in topics}
-        blocks: dict[int, list] = {cid: [] for cid in ids}
-        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            f.seek(ci.chunk_start_offset)
-            raw = f.read(ci.chunk_length + ci.message_index_length)
+        fd = f.fileno()
+
+        def read(ci) -> dict[str, list]:
+            raw = os.pread(fd, ci.chunk_length + ci.message_index_length, ci.chunk_start_offset)
             body = chunk_body(parse_chunk(memoryview(raw)[9:ci.chunk_length]))
+            blocks: dict[int, list] = {cid: [] for cid in ids}
             if ci.message_index_offsets:
                 _gather(body, raw, ci, blocks)
             else:
                 _walk(body, blocks)
-    out = {t: [] for t in topics}
-    for cid, items in blocks.items():
-        out[ids[cid]].extend(items)
+            out: dict[str, list] = {t: [] for t in topics}
+            for cid, items in blocks.items():
+                out[ids[cid]].extend(items)
+            return out
+        # the next chunks read and decompressed while this one is used (zstd and numpy release
+        # the GIL): at most READ_AHEAD chunks in memory beside it
+        order = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        with ThreadPoolExecutor(READERS) as pool:
+            ahead: deque = deque()
+            for ci in order:
+                ahead.append(pool.submit(read, ci))
+                if len(ahead) > READ_AHEAD:
+                    yield ahead.popleft().result()
+            while ahead:
+                yield ahead.popleft().result()
+
+
+def _streamed_blocks(f, topics: list[str]):
+    """:func:`_chunk_blocks` of a file without a summary, by the stream reader: what is
+    complete of it, :data:`STREAM_BLOCK` messages at a time."""
+    want: dict[int, str] = {}
+    out: dict[str, list] = {t: [] for t in topics}
+    n = 0
+    records = StreamReader(f).records
+    while True:
+        try:
+            rec = next(records)
+        except (StopIteration, EndOfFile):   # a file cut short: what is complete
+            break
+        if hasattr(rec, "topic") and rec.topic in out:
+            want[rec.id] = rec.topic
+        elif isinstance(rec, Message) and rec.channel_id in want:
+            out[want[rec.channel_id]].append(rec.data)
+            n += 1
+            if n == STREAM_BLOCK:
+                yield {t: [v] if v else [] for t, v in out.items()}
+                out, n = {t: [] for t in topics}, 0
+    yield {t: [v] if v else [] for t, v in out.items()}
+
+
+def _payload_blocks(path: str | Path, topics: list[str]) -> dict[str, list]:
+    """Payloads of ``topics`` in file order, as the blocks of :func:`_chunk_blocks`, all of
+    the file."""
+    out: dict[str, list] = {t: [] for t in topics}
+    for chunk in _chunk_blocks(path, topics):
+        for t, items in chunk.items():
+            out[t].extend(items)
     return out
 
 
@@ -161,55 +214,71 @@ def _message_payloads(path: str | Path, topics: list[str]) -> dict[str, list[byt
 def read_tapes(path: str | Path, topics: list[str],
                diagnostics: tuple[str, ...] = ()) -> dict[str, JointStateTape | DiagnosticsTape]:
     """Decode the JointState ``topics`` and the ControllerDiagnostics topics ``diagnostics``
-    of an MCAP file into arrays, sorted by stamp, in one reading of the file.
+    of an MCAP file into arrays, sorted by stamp, in one reading of the file (all of it in
+    memory: :func:`iter_tapes` reads a file of any length).
 
     Messages that share one layout (the common case: fixed names and array sizes) are decoded
     at once with numpy; anything else message by message.
     """
     found = _payload_blocks(path, [*topics, *diagnostics])
-    tapes: dict[str, JointStateTape | DiagnosticsTape] = {}
-    for t in (*topics, *diagnostics):
-        blocks = found[t]
-        diag = t in diagnostics
-        if not blocks:
-            tapes[t] = (DiagnosticsTape(np.zeros(0, dtype=np.int64), "", list(DIAGNOSTICS_FIELDS),
-                                        np.zeros((0, len(DIAGNOSTICS_FIELDS)))) if diag else
-                        JointStateTape(np.zeros(0, dtype=np.int64), [], np.zeros((0, 0)),
-                                       np.zeros((0, 0)), np.zeros((0, 0))))
-            continue
-        layout = _diagnostics_arrays if diag else joint_state_layout
-        first = blocks[0][0] if not isinstance(blocks[0], np.ndarray) else blocks[0][0].tobytes()
-        size = len(first)
-        names, arrays = layout(first)
-        uniform = all(isinstance(b, np.ndarray) and b.shape[1] == size for b in blocks) and all(
-            layout(b[-1].tobytes())[1] == arrays for b in (blocks[len(blocks) // 2], blocks[-1]))
-        if uniform:
-            whole = np.concatenate(blocks)            # one copy of the strided chunk rows
+    return {t: _tape(found[t], t in diagnostics) for t in (*topics, *diagnostics)}
 
-            def column(lo: int, hi: int) -> np.ndarray:       # contiguous (N, hi - lo) bytes
-                return np.ascontiguousarray(whole[:, lo:hi])
-            stamps = row_stamps(whole)
-            n = len(stamps)
-            cols = [column(o, o + 8 * k).view("<f8") if k else np.zeros((n, 0)) for o, k in arrays]
-        else:
-            items = [bytes(r) if isinstance(b, np.ndarray) else r for b in blocks for r in b]
-            if diag:
-                rows = [decode_diagnostics(x) for x in items]
-                stamps = np.array([r[0] for r in rows], dtype=np.int64)
-                cols = [_rows([[r[2].get(k, np.nan) for k in names] for r in rows])]
-            else:
-                rows = [decode_joint_state(x) for x in items]
-                stamps = np.array([r[0] for r in rows], dtype=np.int64)
-                cols = [_rows([list(r[i]) for r in rows]) for i in (2, 3, 4)]
-        if len(stamps) > 1 and np.any(stamps[1:] < stamps[:-1]):
-            order = np.argsort(stamps, kind="stable")
-            stamps, cols = stamps[order], [c[order] for c in cols]
+
+def iter_tapes(path: str | Path, topics: list[str], diagnostics: tuple[str, ...] = ()):
+    """:func:`read_tapes` a few chunks of the file at a time (about :data:`GROUP` messages):
+    for each group, topic -> the tape of its messages in those chunks (sorted by stamp within
+    them), in file order. Memory holds a group, whatever the length of the file."""
+    every = (*topics, *diagnostics)
+    group: dict[str, list] = {t: [] for t in every}
+    n = 0
+    for chunk in _chunk_blocks(path, list(every)):
+        for t, items in chunk.items():
+            group[t].extend(items)
+            n += sum(len(b) for b in items)
+        if n >= GROUP:
+            yield {t: _tape(group[t], t in diagnostics) for t in every}
+            group, n = {t: [] for t in every}, 0
+    if n:
+        yield {t: _tape(group[t], t in diagnostics) for t in every}
+
+
+def _tape(blocks: list, diag: bool) -> JointStateTape | DiagnosticsTape:
+    """The tape of one topic's blocks (:func:`_chunk_blocks`), sorted by stamp."""
+    if not blocks:
+        return (DiagnosticsTape(np.zeros(0, dtype=np.int64), "", list(DIAGNOSTICS_FIELDS),
+                                np.zeros((0, len(DIAGNOSTICS_FIELDS)))) if diag else
+                JointStateTape(np.zeros(0, dtype=np.int64), [], np.zeros((0, 0)),
+                               np.zeros((0, 0)), np.zeros((0, 0))))
+    layout = _diagnostics_arrays if diag else joint_state_layout
+    first = blocks[0][0] if not isinstance(blocks[0], np.ndarray) else blocks[0][0].tobytes()
+    size = len(first)
+    names, arrays = layout(first)
+    uniform = all(isinstance(b, np.ndarray) and b.shape[1] == size for b in blocks) and all(
+        layout(b[-1].tobytes())[1] == arrays for b in (blocks[len(blocks) // 2], blocks[-1]))
+    if uniform:
+        whole = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+
+        def column(lo: int, hi: int) -> np.ndarray:       # contiguous (N, hi - lo) bytes
+            return np.ascontiguousarray(whole[:, lo:hi])
+        stamps = row_stamps(whole)
+        n = len(stamps)
+        cols = [column(o, o + 8 * k).view("<f8") if k else np.zeros((n, 0)) for o, k in arrays]
+    else:
+        items = [bytes(r) if isinstance(b, np.ndarray) else r for b in blocks for r in b]
         if diag:
-            tapes[t] = DiagnosticsTape(stamps, diagnostics_layout(first)[0], names,
-                                       np.hstack(cols))
+            rows = [decode_diagnostics(x) for x in items]
+            stamps = np.array([r[0] for r in rows], dtype=np.int64)
+            cols = [_rows([[r[2].get(k, np.nan) for k in names] for r in rows])]
         else:
-            tapes[t] = JointStateTape(stamps, names, *cols)
-    return tapes
+            rows = [decode_joint_state(x) for x in items]
+            stamps = np.array([r[0] for r in rows], dtype=np.int64)
+            cols = [_rows([list(r[i]) for r in rows]) for i in (2, 3, 4)]
+    if len(stamps) > 1 and np.any(stamps[1:] < stamps[:-1]):
+        order = np.argsort(stamps, kind="stable")
+        stamps, cols = stamps[order], [c[order] for c in cols]
+    if diag:
+        return DiagnosticsTape(stamps, diagnostics_layout(first)[0], names, np.hstack(cols))
+    return JointStateTape(stamps, names, *cols)
 
 
 def _diagnostics_arrays(cdr: bytes) -> tuple[list[str], tuple[tuple[int, int], ...]]:

@@ -86,7 +86,7 @@ def parse_chunk(content: bytes) -> ChunkHead:
 
 def chunk_body(head: ChunkHead) -> bytes:
     """The records of a chunk, decompressed; ValueError if its compression is unknown or its
-    data does not decompress."""
+    data does not decompress (MemoryError, when there is no memory for it, as itself)."""
     try:
         if head.compression == "zstd":
             return zstandard.ZstdDecompressor().decompress(
@@ -95,6 +95,8 @@ def chunk_body(head: ChunkHead) -> bytes:
             # lz4 only for a chunk another writer compressed so (the project writes zstd)
             import lz4.frame
             return lz4.frame.decompress(head.data)
+    except MemoryError:             # not the chunk's fault: said as what it is
+        raise
     except Exception as err:
         raise ValueError(f"chunk data does not decompress ({head.compression}): {err}") from None
     if head.compression == "":

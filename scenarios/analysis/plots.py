@@ -18,7 +18,6 @@ import numpy as np  # noqa: E402
 from ppc_controller_node.laws import label as law_label  # noqa: E402
 from scenarios.analysis.scoring import Run  # noqa: E402
 
-_MAX_POINTS = 4000
 #: |e| below this is drawn at it on the log scales (an exact 0 has no logarithm)
 _FLOOR = 1e-9
 
@@ -42,10 +41,6 @@ _STYLES = ("-", "--", "-.", ":")
 #: a curve whose peak is more than this times the median peak of a panel's curves does not set
 #: its axis (a diverged law's spike is clipped and marked)
 _OUTLIER = 10.0
-
-
-def _thin(n: int) -> slice:
-    return slice(None, None, max(1, n // _MAX_POINTS))
 
 
 def _style(c: int) -> dict:
@@ -144,19 +139,17 @@ def _per_joint(name: str, kind: str, runs: dict[str, Run], text: str, ylabel: st
     for i, ax in enumerate(axes):
         curves = []
         for c, (controller, run) in enumerate(runs.items()):
-            s = _thin(len(run.t))
-            y = series(run)[s, i]
+            y = series(run)[:, i]
             style = _style(c)
-            ax.plot(run.t[s], np.maximum(np.abs(y), _FLOOR) if log else y, **style,
+            ax.plot(run.t, np.maximum(np.abs(y), _FLOOR) if log else y, **style,
                     label=law_label(controller))
-            curves.append((law_label(controller), run.t[s], y))
-            if applied and not np.array_equal(run.u_a[s, i], y, equal_nan=True):
-                ax.plot(run.t[s], run.u_a[s, i], lw=0.8, ls=":", color=style["color"],
+            curves.append((law_label(controller), run.t, y))
+            if applied and not np.array_equal(run.u_a[:, i], y, equal_nan=True):
+                ax.plot(run.t, run.u_a[:, i], lw=0.8, ls=":", color=style["color"],
                         alpha=0.7, label=f"{law_label(controller)} applied u_a")
-                curves.append((f"{law_label(controller)} u_a", run.t[s], run.u_a[s, i]))
+                curves.append((f"{law_label(controller)} u_a", run.t, run.u_a[:, i]))
         if reference:
-            s = _thin(len(first.t))
-            ax.plot(first.t[s], first.x_d[s, i], "k--", lw=1.0, label="x_d")
+            ax.plot(first.t, first.x_d[:, i], "k--", lw=1.0, label="x_d")
         if bound is not None:
             ax.axhline(bound, color="red", ls="--", lw=1.0)
             if not log:
@@ -184,9 +177,8 @@ def _norm_figure(name: str, runs: dict[str, Run], path: Path) -> Path:
     ts, gamma1 = _bound(first)
     fig, ax = plt.subplots(figsize=(9, 4.5))
     for c, (controller, run) in enumerate(runs.items()):
-        s = _thin(len(run.t))
-        e = np.linalg.norm(run.q - run.x_d, axis=1)[s]
-        ax.semilogy(run.t[s], np.maximum(e, _FLOOR), **_style(c), label=law_label(controller))
+        e = np.linalg.norm(run.q - run.x_d, axis=1)
+        ax.semilogy(run.t, np.maximum(e, _FLOOR), **_style(c), label=law_label(controller))
     t = np.linspace(0.0, float(first.t[-1]) if len(first.t) else ts, 2000)
     order = 4.0
     phi = np.where(t < ts, 1.0 - np.clip(1.0 - t / ts, 0.0, 1.0) ** order, 1.0)
@@ -209,10 +201,9 @@ def _pc_figure(name: str, run: Run, path: Path) -> Path:
     idx = {n: i for i, n in enumerate(run.diag_names)}
     ts, _ = _bound(run)
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
-    s = _thin(len(run.t))
     panels = [("phi", "Φ (9)"), ("xi", "ξ (20)"), ("n_xi", "N(ξ) (19)"), ("kappa_hat", "κ̂ (16)")]
     for ax, (key, label) in zip(axes, panels):
-        ax.plot(run.t[s], run.diag[s, idx[key]], lw=1.0)
+        ax.plot(run.t, run.diag[:, idx[key]], lw=1.0)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         _marks(ax, run.scenario, ts, label=ax is axes[0])

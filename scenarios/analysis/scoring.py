@@ -26,7 +26,7 @@ import numpy as np
 
 from graph_common import conventions as rc
 from scenarios.config import Bound, Resolved, ScenarioError
-from graph_common.formats.mcap_reader import read_metadata, read_tapes
+from graph_common.formats.mcap_reader import iter_tapes, read_metadata, topic_counts
 from puma_sim_node.plant import healthy_rows
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from graph_common.formats.cdr import DIAGNOSTICS_FIELDS
@@ -35,17 +35,31 @@ TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
           rc.TOPIC_APPLIED_EFFORT]
 
 
+#: Samples per block of the scores' sums: a recording is scored a block at a time in memory
+#: that does not grow with it, and arrays in memory by the same blocks (the same sums).
+BLOCK = 1 << 16
+
+#: Samples of a run kept for its figures: every ``max(1, N // FIGURE_POINTS)``-th (and the last).
+FIGURE_POINTS = 4000
+
+#: How far (samples) a topic's messages may trail /joint_states in a recording's file order
+#: (a lock-step round has one sample in flight; a recorder that reads over DDS a few behind).
+TRAIL = 8192
+
+
 @dataclass
 class Run:
-    """Aligned arrays of one recording (N samples) and its recorded scenario."""
+    """One recording: its scores over every sample, the samples kept for its figures (every
+    ``stride``-th of the N aligned on the /joint_states stamps, and the last), and its
+    recorded scenario."""
 
-    t: np.ndarray            # (N,) [s]
-    q: np.ndarray            # (N, 3) [rad]
-    qd: np.ndarray           # (N, 3) [rad/s]
-    x_d: np.ndarray          # (N, 3) [rad]
-    u: np.ndarray            # (N, 3) [N m]
-    u_a: np.ndarray          # (N, 3) [N m]
-    diag: np.ndarray         # (N, k) diagnostics: the message's fields, then the law's extras
+    t: np.ndarray            # (M,) [s]
+    q: np.ndarray            # (M, 3) [rad]
+    qd: np.ndarray           # (M, 3) [rad/s]
+    x_d: np.ndarray          # (M, 3) [rad]
+    u: np.ndarray            # (M, 3) [N m]
+    u_a: np.ndarray          # (M, 3) [N m]
+    diag: np.ndarray         # (M, k) diagnostics: the message's fields, then the law's extras
     diag_names: list[str]    # their names (cdr.DIAGNOSTICS_FIELDS, then the law's EXTRA)
     scenario: dict           # the recorded scenario document (Resolved.record())
     recording: dict
@@ -53,6 +67,9 @@ class Run:
     #: parameter changes accepted during the run, in order (None: the recording does not say,
     #: e.g. one recovered after its writer was killed; its /parameter_events channel does)
     parameter_changes: list[dict] | None
+    scores: dict             # score_arrays' metrics over every sample
+    extra: dict              # the law's diagnostics over every sample (score_run's "extra")
+    stride: int = 1          # the arrays hold every stride-th sample (and the last)
 
     @property
     def bound(self) -> Bound:
@@ -60,8 +77,208 @@ class Run:
         return self.resolved.bound
 
 
+class Scorer:
+    """The metrics of the module docstring, accumulated over consecutive blocks of aligned
+    samples (:meth:`add`, blocks of :data:`BLOCK` samples from the first), :meth:`result`
+    at the end."""
+
+    def __init__(self, settling_time_s: float, gamma1: float, max_speed_rad_s: float) -> None:
+        self.ts, self.gamma1, self.max_speed = settling_time_s, gamma1, float(max_speed_rad_s)
+        self.sq, self.sq_after = np.zeros(3), np.zeros(3)
+        self.n_good = self.n_after = self.samples = 0
+        self.max_after: float | None = None
+        self.first_entry: float | None = None
+        self.diverged: float | None = None
+        self.max_u = np.full(3, np.nan)
+        self.tv = np.zeros(3)
+        self.last_u: np.ndarray | None = None
+
+    def add(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray,
+            u: np.ndarray) -> None:
+        """The next block of samples: t (n,) [s], q, qd, x_d, u (n, 3)."""
+        bad = ~healthy_rows(np.ascontiguousarray(q, dtype=np.float64),
+                            np.ascontiguousarray(qd, dtype=np.float64), self.max_speed)
+        if self.diverged is None and bad.any():
+            self.diverged = float(t[np.argmax(bad)])
+        good = ~bad & np.isfinite(x_d).all(1)   # a last sample the controller never answered
+        e1 = (q - x_d)[good]                      # (failed run) has no reference: not scored
+        tg = t[good]
+        norm = np.linalg.norm(e1, axis=1)
+        after = tg >= self.ts
+        self.sq += np.sum(e1 ** 2, axis=0)
+        self.n_good += len(e1)
+        if after.any():
+            self.sq_after += np.sum(e1[after] ** 2, axis=0)
+            self.n_after += int(after.sum())
+            peak = float(norm[after].max())
+            self.max_after = peak if self.max_after is None else max(self.max_after, peak)
+        inside = np.flatnonzero(norm < self.gamma1)
+        if self.first_entry is None and len(inside):
+            self.first_entry = float(tg[inside[0]])
+        uu = u[good]
+        if len(uu):                           # fmax: NaN only where no number came
+            self.max_u = np.fmax(self.max_u, np.fmax.reduce(np.abs(uu), axis=0))
+            steps = np.diff(uu if self.last_u is None else np.vstack([self.last_u, uu]), axis=0)
+            self.tv += np.nansum(np.abs(steps), axis=0)
+            self.last_u = uu[-1:].copy()
+        self.samples += len(t)
+
+    def result(self) -> dict:
+        """The metrics of every block added."""
+        after = self.n_after > 0
+        return {
+            "rms_rad": (np.sqrt(self.sq / self.n_good).tolist() if self.n_good
+                        else [None] * 3),
+            "rms_after_settling_rad": (np.sqrt(self.sq_after / self.n_after).tolist()
+                                       if after else [None] * 3),
+            "max_error_norm_after_settling_rad": self.max_after,
+            # None (n/a): the run ended before Ts without diverging, so the bound was never due
+            "ppb_satisfied": (None if not after and self.diverged is None else
+                              bool(after and self.max_after < self.gamma1
+                                   and self.diverged is None)),
+            "first_entry_s": self.first_entry,
+            "max_abs_effort_Nm": self.max_u.tolist() if self.n_good else [None] * 3,
+            "total_variation_Nm": self.tv.tolist(),
+            "diverged_at_s": self.diverged,
+            "samples": int(self.samples),
+        }
+
+
+class _Extras:
+    """The law's own diagnostics (its EXTRA, the columns of the diagnostics from ``first`` on)
+    over consecutive blocks of samples: for each, its ``final`` value and its ``min`` and
+    ``max`` (None where it has no finite value)."""
+
+    def __init__(self, names: list[str], first: int) -> None:
+        self.names, self.first = names, first
+        self.lo = np.full(len(names) - first, np.inf)
+        self.hi = np.full(len(names) - first, -np.inf)
+        self.final: np.ndarray | None = None
+
+    def add(self, diag: np.ndarray) -> None:
+        v = diag[:, self.first:]
+        if not len(v):
+            return
+        ok = np.isfinite(v)
+        self.lo = np.minimum(self.lo, np.where(ok, v, np.inf).min(0))
+        self.hi = np.maximum(self.hi, np.where(ok, v, -np.inf).max(0))
+        self.final = v[-1].copy()
+
+    def result(self) -> dict[str, dict[str, float | None]]:
+        def num(x) -> float | None:
+            return float(x) if np.isfinite(x) else None
+        return {name: {"final": None if self.final is None else num(self.final[i]),
+                       "min": num(self.lo[i]), "max": num(self.hi[i])}
+                for i, name in enumerate(self.names[self.first:])}
+
+
+class _Kept:
+    """Every ``stride``-th sample of the blocks added (global index), and the last one."""
+
+    def __init__(self, stride: int) -> None:
+        self.stride, self.seen = stride, 0
+        self.parts: list[tuple[np.ndarray, ...]] = []
+        self.last: tuple[np.ndarray, ...] | None = None
+
+    def add(self, *cols: np.ndarray) -> None:
+        n = len(cols[0])
+        start = (-self.seen) % self.stride
+        # copies: a view would keep the whole block alive
+        self.parts.append(tuple(c[start::self.stride].copy() for c in cols))
+        self.last = tuple(c[-1:].copy() for c in cols) if n else self.last
+        self.seen += n
+
+    def arrays(self, widths: list[int]) -> list[np.ndarray]:
+        """The kept columns, the last sample appended if the stride passed it over."""
+        if not self.parts:
+            return [np.zeros((0, w)) if w else np.zeros(0) for w in widths]
+        cols = [np.concatenate(c) for c in zip(*self.parts)]
+        if (self.seen - 1) % self.stride:
+            cols = [np.concatenate([c, x]) for c, x in zip(cols, self.last)]
+        return cols
+
+
+def _aligned_blocks(path: str | Path, diag_topic: str):
+    """(names of the diagnostics, blocks): consecutive blocks of :data:`BLOCK` samples on the
+    /joint_states stamps, each (t_ns, q, qd, x_d, u, u_a, diag) with NaN where a topic has no
+    message at a stamp, read one chunk of the file at a time. A topic's message whose sample
+    was already scored (more than :data:`TRAIL` samples behind /joint_states in the file) is
+    a ValueError: not a recording of the lock-step graph."""
+    fields = {rc.TOPIC_REFERENCE: "position", rc.TOPIC_EFFORT_COMMAND: "effort",
+              rc.TOPIC_APPLIED_EFFORT: "effort", diag_topic: "values"}
+    js_t: list[np.ndarray] = []
+    js_q: list[np.ndarray] = []
+    js_qd: list[np.ndarray] = []
+    pending: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {t: [] for t in fields}
+    widths = {rc.TOPIC_REFERENCE: 3, rc.TOPIC_EFFORT_COMMAND: 3, rc.TOPIC_APPLIED_EFFORT: 3}
+    names: list[str] = list(DIAGNOSTICS_FIELDS)
+    done_ns = None                      # the last stamp scored
+
+    def cut(upto: int | None):
+        """The first ``upto`` /joint_states rows (all: None) and the rows of every topic at
+        their stamps; the rest stays pending."""
+        nonlocal done_ns
+        t_all = np.concatenate(js_t)
+        q_all, qd_all = np.concatenate(js_q), np.concatenate(js_qd)
+        k = len(t_all) if upto is None else upto
+        t_ns = t_all[:k]
+        js_t[:], js_q[:], js_qd[:] = [t_all[k:]], [q_all[k:]], [qd_all[k:]]
+        out = [t_ns, q_all[:k], qd_all[:k]]
+        for topic, field in fields.items():
+            width = widths.get(topic, len(names))
+            col = np.full((k, width), np.nan)
+            if pending[topic]:
+                tt = np.concatenate([p[0] for p in pending[topic]])
+                vv = np.concatenate([p[1] for p in pending[topic]])
+                upto_ns = t_ns[-1] if k else None
+                if done_ns is not None and len(tt) and tt.min() <= done_ns:
+                    raise ValueError(f"{path}: {topic} has a message stamped {int(tt.min())} ns "
+                                     f"more than {TRAIL} samples behind /joint_states in the file: "
+                                     "not a recording of the lock-step graph")
+                now = tt <= upto_ns if k else np.zeros(len(tt), dtype=bool)
+                if now.any() and vv.size:
+                    idx = np.searchsorted(t_ns, tt[now])
+                    ok = (idx < k) & (t_ns[np.minimum(idx, k - 1)] == tt[now])
+                    if vv.shape[1] == width:
+                        col[idx[ok]] = vv[now][ok]
+                pending[topic] = [(tt[~now], vv[~now])]
+            out.append(col)
+        if k:
+            done_ns = int(t_ns[-1])
+        return out
+
+    def generate():
+        diag_seen = False
+        joint_state_topics = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE,
+                              rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_APPLIED_EFFORT]
+        for chunk in iter_tapes(path, joint_state_topics, (diag_topic,)):
+            js = chunk[rc.TOPIC_JOINT_STATES]
+            if len(js.t_ns):
+                js_t.append(js.t_ns)
+                js_q.append(js.position)
+                js_qd.append(js.velocity)
+            for topic, field in fields.items():
+                tape = chunk[topic]
+                if not len(tape.t_ns):
+                    continue
+                if topic == diag_topic:
+                    if not diag_seen:
+                        diag_seen = True
+                        names[:] = tape.names
+                    elif tape.names != names:   # the law's extras changed: not aligned
+                        continue
+                pending[topic].append((tape.t_ns, getattr(tape, field)))
+            while sum(len(x) for x in js_t) >= BLOCK + TRAIL:
+                yield cut(BLOCK)
+        while sum(len(x) for x in js_t):
+            yield cut(min(BLOCK, sum(len(x) for x in js_t)))
+    return names, generate()
+
+
 def load_run(path: str | Path) -> Run:
-    """Read a recording; samples are aligned on the /joint_states stamps."""
+    """Read a recording and score it, one chunk at a time (memory does not grow with the
+    run): samples aligned on the /joint_states stamps, scored in blocks of :data:`BLOCK`, every
+    stride-th of them kept for the figures (:data:`FIGURE_POINTS`)."""
     meta = read_metadata(path)
     if "scenario" not in meta:
         raise ValueError(f"{path}: no 'scenario' metadata: not a recording of scenarios/run.py")
@@ -69,63 +286,40 @@ def load_run(path: str | Path) -> Run:
         resolved = Resolved.from_record(meta["scenario"], "scenario")
     except ScenarioError as err:
         raise ValueError(f"{path}: its recorded scenario is not readable: {err}") from None
-    tapes = read_tapes(path, TOPICS, diagnostics=(rc.TOPIC_CONTROLLER_DIAGNOSTICS,))
-    if not len(tapes[rc.TOPIC_JOINT_STATES].t_ns):
+    try:
+        n = topic_counts(path).get(rc.TOPIC_JOINT_STATES, 0)
+    except ValueError:                 # not closed (recovered from elsewhere): the scenario's
+        n = resolved.samples
+    b = resolved.bound
+    scorer = Scorer(b.settling_time_s, b.gamma1, resolved.max_speed_rad_s)
+    kept = _Kept(max(1, n // FIGURE_POINTS))
+    names, blocks = _aligned_blocks(path, rc.TOPIC_CONTROLLER_DIAGNOSTICS)
+    extras = None
+    for t_ns, q, qd, x_d, u, u_a, diag in blocks:
+        t = t_ns * 1e-9
+        scorer.add(t, q, qd, x_d, u)
+        extras = extras or _Extras(list(names), len(DIAGNOSTICS_FIELDS))
+        extras.add(diag)
+        kept.add(t, q, qd, x_d, u, u_a, diag)
+    if not scorer.samples:
         raise ValueError(f"{path}: no /joint_states sample was recorded")
-    js = tapes[rc.TOPIC_JOINT_STATES]
-    t_ns = js.t_ns
-    n = len(t_ns)
-
-    def aligned(topic: str, field: str) -> np.ndarray:
-        tape = tapes[topic]
-        values = getattr(tape, field)
-        width = values.shape[1] if values.ndim == 2 and values.size else len(tape.names) or 3
-        out = np.full((n, width), np.nan)
-        if not len(tape.t_ns) or not values.size:
-            return out
-        idx = np.searchsorted(t_ns, tape.t_ns)
-        ok = (idx < n) & (t_ns[np.minimum(idx, n - 1)] == tape.t_ns)
-        out[idx[ok]] = values[ok]
-        return out
-
-    diag_tape = tapes[rc.TOPIC_CONTROLLER_DIAGNOSTICS]
-    return Run(t=t_ns * 1e-9, q=js.position, qd=js.velocity,
-               x_d=aligned(rc.TOPIC_REFERENCE, "position"),
-               u=aligned(rc.TOPIC_EFFORT_COMMAND, "effort"),
-               u_a=aligned(rc.TOPIC_APPLIED_EFFORT, "effort"),
-               diag=aligned(rc.TOPIC_CONTROLLER_DIAGNOSTICS, "values"),
-               diag_names=diag_tape.names, scenario=meta["scenario"],
-               recording=meta.get("recording", {}), resolved=resolved,
-               parameter_changes=meta.get("parameter_changes", {}).get("changes"))
+    t, q, qd, x_d, u, u_a, diag = kept.arrays([0, 3, 3, 3, 3, 3, len(names)])
+    return Run(t=t, q=q, qd=qd, x_d=x_d, u=u, u_a=u_a, diag=diag, diag_names=list(names),
+               scenario=meta["scenario"], recording=meta.get("recording", {}),
+               resolved=resolved,
+               parameter_changes=meta.get("parameter_changes", {}).get("changes"),
+               scores=scorer.result(), extra=extras.result(), stride=kept.stride)
 
 
 def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, u: np.ndarray,
                  settling_time_s: float, gamma1: float, max_speed_rad_s: float = 1000.0) -> dict:
-    """The metrics of the module docstring from aligned arrays."""
-    bad = ~healthy_rows(np.ascontiguousarray(q, dtype=np.float64),
-                        np.ascontiguousarray(qd, dtype=np.float64), float(max_speed_rad_s))
-    diverged = float(t[np.argmax(bad)]) if bad.any() else None
-    good = ~bad & np.isfinite(x_d).all(1)     # a last sample the controller never answered
-    e1 = (q - x_d)[good]                        # (failed run) has no reference: not scored
-    tg = t[good]
-    norm = np.linalg.norm(e1, axis=1)
-    after = tg >= settling_time_s
-    inside = np.flatnonzero(norm < gamma1)
-    uu = u[good]
-    return {
-        "rms_rad": np.sqrt(np.mean(e1 ** 2, axis=0)).tolist() if len(e1) else [None] * 3,
-        "rms_after_settling_rad": (np.sqrt(np.mean(e1[after] ** 2, axis=0)).tolist()
-                                   if after.any() else [None] * 3),
-        "max_error_norm_after_settling_rad": float(norm[after].max()) if after.any() else None,
-        # None (n/a): the run ended before Ts without diverging, so the bound was never due
-        "ppb_satisfied": (None if not after.any() and diverged is None else
-                          bool(after.any() and norm[after].max() < gamma1 and diverged is None)),
-        "first_entry_s": float(tg[inside[0]]) if len(inside) else None,
-        "max_abs_effort_Nm": np.nanmax(np.abs(uu), axis=0).tolist() if len(uu) else [None] * 3,
-        "total_variation_Nm": np.nansum(np.abs(np.diff(uu, axis=0)), axis=0).tolist(),
-        "diverged_at_s": diverged,
-        "samples": int(len(t)),
-    }
+    """The metrics of the module docstring from aligned arrays (by the blocks a recording is
+    scored in: the same sums)."""
+    scorer = Scorer(settling_time_s, gamma1, max_speed_rad_s)
+    for lo in range(0, len(t), BLOCK):
+        hi = lo + BLOCK
+        scorer.add(t[lo:hi], q[lo:hi], qd[lo:hi], x_d[lo:hi], u[lo:hi])
+    return scorer.result()
 
 
 def torque_ratio(row: dict) -> float | None:
@@ -139,28 +333,10 @@ def torque_ratio(row: dict) -> float | None:
 def score_run(run: Run, path: str | Path, wall_s: float | None = None) -> dict:
     """Scores of a loaded recording (see the module docstring) plus controller, the bound it
     was judged against, wall time, path."""
-    b = run.bound
-    changes = run.parameter_changes
-    return {"controller": run.resolved.controllers[0], "bound": b.as_dict(),
-            "parameter_changes": changes,
-            **score_arrays(run.t, run.q, run.qd, run.x_d, run.u, b.settling_time_s, b.gamma1,
-                           run.resolved.max_speed_rad_s),
-            "extra": extra_summary(run),
+    return {"controller": run.resolved.controllers[0], "bound": run.bound.as_dict(),
+            "parameter_changes": run.parameter_changes, **run.scores, "extra": run.extra,
             "wall_s": run.recording.get("wall_s") if wall_s is None else wall_s,
             "mcap": str(path), "complete": run.recording.get("complete")}
-
-
-def extra_summary(run: Run) -> dict[str, dict[str, float | None]]:
-    """The law's own diagnostics (its EXTRA, recorded under their names) over the run: for
-    each, its ``final`` value and its ``min`` and ``max`` (None where it has no finite value)."""
-    out = {}
-    for i in range(len(DIAGNOSTICS_FIELDS), len(run.diag_names)):
-        name, v = run.diag_names[i], run.diag[:, i]
-        ok = v[np.isfinite(v)]
-        out[name] = {"final": float(v[-1]) if len(v) and np.isfinite(v[-1]) else None,
-                     "min": float(ok.min()) if ok.size else None,
-                     "max": float(ok.max()) if ok.size else None}
-    return out
 
 
 def score_file(path: str | Path) -> dict:

@@ -95,6 +95,9 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
             return (run, name, score_run(run, p, wall)), None
         except UNREADABLE as err:
             return None, err
+        except MemoryError:             # never a wrong reason: the file may be sound
+            return None, MemoryError(f"{p}: out of memory while scoring it (the file is not "
+                                     "judged): score it again with more memory free")
         except Exception as err:        # any other file: not one this command can score
             return None, ValueError(f"{p}: not a recording scenarios/run.py made "
                                     f"({type(err).__name__}: {err})")

@@ -1,10 +1,12 @@
-"""Nodes of the graph and the recorder in one process and one executor, over real DDS topics.
+"""Nodes of the graph and the recorder in one process and one executor, in the ROS graph.
 
     python -m scenarios.backends.composed --spec run.json [--host plant,controller,injector] \
         --ros-args --params-file puma_sim.yaml --params-file ppc_controller.yaml ...
 
 Same node classes, same topics, same lock-step protocol as the process graph (the ros2 CLI sees
-the same graph); one EventsExecutor runs them all. The recorder taps what the hosted nodes
+the same graph); one EventsExecutor runs them all. The lock-step messages between them are
+handed over in-process (:mod:`scenarios.backends.delivery`), and go to DDS as well once a
+subscriber outside the process is matched. The recorder taps what the hosted nodes
 publish (the bytes handed to DDS, no DDS round trip back into this process) and subscribes to
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
 subscribes). The plant sets the sim-time clocks of the nodes beside it as it publishes /clock
@@ -35,6 +37,7 @@ from graph_common import compiling
 from graph_common import ros_common as rc
 from puma_sim_node.node import PumaSimNode
 from graph_common.process import started
+from scenarios.backends import delivery
 from scenarios.backends._rclpy_internals import drive_sim_clocks, go_direct
 from scenarios.backends.host import RunHost, RunSpec
 from scenarios.recording.mcap_io import run_topics
@@ -57,10 +60,19 @@ def _hosted(recorder: RecorderNode, node) -> None:
     go_direct(rc.graph_publishers(node))
 
 
-def _spin_while(ex, cond, timeout_s: float, halt: rc.Halt) -> bool:
+def _turn(g: "_Graph", ex, halt: rc.Halt, timeout_s: float) -> None:
+    """One turn of the host: a batch of in-process messages (:mod:`.delivery`) and what the
+    executor has ready, or, when none waits, a spin of at most ``timeout_s``."""
+    if g.local.drain():
+        halt.spin(ex, 0.0)
+    else:
+        halt.spin(ex, timeout_s)
+
+
+def _spin_while(g: "_Graph", ex, cond, timeout_s: float, halt: rc.Halt) -> bool:
     deadline = time.monotonic() + timeout_s
     while cond() and time.monotonic() < deadline and not halt.signalled:
-        halt.spin(ex, 0.05)
+        _turn(g, ex, halt, 0.05)
     return not cond()
 
 
@@ -99,6 +111,8 @@ class _Graph:
 
     nodes: list = field(default_factory=list)
     recorder: RecorderNode | None = None
+    local: delivery.LocalDelivery = field(default_factory=lambda: delivery.LocalDelivery(
+        lambda: None))
     code: int = 130
     outcome: rc.Outcome = rc.Outcome.INTERRUPTED
 
@@ -134,10 +148,12 @@ def _make_nodes(g: _Graph, run: RunHost, host: list[str], sink, samples: int,
     return True
 
 
-def _start_plant(g: _Graph, run: RunHost, ex, halt: rc.Halt) -> bool:
-    """Once the recorder is matched with every node, the plant made and joined; False (the
-    ending said, unless a signal came) when the run ended before."""
-    if not _spin_while(ex, lambda: not (g.recorder.ready or g.recorder.ending.finished.done()),
+def _start_plant(g: _Graph, run: RunHost, ex, halt: rc.Halt, sink) -> bool:
+    """Once the recorder is matched with every node, the plant made and joined, the lock-step
+    topics among the nodes of this process delivered in-process (:mod:`.delivery`; the
+    recording's metadata ``delivery`` names them); False (the ending said, unless a signal
+    came) when the run ended before."""
+    if not _spin_while(g, ex, lambda: not (g.recorder.ready or g.recorder.ending.finished.done()),
                        60.0, halt):
         if not halt.signalled:
             g.failed(run.ended("recorder", rc.ExitCode.WATCHDOG, "not matched within 60 s"))
@@ -153,6 +169,11 @@ def _start_plant(g: _Graph, run: RunHost, ex, halt: rc.Halt) -> bool:
     _hosted(g.recorder, sim)
     drive_sim_clocks(sim.clock_publisher, [n for n in g.nodes if n is not g.recorder])
     g.nodes.append(sim)
+    g.local = delivery.LocalDelivery(halt.wake)
+    connected = delivery.connect(g.local, g.nodes)
+    sink.metadata("delivery", {"in_process": connected, "how": (
+        "handed between the nodes of this process; on DDS from the first message at which a "
+        "subscription outside it was matched (scenarios/backends/delivery.py)")})
     ex.add_node(sim)
     return True
 
@@ -164,7 +185,7 @@ def _until_the_end(g: _Graph, run: RunHost, ex, halt: rc.Halt) -> None:
     for n in watched:
         halt.watch(n.ending.finished)
     while not halt.signalled and not any(n.ending.finished.done() for n in watched):
-        halt.spin(ex, 0.2)
+        _turn(g, ex, halt, 0.2)
     if halt.signalled:
         return
     first = next(n for n in watched if n.ending.finished.done())
@@ -172,7 +193,7 @@ def _until_the_end(g: _Graph, run: RunHost, ex, halt: rc.Halt) -> None:
     g.outcome = rc.Outcome.of_exit(g.code)
     if g.code == rc.ExitCode.OK:
         halt.watch(g.recorder.finished)
-        _spin_while(ex, lambda: not g.recorder.finished.done(), 30.0, halt)
+        _spin_while(g, ex, lambda: not g.recorder.finished.done(), 30.0, halt)
     if g.outcome != rc.Outcome.FAILED:     # closed before it says so: a full disk is found here
         g.recorder.close(g.outcome)
     run.ended(first.get_name(), g.code, first.ending.message)
@@ -218,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     run.on_stop(halt.signal, halt.fail)
     try:
         sink = open_recording(spec.output, spec.metadata, spec.measured,
-                              "puma-ppc composed backend (rclpy, publisher taps)")
+                              "puma-ppc composed backend (rclpy, publisher taps, in-process delivery)")
     except OSError as err:
         return run.disk_full(err)
     sink.live = spec.live_server()
@@ -234,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
             for n in g.nodes:
                 ex.add_node(n)
             halt.watch(g.recorder.ending.finished)
-            if _start_plant(g, run, ex, halt):
+            if _start_plant(g, run, ex, halt, sink):
                 _until_the_end(g, run, ex, halt)
     except OSError as err:
         g.code, g.outcome = run.disk_full(err), rc.Outcome.FAILED
