@@ -456,7 +456,9 @@ class FaultInjector:
 
     def warm_up(self) -> None:
         """Load (or compile) the fault kernel for these constants' types; the memory is left
-        as it is."""
+        as it is. Nothing without a fault (:meth:`apply` then calls no kernel)."""
+        if self.constants.pass_through:
+            return
         zero = (0.0, 0.0, 0.0)
         fault_kernel(self.constants, self.memory, 0.0, zero, zero, zero)
 

@@ -400,7 +400,10 @@ class SensorPath:
         self.memory = new_memory(self.constants)
 
     def warm_up(self) -> None:
-        """Load (or compile) the kernel for these constants' types; the memory is untouched."""
+        """Load (or compile) the kernel for these constants' types; the memory is untouched.
+        Nothing for a path without a sensor fault (the injector then measures nothing)."""
+        if self.constants.pass_through:
+            return
         zero = (0.0, 0.0, 0.0)
         sensor_kernel(self.constants, new_memory(self.constants), 0, zero, zero)
 

@@ -44,10 +44,12 @@ GRAPH_TOPICS = frozenset({*conventions.TOPIC_WRITERS, conventions.TOPIC_PARAMETE
                           conventions.TOPIC_ROSOUT, conventions.TOPIC_TF,
                           conventions.TOPIC_TF_STATIC})
 #: Bounds on one run, refused above unless allowed (``--allow-large``): samples per controller
-#: (10x the paper's 60 s at 5 kHz; a recording holds ~270 bytes per sample) and plant steps.
-MAX_SAMPLES = 3_000_000
+#: (an hour and a bit at 5 kHz: a recording holds ~270 bytes per sample, and the disk it needs
+#: is checked before anything starts; scoring's memory does not grow with a run) and plant
+#: steps (substeps x samples).
+MAX_SAMPLES = 20_000_000
 BYTES_PER_SAMPLE = 270
-MAX_STEPS = 30_000_000
+MAX_STEPS = 50_000_000
 MAX_SUBSTEPS = 1000
 MAX_WATCHDOG_S = 3600.0
 #: Largest scenario file read [bytes]: scenario files are a few hundred bytes.

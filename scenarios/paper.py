@@ -43,7 +43,8 @@ from scenarios import preflight
 from scenarios.analysis import sections
 from scenarios.analysis.claims import (EFFORT_BOUND_NM, Claim, paper_claims, render,
                                        write_claims)
-from scenarios.analysis.scoring import torque_ratio
+from scenarios.analysis.plots import scenario_figures
+from scenarios.analysis.scoring import load_run, torque_ratio
 from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
 from scenarios.backends.inprocess import record
@@ -52,7 +53,7 @@ from scenarios.command import Failed, Parser, Refused, escape, number, whole
 from scenarios.config import SCENARIO_DIR, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
 from scenarios.jobs import FIGURE_KINDS, OutputFolder, prepare_runs, run_all, started_first
-from scenarios.analysis.summary import score_recordings, unscored
+from scenarios.analysis.summary import UNREADABLE, score_recordings, unscored
 
 #: the scenarios the paper's claims are checked on (the two beyond it have their own section)
 CLAIMED = SCENARIOS[:9]
@@ -257,15 +258,18 @@ def main(argv: list[str] | None = None) -> int:
             if name not in only:
                 summaries[name] = json.loads((args.out / "summaries" / f"{name}.json").read_text())
                 adaptive[name] = adaptive_extremes(args.out / "runs" / name / "ppc.mcap")
-        for name, r in zip(names, runs):
+        # every scenario's runs queued at once: the workers never wait between scenarios
+        queued = [_submit(pool, r) for r in runs] if pool is not None else []
+        for i, (name, r) in enumerate(zip(names, runs)):
             out = Path(r.output_dir)
             if pool is not None:
-                outcomes = _completed(_run_in_pool(pool, r, out, console))
+                ran = _run_in_pool(queued[i], r, out, console)
             else:
-                outcomes = _completed(run_all(r, out, args.backend, leases, console))
-            # scored (recordings read back, figures drawn) while the next scenario runs
-            scoring.append(scorer.submit(_score, name, outcomes, out, args.out, summaries,
-                                         adaptive, console))
+                ran = _Ran(run_all(r, out, args.backend, leases, console))
+            _completed(ran.outcomes)
+            # scored (figures drawn in the pool) while the next scenario runs
+            scoring.append(scorer.submit(_score, name, ran, out, args.out, summaries,
+                                         adaptive, console, pool))
         # cross-check: the same scenario through the process graph gives the same /joint_states
         r = resolve(cross_check_scenario(), controllers=["ppc"], duration_s=args.cross_check_s,
                     output_dir=str(args.out / "runs" / "xcheck"))
@@ -277,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
             t = read_tapes(mcap, ["/joint_states"])["/joint_states"]
             same[backend] = (t.t_ns.tobytes(), t.position.tobytes(), t.velocity.tobytes())
         for future in scoring:
-            future.result()
+            future.result()()                  # scored; then its figures, once drawn
         identical = same["processes"] == same[args.backend]
         (args.out / "summaries" / "cross_check.json").write_text(json.dumps(
             {"scenario": "fault", "controller": "ppc", "duration_s": args.cross_check_s,
@@ -298,44 +302,86 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _record_one(r, controller: str, mcap: str) -> tuple[str, float, str]:
-    """One in-process run in a pool worker: (status, wall seconds, message)."""
+def _record_one(r, controller: str, mcap: str):
+    """One in-process run in a pool worker, scored there as it is recorded (``record``'s
+    ``scored``: the Run that reading the file back would give): (status, wall seconds,
+    message, the :class:`Run` or None (the scoring then reads the file and says why), the
+    PC's :func:`adaptive_extremes` or None)."""
+    scored: list = []
     try:
-        status, wall = record(r, controller, Path(mcap))
+        status, wall = record(r, controller, Path(mcap), scored=scored)
     except ValueError as err:            # the fault model failed: the recording is closed
-        return Outcome.FAILED, 0.0, str(err)
+        return Outcome.FAILED, 0.0, str(err), None, None
     # the messages the inprocess backend's process ends with (its Ended status)
-    return status, wall, "done" if status == Outcome.COMPLETED else f"{status} (see {mcap})"
+    message = "done" if status == Outcome.COMPLETED else f"{status} (see {mcap})"
+    try:
+        extremes = adaptive_extremes(Path(mcap)) if controller == "ppc" else None
+    except UNREADABLE:
+        extremes = None
+    return status, wall, message, (scored or [None])[0], extremes
 
 
-def _run_in_pool(pool, r, out: Path, console: Console) -> list:
-    """Every controller of ``r`` in the run workers; the outcomes in controller order."""
+@dataclasses.dataclass
+class _Ran:
+    """A scenario's runs: their outcomes, what the run workers read of them (recording ->
+    Run) and the PC's adaptive extremes (None: read here)."""
+
+    outcomes: list
+    loaded: dict = dataclasses.field(default_factory=dict)
+    extremes: tuple | None = None
+
+
+def _submit(pool, r) -> dict:
+    """Every controller of ``r`` handed to the run workers (the long ones first); their
+    futures by controller."""
+    out = Path(r.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    futures = {c: pool.submit(_record_one, r.only(c), c, str(recording_path(out, c)))
-               for c in started_first(r.controllers)}
-    outcomes = []
+    return {c: pool.submit(_record_one, r.only(c), c, str(recording_path(out, c)))
+            for c in started_first(r.controllers)}
+
+
+def _run_in_pool(futures: dict, r, out: Path, console: Console) -> _Ran:
+    """The runs of ``r`` handed to the run workers (:func:`_submit`), as they end, in
+    controller order."""
+    ran = _Ran([])
     for c in r.controllers:
-        status, wall, message = futures[c].result()
+        status, wall, message, run, extremes = futures[c].result()
         console.print(escape(f"{label(c)}: {status} in {wall:.1f} s (in-process run worker)"),
                       highlight=False)
-        outcomes.append(RunOutcome(c, recording_path(out, c), status, wall, message))
-    return outcomes
+        ran.outcomes.append(RunOutcome(c, recording_path(out, c), status, wall, message))
+        if run is not None:
+            ran.loaded[recording_path(out, c)] = run
+        ran.extremes = extremes if c == "ppc" else ran.extremes
+    return ran
 
 
-def _score(name: str, outcomes: list, out: Path, report: Path, summaries: dict,
-           adaptive: dict, console: Console) -> None:
-    """Score scenario ``name``'s runs in ``out``: its summary and figures into ``report``."""
-    figs = report / "figures"
-    summaries[name] = score_recordings(outcomes, out, plots=True, console=console)
+def _score(name: str, ran: _Ran, out: Path, report: Path, summaries: dict,
+           adaptive: dict, console: Console, pool=None):
+    """Score scenario ``name``'s runs in ``out`` (those read where they ran as they were
+    read): its summary into ``report``, and its figures, drawn here or, with ``pool``, by its
+    workers after the runs queued before them; what copies the figures into ``report``
+    once they are drawn (call it at the end)."""
+    summaries[name] = score_recordings(ran.outcomes, out, plots=pool is None, console=console,
+                                       loaded=ran.loaded)
     bad = unscored(summaries[name])
     if bad:                     # the report would speak of runs it cannot read
         raise Failed(f"scenario {name}: not scored: {'; '.join(bad)}")
-    figs.mkdir(parents=True, exist_ok=True)
-    for png in out.glob("*.png"):
-        shutil.copy(png, figs / png.name)
     (report / "summaries").mkdir(exist_ok=True)
     (report / "summaries" / f"{name}.json").write_text(json.dumps(summaries[name], indent=2))
-    adaptive[name] = adaptive_extremes(out / "ppc.mcap")
+    adaptive[name] = ran.extremes or adaptive_extremes(out / "ppc.mcap")
+    drawing = None if pool is None else pool.submit(
+        scenario_figures, summaries[name]["scenario"],
+        {o.controller: ran.loaded.get(o.mcap) or load_run(o.mcap) for o in ran.outcomes}, out)
+
+    def copied() -> None:
+        if drawing is not None:
+            drawn = drawing.result()
+            console.print(escape(f"figures: {', '.join(str(f) for f in drawn)}"))
+        figs = report / "figures"
+        figs.mkdir(parents=True, exist_ok=True)
+        for png in out.glob("*.png"):
+            shutil.copy(png, figs / png.name)
+    return copied
 
 
 def cross_check_scenario():

@@ -91,6 +91,42 @@ def test_a_second_process_loads_every_kernel_and_closed_loop_from_the_cache(tmp_
     assert counts[0] > 0 and counts[1] == 0, counts
 
 
+@pytest.mark.parametrize("loops", [False, True])
+def test_a_first_run_compiles_in_two_processes_and_the_next_loads_everything(tmp_path, loops):
+    """An empty cache: half the units (by their cost) compile in a helper process beside this
+    one (``jobs._compile_beside``), and everything is in the cache afterwards: a second
+    process compiles nothing (and starts no helper)."""
+    code = ("import json, sys; sys.path.insert(0, %r)\n"
+            "from scenarios.config import find_scenario, load_scenario, resolve\n"
+            "from scenarios.backends._warm import warm_up\n"
+            "from scenarios.jobs import _compile_beside\n"
+            "r = resolve(load_scenario(find_scenario('fault')), controllers=['pid', 'ppc'])\n"
+            "got = []\n"
+            "def helper(units):\n"
+            "    wait = _compile_beside(r, units, %r)\n"
+            "    return lambda: got.append((units, wait())) or got[-1][1]\n"
+            "w = warm_up(r, r.controllers, loops=%r, helper=helper)\n"
+            "print(json.dumps({'compiled': w.compiled, 'helper': got}))\n"
+            % (str(ROOT), loops, loops))
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    first, second = [json.loads(subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600,
+        check=True).stdout.splitlines()[-1]) for _ in range(2)]
+    ((units, helped),) = first["helper"]
+    assert units and helped > 0 and first["compiled"] > helped, first
+    assert second == {"compiled": 0, "helper": []}, second
+
+
+def test_the_units_are_shared_by_cost_and_each_compiled_once():
+    from scenarios.backends._warm import COST, share
+    names = ["plant", "faults", "sensors", "pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
+    a, b = share(names)
+    assert sorted(a + b) == sorted(names)
+    cost = [sum(COST.get(n, 1.0) for n in side) for side in (a, b)]
+    assert abs(cost[0] - cost[1]) <= max(COST.values()), (a, b, cost)
+    assert share(["plant"]) == (["plant"], [])
+
+
 # ----------------------------------------------------------------------------- recovery
 def _recording(path: Path, samples: int) -> None:
     """``samples`` samples of /clock and /joint_states, in chunks of 64 KiB (about 400 samples

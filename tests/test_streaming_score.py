@@ -168,3 +168,41 @@ def test_run_py_exits_1_when_a_completed_run_could_not_be_scored(tmp_path):
     assert res.returncode == 1, res.stdout + res.stderr
     assert "not scored:" in res.stdout and "out of memory while scoring it" in res.stdout
     assert (tmp_path / "o" / "pid.mcap").is_file()
+
+
+def _same_run(a, b) -> None:
+    """Every field of two Runs equal: arrays to the bit (NaN where NaN), documents exactly."""
+    import dataclasses
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True), f.name
+        elif isinstance(x, dict):
+            assert json.dumps(x, sort_keys=True) == json.dumps(y, sort_keys=True), f.name
+        else:
+            assert x == y, f.name
+
+
+@pytest.mark.parametrize("scenario, controller, seconds", [
+    ("normal", "pid", 30.0),                      # over two scoring blocks
+    ("fault", "ppc", 3.0),
+    ("initial_out_of_bound", "ppc", 1.0),         # diverges at its start
+    ("sensor_noise", "ppc_deadzone", 1.0),        # a measured path
+    ("backlash", "logblf", 1.0),
+])
+def test_a_run_scored_as_it_is_recorded_is_the_run_read_back_from_its_file(
+        tmp_path, scenario, controller, seconds):
+    """``record(..., scored=[])`` (what paper.py's run workers do, instead of reading every
+    recording back) gives the Run that ``load_run`` of the file gives: its scores, its
+    diagnostics, its kept samples and its metadata, to the bit."""
+    from scenarios.analysis.scoring import load_run
+    from scenarios.backends.inprocess import record
+    from scenarios.config import find_scenario, load_scenario, resolve
+    r = resolve(load_scenario(find_scenario(scenario)), controllers=[controller],
+                duration_s=seconds, output_dir=str(tmp_path))
+    scored: list = []
+    record(r, controller, tmp_path / "run.mcap", scored=scored)
+    (run,) = scored
+    _same_run(run, load_run(tmp_path / "run.mcap"))
+    if scenario == "initial_out_of_bound":
+        assert run.scores["diverged_at_s"] is not None

@@ -13,9 +13,10 @@ every completed chunk, readable record by record (the stream is flushed after ea
 Compression and file writes run on one background thread (``background=True``, the default),
 in the order they were asked for, so the file is the same byte for byte as without it. A block
 of samples (:meth:`McapWriter.add_fields_block`, the in-process backend) is described on the
-caller's thread (templates, columns, offsets) and packed, compressed and written on the writer
-thread: the packing kernel, zstd and the file writes release the GIL, and the closed loop
-releases it too (``jit_nogil``), so the simulation of the next block runs meanwhile. At most
+caller's thread (templates, columns, offsets) and packed and written on the writer thread, its
+chunks compressed side by side by :data:`COMPRESSORS` threads: the packing kernel, zstd and
+the file writes release the GIL, and the closed loop releases it too (``jit_nogil``), so the
+simulation of the next block runs meanwhile. At most
 :data:`PENDING_CHUNKS` tasks wait (what a killed process loses beyond what is on disk: up to
 that many chunks, or blocks); an error of the thread (a full disk) is raised by the next call.
 zstd level -1 (zstd's fastest) with the zstd frame's own content checksum, and the chunks'
@@ -25,6 +26,7 @@ checks the frame checksum instead (figures of the choice: ``docs/benchmarks.md``
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -47,6 +49,9 @@ _NO_TIME = 1 << 64
 #: tasks (a chunk, or a block of chunks) handed to the background thread and not yet on
 #: disk, at most: enough to keep it busy, few enough that a stop waits for little
 PENDING_CHUNKS = 4
+#: threads that compress the chunks of one block side by side (the writer thread writes them
+#: in order): 1 compresses on the writer thread itself
+COMPRESSORS = 2
 
 
 def _s(text: str) -> bytes:
@@ -160,6 +165,11 @@ class McapWriter:
         self._in_use: list = []       # block buffers: (row, array, future of their writing)
         self._chunk_size = chunk_size
         self._zstd = zstandard.ZstdCompressor(level=level, write_checksum=True)
+        self._level = level
+        # a block's chunks compressed side by side (zstd releases the GIL), written in order
+        self._compressors = (ThreadPoolExecutor(COMPRESSORS, "mcap-zstd")
+                             if background and COMPRESSORS > 1 else None)
+        self._local = threading.local()
         self._schemas: list[bytes] = []
         self._channels: list[bytes] = []
         self._chunk_indexes: list[bytes] = []
@@ -273,11 +283,25 @@ class McapWriter:
 
     def _compress_and_emit(self, body: bytes, index: dict[int, np.ndarray], t0: int,
                            t1: int) -> None:
-        data = self._zstd.compress(body)
+        self._emit_compressed(self._zstd.compress(body), len(body), index, t0, t1)
+
+    def _compress(self, body) -> bytes:
+        """``body`` compressed on a compressor thread (a ZstdCompressor of its own: one is not
+        to be shared between threads)."""
+        zstd = getattr(self._local, "zstd", None)
+        if zstd is None:
+            zstd = self._local.zstd = zstandard.ZstdCompressor(level=self._level,
+                                                               write_checksum=True)
+        return zstd.compress(body)
+
+    def _emit_compressed(self, data: bytes, size: int, index: dict[int, np.ndarray], t0: int,
+                         t1: int) -> None:
+        """A Chunk record of the compressed ``data`` (``size`` bytes of records) and its
+        MessageIndex records, written."""
         # uncompressed_crc 0 ("not computed", as the MCAP spec allows): the zstd frame carries
         # its own checksum of the content (XXH64, checked by every zstd decoder) at a tenth of
         # crc32's cost
-        chunk = _record(OP_CHUNK, struct.pack("<QQQI", t0, t1, len(body), 0)
+        chunk = _record(OP_CHUNK, struct.pack("<QQQI", t0, t1, size, 0)
                         + _s("zstd") + struct.pack("<Q", len(data)) + data)
         indexes = []
         for cid in sorted(index):
@@ -387,6 +411,7 @@ class McapWriter:
         """Pack ``slots`` into the rows of ``raw``, then write its rows as the chunks
         ``spans`` ((first row, end row, t0, t1) each) with their message indexes."""
         slots.pack(raw)
+        jobs = []
         for a, b, t0, t1 in spans:
             local = np.arange(b - a, dtype=np.uint64) * np.uint64(pos)
             index = {}
@@ -395,7 +420,13 @@ class McapWriter:
                 rows[:, 0] = t_ns[a:b]
                 rows[:, 1] = local + np.uint64(off)
             # a view, not a copy: the buffer is reused only once its chunks are written
-            self._compress_and_emit(memoryview(raw[a:b].reshape(-1)), index, t0, t1)
+            body = memoryview(raw[a:b].reshape(-1))
+            data = (self._compressors.submit(self._compress, body)
+                    if self._compressors is not None else self._zstd.compress(body))
+            jobs.append((data, len(body), index, t0, t1))
+        for data, size, index, t0, t1 in jobs:          # in order, as they were asked for
+            self._emit_compressed(data if isinstance(data, bytes) else data.result(), size,
+                                  index, t0, t1)
 
     def _buffer(self, row: bytes, n: int) -> np.ndarray:
         """An (n, len(row)) uint8 array whose rows are ``row``: a buffer of an earlier block
@@ -439,6 +470,9 @@ class McapWriter:
         if self._thread is not None:
             self._thread.shutdown()
             self._thread = None
+        if self._compressors is not None:
+            self._compressors.shutdown()
+            self._compressors = None
         self._emit(_record(OP_DATA_END, struct.pack("<I", 0)))
         summary_start = self._pos
         counts = b"".join(struct.pack("<HQ", c, n) for c, n in self._counts.items())

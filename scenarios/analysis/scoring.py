@@ -26,7 +26,7 @@ import numpy as np
 
 from graph_common import conventions as rc
 from scenarios.config import Bound, Resolved, ScenarioError
-from graph_common.formats.mcap_reader import iter_tapes, read_metadata, topic_counts
+from graph_common.formats.mcap_reader import iter_tapes, read_metadata
 from puma_sim_node.plant import healthy_rows
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from graph_common.formats.cdr import DIAGNOSTICS_FIELDS
@@ -39,7 +39,8 @@ TOPICS = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
 #: that does not grow with it, and arrays in memory by the same blocks (the same sums).
 BLOCK = 1 << 16
 
-#: Samples of a run kept for its figures: every ``max(1, N // FIGURE_POINTS)``-th (and the last).
+#: Samples of a run kept for its figures: every stride-th (and the last), the stride the least
+#: power of two that keeps at most twice this many.
 FIGURE_POINTS = 4000
 
 #: How far (samples) a topic's messages may trail /joint_states in a recording's file order
@@ -173,10 +174,12 @@ class _Extras:
 
 
 class _Kept:
-    """Every ``stride``-th sample of the blocks added (global index), and the last one."""
+    """Every ``stride``-th sample of the blocks added (global index) and the last one, the
+    stride doubled from 1 whenever more than 2 :data:`FIGURE_POINTS` would be kept: so it is
+    the least power of two that keeps at most that many of a run, whatever its blocks."""
 
-    def __init__(self, stride: int) -> None:
-        self.stride, self.seen = stride, 0
+    def __init__(self) -> None:
+        self.stride, self.seen, self.count = 1, 0, 0
         self.parts: list[tuple[np.ndarray, ...]] = []
         self.last: tuple[np.ndarray, ...] | None = None
 
@@ -184,9 +187,16 @@ class _Kept:
         n = len(cols[0])
         start = (-self.seen) % self.stride
         # copies: a view would keep the whole block alive
-        self.parts.append(tuple(c[start::self.stride].copy() for c in cols))
+        part = tuple(c[start::self.stride].copy() for c in cols)
+        self.parts.append(part)
+        self.count += len(part[0])
         self.last = tuple(c[-1:].copy() for c in cols) if n else self.last
         self.seen += n
+        while self.count > 2 * FIGURE_POINTS:       # every other kept one: index % 2 stride
+            whole = [np.concatenate(c) for c in zip(*self.parts)]
+            self.parts = [tuple(c[::2] for c in whole)]
+            self.stride *= 2
+            self.count = len(self.parts[0][0])
 
     def arrays(self, widths: list[int]) -> list[np.ndarray]:
         """The kept columns, the last sample appended if the stride passed it over."""
@@ -196,6 +206,57 @@ class _Kept:
         if (self.seen - 1) % self.stride:
             cols = [np.concatenate([c, x]) for c, x in zip(cols, self.last)]
         return cols
+
+
+class RunScore:
+    """A run scored from its aligned samples as they come (:meth:`add`, blocks of any size,
+    in order): what :func:`load_run` builds from a recording, and what the in-process backend
+    builds of the samples it records, the same to the bit (the sums are taken over blocks of
+    :data:`BLOCK` samples from the first, however the samples come)."""
+
+    def __init__(self, resolved: Resolved, diag_names: list[str]) -> None:
+        b = resolved.bound
+        self.resolved, self.diag_names = resolved, list(diag_names)
+        self._scorer = Scorer(b.settling_time_s, b.gamma1, resolved.max_speed_rad_s)
+        self._extras = _Extras(self.diag_names, len(DIAGNOSTICS_FIELDS))
+        self._kept = _Kept()
+        self._pending: list[tuple[np.ndarray, ...]] = []
+        self._n = 0
+
+    def add(self, t_ns: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray,
+            u: np.ndarray, u_a: np.ndarray, diag: np.ndarray) -> None:
+        """The next samples: stamps t_ns (n,) [ns], q, qd, x_d, u, u_a (n, 3), the
+        diagnostics (n, len(diag_names)); NaN where a topic had no message at a stamp."""
+        t = t_ns * 1e-9
+        self._extras.add(diag)
+        self._kept.add(t, q, qd, x_d, u, u_a, diag)
+        self._pending.append((t, q, qd, x_d, u))
+        self._n += len(t)
+        while self._n >= BLOCK:
+            self._score(BLOCK)
+
+    def _score(self, k: int) -> None:
+        cols = [np.concatenate(c) for c in zip(*self._pending)]
+        self._scorer.add(*(c[:k] for c in cols))
+        self._pending = [tuple(c[k:] for c in cols)]
+        self._n -= k
+
+    @property
+    def samples(self) -> int:
+        return self._scorer.samples + self._n
+
+    def run(self, meta: dict) -> Run:
+        """The :class:`Run`, with the recording's metadata ``meta`` (its records by name)."""
+        if self._n:
+            self._score(self._n)
+        t, q, qd, x_d, u, u_a, diag = self._kept.arrays([0, 3, 3, 3, 3, 3,
+                                                         len(self.diag_names)])
+        return Run(t=t, q=q, qd=qd, x_d=x_d, u=u, u_a=u_a, diag=diag,
+                   diag_names=self.diag_names, scenario=meta["scenario"],
+                   recording=meta.get("recording", {}), resolved=self.resolved,
+                   parameter_changes=meta.get("parameter_changes", {}).get("changes"),
+                   scores=self._scorer.result(), extra=self._extras.result(),
+                   stride=self._kept.stride)
 
 
 def _aligned_blocks(path: str | Path, diag_topic: str):
@@ -277,8 +338,7 @@ def _aligned_blocks(path: str | Path, diag_topic: str):
 
 def load_run(path: str | Path) -> Run:
     """Read a recording and score it, one chunk at a time (memory does not grow with the
-    run): samples aligned on the /joint_states stamps, scored in blocks of :data:`BLOCK`, every
-    stride-th of them kept for the figures (:data:`FIGURE_POINTS`)."""
+    run): samples aligned on the /joint_states stamps, scored by :class:`RunScore`."""
     meta = read_metadata(path)
     if "scenario" not in meta:
         raise ValueError(f"{path}: no 'scenario' metadata: not a recording of scenarios/run.py")
@@ -286,29 +346,14 @@ def load_run(path: str | Path) -> Run:
         resolved = Resolved.from_record(meta["scenario"], "scenario")
     except ScenarioError as err:
         raise ValueError(f"{path}: its recorded scenario is not readable: {err}") from None
-    try:
-        n = topic_counts(path).get(rc.TOPIC_JOINT_STATES, 0)
-    except ValueError:                 # not closed (recovered from elsewhere): the scenario's
-        n = resolved.samples
-    b = resolved.bound
-    scorer = Scorer(b.settling_time_s, b.gamma1, resolved.max_speed_rad_s)
-    kept = _Kept(max(1, n // FIGURE_POINTS))
     names, blocks = _aligned_blocks(path, rc.TOPIC_CONTROLLER_DIAGNOSTICS)
-    extras = None
-    for t_ns, q, qd, x_d, u, u_a, diag in blocks:
-        t = t_ns * 1e-9
-        scorer.add(t, q, qd, x_d, u)
-        extras = extras or _Extras(list(names), len(DIAGNOSTICS_FIELDS))
-        extras.add(diag)
-        kept.add(t, q, qd, x_d, u, u_a, diag)
-    if not scorer.samples:
+    score = None
+    for block in blocks:
+        score = score or RunScore(resolved, names)     # the names: of the first chunks read
+        score.add(*block)
+    if score is None or not score.samples:
         raise ValueError(f"{path}: no /joint_states sample was recorded")
-    t, q, qd, x_d, u, u_a, diag = kept.arrays([0, 3, 3, 3, 3, 3, len(names)])
-    return Run(t=t, q=q, qd=qd, x_d=x_d, u=u, u_a=u_a, diag=diag, diag_names=list(names),
-               scenario=meta["scenario"], recording=meta.get("recording", {}),
-               resolved=resolved,
-               parameter_changes=meta.get("parameter_changes", {}).get("changes"),
-               scores=scorer.result(), extra=extras.result(), stride=kept.stride)
+    return score.run(meta)
 
 
 def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, u: np.ndarray,

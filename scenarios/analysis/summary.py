@@ -75,11 +75,14 @@ def interrupted_summary(scenario_name: str, runs: list, out: Path, console: Cons
 
 
 def score_recordings(runs: list, out: Path, plots: bool = True,
-                     wall_s: dict[str, float] | None = None, console: Console | None = None) -> dict:
+                     wall_s: dict[str, float] | None = None, console: Console | None = None,
+                     loaded: dict[Path, object] | None = None) -> dict:
     """Score, print, write summary.json (and figures); returns the summary document.
 
     ``runs`` are recording paths, or the orchestrator's RunOutcomes (their status, message and
     wall time go into the summary; a run without a readable recording is listed unscored).
+    ``loaded``: recordings already read (path -> :class:`~scenarios.analysis.scoring.Run`,
+    e.g. by the process that recorded them), not read again.
     """
     console = console or command.console()
     loaded, rows = {}, []
@@ -88,7 +91,7 @@ def score_recordings(runs: list, out: Path, plots: bool = True,
     def load(item):
         p = Path(getattr(item, "mcap", item))
         try:
-            run = load_run(p)
+            run = (loaded or {}).get(p) or load_run(p)
             name = getattr(item, "controller", None) or run.scenario.get("controller", p.stem)
             wall = getattr(item, "wall_s", None)
             wall = round(wall, 2) if wall else (wall_s or {}).get(name)

@@ -4,14 +4,27 @@ The orchestrator calls :func:`warm_up` once per command, so that the node proces
 in-process runs) only ever load kernels from the on-disk cache, and compilation never races the
 lock-step watchdog; each node also warms its own kernels before it joins the graph, for graphs
 started by hand.
+
+A first run (an empty cache) compiles the scenario's kernels in two processes side by side
+(:func:`share`: the units of :func:`units` split by their cost), the other half in
+``python -m scenarios.backends._warm --record FILE --units A,B [--loops]``, which prints what
+it compiled as its last line (one JSON object).
 """
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from graph_common import compiling
 from scenarios.config import Resolved
+
+#: What compiling a unit costs, relative (measured on a cold cache: the plant 3.1 s, the fault
+#: kernel 3.8 s, the PC 2.0 s, PID 1.0 s, SMPID 0.75 s, LogBLF 0.67 s; docs/benchmarks.md)
+COST = {"plant": 3.0, "faults": 4.0, "sensors": 1.5, "ppc": 2.0}
 
 
 @dataclass(frozen=True)
@@ -23,9 +36,31 @@ class WarmUp:
     cache: str
 
 
-def warm_up(r: Resolved, controllers: list[str], loops: bool) -> WarmUp:
-    """Kernels of resolved scenario ``r`` for ``controllers``: plant, faults, laws, and the
-    compiled closed loops when ``loops`` (the in-process backend)."""
+def units(r: Resolved, controllers: list[str]) -> list[str]:
+    """What the runs of ``controllers`` in ``r`` compile: ``plant``, ``faults`` and
+    ``sensors`` (where a stage is there: one without faults calls no kernel) and each
+    shipped law (a plug-in's kernels compile in its own run's process)."""
+    from ppc_controller_node.laws import LAWS     # with the kernels: not at start-up
+    return (["plant"] + ["faults"] * (not r.faults.is_pass_through())
+            + ["sensors"] * (not r.sensors.is_pass_through())
+            + [c for c in controllers if c in LAWS])
+
+
+def share(names: list[str]) -> tuple[list[str], list[str]]:
+    """``names`` split in two of about equal :data:`COST` (the dearest first, each to the
+    lighter side)."""
+    sides: tuple[list[str], list[str]] = ([], [])
+    load = [0.0, 0.0]
+    for n in sorted(names, key=lambda n: -COST.get(n, 1.0)):
+        i = 0 if load[0] <= load[1] else 1
+        sides[i].append(n)
+        load[i] += COST.get(n, 1.0)
+    return sides
+
+
+def warm_units(r: Resolved, names: list[str], loops: bool) -> int:
+    """Load or compile the kernels of the units ``names`` of ``r`` (:func:`units`), with the
+    compiled closed loops of its laws when ``loops``; how many kernels it compiled."""
     # loaded with the kernels, so that a command's start-up and --help do not pay for them
     from fault_injector_node.faults import FaultInjector
     from fault_injector_node.sensors import SensorPath
@@ -33,20 +68,56 @@ def warm_up(r: Resolved, controllers: list[str], loops: bool) -> WarmUp:
     from puma_sim_node import plant
     from scenarios.backends._loop import run_loop
 
-    t0 = time.monotonic()
     before = compiling.compiled_count()
-    cfg = r.plant
-    plant.warm_up(cfg)
-    injector = FaultInjector(r.faults)
-    injector.warm_up()
-    path = SensorPath(r.sensors)
-    path.warm_up()
+    injector, path = FaultInjector(r.faults), SensorPath(r.sensors)
     zero = (0.0, 0.0, 0.0)
-    for c in controllers:
-        if c not in LAWS:        # a plug-in's kernels compile in its own run's process
-            continue
-        law = make_law(c, r.gains[c], r.trajectory)
-        law.warm_up()
-        if loops:
-            run_loop(law, injector, cfg, zero, zero, 0.0, 0, 0, 1_000_000, 1e3, path)
-    return WarmUp(compiling.compiled_count() - before, time.monotonic() - t0, str(compiling.cache_dir()))
+    for name in names:
+        if name == "plant":
+            plant.warm_up(r.plant)
+        elif name == "faults":
+            injector.warm_up()
+        elif name == "sensors":
+            path.warm_up()
+        elif name in LAWS:
+            law = make_law(name, r.gains[name], r.trajectory)
+            law.warm_up()
+            if loops:
+                run_loop(law, injector, r.plant, zero, zero, 0.0, 0, 0, 1_000_000, 1e3, path)
+    return compiling.compiled_count() - before
+
+
+def warm_up(r: Resolved, controllers: list[str], loops: bool, helper=None) -> WarmUp:
+    """Kernels of resolved scenario ``r`` for ``controllers``: plant, faults, laws, and the
+    compiled closed loops when ``loops`` (the in-process backend). ``helper``: a function
+    that compiles a list of units in another process meanwhile and returns what it compiled
+    (None: it could not; its units are then compiled here), used when the cache has no
+    compiled kernel yet."""
+    t0 = time.monotonic()
+    names = units(r, controllers)
+    mine, theirs = share(names) if helper is not None and not compiling.has_compiled_code() \
+        else (names, [])
+    compiled = 0
+    if theirs:
+        pending = helper(theirs)
+        compiled += warm_units(r, mine, loops)
+        done = pending()
+        compiled += done or 0
+    # everything, from the cache now (what a helper could not compile is compiled here)
+    compiled += warm_units(r, names, loops)
+    return WarmUp(compiled, time.monotonic() - t0, str(compiling.cache_dir()))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="_warm", description="compile units of a scenario")
+    ap.add_argument("--record", required=True, help="the resolved scenario (Resolved.record())")
+    ap.add_argument("--units", required=True, help="comma-separated units (see units())")
+    ap.add_argument("--loops", action="store_true", help="the compiled closed loops too")
+    args = ap.parse_args(argv)
+    r = Resolved.from_record(json.loads(Path(args.record).read_text()), args.record)
+    compiled = warm_units(r, [u for u in args.units.split(",") if u], args.loops)
+    print(json.dumps({"compiled": compiled}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

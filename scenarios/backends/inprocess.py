@@ -7,6 +7,7 @@ injector, and the applied effort is held over [t_k, t_{k+1}] by the RK4 plant. U
 from __future__ import annotations
 
 import argparse
+import json
 import threading
 import time
 from collections.abc import Callable
@@ -33,6 +34,7 @@ from scenarios.backends._loop import (COMPLETED, DIVERGED, FAULT_FAILED, LAW_FAI
 from scenarios.backends.host import RunHost, RunSpec
 from scenarios.backends.orchestrator import run_metadata
 from scenarios.backends.status import Progress
+from scenarios.analysis.scoring import RunScore
 from scenarios.config import Resolved
 from scenarios.recording.mcap_io import McapSink, recorded_topics
 
@@ -146,7 +148,7 @@ class _Recording:
     outcome (:meth:`close`)."""
 
     def __init__(self, r: Resolved, controller: str, mcap: Path, extra: tuple, live,
-                 t0: float) -> None:
+                 t0: float, score: bool = False) -> None:
         self.t0 = t0                   # the run's start (wall seconds count from it)
         self.controller, self.extra, self.h_ns = controller, extra, r.period_ns
         self.bound = np.array([r.bound.gamma1, r.bound.settling_time_s], dtype=np.float64)
@@ -155,8 +157,13 @@ class _Recording:
                              library="puma-ppc in-process backend")
         self.sink.live = live
         self._closing = threading.Lock()
+        #: the metadata as it is read back (JSON), for the run scored as it is recorded
+        self.meta = {}
         for name, doc in run_metadata(r, controller).items():
             self.sink.metadata(name, doc)
+            self.meta[name] = json.loads(json.dumps(doc, sort_keys=True))
+        self.score = (RunScore(Resolved.from_record(self.meta["scenario"], "scenario"),
+                               [*cdr.DIAGNOSTICS_FIELDS, *extra]) if score else None)
         self.sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(r.plant), 0)
         self.sink.write(rc.TOPIC_ROBOT_DESCRIPTION, cdr.encode_string(visualization.urdf()), 0)
         self.sink.write(rc.TOPIC_TF_STATIC, visualization.tf_static(), 0)
@@ -175,10 +182,13 @@ class _Recording:
         wall = time.monotonic() - self.t0
         with self._closing:
             if not self.sink.closed:
-                self.sink.metadata("parameter_changes", {"changes": []})   # no ROS parameters
-                self.sink.metadata("recording", {
-                    "complete": status == Outcome.COMPLETED, "status": status,
-                    "counts": self.sink.recorded_counts(), "wall_s": round(wall, 3)})
+                closing = {"parameter_changes": {"changes": []},      # no ROS parameters
+                           "recording": {"complete": status == Outcome.COMPLETED,
+                                         "status": status, "counts": self.sink.recorded_counts(),
+                                         "wall_s": round(wall, 3)}}
+                for name, doc in closing.items():
+                    self.sink.metadata(name, doc)
+                    self.meta[name] = json.loads(json.dumps(doc, sort_keys=True))
                 self.sink.finish()
         return wall
 
@@ -192,6 +202,9 @@ class _Recording:
         effort = np.concatenate([held["effort"], a["u_a"]])[:done]   # the held u_a
         names = rc.JOINT_NAMES
         jsf = cdr.joint_state_fields
+        fields = np.column_stack([a["diag"][:, list(SCALAR_COLUMNS)],
+                                  np.broadcast_to(self.bound, (done, 2))])
+        extras = a["diag"][:, EXTRA_COLUMNS][:, :len(self.extra)]
         self.sink.write_fields(self.topics, [
             (cdr.encode_clock(0), []),
             jsf(names, a["q"], a["qd"], effort),
@@ -200,11 +213,13 @@ class _Recording:
             jsf(names, effort=a["u"]),
             jsf(names, block_signal(a, "ref", "x_d"), block_signal(a, "ref", "xd_d"),
                 block_signal(a, "ref", "xdd_d")),
-            cdr.diagnostics_fields(self.controller, self.extra, np.column_stack(
-                [a["diag"][:, list(SCALAR_COLUMNS)], np.broadcast_to(self.bound, (done, 2))]),
-                a["diag"][:, EXTRA_COLUMNS][:, :len(self.extra)]),
+            cdr.diagnostics_fields(self.controller, self.extra, fields, extras),
             jsf(names, effort=a["u_a"]),
             jsf(FAULT_STATE_NAMES, a["g"])], t_ns)
+        if self.score is not None:      # the samples as they are read back, aligned
+            self.score.add(t_ns, a["q"].copy(), a["qd"].copy(),
+                           block_signal(a, "ref", "x_d").copy(), a["u"].copy(),
+                           a["u_a"].copy(), np.column_stack([fields, extras]))
         # as the plant and the controller publish them: every 20 ms of simulation time
         marked = visualization.marker_samples(np.concatenate([[held["t_marker"]], t_ns]))[1:] - 1
         if len(marked):
@@ -222,6 +237,11 @@ class _Recording:
         clock, joints = sample_messages(t_end, state, tuple(self.held["effort"][0]))
         self.sink.write(rc.TOPIC_CLOCK, clock, t_end)
         self.sink.write(rc.TOPIC_JOINT_STATES, joints, t_end)
+        if self.score is not None:      # a state without an answer: the rest not there
+            nan = np.full((1, 3), np.nan)
+            self.score.add(np.array([t_end], dtype=np.int64), np.array([state.q], dtype=float),
+                           np.array([state.qd], dtype=float), nan, nan, nan,
+                           np.full((1, len(self.score.diag_names)), np.nan))
 
     def on_hang(self, law) -> None:
         """A plug-in law that hangs: the running block's samples before the hung one, then
@@ -278,7 +298,7 @@ def _run_blocks(rec: _Recording, r: Resolved, law, injector, path, block_samples
 
 def record(r: Resolved, controller: str, mcap: Path, progress=None,
            block_samples: int = 20_000, stop=None, live=None, rtf: float = 0.0,
-           on_hang=None, stop_status=None) -> tuple[str, float]:
+           on_hang=None, stop_status=None, scored: list | None = None) -> tuple[str, float]:
     """Run ``controller`` in resolved scenario ``r`` in-process and write the same MCAP as the
     node graph: the compiled closed loop (:mod:`scenarios.backends._loop`) in blocks of
     ``block_samples``, each block's messages encoded at once (:func:`cdr.encode_joint_states`,
@@ -298,13 +318,17 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
     before the hung one are written and the file is closed as ``failed`` first, then
     ``on_hang`` (if given) is called with the message. The
     file's ``recording`` metadata says whether it is complete and counts what is in it.
+    ``scored``: the run scored as it is recorded is appended to it once the file is closed
+    (:class:`~scenarios.analysis.scoring.Run`, what ``load_run`` of the file gives, to the
+    bit), unless no sample was recorded.
     """
 
     t0 = time.monotonic()
     law = make_law(controller, r.gains[controller], r.trajectory)
     injector = FaultInjector(r.faults)
     path = SensorPath(r.sensors)
-    rec = _Recording(r, controller, mcap, tuple(law.EXTRA), live, t0)   # extras by name
+    rec = _Recording(r, controller, mcap, tuple(law.EXTRA), live, t0,   # extras by name
+                     score=scored is not None)
     if live is not None or rtf > 0.0:
         block_samples = max(1, min(block_samples, visualization.MARKER_PERIOD_NS // r.period_ns))
     if isinstance(law, PluginShell):       # a hung law ends the process: the file first
@@ -317,6 +341,8 @@ def record(r: Resolved, controller: str, mcap: Path, progress=None,
                                                progress, stop, stop_status, rtf)
     finally:
         wall = rec.close(status)
+        if rec.score is not None and rec.score.samples:
+            scored.append(rec.score.run(rec.meta))
     if law_error is not None:
         raise law_error
     if error is not None:
