@@ -126,6 +126,13 @@ def test_a_recording_spans_exactly_the_runs_simulation_time(procs, ros_env, tmp_
             topics=[rc.TOPIC_PARAMETER_EVENTS, rc.TOPIC_ROSOUT])]
     assert stats.message_start_time == 0 and stats.message_end_time == last, stats
     assert all(0 <= t <= last for t in events), events
+    # the lock-step topics a graph's process handed over in-process, as its recording says
+    from graph_common.formats.mcap_reader import read_metadata
+    delivery = read_metadata(out.mcap).get("delivery")
+    assert (delivery or {}).get("in_process") == {
+        "composed": sorted([rc.TOPIC_JOINT_STATES, rc.TOPIC_EFFORT_COMMAND,
+                            rc.TOPIC_APPLIED_EFFORT]),
+        "processes": [], "inprocess": None}[backend], delivery
     if backend != "inprocess":
         assert events, "the graph's nodes declare parameters: /parameter_events has messages"
     with AnyReader([Path(out.mcap)]) as bag:
