@@ -351,7 +351,8 @@ def _run_in_pool(futures: dict, r, out: Path, console: Console) -> _Ran:
         ran.outcomes.append(RunOutcome(c, recording_path(out, c), status, wall, message))
         if run is not None:
             ran.loaded[recording_path(out, c)] = run
-        ran.extremes = extremes if c == "ppc" else ran.extremes
+        if c == "ppc":
+            ran.extremes = extremes
     return ran
 
 

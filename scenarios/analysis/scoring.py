@@ -275,17 +275,16 @@ def _aligned_blocks(path: str | Path, diag_topic: str):
     names: list[str] = list(DIAGNOSTICS_FIELDS)
     done_ns = None                      # the last stamp scored
 
-    def cut(upto: int | None):
-        """The first ``upto`` /joint_states rows (all: None) and the rows of every topic at
-        their stamps; the rest stays pending."""
+    def cut(k: int):
+        """The first ``k`` /joint_states rows and the rows of every topic at their stamps;
+        the rest stays pending."""
         nonlocal done_ns
         t_all = np.concatenate(js_t)
         q_all, qd_all = np.concatenate(js_q), np.concatenate(js_qd)
-        k = len(t_all) if upto is None else upto
         t_ns = t_all[:k]
         js_t[:], js_q[:], js_qd[:] = [t_all[k:]], [q_all[k:]], [qd_all[k:]]
         out = [t_ns, q_all[:k], qd_all[:k]]
-        for topic, field in fields.items():
+        for topic in fields:
             width = widths.get(topic, len(names))
             col = np.full((k, width), np.nan)
             if pending[topic]:
@@ -310,9 +309,7 @@ def _aligned_blocks(path: str | Path, diag_topic: str):
 
     def generate():
         diag_seen = False
-        joint_state_topics = [rc.TOPIC_JOINT_STATES, rc.TOPIC_REFERENCE,
-                              rc.TOPIC_EFFORT_COMMAND, rc.TOPIC_APPLIED_EFFORT]
-        for chunk in iter_tapes(path, joint_state_topics, (diag_topic,)):
+        for chunk in iter_tapes(path, TOPICS, (diag_topic,)):
             js = chunk[rc.TOPIC_JOINT_STATES]
             if len(js.t_ns):
                 js_t.append(js.t_ns)

@@ -158,10 +158,9 @@ class _Recording:
         self.sink.live = live
         self._closing = threading.Lock()
         #: the metadata as it is read back (JSON), for the run scored as it is recorded
-        self.meta = {}
+        self.meta: dict = {}
         for name, doc in run_metadata(r, controller).items():
-            self.sink.metadata(name, doc)
-            self.meta[name] = json.loads(json.dumps(doc, sort_keys=True))
+            self._metadata(name, doc)
         self.score = (RunScore(Resolved.from_record(self.meta["scenario"], "scenario"),
                                [*cdr.DIAGNOSTICS_FIELDS, *extra]) if score else None)
         self.sink.write(rc.TOPIC_INERTIAL_PARAMETERS, parameters_message(r.plant), 0)
@@ -177,6 +176,11 @@ class _Recording:
         self.held = {"effort": np.zeros((1, 3)), "t_marker": -visualization.MARKER_PERIOD_NS,
                      "first": 0, "arrays": None}
 
+    def _metadata(self, name: str, doc: dict) -> None:
+        """A metadata record written, and kept as a reader gets it back (:attr:`meta`)."""
+        self.sink.metadata(name, doc)
+        self.meta[name] = json.loads(json.dumps(doc, sort_keys=True))
+
     def close(self, status) -> float:
         """Close the recording as ended with ``status`` (once); the wall seconds so far."""
         wall = time.monotonic() - self.t0
@@ -187,8 +191,7 @@ class _Recording:
                                          "status": status, "counts": self.sink.recorded_counts(),
                                          "wall_s": round(wall, 3)}}
                 for name, doc in closing.items():
-                    self.sink.metadata(name, doc)
-                    self.meta[name] = json.loads(json.dumps(doc, sort_keys=True))
+                    self._metadata(name, doc)
                 self.sink.finish()
         return wall
 
