@@ -17,8 +17,11 @@ message, as a user watches ``echo`` or ``hz`` once output starts (discovery take
 on a loaded machine); ``slow`` does so with a callback that takes 10 ms; all three wait at most
 60 s for that first message. ``stall`` subscribes and never reads, for SECONDS, then is killed
 by the test. The rclpy subscription is raw, as the CLI's (``echo --raw``) would be cheapest.
-Prints one JSON line: ``{"first": stamp ns, "max": stamp ns, "count": n}`` (stamps of
-``header.stamp``, or ``clock`` for /clock); nothing received gives nulls.
+It prints ``{"ready": true}`` once imported and joins the graph (its participant, its node,
+its subscription) when a line comes on its standard input, so that a wave of observers joins
+together and the interpreter's start-up is not counted in the run's time. Prints one JSON line
+at the end: ``{"first": stamp ns, "max": stamp ns, "count": n}`` (stamps of ``header.stamp``,
+or ``clock`` for /clock); nothing received gives nulls.
 """
 from __future__ import annotations
 
@@ -51,6 +54,8 @@ PROFILES = {
 
 def main() -> None:
     topic, profile, mode, seconds = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
+    print(json.dumps({"ready": True}), flush=True)
+    sys.stdin.readline()                     # the test's word that this observer's wave begins
     rclpy.init()
     node = rclpy.create_node("observer")
     stamps: list[int] = []

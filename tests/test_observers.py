@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -31,17 +32,29 @@ WAVES = [
 ]
 
 
-def _observe(procs, run: threading.Thread, now=lambda: 0) -> list[tuple[tuple, dict | None]]:
-    """Start the waves of :data:`WAVES` while ``run`` is alive; each observer's report, with
-    ``joined_ns``: the run's simulation time, as ``now()`` last heard it, when its wave began."""
+def _spawn(procs) -> list[list[tuple[tuple, object]]]:
+    """Every observer of :data:`WAVES` started and imported, not yet on the graph."""
+    waves = [[(spec, procs.start(OBSERVER + [spec[0], spec[1], spec[2], str(spec[3])],
+                                 stdin=subprocess.PIPE)) for spec in wave] for wave in WAVES]
+    for wave in waves:
+        for spec, p in wave:
+            assert json.loads(p.stdout.readline()) == {"ready": True}, spec
+    return waves
+
+
+def _observe(waves, run: threading.Thread, now=lambda: 0) -> list[tuple[tuple, dict | None]]:
+    """Let the waves of :func:`_spawn` join the graph one after the other while ``run`` is
+    alive; each observer's report, with ``joined_ns``: the run's simulation time, as ``now()``
+    last heard it, when its wave began."""
     reports = []
-    for wave in WAVES:
+    for wave in waves:
         if not run.is_alive():
             break
         joined_ns = now()
-        started = [(spec, procs.start(OBSERVER + [spec[0], spec[1], spec[2], str(spec[3])]))
-                   for spec in wave]
-        for spec, p in started:
+        for spec, p in wave:
+            p.stdin.write("go\n")
+            p.stdin.flush()
+        for spec, p in wave:
             if spec[2] == "stall":                 # a reader that stalls and is killed
                 p.stdout.readline()                # subscribed
                 time.sleep(spec[3])
@@ -73,6 +86,7 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
     r = resolve(load_scenario(find_scenario("fault")), controllers=["ppc"], duration_s=10.0,
                 output_dir=str(tmp_path))
     base = run_one(r, "ppc", tmp_path / "inprocess", ros_env, "inprocess")
+    waves = _spawn(procs)
     progress: list[float] = []
     outcome: list = []
 
@@ -88,7 +102,7 @@ def test_observers_with_every_cli_qos_leave_the_run_as_if_unobserved(procs, ros_
         deadline = time.monotonic() + 120
         while run.is_alive() and not progress and time.monotonic() < deadline:
             time.sleep(0.05)
-        reports = _observe(procs, run, lambda: round(progress[-1] * 1e9))
+        reports = _observe(waves, run, lambda: round(progress[-1] * 1e9))
     finally:
         run.join(timeout=300)
     assert outcome and getattr(outcome[0], "status", None) == "completed", outcome
@@ -138,7 +152,6 @@ def test_a_recording_spans_exactly_the_runs_simulation_time(procs, ros_env, tmp_
     with AnyReader([Path(out.mcap)]) as bag:
         assert bag.start_time == 0 and bag.end_time == last + 1     # rosbags: end exclusive
     # and the sqlite3 bag rosbags-convert makes of it (ros2 bag play's kind of bag)
-    import subprocess
     import yaml
     subprocess.run([str(Path(sys.executable).with_name("rosbags-convert")), "--src", str(out.mcap),
                     "--dst", str(tmp_path / "converted"), "--dst-storage", "sqlite3"],
