@@ -430,15 +430,18 @@ def fault_kernel(k: FaultConstants, mem: tuple, t_s: float, q: tuple, qd: tuple,
         return u, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), mem, 0
     x = (t_s, q[0], q[1], q[2], qd[0], qd[1], qd[2], u[0], u[1], u[2])
     up, uap = mem.u_prev, mem.u_a_prev
-    a0, g10, g20, up0, uap0 = _joint(k, 0, t_s, x, u[0], up[0], uap[0])
-    a1, g11, g21, up1, uap1 = _joint(k, 1, t_s, x, u[1], up[1], uap[1])
-    a2, g12, g22, up2, uap2 = _joint(k, 2, t_s, x, u[2], up[2], uap[2])
+    out = np.empty((5, 3))                 # one call site of _joint: compiled once, not 3 times
+    for i in range(3):
+        out[0, i], out[1, i], out[2, i], out[3, i], out[4, i] = _joint(k, i, t_s, x, u[i],
+                                                                       up[i], uap[i])
     failed = 0
-    for j, g in enumerate((g20, g21, g22)):
-        if failed == 0 and not math.isfinite(g):
+    for j in range(3):
+        if failed == 0 and not math.isfinite(out[2, j]):
             failed = j + 1
-    return ((a0, a1, a2), (g10, g11, g12), (g20, g21, g22),
-            BacklashMemory((up0, up1, up2), (uap0, uap1, uap2)), failed)
+    return ((out[0, 0], out[0, 1], out[0, 2]), (out[1, 0], out[1, 1], out[1, 2]),
+            (out[2, 0], out[2, 1], out[2, 2]),
+            BacklashMemory((out[3, 0], out[3, 1], out[3, 2]), (out[4, 0], out[4, 1], out[4, 2])),
+            failed)
 
 
 class FaultInjector:

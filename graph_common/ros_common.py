@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -64,7 +65,11 @@ class GraphPublisher:
     had published every message would give it: a transient-local one the last messages up to
     the current one, then every message; a volatile one every message from its match on.
     A topic nobody ever reads costs only its taps. No write ever waits for a reader (the
-    writer's history is keep-last, :data:`QOS`).
+    writer's history is keep-last, :data:`QOS`). The subscriptions it counts are the ones its
+    publisher's matched events (DDS's own count, as ``get_subscription_count`` reads it) have
+    told the node's executor of, so a match takes effect at the first message after the
+    executor has taken its event: to a subscriber, a match a little later, never a gap after
+    its first message.
 
     A lock-step topic whose subscribers share the process (:meth:`localize`: a composed host's
     in-process delivery) is handed to them as a tap and to DDS as a tapped topic, counting only
@@ -73,7 +78,9 @@ class GraphPublisher:
     def __init__(self, node: Node, msg_type: type, topic: str, qos: QoSProfile) -> None:
         self.topic = topic
         self._node = node
-        self.publisher = node.create_publisher(msg_type, topic, qos)
+        self.publisher = node.create_publisher(
+            msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
+        self._matched = 0                 # subscriptions matched, as the events have told
         self._taps: list[Callable[[bytes], None]] = []
         self._always = topic in LOOP_TOPICS or qos == QOS_LATCHED
         self._backlog: deque | None = None         # kept while nobody has subscribed yet
@@ -116,7 +123,7 @@ class GraphPublisher:
         backlog = self._backlog
         if backlog is None:
             self._emit(raw)
-        elif self._count() > self._local:
+        elif self._matched > self._local:
             self._backlog = None                      # from now on every message goes out
             if self._first_reader_wants_history():
                 for kept in backlog:
@@ -125,6 +132,9 @@ class GraphPublisher:
         else:
             backlog.append(raw)
 
+    def _on_matched(self, status) -> None:
+        self._matched = status.current_count
+
     def _emit(self, raw: bytes) -> None:
         self._send(raw)
         if self._sent is not None:
@@ -132,6 +142,12 @@ class GraphPublisher:
 
     def get_subscription_count(self) -> int:
         return self._count()
+
+    @property
+    def matched(self) -> int:
+        """The subscriptions matched as the publisher's events have told its node so far (what
+        :meth:`publish` goes by; ``get_subscription_count`` asks DDS now)."""
+        return self._matched
 
     def _first_reader_wants_history(self) -> bool:
         """Whether a subscription outside the process is transient-local (with local ones,

@@ -28,7 +28,8 @@ from scenarios import preflight
 from scenarios.backends._domain import VALID_DOMAINS, DomainBusy, chosen_domain
 from scenarios.backends.orchestrator import BACKENDS
 from scenarios.command import INTERRUPTED, Parser, PipeSafe, REFUSED, Refused, escape, refuse, whole
-from scenarios.config import ScenarioError, find_scenario, load_scenario, resolve
+from scenarios.config import (MAX_SAMPLES, MAX_STEPS, ScenarioError, find_scenario,
+                              load_scenario, resolve)
 from scenarios.jobs import (STOP_SIGNALS, Interrupted, OutputFolder, controller_list,
                             default_jobs, domains, in_order, prepare_runs, refuse_foreign, run_all,
                             stop_once)
@@ -55,8 +56,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                          "processes (controller, injector, plant + recorder in three OS processes), "
                          "inprocess (compiled loop, no DDS, fastest)")
     ap.add_argument("--allow-large", action="store_true",
-                    help="run even above the size bound of a run (3e6 samples or 3e7 plant "
-                         "steps per controller)")
+                    help=f"run even above the size bound of a run ({MAX_SAMPLES:.0e} samples "
+                         f"or {MAX_STEPS:.0e} plant steps per controller)")
     ap.add_argument("--jobs", type=_jobs, default=default_jobs(),
                     help="controllers run concurrently, each on its own ROS domain (default: "
                          "cores + 1, at most 3); results are identical to a sequential run")

@@ -21,10 +21,13 @@ def _msg(k: int) -> bytes:
 
 def test_the_queue_delivers_first_in_first_out_after_the_publishing_callback_in_batches():
     """A message published from a callback is delivered after every message queued before it
-    (as an executor would: never inside the callback that published it); a drain delivers at
-    most BATCH messages; the host is woken when a message comes to an empty queue, once."""
+    (as an executor would: never inside the callback that published it); a drain ends when
+    its slice of wall time is over (looked at every CHECK messages) or the queue is empty; the
+    host is woken when a message comes to an empty queue, once, and never during a drain."""
     wakes, log = [], []
-    local = delivery.LocalDelivery(lambda: wakes.append(len(log)))
+    now = [0.0]                                  # a clock that the test moves
+    local = delivery.LocalDelivery(lambda: wakes.append(len(log)), slice_s=1.0,
+                                   clock=lambda: now[0])
     second = local.to([lambda raw: log.append(("b", cdr.stamp_ns(raw)))])
 
     def first_cb(raw: bytes) -> None:
@@ -41,10 +44,24 @@ def test_the_queue_delivers_first_in_first_out_after_the_publishing_callback_in_
                    ("a2", 1), ("a", 2), ("a-returned", 2), ("a2", 2),
                    ("b", 100), ("b", 101), ("b", 102)]
     assert local.drain() == 0
-    for k in range(delivery.BATCH + 5):
+    for k in range(3 * delivery.CHECK + 5):
         second(_msg(k))
     assert len(wakes) == 2
-    assert local.drain() == delivery.BATCH and local.drain() == 5
+    assert local.drain() == 3 * delivery.CHECK + 5         # within its slice: all of them
+    late = local.to([lambda raw: now.__setitem__(0, now[0] + 0.3)])   # 0.3 s a message
+    for k in range(3 * delivery.CHECK + 5):
+        late(_msg(k))
+    assert [local.drain() for _ in range(5)] == [delivery.CHECK] * 3 + [5, 0]
+    woken, hops = len(wakes), []
+
+    def hop(raw: bytes) -> None:             # a ring of one message: the queue is empty here
+        hops.append(cdr.stamp_ns(raw))
+        if len(hops) < 10:
+            ring(_msg(len(hops)))
+    ring = local.to([hop])
+    ring(_msg(0))
+    assert len(wakes) == woken + 1
+    assert local.drain() == 10 and hops == list(range(10)) and len(wakes) == woken + 1
 
 
 def test_a_local_subscription_drops_the_dds_copies_of_what_it_had_and_takes_anything_else():
@@ -102,7 +119,7 @@ def test_a_connected_topic_goes_to_dds_only_for_a_subscriber_outside_and_each_me
                 from_dds[who] += 1
                 dds(raw)
             s.callback = counted
-        _spin_until(ex, lambda: pub.get_subscription_count() == 2, 20)
+        _spin_until(ex, lambda: pub.matched == 2, 20)
         n = 30
         for k in range(n):
             pub.publish(_msg(k))
@@ -116,7 +133,7 @@ def test_a_connected_topic_goes_to_dds_only_for_a_subscriber_outside_and_each_me
         outside.create_subscription(JointState, rc.TOPIC_EFFORT_COMMAND,
                                     lambda raw: got["outside"].append(cdr.stamp_ns(raw)),
                                     profile, raw=True)
-        _spin_until(ex, lambda: pub.get_subscription_count() == 3, 20)
+        _spin_until(ex, lambda: pub.matched == 3, 20)     # its event taken
         for k in range(n, n + 10):
             pub.publish(_msg(k))
             while local.drain():

@@ -239,7 +239,7 @@ def test_a_tapped_publisher_gives_a_late_subscriber_what_a_writer_history_would(
             p.publish(cdr.encode_joint_state(k, rc.JOINT_NAMES, effort=(0.0, 0.0, 0.0)))
     assert aux.get_subscription_count() == 0
     sub(rc.TOPIC_REFERENCE)
-    _spin_until(ex, lambda: aux.get_subscription_count() > 0, 20)
+    _spin_until(ex, lambda: aux.matched > 0, 20)       # the writer's node has taken its event
     aux.publish(cdr.encode_joint_state(n, rc.JOINT_NAMES, effort=(0.0, 0.0, 0.0)))
     expected_aux = list(range(n - keep, n + 1))   # the backlog, then live
     _spin_until(ex, lambda: len(got[rc.TOPIC_REFERENCE]) >= len(expected_aux)

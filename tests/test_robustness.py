@@ -118,13 +118,19 @@ def test_a_first_run_compiles_in_two_processes_and_the_next_loads_everything(tmp
 
 
 def test_the_units_are_shared_by_cost_and_each_compiled_once():
-    from scenarios.backends._warm import COST, share
+    """Each unit goes to one side; the sides' costs, the helper's start-up counted on its
+    side, differ by at most the dearest unit; two laws of one kernel (KIN) go to one side,
+    where the second costs nothing more."""
+    from scenarios.backends._warm import COST, HELPER_START, KIN, share
     names = ["plant", "faults", "sensors", "pid", "smpid", "logblf", "tanblf", "ppc", "ctc"]
     a, b = share(names)
     assert sorted(a + b) == sorted(names)
-    cost = [sum(COST.get(n, 1.0) for n in side) for side in (a, b)]
-    assert abs(cost[0] - cost[1]) <= max(COST.values()), (a, b, cost)
+    for n, kin in KIN.items():
+        assert (n in a) == (kin in a), (a, b)
+    cost = [sum(COST.get(n, 1.0) for n in side if KIN.get(n) not in side) for side in (a, b)]
+    assert abs(cost[0] - cost[1] - HELPER_START) <= max(COST.values()), (a, b, cost)
     assert share(["plant"]) == (["plant"], [])
+    assert sorted(sum(share(["tanblf", "ppc"]), [])) == ["ppc", "tanblf"]   # alone, it counts
 
 
 # ----------------------------------------------------------------------------- recovery

@@ -22,9 +22,17 @@ from pathlib import Path
 from graph_common import compiling
 from scenarios.config import Resolved
 
-#: What compiling a unit costs, relative (measured on a cold cache: the plant 3.1 s, the fault
-#: kernel 3.8 s, the PC 2.0 s, PID 1.0 s, SMPID 0.75 s, LogBLF 0.67 s; docs/benchmarks.md)
-COST = {"plant": 3.0, "faults": 4.0, "sensors": 1.5, "ppc": 2.0}
+#: What compiling a unit costs [s] on a cold cache, numba's own start-up apart (measured on the
+#: 2-core machine, docs/benchmarks.md); a unit not named costs 1. TanBLF compiles nothing of
+#: its own after LogBLF (:data:`KIN`).
+COST = {"plant": 1.9, "faults": 1.9, "sensors": 1.0, "ppc": 1.7, "pid": 0.9, "smpid": 0.7,
+        "logblf": 0.5, "tanblf": 0.5}
+#: unit -> the unit whose kernels it compiles too (both laws are one barrier backstepping
+#: kernel): :func:`share` puts it on that unit's side, where it costs nothing more.
+KIN = {"tanblf": "logblf"}
+#: What the helper process costs before it compiles [s]: the interpreter, numba and the
+#: kernels' modules imported (this process has them by then).
+HELPER_START = 1.4
 
 
 @dataclass(frozen=True)
@@ -47,14 +55,20 @@ def units(r: Resolved, controllers: list[str]) -> list[str]:
 
 
 def share(names: list[str]) -> tuple[list[str], list[str]]:
-    """``names`` split in two of about equal :data:`COST` (the dearest first, each to the
-    lighter side)."""
+    """``names`` split in two of about equal :data:`COST`, the second (the helper's) starting
+    at :data:`HELPER_START` (the dearest first, each to the lighter side; a unit of :data:`KIN`
+    beside its kin when both are there)."""
     sides: tuple[list[str], list[str]] = ([], [])
-    load = [0.0, 0.0]
+    load = [0.0, HELPER_START]
     for n in sorted(names, key=lambda n: -COST.get(n, 1.0)):
+        if KIN.get(n) in names:
+            continue
         i = 0 if load[0] <= load[1] else 1
         sides[i].append(n)
         load[i] += COST.get(n, 1.0)
+    for n, kin in KIN.items():
+        if n in names and kin in names:
+            sides[0 if kin in sides[0] else 1].append(n)
     return sides
 
 

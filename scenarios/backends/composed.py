@@ -61,7 +61,7 @@ def _hosted(recorder: RecorderNode, node) -> None:
 
 
 def _turn(g: "_Graph", ex, halt: rc.Halt, timeout_s: float) -> None:
-    """One turn of the host: a batch of in-process messages (:mod:`.delivery`) and what the
+    """One turn of the host: a slice of in-process messages (:mod:`.delivery`) and what the
     executor has ready, or, when none waits, a spin of at most ``timeout_s``."""
     if g.local.drain():
         halt.spin(ex, 0.0)

@@ -7,9 +7,10 @@ A lock-step topic whose publisher and subscriptions are all in this process
 the subscriptions' callbacks in this process, through one first-in first-out queue: a message
 is delivered after the callback that published it has returned and after every message
 published before it, as the executor delivers them. The host drains the queue between turns
-of its executor, at most :data:`BATCH` messages at a time, so the executor still runs
-everything else between two batches (timers, parameter services, DDS deliveries from outside
-the process) and a stop signal is seen between two callbacks. (rclpy 7.1's EventsExecutor
+of its executor, for at most :data:`SLICE_S` of wall time at a time, so the executor still runs
+everything else between two slices (timers, parameter services, DDS deliveries from outside
+the process) and a stop is seen within a slice. The slice is scheduling only: what is delivered,
+and in which order, does not depend on it. (rclpy 7.1's EventsExecutor
 supports no guard conditions, the executor's own way to this.)
 
 DDS carries such a topic only from the first message at which a subscription outside the
@@ -22,6 +23,7 @@ graph as it was.
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable
 
@@ -29,8 +31,13 @@ from rclpy.node import Node
 
 from graph_common import ros_common as rc
 
-#: Messages delivered per turn of the host (64 samples of the round of four hops).
-BATCH = 256
+#: Wall time a drain delivers for at most before the executor's turn. A turn of the executor
+#: costs about 0.1-1 ms whatever it has to do, so the slice is long against it (a batch of 256
+#: messages, 7 ms, spent a tenth of a composed run in the executor) and short against what
+#: waits for it (a parameter set, the watchdog's 50 Hz tick, a stop).
+SLICE_S = 0.02
+#: Messages delivered between two looks at the clock.
+CHECK = 64
 
 #: DDS copies a subscription keeps waiting for (a copy that never came is dropped at the next).
 EXPECTED = 4 * rc.HISTORY_DEPTH
@@ -39,33 +46,44 @@ EXPECTED = 4 * rc.HISTORY_DEPTH
 class LocalDelivery:
     """The queue of in-process messages of one process, drained by its host between turns of
     the executor (:meth:`drain`); ``wake`` is called when a message comes to an empty queue
-    (the host's spin then returns to drain it)."""
+    while no drain is under way (the host's spin then returns to drain it)."""
 
-    def __init__(self, wake: Callable[[], None]) -> None:
+    def __init__(self, wake: Callable[[], None], slice_s: float = SLICE_S,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self._queue: deque[tuple[tuple[Callable[[bytes], None], ...], bytes]] = deque()
         self._wake = wake
+        self._slice_s, self._clock = slice_s, clock
+        self._draining = [False]
 
     def to(self, callbacks: list[Callable[[bytes], None]]) -> Callable[[bytes], None]:
         """A tap that delivers each message to ``callbacks``, in this order, through the
         queue."""
-        queue, cbs, wake = self._queue, tuple(callbacks), self._wake
+        queue, cbs, wake, draining = self._queue, tuple(callbacks), self._wake, self._draining
 
         def post(raw: bytes) -> None:
-            if not queue:
+            if not queue and not draining[0]:
                 wake()
             queue.append((cbs, raw))
         return post
 
     def drain(self) -> int:
-        """Deliver at most :data:`BATCH` messages, first in first out, the ones their
-        callbacks publish included; how many."""
-        queue = self._queue
+        """Deliver messages first in first out, the ones their callbacks publish included,
+        until the queue is empty or the slice's wall time (``slice_s``, looked at every
+        :data:`CHECK` messages) is over; how many."""
+        queue, clock = self._queue, self._clock
+        end = clock() + self._slice_s
         n = 0
-        while queue and n < BATCH:
-            cbs, raw = queue.popleft()
-            for cb in cbs:
-                cb(raw)
-            n += 1
+        self._draining[0] = True
+        try:
+            while queue:
+                cbs, raw = queue.popleft()
+                for cb in cbs:
+                    cb(raw)
+                n += 1
+                if not n % CHECK and clock() >= end:
+                    break
+        finally:
+            self._draining[0] = False
         return n
 
 
