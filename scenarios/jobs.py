@@ -13,8 +13,6 @@ import json
 import os
 import signal
 import socket
-import subprocess
-import tempfile
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -27,11 +25,10 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from ppc_controller_node.laws import LAWS, check_law, label
 from graph_common import compiling
 from graph_common.conventions import Outcome
-from graph_common.process import PARENT_PID, signals_held
 from scenarios.backends._domain import FolderBusy, hold_domain, lease_domain, lock_folder
-from scenarios.backends._warm import warm_up as load_kernels
+from scenarios.backends._warm import compile_beside, warm_up as load_kernels
 from scenarios.backends.orchestrator import (CANCEL, RunFailed, RunOutcome, file_stem,
-                                             python_module, recording_path, run_one)
+                                             recording_path, run_one)
 from scenarios.command import Refused, escape, os_error_line
 from scenarios.config import Resolved
 
@@ -186,37 +183,6 @@ def foreign_files(r: Resolved, out: Path) -> list[Path]:
     return found
 
 
-def _compile_beside(r: Resolved, units: list[str], loops: bool):
-    """Start compiling ``units`` of ``r`` in a process of its own (``scenarios.backends._warm``,
-    attached to this one as a node process is: it dies with it); a function that waits for it
-    and returns how many kernels it compiled, or None if it failed (its units are then
-    compiled here). The process is killed if the wait is cut short (a Ctrl-C)."""
-    folder = tempfile.TemporaryDirectory(prefix="puma_ppc_warm_")
-    spec = Path(folder.name) / "scenario.json"
-    spec.write_text(json.dumps(r.record()))
-    args = python_module("scenarios.backends._warm") + [
-        "--record", str(spec), "--units", ",".join(units), *(["--loops"] * loops)]
-    with signals_held():                   # as a node process: it attaches itself first
-        p = subprocess.Popen(args, env={**os.environ, PARENT_PID: str(os.getpid())},
-                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                             stderr=subprocess.DEVNULL, text=True, start_new_session=True)
-
-    def wait() -> int | None:
-        try:
-            out, _ = p.communicate()
-        finally:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-            folder.cleanup()
-        try:
-            return int(json.loads(out.strip().splitlines()[-1])["compiled"]) \
-                if p.returncode == 0 else None
-        except (ValueError, IndexError, KeyError, TypeError):
-            return None
-    return wait
-
-
 def warm_up(r: Resolved, backend: str, console: Console) -> None:
     """Load, or the first time compile, every kernel the runs need, before any run starts; a
     damaged entry of the kernel cache is compiled again, with a note; a cache that cannot take
@@ -225,8 +191,8 @@ def warm_up(r: Resolved, backend: str, console: Console) -> None:
     def compile_():
         try:
             return load_kernels(r, r.controllers, loops=backend == "inprocess",
-                                helper=lambda units: _compile_beside(r, units,
-                                                                     backend == "inprocess"))
+                                helper=lambda units: compile_beside(r, units,
+                                                                    backend == "inprocess"))
         except Exception as err:
             full = compiling.cache_full(err)
             if full is not None:

@@ -93,17 +93,16 @@ def test_a_second_process_loads_every_kernel_and_closed_loop_from_the_cache(tmp_
 
 @pytest.mark.parametrize("loops", [False, True])
 def test_a_first_run_compiles_in_two_processes_and_the_next_loads_everything(tmp_path, loops):
-    """An empty cache: half the units (by their cost) compile in a helper process beside this
-    one (``jobs._compile_beside``), and everything is in the cache afterwards: a second
+    """An empty cache: half the units (by their cost) compile in a child forked beside this
+    process (``_warm.compile_beside``), and everything is in the cache afterwards: a second
     process compiles nothing (and starts no helper)."""
     code = ("import json, sys; sys.path.insert(0, %r)\n"
             "from scenarios.config import find_scenario, load_scenario, resolve\n"
-            "from scenarios.backends._warm import warm_up\n"
-            "from scenarios.jobs import _compile_beside\n"
+            "from scenarios.backends._warm import compile_beside, warm_up\n"
             "r = resolve(load_scenario(find_scenario('fault')), controllers=['pid', 'ppc'])\n"
             "got = []\n"
             "def helper(units):\n"
-            "    wait = _compile_beside(r, units, %r)\n"
+            "    wait = compile_beside(r, units, %r)\n"
             "    return lambda: got.append((units, wait())) or got[-1][1]\n"
             "w = warm_up(r, r.controllers, loops=%r, helper=helper)\n"
             "print(json.dumps({'compiled': w.compiled, 'helper': got}))\n"
@@ -115,6 +114,46 @@ def test_a_first_run_compiles_in_two_processes_and_the_next_loads_everything(tmp
     ((units, helped),) = first["helper"]
     assert units and helped > 0 and first["compiled"] > helped, first
     assert second == {"compiled": 0, "helper": []}, second
+
+
+def test_the_forked_helper_dies_with_its_command_and_is_not_forked_beside_other_threads(
+        procs, tmp_path):
+    """A command killed (SIGKILL) while its forked helper compiles leaves no helper behind;
+    and a process that runs a thread of its own forks none (the helper's wait gives None: the
+    units are compiled in the process itself)."""
+    code = ("import sys, time; sys.path.insert(0, %r)\n"
+            "from scenarios.config import find_scenario, load_scenario, resolve\n"
+            "from scenarios.backends._warm import compile_beside\n"
+            "r = resolve(load_scenario(find_scenario('fault')), controllers=['ppc'])\n"
+            "wait = compile_beside(r, ['ppc', 'plant', 'faults'], True)\n"
+            "print('forked', flush=True)\n"
+            "time.sleep(120)\n" % str(ROOT))
+    p = procs.start([sys.executable, "-c", code],
+                    env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")})
+    assert p.stdout.readline().strip() == "forked", p.stderr.read()
+    helpers = _descendants(p.pid)
+    assert len(helpers) == 1 and _alive(helpers), helpers        # compiling (many seconds)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(timeout=10)
+    deadline = time.monotonic() + 10
+    while _alive(helpers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(helpers), helpers
+
+    threaded = ("import os, sys, threading; sys.path.insert(0, %r)\n"
+                "from scenarios.config import find_scenario, load_scenario, resolve\n"
+                "from scenarios.backends._warm import compile_beside\n"
+                "r = resolve(load_scenario(find_scenario('fault')), controllers=['pid'])\n"
+                "release = threading.Event()\n"
+                "other = threading.Thread(target=release.wait)\n"
+                "other.start()\n"
+                "wait = compile_beside(r, ['pid'], False)\n"
+                "print(open('/proc/self/task/%%d/children' %% os.getpid()).read().split(), "
+                "wait())\n"
+                "release.set()\n" % str(ROOT))
+    out = subprocess.run([sys.executable, "-c", threaded], capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "c2")})
+    assert out.stdout.split("\n")[0] == "[] None", (out.stdout, out.stderr)
 
 
 def test_the_units_are_shared_by_cost_and_each_compiled_once():

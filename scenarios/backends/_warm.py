@@ -6,20 +6,20 @@ lock-step watchdog; each node also warms its own kernels before it joins the gra
 started by hand.
 
 A first run (an empty cache) compiles the scenario's kernels in two processes side by side
-(:func:`share`: the units of :func:`units` split by their cost), the other half in
-``python -m scenarios.backends._warm --record FILE --units A,B [--loops]``, which prints what
-it compiled as its last line (one JSON object).
+(:func:`share`: the units of :func:`units` split by their cost), the other half in a child
+forked from this process (:func:`compile_beside`), which has the interpreter and the kernels'
+modules loaded already.
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
+import os
+import signal
+import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
-from graph_common import compiling
+from graph_common import compiling, process
 from scenarios.config import Resolved
 
 #: What compiling a unit costs [s] on a cold cache, numba's own start-up apart (measured on the
@@ -30,9 +30,9 @@ COST = {"plant": 1.9, "faults": 1.9, "sensors": 1.0, "ppc": 1.7, "pid": 0.9, "sm
 #: unit -> the unit whose kernels it compiles too (both laws are one barrier backstepping
 #: kernel): :func:`share` puts it on that unit's side, where it costs nothing more.
 KIN = {"tanblf": "logblf"}
-#: What the helper process costs before it compiles [s]: the interpreter, numba and the
-#: kernels' modules imported (this process has them by then).
-HELPER_START = 1.4
+#: What the helper costs before it compiles [s]: numba's start-up in a forked process (this
+#: process has imported the kernels' modules by then).
+HELPER_START = 0.4
 
 
 @dataclass(frozen=True)
@@ -72,15 +72,22 @@ def share(names: list[str]) -> tuple[list[str], list[str]]:
     return sides
 
 
-def warm_units(r: Resolved, names: list[str], loops: bool) -> int:
-    """Load or compile the kernels of the units ``names`` of ``r`` (:func:`units`), with the
-    compiled closed loops of its laws when ``loops``; how many kernels it compiled."""
-    # loaded with the kernels, so that a command's start-up and --help do not pay for them
+def _kernel_modules():
+    """The modules of the kernels (loaded with the kernels, so that a command's start-up and
+    --help do not pay for them)."""
+    # function-local: see above
     from fault_injector_node.faults import FaultInjector
     from fault_injector_node.sensors import SensorPath
     from ppc_controller_node.laws import LAWS, make_law
     from puma_sim_node import plant
     from scenarios.backends._loop import run_loop
+    return FaultInjector, SensorPath, LAWS, make_law, plant, run_loop
+
+
+def warm_units(r: Resolved, names: list[str], loops: bool) -> int:
+    """Load or compile the kernels of the units ``names`` of ``r`` (:func:`units`), with the
+    compiled closed loops of its laws when ``loops``; how many kernels it compiled."""
+    FaultInjector, SensorPath, LAWS, make_law, plant, run_loop = _kernel_modules()
 
     before = compiling.compiled_count()
     injector, path = FaultInjector(r.faults), SensorPath(r.sensors)
@@ -121,17 +128,50 @@ def warm_up(r: Resolved, controllers: list[str], loops: bool, helper=None) -> Wa
     return WarmUp(compiled, time.monotonic() - t0, str(compiling.cache_dir()))
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="_warm", description="compile units of a scenario")
-    ap.add_argument("--record", required=True, help="the resolved scenario (Resolved.record())")
-    ap.add_argument("--units", required=True, help="comma-separated units (see units())")
-    ap.add_argument("--loops", action="store_true", help="the compiled closed loops too")
-    args = ap.parse_args(argv)
-    r = Resolved.from_record(json.loads(Path(args.record).read_text()), args.record)
-    compiled = warm_units(r, [u for u in args.units.split(",") if u], args.loops)
-    print(json.dumps({"compiled": compiled}), flush=True)
-    return 0
+def compile_beside(r: Resolved, names: list[str], loops: bool):
+    """Start compiling the units ``names`` of ``r`` in a child forked from this process (it
+    starts with this process's modules loaded; its output goes nowhere; SIGINT and SIGTERM end
+    it, and it is killed when the thread that forked it ends: see
+    :func:`graph_common.process.adopt_parent`). A function that waits for it and returns how
+    many kernels it compiled, or None if it could not (its units are then compiled here).
+    None at once, and no child, where this process runs threads besides the main one and the
+    caller's (a fork copies only the caller's thread, and a lock another one holds would stay
+    held in the child)."""
+    if threading.active_count() > (1 if threading.current_thread() is threading.main_thread()
+                                   else 2):
+        return lambda: None
+    _kernel_modules()
+    read_end, write_end = os.pipe()
+    with process.signals_held():           # held until the child has made them its defaults
+        pid = os.fork()
+        if pid == 0:                        # the child: compile, tell, and leave at once
+            code = 1
+            try:
+                os.close(read_end)
+                quiet = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(quiet, 1)
+                os.dup2(quiet, 2)
+                os.environ[process.PARENT_PID] = str(os.getppid())
+                process.adopt_parent()
+                os.write(write_end, json.dumps({"compiled": warm_units(r, names, loops)})
+                         .encode())
+                code = 0
+            finally:
+                os._exit(code)             # no exit handler, no buffer of the parent's flushed
+    os.close(write_end)
 
-
-if __name__ == "__main__":
-    sys.exit(main())
+    def wait() -> int | None:
+        told = b""
+        try:
+            while chunk := os.read(read_end, 4096):
+                told += chunk
+        finally:
+            os.close(read_end)
+            if os.waitpid(pid, os.WNOHANG) == (0, 0):     # cut short (a Ctrl-C): not left
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+        try:
+            return int(json.loads(told)["compiled"])
+        except (ValueError, KeyError, TypeError):
+            return None
+    return wait
