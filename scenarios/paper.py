@@ -26,9 +26,11 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
+from typing import NamedTuple
 
 from scenarios import command
 
@@ -226,6 +228,7 @@ def _kept(out: Path, names: list[str], why: str) -> None:
 
 @command.boundary
 def main(argv: list[str] | None = None) -> int:
+    started = time.monotonic()
     args = _arguments(argv)
     if args.report_only:
         _kept(args.out, SCENARIOS, "--report-only")
@@ -246,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     folder.kept = True                             # the report's folder stays
     prepare_runs(args.out)
     summaries, adaptive = {}, {}
+    ran_all: list[_Timed] = []        # the reproduction's runs (not the cross-check's)
     leases = [lease_domain() for _ in range(max(1, args.jobs))]
     scorer, scoring = ThreadPoolExecutor(1, "scoring"), []
     # in-process runs go to a pool of run workers that live through the whole reproduction, so
@@ -260,26 +264,25 @@ def main(argv: list[str] | None = None) -> int:
                 adaptive[name] = adaptive_extremes(args.out / "runs" / name / "ppc.mcap")
         # every scenario's runs queued at once: the workers never wait between scenarios
         queued = [_submit(pool, r) for r in runs] if pool is not None else []
+        xcheck = resolve(cross_check_scenario(), controllers=["ppc"],
+                         duration_s=args.cross_check_s,
+                         output_dir=str(args.out / "runs" / "xcheck"))
+        # the cross-check's graph waits on DDS more than it computes: beside the run workers
+        same = _cross_check(xcheck, args.backend, leases, console) if pool is not None else None
         for i, (name, r) in enumerate(zip(names, runs)):
             out = Path(r.output_dir)
             if pool is not None:
                 ran = _run_in_pool(queued[i], r, out, console)
             else:
                 ran = _Ran(run_all(r, out, args.backend, leases, console))
+                ran.timed = [_Timed(o.controller, None) for o in ran.outcomes]
+            ran_all += ran.timed
             _completed(ran.outcomes)
             # scored (figures drawn in the pool) while the next scenario runs
             scoring.append(scorer.submit(_score, name, ran, out, args.out, summaries,
                                          adaptive, console, pool))
-        # cross-check: the same scenario through the process graph gives the same /joint_states
-        r = resolve(cross_check_scenario(), controllers=["ppc"], duration_s=args.cross_check_s,
-                    output_dir=str(args.out / "runs" / "xcheck"))
-        same = {}
-        for backend in ("processes", args.backend):
-            out = Path(r.output_dir) / backend
-            (outcome,) = _completed(run_all(r, out, backend, leases[:1], console))
-            mcap = outcome.mcap
-            t = read_tapes(mcap, ["/joint_states"])["/joint_states"]
-            same[backend] = (t.t_ns.tobytes(), t.position.tobytes(), t.velocity.tobytes())
+        if same is None:
+            same = _cross_check(xcheck, args.backend, leases, console)
         for future in scoring:
             future.result()()                  # scored; then its figures, once drawn
         identical = same["processes"] == same[args.backend]
@@ -299,36 +302,65 @@ def main(argv: list[str] | None = None) -> int:
     summaries = {n: summaries[n] for n in SCENARIOS}       # in the table's order
     write_report(args.out, summaries, adaptive, args)
     console.print(escape(f"report: {args.out / 'report.md'}"))
+    cpu = [o.cpu_s for o in ran_all]
+    if cpu and all(c is not None for c in cpu):
+        wall = time.monotonic() - started
+        console.print(escape(f"the {len(cpu)} runs' compute: {sum(cpu):.1f} CPU-s (each run's "
+                             f"process time in its worker, recording included); this command: "
+                             f"{wall:.1f} s wall, {wall / sum(cpu):.2f} of it"), highlight=False)
     return 0
+
+
+def _cross_check(r, backend: str, leases: list, console: Console) -> dict:
+    """The cross-check: ``r`` (:func:`cross_check_scenario`) through the process graph and
+    through ``backend``; each one's /joint_states (stamps, positions, velocities) as bytes."""
+    same = {}
+    for b in ("processes", backend):
+        (outcome,) = _completed(run_all(r, Path(r.output_dir) / b, b, leases[:1], console))
+        t = read_tapes(outcome.mcap, ["/joint_states"])["/joint_states"]
+        same[b] = (t.t_ns.tobytes(), t.position.tobytes(), t.velocity.tobytes())
+    return same
 
 
 def _record_one(r, controller: str, mcap: str):
     """One in-process run in a pool worker, scored there as it is recorded (``record``'s
     ``scored``: the Run that reading the file back would give): (status, wall seconds,
     message, the :class:`Run` or None (the scoring then reads the file and says why), the
-    PC's :func:`adaptive_extremes` or None)."""
+    PC's :func:`adaptive_extremes` or None, the run's compute: :class:`_Timed`'s)."""
     scored: list = []
+    cpu0 = time.process_time()
     try:
         status, wall = record(r, controller, Path(mcap), scored=scored)
     except ValueError as err:            # the fault model failed: the recording is closed
-        return Outcome.FAILED, 0.0, str(err), None, None
+        return Outcome.FAILED, 0.0, str(err), None, None, time.process_time() - cpu0
+    cpu = time.process_time() - cpu0
     # the messages the inprocess backend's process ends with (its Ended status)
     message = "done" if status == Outcome.COMPLETED else f"{status} (see {mcap})"
     try:
         extremes = adaptive_extremes(Path(mcap)) if controller == "ppc" else None
     except UNREADABLE:
         extremes = None
-    return status, wall, message, (scored or [None])[0], extremes
+    return status, wall, message, (scored or [None])[0], extremes, cpu
+
+
+class _Timed(NamedTuple):
+    """A run's compute: the process time [CPU-s] of its worker (all its threads) from the
+    start of the run to its recording closed and scored; None where not measured (a run of
+    a graph backend)."""
+
+    controller: str
+    cpu_s: float | None
 
 
 @dataclasses.dataclass
 class _Ran:
     """A scenario's runs: their outcomes, what the run workers read of them (recording ->
-    Run) and the PC's adaptive extremes (None: read here)."""
+    Run), the PC's adaptive extremes (None: read here) and each run's compute."""
 
     outcomes: list
     loaded: dict = dataclasses.field(default_factory=dict)
     extremes: tuple | None = None
+    timed: list = dataclasses.field(default_factory=list)
 
 
 def _submit(pool, r) -> dict:
@@ -345,7 +377,8 @@ def _run_in_pool(futures: dict, r, out: Path, console: Console) -> _Ran:
     controller order."""
     ran = _Ran([])
     for c in r.controllers:
-        status, wall, message, run, extremes = futures[c].result()
+        status, wall, message, run, extremes, cpu = futures[c].result()
+        ran.timed.append(_Timed(c, cpu))
         console.print(escape(f"{label(c)}: {status} in {wall:.1f} s (in-process run worker)"),
                       highlight=False)
         ran.outcomes.append(RunOutcome(c, recording_path(out, c), status, wall, message))

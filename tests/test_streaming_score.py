@@ -194,15 +194,15 @@ def test_a_run_scored_as_it_is_recorded_is_the_run_read_back_from_its_file(
         tmp_path, scenario, controller, seconds):
     """``record(..., scored=[])`` (what paper.py's run workers do, instead of reading every
     recording back) gives the Run that ``load_run`` of the file gives: its scores, its
-    diagnostics, its kept samples and its metadata, to the bit."""
+    diagnostics, its kept samples and its metadata, to the bit; the worker's answer carries
+    the run's compute (the worker's process time over the run)."""
     from scenarios.analysis.scoring import load_run
-    from scenarios.backends.inprocess import record
     from scenarios.config import find_scenario, load_scenario, resolve
+    from scenarios.paper import _record_one
     r = resolve(load_scenario(find_scenario(scenario)), controllers=[controller],
                 duration_s=seconds, output_dir=str(tmp_path))
-    scored: list = []
-    record(r, controller, tmp_path / "run.mcap", scored=scored)
-    (run,) = scored
+    status, wall, _, run, _, cpu = _record_one(r, controller, str(tmp_path / "run.mcap"))
+    assert 0.0 < cpu and wall > 0.0, (cpu, wall)
     _same_run(run, load_run(tmp_path / "run.mcap"))
     if scenario == "initial_out_of_bound":
         assert run.scores["diverged_at_s"] is not None
