@@ -264,11 +264,6 @@ def main(argv: list[str] | None = None) -> int:
                 adaptive[name] = adaptive_extremes(args.out / "runs" / name / "ppc.mcap")
         # every scenario's runs queued at once: the workers never wait between scenarios
         queued = [_submit(pool, r) for r in runs] if pool is not None else []
-        xcheck = resolve(cross_check_scenario(), controllers=["ppc"],
-                         duration_s=args.cross_check_s,
-                         output_dir=str(args.out / "runs" / "xcheck"))
-        # the cross-check's graph waits on DDS more than it computes: beside the run workers
-        same = _cross_check(xcheck, args.backend, leases, console) if pool is not None else None
         for i, (name, r) in enumerate(zip(names, runs)):
             out = Path(r.output_dir)
             if pool is not None:
@@ -281,8 +276,10 @@ def main(argv: list[str] | None = None) -> int:
             # scored (figures drawn in the pool) while the next scenario runs
             scoring.append(scorer.submit(_score, name, ran, out, args.out, summaries,
                                          adaptive, console, pool))
-        if same is None:
-            same = _cross_check(xcheck, args.backend, leases, console)
+        xcheck = resolve(cross_check_scenario(), controllers=["ppc"],
+                         duration_s=args.cross_check_s,
+                         output_dir=str(args.out / "runs" / "xcheck"))
+        same = _cross_check(xcheck, args.backend, leases, console)
         for future in scoring:
             future.result()()                  # scored; then its figures, once drawn
         identical = same["processes"] == same[args.backend]
