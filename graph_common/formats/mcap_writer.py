@@ -19,9 +19,10 @@ the file writes release the GIL, and the closed loop releases it too (``jit_nogi
 simulation of the next block runs meanwhile. At most
 :data:`PENDING_CHUNKS` tasks wait (what a killed process loses beyond what is on disk: up to
 that many chunks, or blocks); an error of the thread (a full disk) is raised by the next call.
-zstd level -1 (zstd's fastest) with the zstd frame's own content checksum, and the chunks'
-``uncompressed_crc`` 0 ("not computed", as the MCAP specification allows): every zstd decoder
-checks the frame checksum instead (figures of the choice: ``docs/benchmarks.md``).
+zstd level -1 (a fast level: the lower, the faster and the larger the file) with the zstd
+frame's own content checksum, and the chunks' ``uncompressed_crc`` 0 ("not computed", as the
+MCAP specification allows): every zstd decoder checks the frame checksum instead (figures of
+the choice: ``docs/benchmarks.md``).
 """
 from __future__ import annotations
 
