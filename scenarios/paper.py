@@ -30,7 +30,6 @@ import time
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
-from typing import NamedTuple
 
 from scenarios import command
 
@@ -249,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     folder.kept = True                             # the report's folder stays
     prepare_runs(args.out)
     summaries, adaptive = {}, {}
-    ran_all: list[_Timed] = []        # the reproduction's runs (not the cross-check's)
+    runs_cpu: list[float] = []        # each run worker's run's compute (not the cross-check's)
     leases = [lease_domain() for _ in range(max(1, args.jobs))]
     scorer, scoring = ThreadPoolExecutor(1, "scoring"), []
     # in-process runs go to a pool of run workers that live through the whole reproduction, so
@@ -270,8 +269,7 @@ def main(argv: list[str] | None = None) -> int:
                 ran = _run_in_pool(queued[i], r, out, console)
             else:
                 ran = _Ran(run_all(r, out, args.backend, leases, console))
-                ran.timed = [_Timed(o.controller, None) for o in ran.outcomes]
-            ran_all += ran.timed
+            runs_cpu += ran.cpu_s
             _completed(ran.outcomes)
             # scored (figures drawn in the pool) while the next scenario runs
             scoring.append(scorer.submit(_score, name, ran, out, args.out, summaries,
@@ -299,12 +297,11 @@ def main(argv: list[str] | None = None) -> int:
     summaries = {n: summaries[n] for n in SCENARIOS}       # in the table's order
     write_report(args.out, summaries, adaptive, args)
     console.print(escape(f"report: {args.out / 'report.md'}"))
-    cpu = [o.cpu_s for o in ran_all]
-    if cpu and all(c is not None for c in cpu):
-        wall = time.monotonic() - started
-        console.print(escape(f"the {len(cpu)} runs' compute: {sum(cpu):.1f} CPU-s (each run's "
+    if runs_cpu:                       # measured by the run workers (the inprocess backend)
+        wall, cpu = time.monotonic() - started, sum(runs_cpu)
+        console.print(escape(f"the {len(runs_cpu)} runs' compute: {cpu:.1f} CPU-s (each run's "
                              f"process time in its worker, recording included); this command: "
-                             f"{wall:.1f} s wall, {wall / sum(cpu):.2f} of it"), highlight=False)
+                             f"{wall:.1f} s wall, {wall / cpu:.2f} of it"), highlight=False)
     return 0
 
 
@@ -323,7 +320,8 @@ def _record_one(r, controller: str, mcap: str):
     """One in-process run in a pool worker, scored there as it is recorded (``record``'s
     ``scored``: the Run that reading the file back would give): (status, wall seconds,
     message, the :class:`Run` or None (the scoring then reads the file and says why), the
-    PC's :func:`adaptive_extremes` or None, the run's compute: :class:`_Timed`'s)."""
+    PC's :func:`adaptive_extremes` or None, the run's compute: the worker's process time
+    [CPU-s], all its threads, from the start of the run to its recording closed and scored)."""
     scored: list = []
     cpu0 = time.process_time()
     try:
@@ -340,24 +338,16 @@ def _record_one(r, controller: str, mcap: str):
     return status, wall, message, (scored or [None])[0], extremes, cpu
 
 
-class _Timed(NamedTuple):
-    """A run's compute: the process time [CPU-s] of its worker (all its threads) from the
-    start of the run to its recording closed and scored; None where not measured (a run of
-    a graph backend)."""
-
-    controller: str
-    cpu_s: float | None
-
-
 @dataclasses.dataclass
 class _Ran:
     """A scenario's runs: their outcomes, what the run workers read of them (recording ->
-    Run), the PC's adaptive extremes (None: read here) and each run's compute."""
+    Run), the PC's adaptive extremes (None: read here) and each run's compute as its run
+    worker measured it (:func:`_record_one`; none for a graph backend's runs)."""
 
     outcomes: list
     loaded: dict = dataclasses.field(default_factory=dict)
     extremes: tuple | None = None
-    timed: list = dataclasses.field(default_factory=list)
+    cpu_s: list = dataclasses.field(default_factory=list)
 
 
 def _submit(pool, r) -> dict:
@@ -375,7 +365,7 @@ def _run_in_pool(futures: dict, r, out: Path, console: Console) -> _Ran:
     ran = _Ran([])
     for c in r.controllers:
         status, wall, message, run, extremes, cpu = futures[c].result()
-        ran.timed.append(_Timed(c, cpu))
+        ran.cpu_s.append(cpu)
         console.print(escape(f"{label(c)}: {status} in {wall:.1f} s (in-process run worker)"),
                       highlight=False)
         ran.outcomes.append(RunOutcome(c, recording_path(out, c), status, wall, message))

@@ -110,9 +110,10 @@ def warm_units(r: Resolved, names: list[str], loops: bool) -> int:
 def warm_up(r: Resolved, controllers: list[str], loops: bool, helper=None) -> WarmUp:
     """Kernels of resolved scenario ``r`` for ``controllers``: plant, faults, laws, and the
     compiled closed loops when ``loops`` (the in-process backend). ``helper``: a function
-    that compiles a list of units in another process meanwhile and returns what it compiled
-    (None: it could not; its units are then compiled here), used when the cache has no
-    compiled kernel yet."""
+    that starts compiling a list of units in another process and returns a function that
+    waits for it and gives how many kernels it compiled (None: it could not; its units are
+    then compiled here, as :func:`compile_beside` does), used when the cache has no compiled
+    kernel yet."""
     t0 = time.monotonic()
     names = units(r, controllers)
     mine, theirs = share(names) if helper is not None and not compiling.has_compiled_code() \
