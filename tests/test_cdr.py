@@ -104,6 +104,11 @@ def test_row_stamps_read_back_the_stamps_written_into_rows():
     rows = cdr.template_rows(cdr.encode_joint_state(0, rc.JOINT_NAMES, (1.0, 2.0, 3.0)), t)
     assert np.array_equal(cdr.row_stamps(rows), t)
     assert np.array_equal(cdr.row_stamps(cdr.encode_clocks(t)), t)
+    # blocks of rows one after the other, and rows that are views inside wider records
+    assert np.array_equal(cdr.row_stamps([rows[:2], rows[2:3], rows[3:]]), t)
+    wide = np.zeros((len(t), rows.shape[1] + 31), dtype=np.uint8)
+    wide[:, 31:] = rows
+    assert np.array_equal(cdr.row_stamps([wide[:4, 31:], wide[4:, 31:]]), t)
     assert [cdr.stamp_ns(bytes(r)) for r in rows] == list(t)
 
 

@@ -130,6 +130,69 @@ def test_a_message_trailing_past_the_scored_samples_is_refused_by_name(tmp_path,
         list(blocks)
 
 
+def test_the_aligned_blocks_are_those_of_a_whole_file_alignment(tmp_path, monkeypatch):
+    """The streamed alignment, whatever each topic does, is the alignment of the whole file
+    on the /joint_states stamps (a row where a topic has a message at that stamp, NaN where
+    it has none): a topic one sample behind in the file (the lock-step case), one that
+    misses stamps, one with messages at stamps /joint_states does not have, one that comes
+    in a different order. (Small blocks, trail and reading groups, so that a small file has
+    many; every block must match, the lock-step ones and the others.)"""
+    from mcap.writer import Writer
+
+    from graph_common.formats import mcap_reader
+    from scenarios.analysis import scoring
+    monkeypatch.setattr(scoring, "BLOCK", 1000)
+    monkeypatch.setattr(scoring, "TRAIL", 100)
+    monkeypatch.setattr(mcap_reader, "GROUP", 300)
+    n = 5000
+    stamps = np.arange(n, dtype=np.int64) * 1000
+    rng = np.random.default_rng(7)
+    values = {t: rng.normal(size=(n, 3)) for t in (rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
+                                                   rc.TOPIC_APPLIED_EFFORT)}
+    missing = {int(k) for k in rng.choice(n, 60, replace=False)}
+    swapped = {int(k) for k in rng.choice(n - 1, 40, replace=False)}
+    path = tmp_path / "mixed.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=8192)
+        w.start("ros2", "test")
+        sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", b"")
+        ch = {t: w.register_channel(t, "cdr", sid) for t in (rc.TOPIC_JOINT_STATES, *values)}
+
+        def put(topic, k, stamp=None, **arrays):
+            t = int(stamps[k]) if stamp is None else stamp
+            w.add_message(ch[topic], t, cdr.encode_joint_state(t, rc.JOINT_NAMES, **arrays), t)
+        for k in range(n):
+            put(rc.TOPIC_JOINT_STATES, k, position=tuple(stamps[k] + np.arange(3.0)),
+                velocity=(1.0, 2.0, 3.0))
+            if k >= 1:                                   # one sample behind, every sample
+                put(rc.TOPIC_EFFORT_COMMAND, k - 1,
+                    effort=tuple(values[rc.TOPIC_EFFORT_COMMAND][k - 1]))
+            if k not in missing:
+                put(rc.TOPIC_REFERENCE, k, position=tuple(values[rc.TOPIC_REFERENCE][k]))
+            if k % 250 == 3:                             # a stamp that is no sample
+                put(rc.TOPIC_APPLIED_EFFORT, k, stamp=int(stamps[k]) + 500, effort=(9.0,) * 3)
+            if k - 1 in swapped or k in swapped:         # samples k, k + 1 in reverse order
+                if k in swapped:
+                    continue
+                order = (k, k - 1)
+            else:
+                order = (k,)
+            for j in order:
+                put(rc.TOPIC_APPLIED_EFFORT, j, effort=tuple(values[rc.TOPIC_APPLIED_EFFORT][j]))
+        put(rc.TOPIC_EFFORT_COMMAND, n - 1, effort=tuple(values[rc.TOPIC_EFFORT_COMMAND][n - 1]))
+        w.finish()
+    _, blocks = scoring._aligned_blocks(path, rc.TOPIC_CONTROLLER_DIAGNOSTICS)
+    got = [np.concatenate(c) for c in zip(*blocks)]
+    want = {t: v.copy() for t, v in values.items()}
+    want[rc.TOPIC_REFERENCE][sorted(missing)] = np.nan
+    assert np.array_equal(got[0], stamps)
+    assert np.array_equal(got[1], stamps[:, None] + np.arange(3.0))
+    for topic, col in zip((rc.TOPIC_REFERENCE, rc.TOPIC_EFFORT_COMMAND,
+                           rc.TOPIC_APPLIED_EFFORT), got[3:6]):
+        assert np.array_equal(col, want[topic], equal_nan=True), topic
+    assert np.isnan(got[6]).all()                    # no diagnostics recorded
+
+
 def test_a_scoring_out_of_memory_is_said_as_such_and_never_as_a_damaged_file(monkeypatch,
                                                                              recordings):
     """MemoryError while a chunk decompresses is not "chunk data does not decompress": it

@@ -266,12 +266,14 @@ def marker_array_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
-def row_stamps(rows: np.ndarray) -> np.ndarray:
-    """The stamps [ns] (int64) of message rows ``rows`` (uint8 (N, size), each a message whose
-    stamp is its first field, bytes 4..12): the inverse of :func:`stamp_fields`."""
-    sec = np.ascontiguousarray(rows[:, 4:8]).view("<i4")[:, 0].astype(np.int64)
-    nsec = np.ascontiguousarray(rows[:, 8:12]).view("<u4")[:, 0].astype(np.int64)
-    return sec * 1_000_000_000 + nsec
+def row_stamps(rows: np.ndarray | list[np.ndarray]) -> np.ndarray:
+    """The stamps [ns] (int64) of message rows ``rows`` (uint8 (N, size), or a list of such
+    blocks, their rows one after the other; each row a message whose stamp is its first
+    field, bytes 4..12): the inverse of :func:`stamp_fields`."""
+    blocks = rows if isinstance(rows, list) else [rows]
+    stamp = np.concatenate([b[:, 4:12] for b in blocks]).view("<u4")   # sec (int32), nanosec
+    sec = stamp[:, 0].view("<i4").astype(np.int64)
+    return sec * 1_000_000_000 + stamp[:, 1].astype(np.int64)
 
 
 def fill_rows(rows: np.ndarray, at: int, stamp: tuple[np.ndarray, np.ndarray], fields) -> None:

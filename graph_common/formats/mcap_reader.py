@@ -169,22 +169,35 @@ def _gather(body: bytes, raw: bytes, ci, blocks: dict[int, list]) -> None:
             continue
         pairs = np.frombuffer(raw, dtype="<u8", count=nbytes // 8, offset=rel + 15)
         offs = np.sort(pairs[1::2]).astype(np.int64)
-        lens = _rows_at(data, offs + 1, 8).copy().view("<u8")[:, 0]
-        if np.all(lens == lens[0]):
-            blocks[cid].append(_rows_at(data, offs + MESSAGE_HEADER_SIZE, int(lens[0]) - 22))
+        stride = _stride(offs)
+        if stride:                   # the records' lengths read in place
+            lens = np.ndarray((len(offs),), "<u8", data, int(offs[0]) + 1, (stride,))
+        else:
+            lens = _rows_at(data, offs + 1, 8, 0).copy().view("<u8")[:, 0]
+        if np.all(lens == lens[0]):   # copied here, while the chunk is in this core's cache
+            blocks[cid].append(np.ascontiguousarray(
+                _rows_at(data, offs + MESSAGE_HEADER_SIZE, int(lens[0]) - 22, stride)))
         else:
             blocks[cid].append([body[o + MESSAGE_HEADER_SIZE:o + 9 + int(n)]
                                 for o, n in zip(offs, lens)])
 
 
-def _rows_at(data: np.ndarray, starts: np.ndarray, size: int) -> np.ndarray:
+def _stride(starts: np.ndarray) -> int:
+    """The spacing of ``starts`` when they are evenly spaced (messages of fixed-size topics
+    interleave at one stride; one start: 1), else 0."""
+    if len(starts) < 2:
+        return 1
+    stride = int(starts[1] - starts[0])
+    return stride if stride > 0 and np.all(np.diff(starts) == stride) else 0
+
+
+def _rows_at(data: np.ndarray, starts: np.ndarray, size: int, stride: int) -> np.ndarray:
     """Rows ``data[s:s + size]`` for each start: a strided view when the starts are evenly
-    spaced (messages of fixed-size topics interleave at one stride), else gathered."""
-    n = len(starts)
-    stride = int(starts[1] - starts[0]) if n > 1 else size
-    if stride >= size and (n == 1 or np.all(np.diff(starts) == stride)):
+    spaced ``stride`` apart (:func:`_stride`) and their rows do not overlap, else gathered."""
+    if stride and (stride >= size or len(starts) == 1):
         base = data[int(starts[0]):]
-        return np.lib.stride_tricks.as_strided(base, (n, size), (stride, 1), writeable=False)
+        return np.lib.stride_tricks.as_strided(base, (len(starts), size), (stride, 1),
+                                               writeable=False)
     return data[starts[:, None] + np.arange(size)]
 
 
@@ -256,13 +269,14 @@ def _tape(blocks: list, diag: bool) -> JointStateTape | DiagnosticsTape:
     uniform = all(isinstance(b, np.ndarray) and b.shape[1] == size for b in blocks) and all(
         layout(b[-1].tobytes())[1] == arrays for b in (blocks[len(blocks) // 2], blocks[-1]))
     if uniform:
-        whole = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
-
-        def column(lo: int, hi: int) -> np.ndarray:       # contiguous (N, hi - lo) bytes
-            return np.ascontiguousarray(whole[:, lo:hi])
-        stamps = row_stamps(whole)
+        def column(lo: int, hi: int, dtype: str) -> np.ndarray:
+            """Bytes lo..hi of every row as (N, (hi - lo) / size of dtype) values: one copy
+            of those bytes alone, from the blocks' rows where they are."""
+            parts = [b[:, lo:hi] for b in blocks]     # bytes: no unaligned float copy
+            return (parts[0].copy() if len(parts) == 1 else np.concatenate(parts)).view(dtype)
+        stamps = row_stamps(blocks)
         n = len(stamps)
-        cols = [column(o, o + 8 * k).view("<f8") if k else np.zeros((n, 0)) for o, k in arrays]
+        cols = [column(o, o + 8 * k, "<f8") if k else np.zeros((n, 0)) for o, k in arrays]
     else:
         items = [bytes(r) if isinstance(b, np.ndarray) else r for b in blocks for r in b]
         if diag:
