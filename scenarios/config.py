@@ -44,11 +44,12 @@ GRAPH_TOPICS = frozenset({*conventions.TOPIC_WRITERS, conventions.TOPIC_PARAMETE
                           conventions.TOPIC_ROSOUT, conventions.TOPIC_TF,
                           conventions.TOPIC_TF_STATIC})
 #: Bounds on one run, refused above unless allowed (``--allow-large``): samples per controller
-#: (an hour and a bit at 5 kHz: a recording holds ~270 bytes per sample, and the disk it needs
-#: is checked before anything starts; scoring's memory does not grow with a run) and plant
-#: steps (substeps x samples).
+#: (an hour and a bit at 5 kHz: the disk its recording needs is checked before anything starts;
+#: scoring's memory does not grow with a run) and plant steps (substeps x samples).
 MAX_SAMPLES = 20_000_000
-BYTES_PER_SAMPLE = 270
+#: What a recording takes on disk per sample [bytes], at most, for the disk check: more than
+#: any shipped scenario's laws record (tested; noisy sensors compress least).
+BYTES_PER_SAMPLE = 400
 MAX_STEPS = 50_000_000
 MAX_SUBSTEPS = 1000
 MAX_WATCHDOG_S = 3600.0

@@ -58,6 +58,44 @@ def test_a_full_disk_is_one_line_before_anything_is_made(tmp_path, capsys, monke
     assert ("NUMBA_CACHE_DIR" in line) == (full == "cache"), line
 
 
+def _shipped_runs() -> list[tuple[str, str]]:
+    from scenarios.config import SCENARIO_DIR, load_scenario, resolve
+    return [(f.name, c) for f in sorted(SCENARIO_DIR.glob("*.yaml"))
+            for c in resolve(load_scenario(f), output_dir="unused").controllers]
+
+
+@pytest.mark.parametrize("scenario", sorted({s for s, _ in _shipped_runs()}))
+def test_the_disk_check_reserves_what_a_recording_takes(tmp_path, scenario):
+    """Every law of every shipped scenario records at most BYTES_PER_SAMPLE a sample (the
+    bytes 2 s more of the run add to its file: what a long run's file grows by), so the disk
+    check before a run never reserves too little. A run that diverges early is judged by the
+    samples it recorded."""
+    from scenarios.backends.inprocess import record
+    from scenarios.config import BYTES_PER_SAMPLE, SCENARIO_DIR, load_scenario, resolve
+    s = load_scenario(SCENARIO_DIR / scenario)
+    for name, controller in _shipped_runs():
+        if name != scenario:
+            continue
+        sizes = []
+        for seconds in (1.0, 3.0):
+            r = resolve(s, controllers=[controller], duration_s=seconds, output_dir=str(tmp_path))
+            path = tmp_path / f"{controller}_{seconds}.mcap"
+            record(r, controller, path)
+            counts = _samples(path)
+            sizes.append((counts, path.stat().st_size))
+        (n1, b1), (n2, b2) = sizes
+        if n2 > n1:
+            assert (b2 - b1) / (n2 - n1) <= BYTES_PER_SAMPLE, (scenario, controller,
+                                                               (b2 - b1) / (n2 - n1))
+
+
+def _samples(path: Path) -> int:
+    """The /joint_states messages of a recording: its samples."""
+    from graph_common import conventions as rc
+    from graph_common.formats.mcap_reader import topic_counts
+    return topic_counts(path)[rc.TOPIC_JOINT_STATES]
+
+
 PD_LAW = """
 from ppc_controller_node.plugin import PluginLaw
 
