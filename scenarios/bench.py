@@ -29,6 +29,7 @@ from scenarios.backends._domain import lease_domain
 from scenarios.backends.inprocess import record, simulate
 from scenarios.backends.orchestrator import run_one
 from scenarios.config import SCENARIO_DIR, find_scenario, load_scenario, resolve
+from scenarios.command import summary
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -117,7 +118,7 @@ def main_command_rate(env: dict[str, str]) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
+    ap = argparse.ArgumentParser(description=summary(__doc__))
     ap.add_argument("--samples", type=int, default=20000)
     ap.add_argument("--rate", type=float, default=5000.0)
     ap.add_argument("--no-main", action="store_true", help="skip the main command")

@@ -19,6 +19,7 @@ import time
 
 from puma_sim_node import plant
 from puma_sim_node.model import NOMINAL
+from scenarios.command import summary
 
 
 def us_per_step(substeps: int, friction: bool, steps: int, repeats: int = 5) -> float:
@@ -59,7 +60,7 @@ def _plain_python(steps: int) -> list[float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").partition("\n")[0])
+    ap = argparse.ArgumentParser(description=summary(__doc__))
     ap.add_argument("--steps", type=int, default=20000)
     args = ap.parse_args()
     result = {}

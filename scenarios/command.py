@@ -136,6 +136,12 @@ class PipeSafe:
         return getattr(self._stream, name)
 
 
+def summary(doc: str | None) -> str:
+    """The first paragraph of a command's module docstring ``doc``, on one line: its --help
+    description (a whole sentence, not the docstring's first line)."""
+    return " ".join((doc or "").strip().split("\n\n")[0].split())
+
+
 class Parser(argparse.ArgumentParser):
     """argparse, with a refusal as :class:`Refused` (one line, no usage block, exit 2 at the
     :func:`boundary`)."""

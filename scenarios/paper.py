@@ -97,8 +97,10 @@ def _e(x) -> str:
 
 
 def ppb_cell(r: dict) -> str:
-    """"yes" / "no", and in the same cell, when the run needed more torque than the PUMA 560
-    has, how much more."""
+    """"yes" / "no" ("n/a": the run ended before Ts), and in the same cell, when the run
+    needed more torque than the PUMA 560 has, how much more."""
+    if r["ppb_satisfied"] is None:
+        return "n/a"
     x = torque_ratio(r)
     over = x is not None and x > 1.0
     if r["ppb_satisfied"]:
@@ -193,12 +195,13 @@ def _scenario_names(text: str) -> list[str]:
 
 
 def _arguments(argv: list[str] | None) -> argparse.Namespace:
-    ap = Parser(prog="paper.py", description=(__doc__ or "").partition("\n")[0])
+    ap = Parser(prog="paper.py", description=command.summary(__doc__))
     ap.add_argument("--out", type=Path, default=Path("report"))
     ap.add_argument("--backend", choices=BACKENDS, default="inprocess")
     ap.add_argument("--jobs", type=whole(1, 64, "a whole number"), default=2)
     ap.add_argument("--duration", type=number(0.0, 1e7, "a horizon [s]", low_open=True),
-                    help="override every horizon (quick looks only)")
+                    help="override every horizon (quick looks only; longer than the "
+                         "scenarios' settling time Ts, which the report judges after)")
     ap.add_argument("--cross-check-s", type=number(0.0, 1e4, "a horizon [s]", low_open=True),
                     default=CROSS_CHECK_S,
                     help="horizon of the process-graph cross-check of scenario 'fault' with "
@@ -225,6 +228,21 @@ def _kept(out: Path, names: list[str], why: str) -> None:
                               f"it does not run): --out the folder of a whole reproduction")
 
 
+def _judged_after_ts(runs, duration_s: float | None) -> None:
+    """Refused, naming the scenario, where ``--duration`` (``duration_s``; None: the
+    scenarios' own horizons) ends a run at or before its scenario's settling time Ts: the
+    report's claims and its bound columns are about ‖e1‖ after Ts, which such a run never
+    reaches."""
+    if duration_s is None:
+        return
+    for r in runs:
+        if r.duration_s <= r.bound.settling_time_s:
+            raise Refused(f"--duration {duration_s:g}: the runs of scenario '{r.name}' would "
+                          f"end before its settling time Ts = {r.bound.settling_time_s:g} s, "
+                          f"and the report judges ‖e1‖ after Ts: give more than "
+                          f"{max(x.bound.settling_time_s for x in runs):g} s")
+
+
 @command.boundary
 def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
@@ -242,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = tuple(resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=args.duration,
                          output_dir=str(args.out / "runs" / name), controllers=ORDER)
                  for name in names)
+    _judged_after_ts(runs, args.duration)
     preflight.require(preflight.Needs(runs=runs, backend=args.backend))
     console = command.console()
     folder = OutputFolder(args.out)

@@ -43,7 +43,7 @@ _rtf = command.number(0.0, 1e6, low_open=True)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = Parser(prog="run.py", description=(__doc__ or "").partition("\n")[0])
+    ap = Parser(prog="run.py", description=command.summary(__doc__))
     ap.add_argument("scenario", nargs="?", help="scenario file, or its name in scenarios/")
     ap.add_argument("--controllers", type=controller_list,
                     help=f"comma-separated subset of {','.join(LAWS)}, or plug-in laws as "

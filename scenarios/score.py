@@ -30,7 +30,7 @@ from scenarios.config import folder_problem, not_a_file
 
 @command.boundary
 def main(argv: list[str] | None = None) -> int:
-    ap = Parser(prog="score.py", description="Score MCAP recordings of scenario runs.")
+    ap = Parser(prog="score.py", description=command.summary(__doc__))
     ap.add_argument("files", nargs="+", type=Path)
     ap.add_argument("--out", type=Path,
                     help="output folder (default: rescored/ beside the first file)")

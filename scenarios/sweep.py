@@ -217,7 +217,7 @@ def _scenario_list(text: str) -> list[str]:
 
 
 def _arguments(argv: list[str] | None) -> argparse.Namespace:
-    ap = Parser(prog="sweep.py", description=(__doc__ or "").partition("\n")[0])
+    ap = Parser(prog="sweep.py", description=command.summary(__doc__))
     ap.add_argument("kind", choices=["severity", "montecarlo", "initial_montecarlo", "search",
                                      "horizon", "sensors", "sensor_montecarlo", *STUDIES])
     ap.add_argument("--controllers", type=controller_list,

@@ -132,7 +132,7 @@ def study(law: str, trials: int, seed: int) -> dict:
 
 @command.boundary
 def main(argv: list[str] | None = None) -> int:
-    ap = Parser(prog="tune.py", description=(__doc__ or "").partition("\n")[0])
+    ap = Parser(prog="tune.py", description=command.summary(__doc__))
     ap.add_argument("--trials", type=whole(1, 100_000, "a whole number"), default=60)
     ap.add_argument("--seed", type=whole(0, 2 ** 32 - 1, "a seed"), default=0)
     ap.add_argument("--laws", default=",".join(TUNED))

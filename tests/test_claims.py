@@ -55,6 +55,34 @@ def test_the_committed_report_and_claims_are_those_the_code_renders_from_the_com
         assert (out / name).read_text() == (REPORT / name).read_text(), name
 
 
+def test_the_report_renders_from_runs_without_the_values_after_ts(tmp_path):
+    """Runs that give no value after Ts (each run's bound columns None, as a run that
+    diverged before Ts gives them) still make a whole report: "—" where a number is missing,
+    never a template error."""
+    import shutil
+    import types
+    from scenarios.paper import write_report
+    out = tmp_path / "report"
+    shutil.copytree(REPORT, out, ignore=shutil.ignore_patterns("runs", "*.png"))
+    bare = copy.deepcopy(SUMMARIES)
+    for doc in bare.values():
+        for r in doc["runs"]:
+            r.update(max_error_norm_after_settling_rad=None, ppb_satisfied=None,
+                     rms_after_settling_rad=[None] * 3)
+    write_report(out, bare, ADAPTIVE, types.SimpleNamespace(backend="inprocess", duration=None))
+    text = (out / "report.md").read_text()
+    assert "largest max ‖e1‖ after Ts under backlash is — rad" in text
+
+
+def test_most_is_the_largest_number_and_none_when_there_is_none():
+    assert cl.most([None, 2.0, 1, None]) == 2.0
+    assert cl.most([None, None]) is None and cl.most([]) is None
+    assert cl.most([1.0, float("inf")]) == float("inf")
+    nan = cl.most([float("nan"), 3.0])
+    assert nan != nan
+    assert cl.environment().from_string("{{ [none, none] | most | e }}").render() == "—"
+
+
 def test_every_verdict_the_findings_log_names_is_the_committed_claims():
     """docs/findings.md types no verdict: each it states names its claim (`key` holds / does
     not hold), and each is what report/claims.json says of that claim."""

@@ -136,6 +136,38 @@ def test_paper_only_on_a_fresh_folder_names_what_it_would_read(tmp_path):
         assert not out.exists()
 
 
+HELPED = {"run": "scenarios/run.py", "sweep": "scenarios/sweep.py", "tune": "scenarios/tune.py",
+          "paper": "scenarios/paper.py", "experiments": "scenarios/analysis/experiments.py",
+          "bench": "scenarios/bench.py", "bench_plant": "scenarios/bench_plant.py",
+          "score": "scenarios/score.py"}
+
+
+@pytest.mark.parametrize("command", list(HELPED))
+def test_help_opens_with_the_commands_whole_first_paragraph(tmp_path, command):
+    """--help describes the command by the whole first paragraph of its docstring (not its
+    first line, which may stop mid-sentence), and exits 0."""
+    import ast
+    path = ROOT / HELPED[command]
+    doc = ast.get_docstring(ast.parse(path.read_text()))
+    first = " ".join(doc.split("\n\n")[0].split())
+    argv = ["-m", "scenarios.analysis.experiments"] if command == "experiments" else [str(path)]
+    p = _run([*argv, "--help"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert first in " ".join(p.stdout.split()), (first, p.stdout)
+
+
+@pytest.mark.parametrize("seconds", ["0.2", "5"])
+def test_paper_refuses_a_horizon_that_ends_before_ts(tmp_path, seconds):
+    """The report judges ‖e1‖ after Ts (5 s): a --duration up to Ts is one line naming Ts,
+    before anything is made."""
+    out = tmp_path / "out"
+    p = _run([str(ROOT / "scenarios/paper.py"), "--duration", seconds, "--out", str(out)],
+             tmp_path)
+    line = _one_line_refusal(p)
+    assert f"--duration {seconds}" in line and "Ts = 5 s" in line, line
+    assert not out.exists()
+
+
 def test_every_check_is_listed_by_run_check(tmp_path):
     from scenarios.preflight import CHECKS
     p = _run([str(ROOT / "scenarios/run.py"), "--check", "normal"], tmp_path)

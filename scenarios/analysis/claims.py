@@ -157,16 +157,29 @@ def number(x) -> str:
     return f"{x:.3g}"
 
 
+def most(values) -> float | None:
+    """The largest of ``values`` that are numbers, None (shown as —) when none is: their None
+    entries (a run too short to have the value) skipped; NaN if one of them is NaN."""
+    found = [x for x in values if isinstance(x, (int, float)) and not isinstance(x, bool)]
+    if not found:
+        return None
+    return math.nan if any(x != x for x in found) else max(found)
+
+
 def _outcome(r: dict) -> str:
-    """A run as a cell: diverged at [s], kept or lost (its bound after Ts)."""
+    """A run as a cell: diverged at [s], kept or lost (its bound after Ts; n/a: it ended
+    before Ts)."""
     if r["diverged_at_s"] is not None:
         return f"diverged {number(r['diverged_at_s'])}"
-    return "kept" if r["ppb_satisfied"] else "lost"
+    return "n/a" if r["ppb_satisfied"] is None else "kept" if r["ppb_satisfied"] else "lost"
 
 
 def _yes(r: dict | None) -> str:
-    """A run's bound after Ts as a cell: yes, no, or — for no run."""
-    return "—" if r is None else "yes" if r["ppb_satisfied"] else "no"
+    """A run's bound after Ts as a cell: yes, no, n/a (the run ended before Ts), or — for no
+    run."""
+    if r is None:
+        return "—"
+    return "n/a" if r["ppb_satisfied"] is None else "yes" if r["ppb_satisfied"] else "no"
 
 
 def _over(x: float | None) -> str:
@@ -176,13 +189,13 @@ def _over(x: float | None) -> str:
 
 def environment() -> jinja2.Environment:
     """The report's templates (``templates/``): undefined names are errors; filters ``e``
-    (:func:`number`), ``g`` (a number as ``format(x, "g")``), ``khz`` (a rate in Hz as kHz),
-    ``label`` (a law's name in tables), ``outcome``, ``yes`` and ``over`` (a run, a run's
-    bound and a torque ratio as table cells)."""
+    (:func:`number`), ``most`` (:func:`most`), ``g`` (a number as ``format(x, "g")``), ``khz``
+    (a rate in Hz as kHz), ``label`` (a law's name in tables), ``outcome``, ``yes`` and
+    ``over`` (a run, a run's bound and a torque ratio as table cells)."""
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES),
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
                              trim_blocks=True, lstrip_blocks=True, autoescape=False)
-    env.filters.update(e=number, g=lambda x: f"{x:g}", khz=lambda x: f"{x / 1000:g}",
+    env.filters.update(e=number, most=most, g=lambda x: f"{x:g}", khz=lambda x: f"{x / 1000:g}",
                        label=label, outcome=_outcome, yes=_yes, over=_over)
     return env
 

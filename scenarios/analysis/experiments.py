@@ -127,7 +127,7 @@ def instability(duration_s: float = 60.0, workers: int | None = None) -> dict:
 
 @command.boundary
 def main(argv: list[str] | None = None) -> int:
-    ap = Parser(prog="experiments", description=(__doc__ or "").partition("\n")[0])
+    ap = Parser(prog="experiments", description=command.summary(__doc__))
     ap.add_argument("--out", type=Path, default=Path("report/sweeps"))
     ap.add_argument("--duration", type=number(0.0, 1e7, "a horizon [s]", low_open=True),
                     default=60.0)

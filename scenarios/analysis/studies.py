@@ -91,10 +91,10 @@ def summarize_limit(results: list[dict]) -> list[dict]:
 
 
 def outcome_of(r: dict) -> str:
-    """kept (the bound after Ts), lost, or diverged."""
+    """kept (the bound after Ts), lost, diverged, or n/a (the run ended before Ts)."""
     if r["diverged_at_s"] is not None:
         return "diverged"
-    return "kept" if r["ppb_satisfied"] else "lost"
+    return "n/a" if r["ppb_satisfied"] is None else "kept" if r["ppb_satisfied"] else "lost"
 
 
 #: offsets on q2 [rad] and rates [Hz] of the offset x rate map
