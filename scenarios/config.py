@@ -294,6 +294,22 @@ def _check_size(s: Scenario, allow_large: bool) -> None:
                             f"{MAX_STEPS:.3g}; --allow-large runs it anyway")
 
 
+def ends_before_ts(duration_s: float | None, bounds: dict[str, Bound]) -> str | None:
+    """Why ``--duration`` ``duration_s`` [s] (None: the scenarios' own horizons) cannot serve
+    a command that judges runs of the scenarios of ``bounds`` (name -> its :class:`Bound`) by
+    ‖e1‖ after Ts, in one line, or None: it ends a run at or before its scenario's settling
+    time Ts, which such a run never reaches (its bound columns are n/a, not "lost")."""
+    if duration_s is None or not bounds:
+        return None
+    for name, b in bounds.items():
+        if duration_s <= b.settling_time_s:
+            longest = max(x.settling_time_s for x in bounds.values())
+            return (f"--duration {duration_s:g}: the runs of scenario '{name}' would end "
+                    f"before its settling time Ts = {b.settling_time_s:g} s, and they are "
+                    f"judged by ‖e1‖ after Ts: give more than {longest:g} s")
+    return None
+
+
 def folder_problem(folder: str | Path) -> str | None:
     """Why ``folder`` cannot be made and written, in one line (None: it can); nothing is
     created to find that out."""

@@ -51,7 +51,7 @@ from scenarios.analysis.tasks import SCENARIOS
 from scenarios.backends.inprocess import record
 from scenarios.backends.orchestrator import BACKENDS, RunOutcome, recording_path
 from scenarios.command import Failed, Parser, Refused, escape, number, whole
-from scenarios.config import SCENARIO_DIR, load_scenario, resolve
+from scenarios.config import SCENARIO_DIR, ends_before_ts, load_scenario, resolve
 from graph_common.formats.mcap_reader import read_tapes
 from scenarios.jobs import FIGURE_KINDS, OutputFolder, prepare_runs, run_all, started_first
 from scenarios.analysis.summary import UNREADABLE, score_recordings, unscored
@@ -228,21 +228,6 @@ def _kept(out: Path, names: list[str], why: str) -> None:
                               f"it does not run): --out the folder of a whole reproduction")
 
 
-def _judged_after_ts(runs, duration_s: float | None) -> None:
-    """Refused, naming the scenario, where ``--duration`` (``duration_s``; None: the
-    scenarios' own horizons) ends a run at or before its scenario's settling time Ts: the
-    report's claims and its bound columns are about ‖e1‖ after Ts, which such a run never
-    reaches."""
-    if duration_s is None:
-        return
-    for r in runs:
-        if r.duration_s <= r.bound.settling_time_s:
-            raise Refused(f"--duration {duration_s:g}: the runs of scenario '{r.name}' would "
-                          f"end before its settling time Ts = {r.bound.settling_time_s:g} s, "
-                          f"and the report judges ‖e1‖ after Ts: give more than "
-                          f"{max(x.bound.settling_time_s for x in runs):g} s")
-
-
 @command.boundary
 def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
@@ -260,7 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     runs = tuple(resolve(load_scenario(SCENARIO_DIR / f"{name}.yaml"), duration_s=args.duration,
                          output_dir=str(args.out / "runs" / name), controllers=ORDER)
                  for name in names)
-    _judged_after_ts(runs, args.duration)
+    problem = ends_before_ts(args.duration, {r.name: r.bound for r in runs})
+    if problem:
+        raise Refused(problem)
     preflight.require(preflight.Needs(runs=runs, backend=args.backend))
     console = command.console()
     folder = OutputFolder(args.out)

@@ -54,7 +54,7 @@ from graph_common import compiling
 from scenarios import preflight
 from scenarios.analysis import studies
 from scenarios.command import Parser, Refused, number, numbers, whole
-from scenarios.config import SCENARIO_DIR, folder_problem
+from scenarios.config import SCENARIO_DIR, ends_before_ts, folder_problem, load_scenario
 from scenarios.jobs import controller_list
 from scenarios.analysis.tasks import (NUSSBAUMS, RATE_GRID, SCENARIOS, SEARCH_RATES, SEARCH_SCENARIOS,
                                       SEARCH_VARIANTS, SENSOR_CONDITIONS, SENSOR_MONTECARLO, column,
@@ -322,6 +322,12 @@ def main(argv: list[str] | None = None) -> int:
     compiling.prepare_cache()
     ctrls = args.controllers or list(CONTROLLERS)
     tasks = _tasks(args)
+    swept = dict.fromkeys(t["scenario"] for t in tasks
+                          if "scenario" in t and t.get("duration_s") == args.duration)
+    problem = ends_before_ts(args.duration, {
+        n: load_scenario(SCENARIO_DIR / f"{n}.yaml").bound for n in swept})
+    if problem:                                   # runs that would never reach Ts
+        raise Refused(problem)
     t0 = time.monotonic()
     every = run_tasks(tasks, args.dask, args.workers)
     failed = [r for r in every if "run_error" in r]

@@ -120,7 +120,7 @@ def test_a_duration_beyond_the_run_clock_is_one_line(tmp_path):
 
 def test_an_unreachable_dask_scheduler_is_one_line(tmp_path):
     p = _run([str(ROOT / "scenarios/sweep.py"), "severity", "--b2", "0.1", "--controllers",
-              "pid", "--duration", "0.01", "--dask", "tcp://127.0.0.1:1", "--out",
+              "pid", "--duration", "6", "--dask", "tcp://127.0.0.1:1", "--out",
               str(tmp_path / "out")], tmp_path, timeout=120)
     line = _one_line_refusal(p)
     assert "--dask tcp://127.0.0.1:1" in line, line
@@ -156,13 +156,20 @@ def test_help_opens_with_the_commands_whole_first_paragraph(tmp_path, command):
     assert first in " ".join(p.stdout.split()), (first, p.stdout)
 
 
+JUDGED_AFTER_TS = {"paper": [str(ROOT / "scenarios/paper.py")],
+                   "sweep severity": [str(ROOT / "scenarios/sweep.py"), "severity"],
+                   "sweep sensors": [str(ROOT / "scenarios/sweep.py"), "sensors"],
+                   "experiments": ["-m", "scenarios.analysis.experiments"]}
+
+
 @pytest.mark.parametrize("seconds", ["0.2", "5"])
-def test_paper_refuses_a_horizon_that_ends_before_ts(tmp_path, seconds):
-    """The report judges ‖e1‖ after Ts (5 s): a --duration up to Ts is one line naming Ts,
-    before anything is made."""
+@pytest.mark.parametrize("command", list(JUDGED_AFTER_TS))
+def test_a_command_that_judges_after_ts_refuses_a_horizon_that_ends_before_it(
+        tmp_path, command, seconds):
+    """The report, the sweeps and the experiments judge ‖e1‖ after Ts (5 s): a --duration up
+    to Ts is one line naming Ts, before anything is made."""
     out = tmp_path / "out"
-    p = _run([str(ROOT / "scenarios/paper.py"), "--duration", seconds, "--out", str(out)],
-             tmp_path)
+    p = _run([*JUDGED_AFTER_TS[command], "--duration", seconds, "--out", str(out)], tmp_path)
     line = _one_line_refusal(p)
     assert f"--duration {seconds}" in line and "Ts = 5 s" in line, line
     assert not out.exists()

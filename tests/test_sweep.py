@@ -165,7 +165,7 @@ def test_a_sweep_with_a_run_that_failed_says_so_and_keeps_the_others(procs, tmp_
     env = {**procs.env, "PYTHONPATH": f"{tmp_path}:{procs.env.get('PYTHONPATH', '')}"}
     out = tmp_path / "sw"
     p = procs.start(sweep + ["severity", "--controllers", "badlaw:Bad,pid", "--b2", "0,0.5",
-                             "--duration", "0.2", "--workers", "2", "--out", str(out)], env=env)
+                             "--duration", "6", "--workers", "2", "--out", str(out)], env=env)
     stdout, err = p.communicate(timeout=300)
     assert p.returncode == 1, stdout + err
     assert err.strip().splitlines()[-1] == (
@@ -174,7 +174,7 @@ def test_a_sweep_with_a_run_that_failed_says_so_and_keeps_the_others(procs, tmp_
     doc = json.loads((out / "severity.json").read_text())
     assert doc["run_errors"] == 2 and len(doc["results"]) == 4
     assert [r["controller"] for r in doc["results"] if "run_error" in r] == ["badlaw:Bad"] * 2
-    assert all(r["samples_run"] == 1000 and r["rms_rad"] is not None   # 0.2 s at 5 kHz
+    assert all(r["samples_run"] == 30000 and r["rms_rad"] is not None   # 6 s at 5 kHz
                for r in doc["results"] if r["controller"] == "pid")
     (out / "severity.json").write_text("[1, 2")                 # not a sweep's results
     res = subprocess.run(sweep + ["severity", "--replot", "--out", str(out)], env=env,

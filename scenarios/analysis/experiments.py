@@ -31,7 +31,7 @@ from scenarios import preflight
 from scenarios.analysis.tasks import run_tasks
 from scenarios.backends.inprocess import simulate
 from scenarios.command import Parser, Refused, number, whole
-from scenarios.config import SCENARIO_DIR, folder_problem, load_scenario, resolve
+from scenarios.config import SCENARIO_DIR, ends_before_ts, folder_problem, load_scenario, resolve
 
 #: the paper's Table 2 PC row of scenario 1 [rad]
 PAPER_PC_NORMAL = (3.58e-4, 3.73e-4, 3.77e-4)
@@ -137,6 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     problem = folder_problem(args.out)
     if problem:                                   # before the runs, not after them
         raise Refused(f"--out {args.out}: {problem}")
+    problem = ends_before_ts(args.duration, {n: load_scenario(SCENARIO_DIR / f"{n}.yaml").bound
+                                             for n in ("normal", "fault")})
+    if problem:                                   # runs judged after Ts that never reach it
+        raise Refused(problem)
     compiling.prepare_cache()
     t0 = time.monotonic()
     doc = {"differ": differ(args.duration), "instability": instability(args.duration,
