@@ -35,7 +35,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def backend_rate(backend: str, samples: int, rate_hz: float, env: dict[str, str]) -> float:
-    """Steady-state samples/s of one run, from the progress reports (start-up excluded)."""
+    """Steady-state samples/s of one run, from the progress reports (start-up excluded). A run
+    reports its progress every 0.2 s (``Progress``), so the figure resolves 0.2 s of the run's
+    wall time: give ``samples`` for 10 s or more."""
     s = dataclasses.replace(load_scenario(SCENARIO_DIR / "normal.yaml"), control_rate_hz=rate_hz)
     marks: list[tuple[float, int]] = []
     with tempfile.TemporaryDirectory(prefix="bench_") as out:
@@ -131,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
             "ring_raw_3proc": ring_rate(3, args.samples, env, raw=True),
             "ring_raw_1proc": ring_rate(1, args.samples, env, raw=True),
             "processes": backend_rate("processes", args.samples, args.rate, env),
-            "composed": backend_rate("composed", args.samples, args.rate, env),
+            # 10x the samples: a composed run of 20 000 lasts about 1.3 s, six progress reports
+            "composed": backend_rate("composed", 10 * args.samples, args.rate, env),
             # 10x the samples, both in this process: the loop alone and with its recording
             "inprocess": record_rate(10 * args.samples, args.rate),
             "loop": loop_rate(10 * args.samples, args.rate),
