@@ -45,7 +45,7 @@ from scenarios.analysis import sections
 from scenarios.analysis.claims import (EFFORT_BOUND_NM, Claim, paper_claims, render,
                                        write_claims)
 from scenarios.analysis.plots import scenario_figures
-from scenarios.analysis.scoring import load_run, torque_ratio
+from scenarios.analysis.scoring import bound_word, load_run, torque_ratio
 from scenarios.analysis.studies import STUDIES
 from scenarios.analysis.tasks import SCENARIOS
 from scenarios.backends.inprocess import record
@@ -97,15 +97,12 @@ def _e(x) -> str:
 
 
 def ppb_cell(r: dict) -> str:
-    """"yes" / "no" ("n/a": the run ended before Ts), and in the same cell, when the run
-    needed more torque than the PUMA 560 has, how much more."""
-    if r["ppb_satisfied"] is None:
-        return "n/a"
-    x = torque_ratio(r)
-    over = x is not None and x > 1.0
-    if r["ppb_satisfied"]:
-        return f"yes, with {_e(x)}× the torque limit" if over else "yes"
-    return "no"
+    """"yes" / "no" / "n/a" (:func:`bound_word`), and in the same cell, when the run kept the
+    bound with more torque than the PUMA 560 has, how much more."""
+    word, x = bound_word(r, "yes", "no"), torque_ratio(r)
+    if word == "yes" and x is not None and x > 1.0:
+        return f"yes, with {_e(x)}× the torque limit"
+    return word
 
 
 def table2(summaries: dict[str, dict]) -> list[str]:

@@ -266,12 +266,19 @@ def marker_array_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+def row_field(rows: np.ndarray | list[np.ndarray], lo: int, hi: int, dtype: str) -> np.ndarray:
+    """Bytes lo..hi of every row of ``rows`` (uint8 (N, size), or a list of such blocks,
+    their rows one after the other) as (N, (hi - lo) / size of ``dtype``) values: one copy of
+    those bytes alone, from the rows where they are."""
+    parts = [b[:, lo:hi] for b in (rows if isinstance(rows, list) else [rows])]
+    return (parts[0].copy() if len(parts) == 1 else np.concatenate(parts)).view(dtype)
+
+
 def row_stamps(rows: np.ndarray | list[np.ndarray]) -> np.ndarray:
-    """The stamps [ns] (int64) of message rows ``rows`` (uint8 (N, size), or a list of such
-    blocks, their rows one after the other; each row a message whose stamp is its first
-    field, bytes 4..12): the inverse of :func:`stamp_fields`."""
-    blocks = rows if isinstance(rows, list) else [rows]
-    stamp = np.concatenate([b[:, 4:12] for b in blocks]).view("<u4")   # sec (int32), nanosec
+    """The stamps [ns] (int64) of message rows ``rows`` (as :func:`row_field` takes them; each
+    row a message whose stamp is its first field, bytes 4..12): the inverse of
+    :func:`stamp_fields`."""
+    stamp = row_field(rows, 4, 12, "<u4")                 # sec (int32), nanosec
     sec = stamp[:, 0].view("<i4").astype(np.int64)
     return sec * 1_000_000_000 + stamp[:, 1].astype(np.int64)
 

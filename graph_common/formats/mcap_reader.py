@@ -17,7 +17,8 @@ import numpy as np
 from mcap.reader import make_reader
 
 from graph_common.formats.cdr import (DIAGNOSTICS_FIELDS, decode_diagnostics, decode_joint_state,
-                                       diagnostics_layout, joint_state_layout, row_stamps)
+                                       diagnostics_layout, joint_state_layout, row_field,
+                                       row_stamps)
 from graph_common.formats.mcap_writer import MESSAGE_HEADER_SIZE, chunk_body, parse_chunk
 from mcap.exceptions import EndOfFile
 from mcap.records import Message
@@ -269,14 +270,10 @@ def _tape(blocks: list, diag: bool) -> JointStateTape | DiagnosticsTape:
     uniform = all(isinstance(b, np.ndarray) and b.shape[1] == size for b in blocks) and all(
         layout(b[-1].tobytes())[1] == arrays for b in (blocks[len(blocks) // 2], blocks[-1]))
     if uniform:
-        def column(lo: int, hi: int, dtype: str) -> np.ndarray:
-            """Bytes lo..hi of every row as (N, (hi - lo) / size of dtype) values: one copy
-            of those bytes alone, from the blocks' rows where they are."""
-            parts = [b[:, lo:hi] for b in blocks]     # bytes: no unaligned float copy
-            return (parts[0].copy() if len(parts) == 1 else np.concatenate(parts)).view(dtype)
         stamps = row_stamps(blocks)
         n = len(stamps)
-        cols = [column(o, o + 8 * k, "<f8") if k else np.zeros((n, 0)) for o, k in arrays]
+        cols = [row_field(blocks, o, o + 8 * k, "<f8") if k else np.zeros((n, 0))
+                for o, k in arrays]
     else:
         items = [bytes(r) if isinstance(b, np.ndarray) else r for b in blocks for r in b]
         if diag:

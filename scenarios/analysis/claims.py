@@ -17,6 +17,7 @@ from pathlib import Path
 import jinja2
 
 from ppc_controller_node.laws import label
+from scenarios.analysis.scoring import bound_word
 
 #: max |u| [N·m] under which a run's effort counts as bounded (claim 5)
 EFFORT_BOUND_NM = 1e4
@@ -171,15 +172,13 @@ def _outcome(r: dict) -> str:
     before Ts)."""
     if r["diverged_at_s"] is not None:
         return f"diverged {number(r['diverged_at_s'])}"
-    return "n/a" if r["ppb_satisfied"] is None else "kept" if r["ppb_satisfied"] else "lost"
+    return bound_word(r)
 
 
 def _yes(r: dict | None) -> str:
     """A run's bound after Ts as a cell: yes, no, n/a (the run ended before Ts), or — for no
     run."""
-    if r is None:
-        return "—"
-    return "n/a" if r["ppb_satisfied"] is None else "yes" if r["ppb_satisfied"] else "no"
+    return "—" if r is None else bound_word(r, "yes", "no")
 
 
 def _over(x: float | None) -> str:

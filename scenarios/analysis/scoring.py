@@ -287,30 +287,31 @@ def _aligned_blocks(path: str | Path, diag_topic: str):
         rising = k > 0 and bool(np.all(t_ns[1:] > t_ns[:-1]))
         for topic in fields:
             width = widths.get(topic, len(names))
-            col = None
-            if pending[topic]:
-                parts = pending[topic]
-                tt = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
-                vv = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
-                if done_ns is not None and len(tt) and tt.min() <= done_ns:
-                    raise ValueError(f"{path}: {topic} has a message stamped {int(tt.min())} ns "
-                                     f"more than {TRAIL} samples behind /joint_states in the file: "
-                                     "not a recording of the lock-step graph")
-                if (rising and len(tt) >= k and vv.ndim == 2 and vv.shape[1] == width
-                        and np.array_equal(tt[:k], t_ns)
-                        and (len(tt) == k or tt[k:].min() > t_ns[-1])):
-                    # the lock-step case: one message at each stamp, in the stamps' order
-                    col, pending[topic] = vv[:k], [(tt[k:], vv[k:])]
-                else:
-                    col = np.full((k, width), np.nan)
-                    now = tt <= t_ns[-1] if k else np.zeros(len(tt), dtype=bool)
-                    if now.any() and vv.size:
-                        idx = np.searchsorted(t_ns, tt[now])
-                        ok = (idx < k) & (t_ns[np.minimum(idx, k - 1)] == tt[now])
-                        if vv.shape[1] == width:
-                            col[idx[ok]] = vv[now][ok]
-                    pending[topic] = [(tt[~now], vv[~now])]
-            out.append(np.full((k, width), np.nan) if col is None else col)
+            parts = pending[topic]
+            if not parts:
+                out.append(np.full((k, width), np.nan))
+                continue
+            tt = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+            vv = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
+            if done_ns is not None and len(tt) and tt.min() <= done_ns:
+                raise ValueError(f"{path}: {topic} has a message stamped {int(tt.min())} ns "
+                                 f"more than {TRAIL} samples behind /joint_states in the file: "
+                                 "not a recording of the lock-step graph")
+            if (rising and len(tt) >= k and vv.shape[1] == width
+                    and np.array_equal(tt[:k], t_ns)
+                    and (len(tt) == k or tt[k:].min() > t_ns[-1])):
+                # the lock-step case: one message at each stamp, in the stamps' order
+                col, pending[topic] = vv[:k], [(tt[k:], vv[k:])]
+            else:
+                col = np.full((k, width), np.nan)
+                now = tt <= t_ns[-1] if k else np.zeros(len(tt), dtype=bool)
+                if now.any() and vv.size:
+                    idx = np.searchsorted(t_ns, tt[now])
+                    ok = (idx < k) & (t_ns[np.minimum(idx, k - 1)] == tt[now])
+                    if vv.shape[1] == width:
+                        col[idx[ok]] = vv[now][ok]
+                pending[topic] = [(tt[~now], vv[~now])]
+            out.append(col)
         if k:
             done_ns = int(t_ns[-1])
         return out
@@ -370,6 +371,14 @@ def score_arrays(t: np.ndarray, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, 
         hi = lo + BLOCK
         scorer.add(t[lo:hi], q[lo:hi], qd[lo:hi], x_d[lo:hi], u[lo:hi])
     return scorer.result()
+
+
+def bound_word(row: dict, kept: str = "kept", lost: str = "lost") -> str:
+    """A scored run's bound after Ts in a word: ``kept`` (‖e1‖ < gamma1 from Ts on, not
+    diverged), ``lost``, or n/a (the run ended before Ts without diverging: the bound was
+    never due, its ``ppb_satisfied`` None)."""
+    ppb = row["ppb_satisfied"]
+    return "n/a" if ppb is None else kept if ppb else lost
 
 
 def torque_ratio(row: dict) -> float | None:

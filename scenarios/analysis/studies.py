@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 from ppc_controller_node.laws import label
+from scenarios.analysis.scoring import bound_word
 
 #: the kinds of study (where each law really holds), each a kind of ``scenarios/sweep.py``
 STUDIES = ["limit", "offset_rate", "continuous", "rate", "envelope", "edge", "torque",
@@ -94,7 +95,7 @@ def outcome_of(r: dict) -> str:
     """kept (the bound after Ts), lost, diverged, or n/a (the run ended before Ts)."""
     if r["diverged_at_s"] is not None:
         return "diverged"
-    return "n/a" if r["ppb_satisfied"] is None else "kept" if r["ppb_satisfied"] else "lost"
+    return bound_word(r)
 
 
 #: offsets on q2 [rad] and rates [Hz] of the offset x rate map
