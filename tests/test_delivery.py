@@ -81,6 +81,37 @@ def test_a_local_subscription_drops_the_dds_copies_of_what_it_had_and_takes_anyt
     assert [cdr.stamp_ns(r) for r in got] == [77, 4]
 
 
+def test_a_latest_tap_applies_each_message_outside_a_drain_and_the_last_one_as_a_drain_ends():
+    """``LocalDelivery.latest`` (the composed host's sim-time clocks): outside a drain each
+    message is applied at once; during one, only the last message is applied, once, after the
+    last delivery and before the drain returns, so that whatever runs between two drains sees
+    the state a call per message would leave; each such tap keeps its own last message."""
+    applied: list[tuple[str, int]] = []
+    local = delivery.LocalDelivery(lambda: None)
+    clock = local.latest(lambda raw: applied.append(("clock", cdr.stamp_ns(raw))))
+    other = local.latest(lambda raw: applied.append(("other", cdr.stamp_ns(raw))))
+    clock(_msg(1))
+    assert applied == [("clock", 1)]
+    seen_during: list[list] = []
+
+    def step(raw: bytes) -> None:           # a lock-step callback that publishes the clock
+        k = cdr.stamp_ns(raw)
+        clock(_msg(10 + k))
+        if k == 2:
+            other(_msg(99))
+        seen_during.append(list(applied))
+        if k < 4:
+            hop(_msg(k + 1))
+    hop = local.to([step])
+    hop(_msg(0))
+    assert local.drain() == 5
+    assert all(seen == [("clock", 1)] for seen in seen_during)   # nothing applied meanwhile
+    assert sorted(applied[1:]) == [("clock", 14), ("other", 99)] and len(applied) == 3
+    assert local.drain() == 0 and len(applied) == 3                # nothing held any more
+    clock(_msg(20))
+    assert applied[-1] == ("clock", 20)
+
+
 def _spin_until(ex, cond, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not cond():

@@ -38,11 +38,14 @@ def check_rclpy(version: str | None = None) -> None:
             "meanwhile")
 
 
-def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list) -> None:
+def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list, through=None) -> None:
     """Set the sim-time clocks of ``nodes`` (in this process, ``use_sim_time`` true) from each
     message ``clock_publisher`` publishes, as it publishes it (a tap of the publisher), instead
     of through their time sources' /clock subscriptions, which are removed. /clock itself is
-    still published for everyone else; each node's ``use_sim_time`` stays true."""
+    still published for everyone else; each node's ``use_sim_time`` stays true. ``through``
+    (default: none) wraps the function that sets them before it becomes the tap: the composed
+    host's :meth:`~scenarios.backends.delivery.LocalDelivery.latest`, which sets them once per
+    drain of its in-process messages, whose callbacks never read a node's clock."""
     check_rclpy()
     # after the version gate: rclpy 7.1.6's internals
     from rclpy.clock import ClockType
@@ -62,7 +65,7 @@ def drive_sim_clocks(clock_publisher: rc.GraphPublisher, nodes: list) -> None:
         t = point(stamp_ns(raw), ros_time)
         for h in handles:
             h.set_ros_time_override(t)
-    clock_publisher.add_tap(set_clocks)
+    clock_publisher.add_tap(set_clocks if through is None else through(set_clocks))
 
 
 def go_direct(publishers) -> None:

@@ -9,8 +9,9 @@ handed over in-process (:mod:`scenarios.backends.delivery`), and go to DDS as we
 subscriber outside the process is matched. The recorder taps what the hosted nodes
 publish (the bytes handed to DDS, no DDS round trip back into this process) and subscribes to
 the rest, and to the latched inertial parameters (transient local, so it gets them whenever it
-subscribes). The plant sets the sim-time clocks of the nodes beside it as it publishes /clock
-(:mod:`scenarios.backends._rclpy_internals`, the one module that uses rclpy internals, which
+subscribes). The plant sets the sim-time clocks of the nodes beside it from the /clock it
+publishes, once per drain of the in-process messages (:meth:`.delivery.LocalDelivery.latest`;
+:mod:`scenarios.backends._rclpy_internals`, the one module that uses rclpy internals, which
 also gives the tapped publishers their direct path). ``--host plant`` is the plant process of
 the ``processes`` backend. Reports its status like the recorder
 (:mod:`scenarios.backends.status`), then :class:`Ended` naming the node whose ending
@@ -167,9 +168,10 @@ def _start_plant(g: _Graph, run: RunHost, ex, halt: rc.Halt, sink) -> bool:
         return g.failed(run.ended("puma_sim", rc.ExitCode.BAD_PARAMETER, f"bad parameter: {err}"))
     sim.blame = lambda k: late_node(g.recorder, k)
     _hosted(g.recorder, sim)
-    drive_sim_clocks(sim.clock_publisher, [n for n in g.nodes if n is not g.recorder])
-    g.nodes.append(sim)
     g.local = delivery.LocalDelivery(halt.wake)
+    drive_sim_clocks(sim.clock_publisher, [n for n in g.nodes if n is not g.recorder],
+                     through=g.local.latest)
+    g.nodes.append(sim)
     connected = delivery.connect(g.local, g.nodes)
     sink.metadata("delivery", {"in_process": connected, "how": (
         "handed between the nodes of this process; on DDS from the first message at which a "

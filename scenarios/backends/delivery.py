@@ -54,6 +54,8 @@ class LocalDelivery:
         self._wake = wake
         self._slice_s, self._clock = slice_s, clock
         self._draining = [False]
+        #: what :meth:`latest` taps got during the drain under way: apply -> the last message
+        self._held: dict[Callable[[bytes], None], bytes] = {}
 
     def to(self, callbacks: list[Callable[[bytes], None]]) -> Callable[[bytes], None]:
         """A tap that delivers each message to ``callbacks``, in this order, through the
@@ -65,6 +67,21 @@ class LocalDelivery:
                 wake()
             queue.append((cbs, raw))
         return post
+
+    def latest(self, apply: Callable[[bytes], None]) -> Callable[[bytes], None]:
+        """A tap that hands ``apply`` each message at once outside a drain, and during one only
+        the last message it got, once, when the drain ends: for a state that only the latest
+        message sets (the nodes' sim-time clocks) and that nothing the queue delivers reads,
+        so that everything run between two drains sees it as a call per message would leave
+        it."""
+        held, draining = self._held, self._draining
+
+        def tap(raw: bytes) -> None:
+            if draining[0]:
+                held[apply] = raw
+            else:
+                apply(raw)
+        return tap
 
     def drain(self) -> int:
         """Deliver messages first in first out, the ones their callbacks publish included,
@@ -84,6 +101,9 @@ class LocalDelivery:
                     break
         finally:
             self._draining[0] = False
+            while self._held:
+                apply, raw = self._held.popitem()
+                apply(raw)
         return n
 
 

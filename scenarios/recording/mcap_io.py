@@ -102,24 +102,30 @@ class McapSink:
                                   chunk_size=chunk_size)
         schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
-        self.counts: dict[str, int] = {}
+        self._written: dict[str, int] = {}        # messages handed to the writer, per topic
         for topic, (full_type, qos) in topics.items():
             if full_type not in schemas:
                 schemas[full_type] = self._writer.register_schema(
                     full_type, "ros2msg", message_definition(full_type).encode())
             self.channels[topic] = self._writer.register_channel(
                 topic, "cdr", schemas[full_type], {"offered_qos_profiles": qos_yaml(qos)})
-            self.counts[topic] = 0
+            self._written[topic] = 0
         self._writer.sync()         # a file that cannot be written fails here, not later
         self._closed = False
         #: a :class:`scenarios.recording.live.LiveServer` that gets every message too, or None
         self.live = None
         self._pending: dict[str, list[bytes]] = {}
+        self._paced = False                 # an appender checks its group's size
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages stored per topic so far, those an appender keeps included."""
+        return {t: n + len(self._pending.get(t, ())) for t, n in self._written.items()}
 
     def write(self, topic: str, cdr: bytes, t_ns: int) -> None:
         """Store one serialized message at sim time t_ns (log and publish time)."""
-        self._writer.add_message(self.channels[topic], t_ns, t_ns, self._handed(topic), cdr)
-        self.counts[topic] += 1
+        self._writer.add_message(self.channels[topic], t_ns, t_ns, self._written[topic], cdr)
+        self._written[topic] += 1
         if self.live is not None:
             self.live.write(topic, cdr, t_ns)
 
@@ -129,17 +135,21 @@ class McapSink:
         publishes them, one per sample on each such topic. The messages wait in memory and
         the samples every such topic has are written as one block (:meth:`write_block`: one
         compiled pass and one writer-thread task, not a Python record per message, which is
-        most of what recording costs) once one of them holds :data:`APPEND_BLOCK`;
+        most of what recording costs) once the first topic given an appender holds
+        :data:`APPEND_BLOCK` (it paces the group: the others' appenders are the bare
+        ``list.append`` of their waiting messages, so the topics are to advance together);
         ``counts`` includes the waiting messages, and :meth:`flush` (also called by
         :meth:`finish`) writes them all. With a live view each message is written at once."""
         if self.live is not None:
             return lambda cdr: self.write(topic, cdr, stamp_ns(cdr))
         pending = self._pending.setdefault(topic, [])
-        counts, block = self.counts, APPEND_BLOCK
+        if self._paced:
+            return pending.append
+        self._paced = True
+        block = APPEND_BLOCK
 
         def append(cdr: bytes) -> None:
             pending.append(cdr)
-            counts[topic] += 1
             if len(pending) >= block:
                 self.flush(whole_samples=True)
         return append
@@ -165,31 +175,27 @@ class McapSink:
                     self._write_rows(group, rows, stamps[0])
                     for t in group:
                         del self._pending[t][:m]
+                        self._written[t] += m
                     return
         waiting = sorted(((stamp_ns(c), i, t, c) for t in group
                           for i, c in enumerate(self._pending[t])), key=lambda w: w[:2])
         for t in group:
-            self.counts[t] -= len(self._pending[t])
             self._pending[t].clear()
         for t_ns, _, t, c in waiting:
             self.write(t, c, t_ns)
 
-    def _handed(self, topic: str) -> int:
-        """Messages of ``topic`` handed to the writer so far: the next one's sequence number
-        (``counts`` less what the appenders keep)."""
-        return self.counts[topic] - len(self._pending.get(topic, ()))
 
     def _write_rows(self, topics: list[str], payloads: list[np.ndarray],
                     t_ns: np.ndarray) -> None:
         self._writer.add_block([self.channels[t] for t in topics], payloads, t_ns,
-                               [self._handed(t) for t in topics])
+                               [self._written[t] for t in topics])
 
     def write_block(self, topics: list[str], payloads: list[np.ndarray], t_ns: np.ndarray) -> None:
         """Many samples at once: sample k stores ``payloads[i][k]`` (uint8 rows) on ``topics[i]``,
         in that order, at sim time t_ns[k]."""
         self._write_rows(topics, payloads, t_ns)
         for t in topics:
-            self.counts[t] += len(t_ns)
+            self._written[t] += len(t_ns)
         if self.live is not None:         # sample by sample, in the recording's order
             for k, stamp in enumerate(t_ns):
                 for topic, rows in zip(topics, payloads):
@@ -204,9 +210,9 @@ class McapSink:
             self.write_block(topics, [template_rows(t, t_ns, f) for t, f in messages], t_ns)
             return
         self._writer.add_fields_block([self.channels[t] for t in topics], messages, t_ns,
-                                      [self._handed(t) for t in topics])
+                                      [self._written[t] for t in topics])
         for t in topics:
-            self.counts[t] += len(t_ns)
+            self._written[t] += len(t_ns)
 
     def recorded_counts(self) -> dict[str, int]:
         """Messages per topic in the file (what the Statistics record will count)."""
