@@ -447,7 +447,8 @@ def test_appended_messages_are_stored_as_if_written_one_by_one(tmp_path, monkeyp
     """McapSink.appender keeps a host's per-sample messages and writes them by blocks: every
     topic reads back with the messages, stamps and sequence numbers of one-by-one writes,
     whether a block is whole, has a message of another size, or a topic is a sample ahead;
-    counts include what waits, and closing writes it."""
+    counts include what waits, which stays within a block on every topic (the first topic's
+    appender paces the group), and closing writes it."""
     from graph_common.formats import cdr
     from scenarios.recording import mcap_io
     monkeypatch.setattr(mcap_io, "APPEND_BLOCK", 50)
@@ -474,6 +475,8 @@ def test_appended_messages_are_stored_as_if_written_one_by_one(tmp_path, monkeyp
             else:
                 got.write(topic, data, cdr.stamp_ns(data))
         assert got.counts == ref.counts
+        handed = got.recorded_counts()          # what waits stays within a block, every topic
+        assert all(got.counts[t] - handed[t] <= 50 for t in append), (k, got.counts, handed)
     assert got.recorded_counts()[rc.TOPIC_JOINT_STATES] < len(samples)   # some still wait
     ref.finish()
     got.finish()
