@@ -143,6 +143,22 @@ def test_rclpy_internals_are_used_in_one_module_only():
     assert hits and all(h.startswith("scenarios/backends/_rclpy_internals.py:") for h in hits), hits
 
 
+def test_no_node_reads_its_clock_so_a_composed_host_may_set_the_clocks_once_per_drain():
+    """The composed host sets the sim-time clocks of its nodes once per drain of the in-process
+    messages (``delivery.LocalDelivery.latest``), which holds only while no callback of a node
+    (the nodes, their laws and stages, the recorder) reads a node's clock: the samples' own
+    stamps are their time. Any ``get_clock()``, ``.now()`` or ``Clock``-reading call in those
+    packages fails this (``_rclpy_internals`` is the one module that sets the clocks)."""
+    import re
+    reads = re.compile(r"get_clock\(\)|\.now\(\)|clock\.now|ros_time_is_active")
+    trees = [*(ROOT / pkg for pkg in ("puma_sim_node", "ppc_controller_node", "fault_injector_node",
+                                      "graph_common")),
+             ROOT / "scenarios" / "recording", ROOT / "scenarios" / "backends"]
+    hits = [f"{p.relative_to(ROOT)}:{i}" for tree in trees for p in tree.rglob("*.py")
+            for i, line in enumerate(p.read_text().splitlines(), 1) if reads.search(line)]
+    assert hits and all(h.startswith("scenarios/backends/_rclpy_internals.py:") for h in hits), hits
+
+
 def test_status_messages_round_trip_and_a_line_that_is_not_one_is_named():
     from scenarios.backends import status as st
     for msg in (st.Ready(), st.Progress(5_000_000, 7), st.Done(),
