@@ -77,6 +77,32 @@ def signals_held():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+@contextlib.contextmanager
+def spawning():
+    """Around starting the workers of a ``multiprocessing`` pool (spawn context): the stop
+    signals held as :func:`signals_held` holds them, a mask each worker inherits, so that a
+    Ctrl-C to the process group while a worker's interpreter starts and imports its parent's
+    main module (seconds on a loaded machine) never reaches it; its initializer
+    :func:`worker_started` lets them in. multiprocessing's resource tracker is started first:
+    starting it unblocks SIGINT and SIGTERM in the calling thread (bpo-33613), which would let
+    them in here."""
+    from multiprocessing import resource_tracker     # with a pool only: not at start-up
+    resource_tracker.ensure_running()
+    with signals_held():
+        yield
+
+
+def worker_started(interruptible: bool = False) -> None:
+    """The initializer of a pool worker started in :func:`spawning`: a Ctrl-C that came while
+    it started is dropped; from then on SIGINT is ignored (its parent stops the pool) or, when
+    ``interruptible``, a KeyboardInterrupt as in any Python process; SIGTERM (a pool's
+    terminate) ends it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)        # drops one pending, held or not
+    if interruptible:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
 def started() -> None:
     """The process has started (its nodes are made, its kernels loaded): from now on the
     orchestrator's death sends SIGTERM, which its host handles by closing what it holds. Before,

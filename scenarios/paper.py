@@ -38,6 +38,7 @@ import numpy as np
 from rich.console import Console
 
 from ppc_controller_node.laws import PC_LAWS, label, make_law
+from graph_common import process
 from graph_common.conventions import Outcome
 from scenarios.backends._domain import lease_domain
 from scenarios import preflight
@@ -257,15 +258,19 @@ def main(argv: list[str] | None = None) -> int:
     # in-process runs go to a pool of run workers that live through the whole reproduction, so
     # that each does its start-up (numba's registries, the kernels from the cache: ~0.7 s) once,
     # not once per run; the same record() the inprocess backend's process calls
-    pool = (ProcessPoolExecutor(max(1, args.jobs), mp_context=multiprocessing.get_context("spawn"))
+    pool = (ProcessPoolExecutor(max(1, args.jobs), mp_context=multiprocessing.get_context("spawn"),
+                                initializer=process.worker_started, initargs=(True,))
             if args.backend == "inprocess" else None)
     try:
         for name in SCENARIOS:
             if name not in only:
                 summaries[name] = json.loads((args.out / "summaries" / f"{name}.json").read_text())
                 adaptive[name] = adaptive_extremes(args.out / "runs" / name / "ppc.mcap")
-        # every scenario's runs queued at once: the workers never wait between scenarios
-        queued = [_submit(pool, r) for r in runs] if pool is not None else []
+        # every scenario's runs queued at once: the workers never wait between scenarios (the
+        # pool starts its workers as the first runs come; a Ctrl-C while one starts is this
+        # process's alone)
+        with process.spawning():
+            queued = [_submit(pool, r) for r in runs] if pool is not None else []
         for i, (name, r) in enumerate(zip(names, runs)):
             out = Path(r.output_dir)
             if pool is not None:

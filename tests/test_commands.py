@@ -230,6 +230,62 @@ def test_ctrl_c_during_a_sweep_is_one_line_and_exit_130_with_no_worker_left(proc
             pytest.fail(f"a process of the sweep's group outlived it (delay {delay}): {left}")
 
 
+_SLOW_START = """\
+import os, signal, sys, threading, time
+sys.path.insert(0, {root!r})
+if __name__ == "__mp_main__":       # a pool worker starting: its imports take their time
+    time.sleep(3.0)
+from graph_common import process
+from scenarios.analysis.tasks import pool_map
+
+
+def task(x):
+    return x
+
+
+def executor_map(n):                # paper.py's run workers: an executor, interruptible
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=process.worker_started, initargs=(True,)) as pool:
+        with process.spawning():
+            futures = [pool.submit(task, x) for x in range(n)]
+        return [f.result() for f in futures]
+
+
+if __name__ == "__main__":
+    threading.Timer(1.0, os.killpg, (0, signal.SIGINT)).start()   # Ctrl-C to the group
+    try:
+        print(pool_map(task, range(4), workers=2) if {pool!r} == "pool_map" else executor_map(4))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+"""
+
+
+@pytest.mark.parametrize("pool", ["pool_map", "executor"])
+def test_a_ctrl_c_while_the_pool_workers_start_reaches_the_command_alone(procs, tmp_path, pool):
+    """The workers of ``pool_map`` (the sweeps) and of ``paper.py``'s executor start with the
+    stop signals held (``process.spawning``, ``process.worker_started``): a Ctrl-C to the
+    process group while they are still starting (their imports: here 3 s, the Ctrl-C at 1 s)
+    stops the command, which says so once, and no worker prints a line or a traceback or
+    outlives it."""
+    script = tmp_path / "slow_start.py"
+    script.write_text(_SLOW_START.format(root=str(ROOT), pool=pool))
+    p = procs.start([PY, str(script)], cwd=tmp_path)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and err.split() == ["interrupted"], (p.returncode, out, err)
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("a worker of the pool outlived the command")
+
+
 def test_a_command_imported_by_a_caller_does_not_adopt_its_orphans():
     """Importing a command (a test, a script of the user's) leaves the caller as it was: only
     a command run as a script becomes the subreaper of its runs (an importing pytest worker

@@ -10,7 +10,6 @@ import dataclasses
 import math
 import multiprocessing
 import os
-import signal
 
 import numpy as np
 
@@ -18,7 +17,7 @@ from fault_injector_node.faults import STAGES
 from ppc_controller_node.base import PUMA560_TORQUE_LIMITS_NM
 from ppc_controller_node.laws import PC_LAWS, make_law
 from ppc_controller_node.plugin import LawError
-from graph_common import schema
+from graph_common import process, schema
 from scenarios.analysis.scoring import score_arrays
 from scenarios.analysis.studies import envelope_faults
 from scenarios.backends.continuous import simulate_continuous
@@ -233,12 +232,6 @@ def edge_search_task(task: dict) -> dict:
 ATOL_PER_RTOL = 1e-2
 
 
-def _quiet_worker() -> None:
-    """A pool worker ignores Ctrl-C: the terminal sends it to the whole process group, and the
-    parent stops its pool (:func:`pool_map`), so no worker prints a traceback."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run_tasks(tasks: list[dict], dask_address: str | None = None,
               workers: int | None = None) -> list[dict]:
     """Results of ``tasks`` in task order, on a local process pool (:func:`pool_map`) or a
@@ -254,11 +247,20 @@ def pool_map(fn, *iterables, workers: int | None = None) -> list:
     cores), started fresh (``spawn``: a fork of a process that runs threads, a Dask client's
     or a test runner's, can deadlock in the child on a lock one of them held). Stopped
     (Ctrl-C, any exception), the pool's workers are ended at once
-    (``multiprocessing.Pool.terminate``) before the exception goes on; a worker ignores
-    Ctrl-C (:func:`_quiet_worker`), which its parent handles."""
+    (``multiprocessing.Pool.terminate``) before the exception goes on. The workers start with
+    the stop signals held and then ignore Ctrl-C (:func:`graph_common.process.spawning`,
+    :func:`~graph_common.process.worker_started`): the terminal sends it to the whole process
+    group, and this process stops the pool, so no worker prints a line or a traceback, even
+    one that was still starting."""
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(workers or os.cpu_count() or 1, initializer=_quiet_worker) as pool:
+    pool = None
+    try:
+        with process.spawning():
+            pool = ctx.Pool(workers or os.cpu_count() or 1, initializer=process.worker_started)
         return pool.starmap(fn, zip(*iterables))
+    finally:
+        if pool is not None:
+            pool.terminate()
 
 
 #: Seconds to reach a Dask scheduler before it is called unreachable.
