@@ -25,6 +25,7 @@ import dataclasses
 import json
 import os
 import selectors
+import signal
 import subprocess
 import sys
 import threading
@@ -78,6 +79,13 @@ def _mirror(gains: dict) -> type:
     return dataclasses.make_dataclass(gains["name"], fields, frozen=True)
 
 
+def _ended(code: int) -> str:
+    """How a probe process ended, in words: 'was killed by SIGINT', 'ended with exit code 1'."""
+    if code < 0:
+        return f"was killed by {signal.Signals(-code).name}"
+    return f"ended with exit code {code}"
+
+
 class _Probe:
     """The probe process of one plug-in name, and what it said the law is."""
 
@@ -121,14 +129,14 @@ class _Probe:
         self.close()
         code = self.p.poll()
         return {"error": f"controller {self.name!r}: its probe process "
-                         + (f"ended with exit code {code} without an answer" if code is not None
+                         + (f"{_ended(code)} without an answer" if code is not None
                             else f"did not answer within {limit:g} s")}
 
     def make(self, gains: dict, trajectory: str) -> dict:
         with self._lock:
             if self.p.poll() is not None:
                 return {"error": f"law {self.name} could not be made: its probe process "
-                                 f"ended (exit code {self.p.returncode})"}
+                                 f"{_ended(self.p.returncode)}"}
             try:
                 self.p.stdin.write(json.dumps({"gains": gains, "trajectory": trajectory})
                                    + "\n")
