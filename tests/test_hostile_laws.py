@@ -352,8 +352,6 @@ def slow_start(tmp_path):
     folder.mkdir()
     (folder / "slowstart.py").write_text(SLOW_START)
     (folder / "hangs_on_import.py").write_text("while True:\n    pass\n")
-    (folder / "killed_on_import.py").write_text(
-        "import os, signal\nos.kill(os.getpid(), signal.SIGKILL)\n")
     return folder
 
 
@@ -374,23 +372,6 @@ def test_a_law_that_hangs_on_import_or_when_made_is_refused_in_one_line(procs, s
     assert f"law {law} hung: {what} has not returned for 2 s" in last, err
     assert "Traceback" not in err and 'line 2' in err     # the law's stack: where it hangs
     assert not (tmp_path / "out").exists()                # nothing made
-
-
-def test_a_law_whose_probe_is_killed_is_refused_naming_the_signal(procs, slow_start, tmp_path):
-    """A law's module that gets its probe process killed (here by itself, with SIGKILL, as the
-    out-of-memory killer would) is refused in one line that names the signal, not a negative
-    exit code."""
-    f = tmp_path / "s.yaml"
-    f.write_text("name: hostile\nduration_s: 0.1\ncontrol_rate_hz: 1000\n")
-    env = {**procs.env, "PYTHONPATH": f"{slow_start}:{procs.env.get('PYTHONPATH', '')}"}
-    p = procs.start(RUN + [str(f), "--controllers", "killed_on_import:Law", "--out",
-                           str(tmp_path / "out")], env=env)
-    out, err = p.communicate(timeout=120)
-    assert p.returncode == 2, out + err
-    last = err.strip().splitlines()[-1]
-    assert last.startswith("error: ") and "controllers" in last, err
-    assert "its probe process was killed by SIGKILL without an answer" in last, err
-    assert "Traceback" not in err and not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("backend", ["inprocess", "composed", "processes"])

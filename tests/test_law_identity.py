@@ -192,6 +192,17 @@ def _refused_scribbler(procs, tmp_path, module: str) -> tuple[str, Path]:
     return err, f
 
 
+def test_a_law_whose_probe_is_killed_is_refused_naming_the_signal(procs, tmp_path):
+    """A law's module that gets its probe process killed (here by itself, with SIGKILL, as the
+    out-of-memory killer would) is refused in one line that names the signal, not a negative
+    exit code."""
+    err, _ = _refused_scribbler(procs, tmp_path, "import os, signal\n"
+                                                 "os.kill(os.getpid(), signal.SIGKILL)\n")
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "controllers" in last, err
+    assert "its probe process was killed by SIGKILL without an answer" in last, err
+
+
 @pytest.mark.parametrize("written, says", [
     (b"garbage\n", "its probe answered 'garbage', not a probe's answer"),
     (b'{"label": 1}\n', "its probe's description is not one (KeyError: 'class')"),
