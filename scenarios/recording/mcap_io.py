@@ -184,7 +184,6 @@ class McapSink:
         for t_ns, _, t, c in waiting:
             self.write(t, c, t_ns)
 
-
     def _write_rows(self, topics: list[str], payloads: list[np.ndarray],
                     t_ns: np.ndarray) -> None:
         self._writer.add_block([self.channels[t] for t in topics], payloads, t_ns,
