@@ -103,6 +103,12 @@ def worker_started(interruptible: bool = False) -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
+def killed_by(code: int) -> str | None:
+    """'was killed by SIGKILL' for the return code of a process a signal ended (negative, as
+    ``subprocess`` gives it), else None."""
+    return f"was killed by {signal.Signals(-code).name}" if code < 0 else None
+
+
 def started() -> None:
     """The process has started (its nodes are made, its kernels loaded): from now on the
     orchestrator's death sends SIGTERM, which its host handles by closing what it holds. Before,

@@ -25,14 +25,13 @@ import dataclasses
 import json
 import os
 import selectors
-import signal
 import subprocess
 import sys
 import threading
 import time
 import typing
 
-from graph_common.process import PARENT_PID
+from graph_common.process import PARENT_PID, killed_by
 from ppc_controller_node import plugin
 from ppc_controller_node.plugin import LawError
 
@@ -81,9 +80,7 @@ def _mirror(gains: dict) -> type:
 
 def _ended(code: int) -> str:
     """How a probe process ended, in words: 'was killed by SIGINT', 'ended with exit code 1'."""
-    if code < 0:
-        return f"was killed by {signal.Signals(-code).name}"
-    return f"ended with exit code {code}"
+    return killed_by(code) or f"ended with exit code {code}"
 
 
 class _Probe:

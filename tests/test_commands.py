@@ -198,6 +198,22 @@ def _in_group(q, pgid: int) -> bool:
         return False
 
 
+def _group_ends(pgid: int, what: str) -> None:
+    """Nothing of the process group ``pgid`` is left within 10 s; else the test fails naming
+    ``what`` and each process still in it."""
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return                                      # nothing of the group is left
+        time.sleep(0.1)
+    import psutil
+    left = [f"{q.pid} {q.status()} parent {q.ppid()}: {q.name()}"
+            for q in psutil.process_iter() if _in_group(q, pgid)]
+    pytest.fail(f"a process of {what} outlived it: {left}")
+
+
 def test_ctrl_c_during_a_sweep_is_one_line_and_exit_130_with_no_worker_left(procs, tmp_path):
     """Ctrl-C from a terminal reaches the command and its pool's workers (one process group):
     one line, exit 130, no worker's traceback, no worker left; the same for a SIGINT sent to
@@ -216,18 +232,7 @@ def test_ctrl_c_during_a_sweep_is_one_line_and_exit_130_with_no_worker_left(proc
         assert p.returncode == 130, (delay, group, p.returncode, out, err)
         assert len(lines) == 1 and lines[0].startswith("interrupted"), err
         assert not (tmp_path / "out" / "severity.json").exists()
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:
-            try:
-                os.killpg(p.pid, 0)
-            except ProcessLookupError:
-                break                                   # nothing of the group is left
-            time.sleep(0.1)
-        else:
-            import psutil
-            left = [f"{q.pid} {q.status()} parent {q.ppid()}: {q.name()}"
-                    for q in psutil.process_iter() if _in_group(q, p.pid)]
-            pytest.fail(f"a process of the sweep's group outlived it (delay {delay}): {left}")
+        _group_ends(p.pid, f"the sweep's group (delay {delay})")
 
 
 _SLOW_START = """\
@@ -275,15 +280,7 @@ def test_a_ctrl_c_while_the_pool_workers_start_reaches_the_command_alone(procs, 
     p = procs.start([PY, str(script)], cwd=tmp_path)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130 and err.split() == ["interrupted"], (p.returncode, out, err)
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        try:
-            os.killpg(p.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.1)
-    else:
-        pytest.fail("a worker of the pool outlived the command")
+    _group_ends(p.pid, "the pool's command")
 
 
 def test_a_command_imported_by_a_caller_does_not_adopt_its_orphans():

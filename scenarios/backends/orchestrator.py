@@ -33,7 +33,7 @@ import psutil
 
 from graph_common.conventions import (HELD_BY, SAY_HOLDERS, STOP_FAILED, ExitCode, Outcome,
                                       disk_full)
-from graph_common.process import PARENT_PID, signals_held
+from graph_common.process import PARENT_PID, killed_by, signals_held
 from scenarios import build
 from scenarios.backends.host import RunSpec
 from scenarios.backends.status import STATUS_FD, Ended, Progress, Ready, decode
@@ -394,7 +394,7 @@ def _check_deaths(procs: list[_Proc]) -> None:
 def _how(code: int) -> str:
     """How a process ended, in words: 'failed (protocol)', 'was killed by SIGKILL'."""
     if code < 0:
-        return f"was killed by {signal.Signals(-code).name}"
+        return killed_by(code)
     if code == 0:
         return "exited (0) before the end of the run"
     if code in ExitCode._value2member_map_:
